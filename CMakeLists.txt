@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.25)
+
+# ccache makes rebuilds much faster; use it when it is installed.
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}" CACHE STRING "")
+  set(CMAKE_C_COMPILER_LAUNCHER "${CCACHE_PROGRAM}" CACHE STRING "")
+endif()
+
+project(hanabi_sad LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Where the shared conformance traces live (../shared beside the checkout by default).
+set(HANABI_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH
+    "Directory holding conformance/traces (the project's shared/ folder)")
+
+# Every dependency of the design, found once here so later components only add targets.
+# All come from Debian 12's packages (see deploy/setup.sh).
+find_package(absl CONFIG REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(spdlog CONFIG REQUIRED)
+find_package(GTest CONFIG REQUIRED)
+find_package(benchmark CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(ZLIB REQUIRED)
+# LibTorch: Debian's CPU build by default. For a CUDA build point CMAKE_PREFIX_PATH at a CUDA
+# LibTorch, e.g. -DCMAKE_PREFIX_PATH="$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')".
+find_package(Torch CONFIG REQUIRED)
+
+include(cmake/project_helpers.cmake)
+
+enable_testing()
+
+add_subdirectory(common)
+add_subdirectory(tests)

@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Installs the Debian packages hanabi-sad needs (only those missing), then configures and
+# builds it (Release by default). Idempotent: with everything installed and built it only
+# checks and returns in seconds.
+#
+#   deploy/setup.sh                  # install what is missing, configure, build
+#   BUILD_TYPE=Debug deploy/setup.sh # another CMake build type
+#   BUILD_DIR=/path deploy/setup.sh  # another build directory (default: build/)
+#
+# Extra CMake arguments can be passed in CMAKE_ARGS, e.g. a CUDA LibTorch:
+#   CMAKE_ARGS="-DCMAKE_PREFIX_PATH=$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')"
+set -euo pipefail
+
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+build_dir=${BUILD_DIR:-$repo/build}
+build_type=${BUILD_TYPE:-Release}
+
+# Everything comes from Debian 12's archive. libopenblas0-pthread matters: without it Debian's
+# LibTorch falls back to the reference BLAS and the paper's LSTM runs about ten times slower.
+packages=(
+  g++ make cmake ninja-build ccache pkg-config
+  libabsl-dev
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
+  libspdlog-dev
+  libtorch-dev libopenblas0-pthread
+  libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev zlib1g-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing missing Debian packages: ${missing[*]}"
+  sudo=()
+  if [[ $(id -u) != 0 ]]; then
+    command -v sudo >/dev/null || { echo "setup: need root or sudo to install packages" >&2; exit 1; }
+    sudo=(sudo)
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  "${sudo[@]}" apt-get update -q
+  "${sudo[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# Warn when the BLAS that LibTorch will load is not OpenBLAS.
+if command -v update-alternatives >/dev/null; then
+  blas=$(update-alternatives --query libblas.so.3-x86_64-linux-gnu 2>/dev/null | sed -n 's/^Value: //p')
+  if [[ -n $blas && $blas != *openblas* ]]; then
+    echo "setup: warning: libblas.so.3 points at $blas, not OpenBLAS; LibTorch will be slow." >&2
+    echo "setup: fix: update-alternatives --set libblas.so.3-x86_64-linux-gnu <openblas path>" >&2
+  fi
+fi
+
+if [[ ! -f $build_dir/build.ninja ]]; then
+  echo "setup: configuring $build_dir ($build_type)"
+  # shellcheck disable=SC2086
+  cmake -S "$repo" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" ${CMAKE_ARGS:-}
+fi
+echo "setup: building in $build_dir"
+cmake --build "$build_dir" --parallel "$(nproc)"

@@ -1,0 +1,361 @@
+#include "tests/conformance/trace_replayer.h"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <memory>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "common/hanabi_env.h"
+#include "nlohmann/json.hpp"
+
+namespace hanabi {
+namespace {
+
+using Json = nlohmann::json;
+
+absl::StatusOr<std::vector<std::string>> ReadLines(const std::string& path) {
+  gzFile file = gzopen(path.c_str(), "rb");  // reads plain files too
+  if (file == nullptr) return absl::NotFoundError(absl::StrCat("cannot open trace ", path));
+  std::string data;
+  char buffer[1 << 16];
+  int n;
+  while ((n = gzread(file, buffer, sizeof(buffer))) > 0) data.append(buffer, n);
+  int err = 0;
+  const char* message = gzerror(file, &err);
+  const bool failed = n < 0 || (err != Z_OK && err != Z_STREAM_END);
+  const std::string error_text = failed ? message : "";
+  gzclose(file);
+  if (failed) return absl::InvalidArgumentError(absl::StrCat(path, ": ", error_text));
+  std::vector<std::string> lines = absl::StrSplit(data, '\n', absl::SkipWhitespace());
+  return lines;
+}
+
+const char* StatusName(EndStatus s) {
+  switch (s) {
+    case EndStatus::kNotFinished:
+      return "not_finished";
+    case EndStatus::kOutOfLifeTokens:
+      return "out_of_life_tokens";
+    case EndStatus::kOutOfCards:
+      return "out_of_cards";
+    case EndStatus::kCompletedFireworks:
+      return "completed_fireworks";
+  }
+  return "?";
+}
+
+// An expected observation decoded from the trace's text form.
+absl::StatusOr<std::vector<float>> DecodeObservation(const std::string& text, bool sad,
+                                                     int length) {
+  std::vector<float> v(length, 0.0f);
+  if (!sad) {
+    if (static_cast<int>(text.size()) != (length + 3) / 4) {
+      return absl::InvalidArgumentError(absl::StrCat("canonical observation has ", text.size(),
+                                                     " hex digits; expected ", (length + 3) / 4));
+    }
+    for (int i = 0; i < length; ++i) {
+      int digit = 0;
+      const char c = text[i / 4];
+      if (c >= '0' && c <= '9') {
+        digit = c - '0';
+      } else if (c >= 'a' && c <= 'f') {
+        digit = c - 'a' + 10;
+      } else if (c >= 'A' && c <= 'F') {
+        digit = c - 'A' + 10;
+      } else {
+        return absl::InvalidArgumentError(absl::StrCat("bad hex digit '", std::string(1, c), "'"));
+      }
+      v[i] = (digit >> (3 - i % 4)) & 1 ? 1.0f : 0.0f;
+    }
+    return v;
+  }
+  const size_t bar = text.find('|');
+  int declared = 0;
+  if (bar == std::string::npos || !absl::SimpleAtoi(text.substr(0, bar), &declared) ||
+      declared != length) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SAD observation does not start with \"", length, "|\""));
+  }
+  for (absl::string_view item : absl::StrSplit(text.substr(bar + 1), ',', absl::SkipEmpty())) {
+    std::pair<std::string, std::string> kv = absl::StrSplit(item, ':');
+    int index = 0;
+    float value = 1.0f;
+    if (!absl::SimpleAtoi(kv.first, &index) || index < 0 || index >= length ||
+        (!kv.second.empty() && !absl::SimpleAtof(kv.second, &value))) {
+      return absl::InvalidArgumentError(absl::StrCat("bad SAD observation item '", item, "'"));
+    }
+    v[index] = value;
+  }
+  return v;
+}
+
+// Replays one file's games in one mode.
+class Replayer {
+ public:
+  Replayer(std::string file, const Json& config, bool from_seed)
+      : file_(std::move(file)), config_(config), from_seed_(from_seed) {}
+
+  absl::Status Init() {
+    std::map<std::string, std::string> params;
+    for (const auto& [key, value] : config_.at("params").items()) {
+      params[key] = value.get<std::string>();
+    }
+    auto game_params = GameParameters::FromMap(params);
+    if (!game_params.ok()) return Error("config", game_params.status().message());
+    sad_ = config_.at("encoding").get<std::string>() == "sad";
+    HanabiEnvOptions options;
+    options.params = *game_params;
+    options.observation = sad_ ? ObservationKind::kSad : ObservationKind::kCanonical;
+    options.max_episode_length = 0;  // traces play every game to its natural end
+    auto env = HanabiEnv::Create(options);
+    if (!env.ok()) return Error("config", env.status().message());
+    env_ = *std::move(env);
+    const Game& g = env_->game();
+    obs_len_ = config_.at("obs_len").get<int>();
+    if (obs_len_ != env_->ObservationSize()) {
+      return Error("config", absl::StrCat("obs_len ", obs_len_, " but the engine's ",
+                                          sad_ ? "SAD" : "canonical", " encoding has ",
+                                          env_->ObservationSize()));
+    }
+    if (config_.at("num_moves").get<int>() != g.max_moves()) {
+      return Error("config", absl::StrCat("num_moves ", config_.at("num_moves").get<int>(),
+                                          " but the engine has ", g.max_moves()));
+    }
+    const Json& moves = config_.at("moves");
+    for (int uid = 0; uid < g.max_moves(); ++uid) {
+      if (moves.at(uid).get<std::string>() != g.MoveString(uid)) {
+        return Error("config", absl::StrCat("move ", uid, " is \"", moves.at(uid).get<std::string>(),
+                                            "\" but the engine calls it \"", g.MoveString(uid),
+                                            "\""));
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status ReplayGame(const Json& game, const std::vector<Json>& steps, const Json& end) {
+    game_ = game.at("game").get<int>();
+    step_ = -1;
+    const int start = game.at("start_player").get<int>();
+    if (from_seed_) {
+      env_->Reset();
+      if (env_->start_player() != start) {
+        return Mismatch("start_player", start, env_->start_player());
+      }
+    } else {
+      const std::vector<int> deals = end.at("deals").get<std::vector<int>>();
+      if (auto s = env_->ResetWithDeals(start, deals); !s.ok()) return Error("deals", s.message());
+    }
+    for (const Json& step : steps) {
+      if (auto s = ReplayStep(step); !s.ok()) return s;
+    }
+    step_ = -1;
+    return CheckEnd(end);
+  }
+
+  long observations() const { return observations_; }
+
+ private:
+  absl::Status Error(absl::string_view what, absl::string_view message) const {
+    std::string where = absl::StrCat(file_, " [", from_seed_ ? "deals from seed" : "recorded deals",
+                                     "]");
+    if (game_ >= 0) absl::StrAppend(&where, " game ", game_);
+    if (step_ >= 0) absl::StrAppend(&where, " step ", step_);
+    return absl::FailedPreconditionError(absl::StrCat(where, ": ", what, ": ", message));
+  }
+
+  template <typename T, typename U>
+  absl::Status Mismatch(absl::string_view what, const T& expected, const U& actual) const {
+    return Error(what, absl::StrCat("expected ", expected, ", engine has ", actual));
+  }
+
+  absl::Status CheckObservations(const Json& obs_list, absl::string_view label) {
+    std::vector<float> actual(obs_len_);
+    const EncodingLayout& layout = env_->encoder().layout();
+    for (int p = 0; p < env_->NumPlayers(); ++p) {
+      auto expected = DecodeObservation(obs_list.at(p).get<std::string>(), sad_, obs_len_);
+      if (!expected.ok()) {
+        return Error(absl::StrCat(label, " of observer ", p), expected.status().message());
+      }
+      env_->WriteObservation(p, absl::MakeSpan(actual));
+      ++observations_;
+      for (int i = 0; i < obs_len_; ++i) {
+        const float e = (*expected)[i];
+        const bool same = sad_ ? std::fabs(e - actual[i]) <= 1e-6f : e == actual[i];
+        if (!same) {
+          return Error(
+              absl::StrCat(label, " of observer ", p),
+              absl::StrCat("element ", i, " (section ",
+                           sad_ ? layout.SadSection(i) : layout.CanonicalSection(i),
+                           ") expected ", e, ", engine has ", actual[i]));
+        }
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status ReplayStep(const Json& step) {
+    step_ = step.at("t").get<int>();
+    const State& s = env_->state();
+    if (step_ != env_->StepCount()) return Mismatch("step index", step_, env_->StepCount());
+    const int player = step.at("player").get<int>();
+    if (player != env_->CurrentPlayer()) return Mismatch("player", player, env_->CurrentPlayer());
+    std::vector<int> legal;
+    const uint64_t bits = s.LegalMoves();
+    for (int uid = 0; uid < env_->game().max_moves(); ++uid) {
+      if ((bits >> uid) & 1) legal.push_back(uid);
+    }
+    const std::vector<int> expected_legal = step.at("legal").get<std::vector<int>>();
+    if (legal != expected_legal) {
+      return Mismatch("legal moves", Json(expected_legal).dump(), Json(legal).dump());
+    }
+    if (auto st = CheckObservations(step.at("obs"), "observation"); !st.ok()) return st;
+
+    const int move = step.at("move").get<int>();
+    const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
+    const MoveRecord record = s.RecordFor(move);
+    const bool hint = record.move.type == MoveType::kRevealColor ||
+                      record.move.type == MoveType::kRevealRank;
+    const int card = hint ? -1 : env_->game().CardIndex(record.color, record.rank);
+    if (auto st = env_->Step(move, greedy); !st.ok()) return Error("move", st.message());
+    const int expected_card = step.at("card").get<int>();
+    if (card != expected_card) return Mismatch("card", expected_card, card);
+    if (step.at("scored").get<bool>() != record.scored) {
+      return Mismatch("scored", step.at("scored").get<bool>(), record.scored);
+    }
+    const int dealt = step.at("dealt").get<int>();
+    if (dealt != env_->last_dealt()) return Mismatch("dealt card", dealt, env_->last_dealt());
+    const float reward = step.at("reward").get<float>();
+    if (reward != env_->Reward()) return Mismatch("reward", reward, env_->Reward());
+    return CheckCounters(step, "");
+  }
+
+  absl::Status CheckCounters(const Json& line, absl::string_view prefix) {
+    const State& s = env_->state();
+    const std::pair<const char*, int> counters[] = {{"score", env_->Score()},
+                                                    {"info", s.InformationTokens()},
+                                                    {"life", s.LifeTokens()},
+                                                    {"deck", s.DeckSize()}};
+    for (const auto& [key, actual] : counters) {
+      const int expected = line.at(key).get<int>();
+      if (expected != actual) return Mismatch(absl::StrCat(prefix, key), expected, actual);
+    }
+    if (line.contains("terminal") && line.at("terminal").get<bool>() != env_->Terminal()) {
+      return Mismatch("terminal", line.at("terminal").get<bool>(), env_->Terminal());
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status CheckEnd(const Json& end) {
+    const State& s = env_->state();
+    if (end.at("steps").get<int>() != env_->StepCount()) {
+      return Mismatch("end steps", end.at("steps").get<int>(), env_->StepCount());
+    }
+    if (!env_->Terminal()) return Error("end", "the trace's game ended but the engine's did not");
+    if (end.at("status").get<std::string>() != StatusName(s.Status())) {
+      return Mismatch("end status", end.at("status").get<std::string>(), StatusName(s.Status()));
+    }
+    if (auto st = CheckCounters(end, "end "); !st.ok()) return st;
+    std::vector<int> fireworks;
+    for (int c = 0; c < env_->game().num_colors(); ++c) fireworks.push_back(s.Firework(c));
+    if (end.at("fireworks").get<std::vector<int>>() != fireworks) {
+      return Mismatch("fireworks", end.at("fireworks").dump(), Json(fireworks).dump());
+    }
+    if (end.at("deals").get<std::vector<int>>() != env_->deals()) {
+      return Mismatch("deals", end.at("deals").dump(), Json(env_->deals()).dump());
+    }
+    return CheckObservations(end.at("final_obs"), "final observation");
+  }
+
+  std::string file_;
+  const Json& config_;
+  bool from_seed_;
+  bool sad_ = false;
+  int obs_len_ = 0;
+  int game_ = -1;
+  int step_ = -1;
+  long observations_ = 0;
+  std::unique_ptr<HanabiEnv> env_;
+};
+
+absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
+  auto lines = ReadLines(path);
+  if (!lines.ok()) return lines.status();
+  if (lines->empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": empty trace"));
+  const Json config = Json::parse((*lines)[0]);
+  if (config.at("type") != "config") {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": the first line is not a config line"));
+  }
+  Replayer from_seed(path, config, /*from_seed=*/true);
+  Replayer from_deals(path, config, /*from_seed=*/false);
+  for (Replayer* r : {&from_seed, &from_deals}) {
+    if (auto s = r->Init(); !s.ok()) return s;
+  }
+  ReplaySummary summary;
+  Json game;
+  std::vector<Json> steps;
+  for (size_t i = 1; i < lines->size(); ++i) {
+    Json line = Json::parse((*lines)[i]);
+    const std::string type = line.at("type").get<std::string>();
+    if (type == "game") {
+      game = std::move(line);
+      steps.clear();
+    } else if (type == "step") {
+      steps.push_back(std::move(line));
+    } else if (type == "end") {
+      if (game.is_null()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, " line ", i + 1, ": end without game"));
+      }
+      for (Replayer* r : {&from_seed, &from_deals}) {
+        if (auto s = r->ReplayGame(game, steps, line); !s.ok()) return s;
+      }
+      ++summary.games;
+      summary.steps += static_cast<int>(steps.size());
+      game = Json();
+    } else {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, " line ", i + 1, ": unknown line type '", type, "'"));
+    }
+  }
+  if (summary.games == 0) return absl::InvalidArgumentError(absl::StrCat(path, ": no games"));
+  summary.observations = from_seed.observations() + from_deals.observations();
+  return summary;
+}
+
+}  // namespace
+
+absl::StatusOr<ReplaySummary> ReplayTraceFile(const std::string& path) {
+  // nlohmann::json reports malformed input and missing or mistyped fields by exceptions.
+  try {
+    return Replay(path);
+  } catch (const Json::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": malformed trace: ", e.what()));
+  }
+}
+
+absl::StatusOr<std::vector<std::string>> ListTraceFiles(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_directory(path, ec)) {
+    if (!std::filesystem::exists(path, ec)) {
+      return absl::NotFoundError(absl::StrCat("no such trace file or directory: ", path));
+    }
+    return std::vector<std::string>{path};
+  }
+  std::vector<std::string> files;
+  for (const auto& entry : std::filesystem::directory_iterator(path, ec)) {
+    const std::string name = entry.path().string();
+    if (absl::EndsWith(name, ".jsonl") || absl::EndsWith(name, ".jsonl.gz")) files.push_back(name);
+  }
+  if (ec) return absl::InvalidArgumentError(absl::StrCat("cannot list ", path, ": ", ec.message()));
+  std::sort(files.begin(), files.end());
+  if (files.empty()) return absl::NotFoundError(absl::StrCat("no trace files in ", path));
+  return files;
+}
+
+}  // namespace hanabi
