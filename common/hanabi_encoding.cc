@@ -29,14 +29,23 @@ inline void SetRun(uint64_t* w, int offset, int count) {
   }
 }
 
-// Reads 8 bits starting at bit `offset`; bits past the end of the packed words read as zero
-// only if the caller never asks for them, which the layouts guarantee.
-inline uint32_t ReadByte(const uint64_t* w, int offset, int num_words) {
+// Reads `width` <= 32 bits starting at bit `offset`. A field never extends past the last
+// packed word, so the second word is read only when the field reaches into it.
+inline uint32_t ReadBits(const uint64_t* w, int offset, int width) {
   const int word = offset >> 6;
   const int shift = offset & 63;
   uint64_t v = w[word] >> shift;
-  if (shift > 56 && word + 1 < num_words) v |= w[word + 1] << (64 - shift);
-  return static_cast<uint32_t>(v & 0xff);
+  if (shift + width > 64) v |= w[word + 1] << (64 - shift);
+  return static_cast<uint32_t>(v & ((uint64_t{1} << width) - 1));
+}
+
+// Portable popcount: the default build targets baseline x86-64, where __builtin_popcount is
+// a library call.
+inline int PopCount32(uint32_t x) {
+  x = x - ((x >> 1) & 0x55555555u);
+  x = (x & 0x33333333u) + ((x >> 2) & 0x33333333u);
+  x = (x + (x >> 4)) & 0x0f0f0f0fu;
+  return static_cast<int>((x * 0x01010101u) >> 24);
 }
 
 struct ByteTable {
@@ -49,13 +58,45 @@ struct ByteTable {
 };
 const ByteTable kByteTable;
 
-// Writes `n` bits from bit `offset` as 0.0 / 1.0 floats.
-void ExpandBits(const uint64_t* w, int num_words, int offset, int n, float* out) {
-  int i = 0;
-  for (; i + 8 <= n; i += 8) {
-    std::memcpy(out + i, kByteTable.values[ReadByte(w, offset + i, num_words)], 8 * sizeof(float));
+// Lane masks: bit i of a byte as 0 or 0xffffffff, for branch-free selects that vectorize.
+struct ByteMaskTable {
+  uint32_t values[256][8];
+  ByteMaskTable() {
+    for (int b = 0; b < 256; ++b) {
+      for (int i = 0; i < 8; ++i) values[b][i] = (b >> i) & 1 ? 0xffffffffu : 0u;
+    }
   }
-  for (; i < n; ++i) out[i] = GetBit(w, offset + i) ? 1.0f : 0.0f;
+};
+const ByteMaskTable kByteMaskTable;
+
+// The 32 low bits of `bits` as 32 lane masks.
+inline void ExpandMask(uint32_t bits, uint32_t* out) {
+  for (int k = 0; k < 4; ++k, bits >>= 8) {
+    std::memcpy(out + 8 * k, kByteMaskTable.values[bits & 0xff], 8 * sizeof(uint32_t));
+  }
+}
+
+// Writes `n` bits from bit `offset` as 0.0 / 1.0 floats, eight at a time from a table.
+void ExpandBits(const uint64_t* w, int offset, int n, float* out) {
+  int i = 0;
+  if ((offset & 7) == 0) {
+    // Byte-aligned: walk whole words.
+    while (i + 64 <= n) {
+      uint64_t v = w[(offset + i) >> 6] >> ((offset + i) & 63);
+      const int take = 64 - ((offset + i) & 63);
+      for (int k = 0; k < take; k += 8, v >>= 8) {
+        std::memcpy(out + i + k, kByteTable.values[v & 0xff], 8 * sizeof(float));
+      }
+      i += take;
+    }
+  }
+  for (; i + 8 <= n; i += 8) {
+    std::memcpy(out + i, kByteTable.values[ReadBits(w, offset + i, 8)], 8 * sizeof(float));
+  }
+  if (i < n) {
+    const uint32_t rest = ReadBits(w, offset + i, n - i);
+    for (int k = 0; i + k < n; ++k) out[i + k] = (rest >> k) & 1 ? 1.0f : 0.0f;
+  }
 }
 
 }  // namespace
@@ -177,8 +218,13 @@ void ObservationEncoder::EncodePacked(const State& s, int observer, const MoveRe
   offset += g.max_information_tokens();
   SetRun(w, offset, s.LifeTokens());
 
-  // Discards: a thermometer per card type, as wide as its number of copies.
-  for (int card = 0; card < b; ++card) SetRun(w, discard_offset_[card], s.DiscardCount(card));
+  // Discards: a thermometer per card type, as wide as its number of copies (at most 3).
+  if (s.NumDiscards() > 0) {
+    for (int card = 0; card < b; ++card) {
+      const int n = s.DiscardCount(card);
+      if (n > 0) OrBits(w, discard_offset_[card], (uint64_t{1} << n) - 1, n);
+    }
+  }
 
   if (s.LastMove().player >= 0) EncodeLastAction(s.LastMove(), observer, l.last_action, w);
 
@@ -204,7 +250,7 @@ void ObservationEncoder::EncodePacked(const State& s, int observer, const MoveRe
 
 void ObservationEncoder::UnpackCanonical(absl::Span<const uint64_t> packed,
                                          absl::Span<float> out) const {
-  ExpandBits(packed.data(), layout_.packed_words, 0, layout_.canonical_len, out.data());
+  ExpandBits(packed.data(), 0, layout_.canonical_len, out.data());
 }
 
 void ObservationEncoder::UnpackSad(absl::Span<const uint64_t> packed, bool with_greedy,
@@ -212,53 +258,86 @@ void ObservationEncoder::UnpackSad(absl::Span<const uint64_t> packed, bool with_
   const Game& g = *game_;
   const EncodingLayout& l = layout_;
   const uint64_t* w = packed.data();
-  const int nw = l.packed_words;
   const int b = g.num_card_types();
+  const int ranks = g.num_ranks();
   float* o = out.data();
 
   // Own-hand slot all zero, then the canonical sections up to the card knowledge.
   std::fill(o, o + l.sad_own_hand_len, 0.0f);
   o += l.sad_own_hand_len;
-  ExpandBits(w, nw, 0, l.knowledge, o);
+  ExpandBits(w, 0, l.knowledge, o);
 
   // Public count of each card type left: full deck minus discards minus fireworks. Both are
   // read back from the bits, so the belief is a function of the packed form alone.
+  static constexpr uint8_t kOnes[8] = {0, 1, 1, 2, 1, 2, 2, 3};
   int count[kMaxCardTypes];
   for (int card = 0; card < b; ++card) {
-    int discarded = 0;
-    for (int i = 0; i < g.CardCopies(card); ++i) discarded += GetBit(w, discard_offset_[card] + i);
-    count[card] = g.CardCopies(card) - discarded;
+    const int copies = g.CardCopies(card);
+    count[card] = copies - kOnes[ReadBits(w, discard_offset_[card], copies)];
   }
   const int fireworks = l.board + g.max_deck_size() - g.num_players() * g.hand_size();
   for (int c = 0; c < g.num_colors(); ++c) {
-    int height = 0;
-    for (int r = 0; r < g.num_ranks(); ++r) {
-      if (GetBit(w, fireworks + c * g.num_ranks() + r)) height = r + 1;
-    }
-    for (int r = 0; r < height; ++r) --count[g.CardIndex(c, r)];
+    const uint32_t one_hot = ReadBits(w, fireworks + c * ranks, ranks);
+    const int height = one_hot == 0 ? 0 : 32 - __builtin_clz(one_hot);
+    for (int r = 0; r < height; ++r) --count[c * ranks + r];
+  }
+  // The counts as bit planes: bit i of at_least[k] is set when count_i > k.
+  uint32_t at_least[3] = {0, 0, 0};
+  for (int card = 0; card < b; ++card) {
+    for (int k = 0; k < count[card]; ++k) at_least[k] |= 1u << card;
   }
 
-  // V0 belief: plausibility times count, normalised per card, in float as SAD computes it.
-  // Absent cards keep an all-zero block.
-  const int per_card = b + g.num_colors() + g.num_ranks();
+  // V0 belief: plausibility times count, normalised per card, as SAD computes it in float:
+  // v_i = float(count_i) / total with total the float sum of the plausible counts. Every
+  // partial sum is a small integer, exact in float, so the integer sum is the same total; and
+  // with counts of 0-3 each value is one of four quotients, computed once per card.
+  // Absent cards keep an all-zero block. Cards with the same plausibility share one belief
+  // (at the start of a game all of them do), so each distinct pattern is computed once.
+  const int colors_and_ranks = g.num_colors() + g.num_ranks();
+  const int per_card = b + colors_and_ranks;
   const int num_slots = g.num_players() * g.hand_size();
+  uint32_t seen_pattern[kMaxPlayers * kMaxHandSize];
+  const float* seen_belief[kMaxPlayers * kMaxHandSize];
+  int num_seen = 0;
   float* belief = o + l.knowledge;
   for (int slot = 0; slot < num_slots; ++slot) {
     const int base = l.knowledge + slot * per_card;
     float* v = belief + slot * per_card;
-    float total = 0.0f;
-    for (int i = 0; i < b; ++i) {
-      v[i] = GetBit(w, base + i) ? static_cast<float>(count[i]) : 0.0f;
-      total += v[i];
+    const uint32_t pattern = ReadBits(w, base, b);
+    int k = 0;
+    while (k < num_seen && seen_pattern[k] != pattern) ++k;
+    if (k < num_seen) {
+      std::memcpy(v, seen_belief[k], b * sizeof(float));
+    } else {
+      const int total = PopCount32(pattern & at_least[0]) + PopCount32(pattern & at_least[1]) +
+                        PopCount32(pattern & at_least[2]);
+      uint32_t quotient[4] = {0, 0, 0, 0};  // bits of the floats c / total
+      if (total > 0) {
+        for (int c = 1; c < 4; ++c) {
+          const float q = static_cast<float>(c) / static_cast<float>(total);
+          std::memcpy(&quotient[c], &q, sizeof(q));
+        }
+      }
+      // Lane i takes quotient[count_i] where the card is plausible, else 0: the planes are
+      // nested (count > 2 implies count > 1 implies count > 0), so exactly one term survives.
+      uint32_t plane[3][32];
+      for (int k = 0; k < 3; ++k) ExpandMask(pattern & at_least[k], plane[k]);
+      uint32_t lanes[32];
+      for (int i = 0; i < 32; ++i) {
+        lanes[i] = (plane[0][i] & ~plane[1][i] & quotient[1]) |
+                   (plane[1][i] & ~plane[2][i] & quotient[2]) | (plane[2][i] & quotient[3]);
+      }
+      std::memcpy(v, lanes, b * sizeof(float));
+      seen_pattern[num_seen] = pattern;
+      seen_belief[num_seen++] = v;
     }
-    if (total > 0.0f) {
-      for (int i = 0; i < b; ++i) v[i] /= total;
+    const uint32_t hinted = ReadBits(w, base + b, colors_and_ranks);
+    std::memcpy(v + b, kByteTable.values[hinted & 0xff], std::min(8, colors_and_ranks) * sizeof(float));
+    if (colors_and_ranks > 8) {
+      std::memcpy(v + b + 8, kByteTable.values[hinted >> 8], (colors_and_ranks - 8) * sizeof(float));
     }
-    ExpandBits(w, nw, base + b, g.num_colors() + g.num_ranks(), v + b);
   }
-  if (with_greedy) {
-    ExpandBits(w, nw, l.canonical_len, l.last_action_len, o + l.canonical_len);
-  }
+  if (with_greedy) ExpandBits(w, l.canonical_len, l.last_action_len, o + l.canonical_len);
 }
 
 void ObservationEncoder::EncodeCanonical(const State& state, int observer,

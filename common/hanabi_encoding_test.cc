@@ -95,7 +95,7 @@ TEST(ObservationEncoderTest, PackedFormReproducesTheSadEncodingExactly) {
     auto game = MakeGame(players);
     const ObservationEncoder enc(game.get());
     const EncodingLayout& l = enc.layout();
-    std::mt19937 rng(players);
+    Mt19937 rng(players);
     std::vector<uint64_t> packed(l.packed_words);
     std::vector<float> sad(l.sad_len);
     std::vector<float> canonical(l.canonical_len);
@@ -140,7 +140,7 @@ TEST(ObservationEncoderTest, PackedFormReproducesTheSadEncodingExactly) {
 TEST(ObservationEncoderTest, GreedyBlockIsZeroBeforeTheFirstMove) {
   auto game = MakeGame(2);
   const ObservationEncoder enc(game.get());
-  std::mt19937 rng(1);
+  Mt19937 rng(1);
   State s(game.get(), 0);
   while (s.CardOwed()) s.DealRandomCard(&rng);
   std::vector<float> sad(enc.layout().sad_len, 7.0f);
@@ -172,7 +172,7 @@ TEST(ObservationEncoderTest, ShortHandsLeaveEmptySlotsZero) {
   auto game = *Game::Create(params);
   const ObservationEncoder enc(game.get());
   const EncodingLayout& l = enc.layout();
-  std::mt19937 rng(2);
+  Mt19937 rng(2);
   State s(game.get(), 0);
   while (s.CardOwed()) s.DealRandomCard(&rng);
   // Never play: discard when allowed, else hint, until a hand runs short.

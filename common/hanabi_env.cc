@@ -124,9 +124,10 @@ absl::Status HanabiEnv::Step(int action, int greedy_action) {
         "the deal list ran out after ", scripted_deals_.size(), " cards at step ",
         state_.MoveCount()));
   }
-  greedy_record_ = state_.RecordFor(greedy_action);
+  const MoveRecord record = state_.RecordFor(action);
+  greedy_record_ = greedy_action == action ? record : state_.RecordFor(greedy_action);
   const int score_before = state_.Score();
-  (void)state_.ApplyMove(action);  // legal: checked above
+  state_.Apply(record);
   last_dealt_ = state_.CardOwed() ? DealOne() : -1;
   reward_ = static_cast<float>(state_.Score() - score_before);
   if (!state_.IsTerminal() && options_.max_episode_length > 0 &&

@@ -1,16 +1,16 @@
-// Hanabi as a learning environment: HLE's game and dealing stream (one std::mt19937 per
+// Hanabi as a learning environment: HLE's game and dealing stream (one Mersenne Twister, std::mt19937's sequence, per
 // environment, seeded once and consumed across resets, as HLE's game object does), the chosen
 // observation encoding, legal masks with the no-op, rewards, and the episode-length cut-off.
 #ifndef HANABI_SAD_COMMON_HANABI_ENV_H_
 #define HANABI_SAD_COMMON_HANABI_ENV_H_
 
 #include <memory>
-#include <random>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "common/environment.h"
+#include "common/hle_random.h"
 #include "common/hanabi_encoding.h"
 #include "common/hanabi_game.h"
 #include "common/hanabi_state.h"
@@ -85,7 +85,7 @@ class HanabiEnv final : public Environment {
   HanabiEnvOptions options_;
   std::shared_ptr<const Game> game_;
   ObservationEncoder encoder_;
-  std::mt19937 rng_;
+  Mt19937 rng_;
   State state_;
   MoveRecord greedy_record_;
   int start_player_ = 0;

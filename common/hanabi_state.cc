@@ -17,11 +17,46 @@ State::State(const Game* game, int start_player)
   }
 }
 
-EndStatus State::Status() const {
-  if (life_ < 1) return EndStatus::kOutOfLifeTokens;
-  if (fireworks_sum_ >= game_->max_score()) return EndStatus::kCompletedFireworks;
-  if (turns_to_play_ <= 0) return EndStatus::kOutOfCards;
-  return EndStatus::kNotFinished;
+void State::UpdateStatusAndLegalMoves() {
+  if (life_ < 1) {
+    status_ = EndStatus::kOutOfLifeTokens;
+  } else if (fireworks_sum_ >= game_->max_score()) {
+    status_ = EndStatus::kCompletedFireworks;
+  } else if (turns_to_play_ <= 0) {
+    status_ = EndStatus::kOutOfCards;
+  } else {
+    status_ = EndStatus::kNotFinished;
+  }
+  legal_ = 0;
+  if (!initial_deal_done_ || CardOwed() || IsTerminal()) return;
+  const int h = game_->hand_size();
+  const int p = cur_player_;
+  const uint64_t slots = (uint64_t{1} << hand_count_[p]) - 1;
+  legal_ = slots << h;  // play
+  if (information_ < game_->max_information_tokens()) legal_ |= slots;  // discard
+  if (information_ > 0) {
+    const int players = game_->num_players();
+    const int colors = game_->num_colors();
+    const int ranks = game_->num_ranks();
+    const int rank_base = 2 * h + (players - 1) * colors;
+    for (int offset = 1; offset < players; ++offset) {
+      const int target = (p + offset) % players;
+      legal_ |= uint64_t{hand_colors_[target]} << (2 * h + (offset - 1) * colors);
+      legal_ |= uint64_t{hand_ranks_[target]} << (rank_base + (offset - 1) * ranks);
+    }
+  }
+}
+
+void State::UpdateHandMasks(int player) {
+  uint8_t colors = 0;
+  uint8_t ranks = 0;
+  for (int i = 0; i < hand_count_[player]; ++i) {
+    const int card = cards_[player][i];
+    colors |= static_cast<uint8_t>(1u << game_->CardColor(card));
+    ranks |= static_cast<uint8_t>(1u << game_->CardRank(card));
+  }
+  hand_colors_[player] = colors;
+  hand_ranks_[player] = ranks;
 }
 
 int State::PlayerToDeal() const {
@@ -46,13 +81,17 @@ void State::AddToHand(int player, int card) {
   --deck_count_[card];
   --deck_size_;
   deal_to_ = -1;
+  hand_colors_[player] |= static_cast<uint8_t>(1u << game_->CardColor(card));
+  hand_ranks_[player] |= static_cast<uint8_t>(1u << game_->CardRank(card));
   if (!initial_deal_done_) {
     bool all_full = true;
     for (int p = 0; p < game_->num_players(); ++p) {
       all_full = all_full && hand_count_[p] == game_->hand_size();
     }
     initial_deal_done_ = all_full;
+    if (!all_full) return;  // nothing is legal before the hands are dealt
   }
+  UpdateStatusAndLegalMoves();
 }
 
 absl::Status State::DealCard(int card) {
@@ -66,7 +105,7 @@ absl::Status State::DealCard(int card) {
   return absl::OkStatus();
 }
 
-int State::DealRandomCard(std::mt19937* rng) {
+int State::DealRandomCard(Mt19937* rng) {
   const int card = SampleCardType(deck_count_.data(), game_->num_card_types(), deck_size_, rng);
   AddToHand(PlayerToDeal(), card);
   return card;
@@ -79,34 +118,7 @@ void State::RemoveFromHand(int player, int slot) {
     knowledge_[player][i] = knowledge_[player][i + 1];
   }
   hand_count_[player] = static_cast<uint8_t>(n - 1);
-}
-
-uint64_t State::LegalMoves() const {
-  if (!initial_deal_done_ || CardOwed() || IsTerminal()) return 0;
-  const int h = game_->hand_size();
-  const int p = cur_player_;
-  const uint64_t slots = (uint64_t{1} << hand_count_[p]) - 1;
-  uint64_t legal = slots << h;  // play
-  if (information_ < game_->max_information_tokens()) legal |= slots;  // discard
-  if (information_ > 0) {
-    const int players = game_->num_players();
-    const int colors = game_->num_colors();
-    const int ranks = game_->num_ranks();
-    const int rank_base = 2 * h + (players - 1) * colors;
-    for (int offset = 1; offset < players; ++offset) {
-      const int target = (p + offset) % players;
-      uint64_t color_mask = 0;
-      uint64_t rank_mask = 0;
-      for (int i = 0; i < hand_count_[target]; ++i) {
-        const int card = cards_[target][i];
-        color_mask |= uint64_t{1} << game_->CardColor(card);
-        rank_mask |= uint64_t{1} << game_->CardRank(card);
-      }
-      legal |= color_mask << (2 * h + (offset - 1) * colors);
-      legal |= rank_mask << (rank_base + (offset - 1) * ranks);
-    }
-  }
-  return legal;
+  UpdateHandMasks(player);
 }
 
 MoveRecord State::RecordFor(int uid) const {
@@ -145,16 +157,16 @@ MoveRecord State::RecordFor(int uid) const {
 }
 
 absl::Status State::ApplyMove(int uid) {
-  if (uid < 0 || uid >= game_->max_moves() || !MoveIsLegal(uid)) {
+  if (!MoveIsLegal(uid)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "move ", uid, uid >= 0 && uid < game_->max_moves() ? " " + game_->MoveString(uid) : "",
         " is not legal for player ", cur_player_, " now"));
   }
-  ApplyRecord(RecordFor(uid));
+  Apply(RecordFor(uid));
   return absl::OkStatus();
 }
 
-void State::ApplyRecord(const MoveRecord& r) {
+void State::Apply(const MoveRecord& r) {
   // As HLE: a move made with the deck already empty uses up one of the final turns.
   if (deck_size_ == 0) --turns_to_play_;
   const int p = cur_player_;
@@ -211,6 +223,7 @@ void State::ApplyRecord(const MoveRecord& r) {
   last_move_ = r;
   ++move_count_;
   cur_player_ = static_cast<int8_t>((p + 1) % game_->num_players());
+  UpdateStatusAndLegalMoves();
 }
 
 namespace {

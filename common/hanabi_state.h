@@ -10,11 +10,11 @@
 
 #include <array>
 #include <cstdint>
-#include <random>
 #include <string>
 
 #include "absl/status/status.h"
 #include "common/hanabi_game.h"
+#include "common/hle_random.h"
 
 namespace hanabi {
 
@@ -64,8 +64,8 @@ class State {
   // The most recent non-deal move (player -1 before the first).
   const MoveRecord& LastMove() const { return last_move_; }
 
-  EndStatus Status() const;
-  bool IsTerminal() const { return Status() != EndStatus::kNotFinished; }
+  EndStatus Status() const { return status_; }
+  bool IsTerminal() const { return status_ != EndStatus::kNotFinished; }
 
   // Who is owed a card: -1 when nobody is or the deck is empty. During the initial deal it is
   // the first player with a short hand, afterwards the player who just played or discarded.
@@ -74,12 +74,13 @@ class State {
   // Deals to PlayerToDeal(). DealCard: INVALID_ARGUMENT when no card is owed or the card is
   // not left in the deck. DealRandomCard must only be called when CardOwed().
   absl::Status DealCard(int card);
-  int DealRandomCard(std::mt19937* rng);
+  int DealRandomCard(Mt19937* rng);
 
   // The current player's legal move uids as a bit set (bit uid), empty when terminal or while
-  // a card is owed. HLE's order is ascending uid order.
-  uint64_t LegalMoves() const;
-  bool MoveIsLegal(int uid) const { return (LegalMoves() >> uid) & 1; }
+  // a card is owed. HLE's order is ascending uid order. Kept up to date by every change, so
+  // asking is free.
+  uint64_t LegalMoves() const { return legal_; }
+  bool MoveIsLegal(int uid) const { return uid >= 0 && uid < kMaxMoves && ((legal_ >> uid) & 1); }
 
   // The history record of `uid` by the current player as if it were applied now; the state
   // is not changed. This is what SAD's greedy-action input encodes.
@@ -87,6 +88,9 @@ class State {
 
   // Applies a legal move of the current player. INVALID_ARGUMENT for an illegal move.
   absl::Status ApplyMove(int uid);
+  // Applies RecordFor(uid) of a uid the caller has checked is legal in this very state; the
+  // fast path of ApplyMove for callers that already hold both.
+  void Apply(const MoveRecord& record);
 
   // HLE's HanabiState::ToString(): tokens, fireworks, hands with card knowledge, deck size and
   // the discard pile.
@@ -95,13 +99,17 @@ class State {
  private:
   void AddToHand(int player, int card);
   void RemoveFromHand(int player, int slot);
-  void ApplyRecord(const MoveRecord& record);
+  void UpdateHandMasks(int player);
+  void UpdateStatusAndLegalMoves();
 
   const Game* game_;
   std::array<std::array<uint8_t, kMaxHandSize>, kMaxPlayers> cards_{};
   std::array<std::array<CardKnowledge, kMaxHandSize>, kMaxPlayers> knowledge_{};
   std::array<uint8_t, kMaxPlayers> hand_count_{};
-  std::array<uint8_t, kMaxCardTypes> deck_count_{};
+  // Bit c / bit r set when the player's hand holds a card of color c / rank r.
+  std::array<uint8_t, kMaxPlayers> hand_colors_{};
+  std::array<uint8_t, kMaxPlayers> hand_ranks_{};
+  std::array<uint8_t, kCountsBuffer> deck_count_{};  // zero-padded for SampleCardType
   std::array<uint8_t, kMaxCardTypes> discard_count_{};
   std::array<uint8_t, kMaxDeckSize> discard_pile_{};
   std::array<uint8_t, kMaxColors> fireworks_{};
@@ -116,6 +124,8 @@ class State {
   uint8_t fireworks_sum_ = 0;
   int8_t turns_to_play_;     // counts down once the deck is empty
   int16_t move_count_ = 0;
+  EndStatus status_ = EndStatus::kNotFinished;
+  uint64_t legal_ = 0;
 };
 
 }  // namespace hanabi

@@ -120,7 +120,7 @@ TEST_F(StateTest, EveryPlayerGetsExactlyOneTurnAfterTheLastCardIsDrawn) {
     params.players = players;
     auto game = Game::Create(params);
     ASSERT_TRUE(game.ok());
-    std::mt19937 rng(players);
+    Mt19937 rng(players);
     State s(game->get(), 0);
     while (s.CardOwed()) s.DealRandomCard(&rng);
     int drew_last = -1;
@@ -155,7 +155,7 @@ TEST_F(StateTest, RandomPlayoutsKeepTheRulesInvariants) {
     auto game = Game::Create(params);
     ASSERT_TRUE(game.ok());
     const Game& g = **game;
-    std::mt19937 rng(1000 + players);
+    Mt19937 rng(1000 + players);
     for (int episode = 0; episode < 200; ++episode) {
       State s(&g, episode % players);
       while (s.CardOwed()) s.DealRandomCard(&rng);

@@ -11,16 +11,25 @@ namespace {
 
 // A random deck state: some card types exhausted, counts of 0-3.
 std::vector<uint8_t> RandomCounts(std::mt19937* gen, int num_types, int* total) {
-  std::vector<uint8_t> counts(num_types);
+  std::vector<uint8_t> counts(kCountsBuffer, 0);  // zero padding past num_types
   do {
     *total = 0;
-    for (auto& c : counts) {
+    for (int i = 0; i < num_types; ++i) {
+      uint8_t& c = counts[i];
       c = static_cast<uint8_t>((*gen)() % 4);
       if ((*gen)() % 3 == 0) c = 0;
       *total += c;
     }
   } while (*total == 0);
   return counts;
+}
+
+TEST(HleRandomTest, Mt19937MatchesTheStandardEngine) {
+  for (uint32_t seed : {0u, 1u, 5489u, 0xffffffffu}) {
+    Mt19937 ours(seed);
+    std::mt19937 theirs(seed);
+    for (int i = 0; i < 5000; ++i) ASSERT_EQ(ours(), theirs()) << "seed " << seed << " draw " << i;
+  }
 }
 
 TEST(HleRandomTest, SampleCardTypeMatchesLibstdcxxDiscreteDistribution) {
@@ -40,20 +49,21 @@ TEST(HleRandomTest, SampleCardTypeMatchesLibstdcxxDiscreteDistribution) {
       }
     }
     const uint32_t seed = gen();
-    std::mt19937 ours(seed), theirs(seed);
+    Mt19937 ours(seed);
+    std::mt19937 theirs(seed);
     std::discrete_distribution<std::mt19937::result_type> dist(weights.begin(), weights.end());
     for (int draw = 0; draw < 5; ++draw) {
       const int expected = types[dist(theirs)];
       ASSERT_EQ(SampleCardType(counts.data(), num_types, total, &ours), expected)
           << "trial " << trial << " draw " << draw;
     }
-    ASSERT_EQ(ours, theirs) << "different number of random draws consumed, trial " << trial;
+    ASSERT_EQ(ours(), theirs()) << "different number of random draws consumed, trial " << trial;
   }
 }
 
 TEST(HleRandomTest, NoDrawWhenOneCardTypeRemains) {
-  const uint8_t counts[5] = {0, 0, 2, 0, 0};
-  std::mt19937 rng(3), untouched(3);
+  const uint8_t counts[kCountsBuffer] = {0, 0, 2, 0, 0};
+  Mt19937 rng(3), untouched(3);
   EXPECT_EQ(SampleCardType(counts, 5, 2, &rng), 2);
   EXPECT_EQ(rng, untouched);
 }
@@ -87,12 +97,13 @@ TEST(HleRandomTest, FastPathEqualsReferenceAtAndAroundEveryBoundary) {
 
 TEST(HleRandomTest, SampleUniformIntMatchesLibstdcxxUniformIntDistribution) {
   for (int n = 1; n <= 5; ++n) {
-    std::mt19937 ours(100 + n), theirs(100 + n);
+    Mt19937 ours(100 + n);
+    std::mt19937 theirs(100 + n);
     std::uniform_int_distribution<std::mt19937::result_type> dist(0, n - 1);
     for (int i = 0; i < 100000; ++i) {
       ASSERT_EQ(SampleUniformInt(n, &ours), static_cast<int>(dist(theirs))) << "n " << n;
     }
-    EXPECT_EQ(ours, theirs);
+    EXPECT_EQ(ours(), theirs());
   }
 }
 

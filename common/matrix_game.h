@@ -16,10 +16,10 @@
 
 #include <cstdint>
 #include <memory>
-#include <random>
 
 #include "absl/status/statusor.h"
 #include "common/environment.h"
+#include "common/hle_random.h"
 
 namespace hanabi {
 
@@ -72,7 +72,7 @@ class MatrixGameEnv final : public Environment {
 
  private:
   MatrixGameOptions options_;
-  std::mt19937 rng_;
+  Mt19937 rng_;
   int cards_[2] = {0, 0};
   int action0_ = -1;
   int greedy0_ = -1;
