@@ -4,6 +4,7 @@ add_project_library(hanabi_engine
     hanabi_game.cc
     hanabi_state.cc
     hle_random.cc
+    bit_fields.cc
     hanabi_encoding.cc
     hanabi_env.cc
     matrix_game.cc

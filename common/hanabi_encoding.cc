@@ -4,98 +4,133 @@
 #include <array>
 #include <cstring>
 
+#include "common/bit_fields.h"
+
 namespace hanabi {
 namespace {
 
-inline void SetBit(uint64_t* w, int i) { w[i >> 6] |= uint64_t{1} << (i & 63); }
+using bits::ExpandBits;
+using bits::ReadBits;
 
-inline bool GetBit(const uint64_t* w, int i) { return (w[i >> 6] >> (i & 63)) & 1; }
-
-// Ors `value`, `width` <= 32 bits wide, into the bits starting at `offset`.
-inline void OrBits(uint64_t* w, int offset, uint64_t value, int width) {
-  const int word = offset >> 6;
-  const int shift = offset & 63;
-  w[word] |= value << shift;
-  if (shift + width > 64) w[word + 1] |= value >> (64 - shift);
-}
-
-// Sets `count` consecutive bits from `offset` (a thermometer).
-inline void SetRun(uint64_t* w, int offset, int count) {
-  while (count > 0) {
-    const int n = std::min(count, 32);
-    OrBits(w, offset, (uint64_t{1} << n) - 1, n);
-    offset += n;
-    count -= n;
-  }
-}
-
-// Reads `width` <= 32 bits starting at bit `offset`. A field never extends past the last
-// packed word, so the second word is read only when the field reaches into it.
-inline uint32_t ReadBits(const uint64_t* w, int offset, int width) {
-  const int word = offset >> 6;
-  const int shift = offset & 63;
-  uint64_t v = w[word] >> shift;
-  if (shift + width > 64) v |= w[word + 1] << (64 - shift);
-  return static_cast<uint32_t>(v & ((uint64_t{1} << width) - 1));
-}
-
-// Portable popcount: the default build targets baseline x86-64, where __builtin_popcount is
-// a library call.
-inline int PopCount32(uint32_t x) {
-  x = x - ((x >> 1) & 0x55555555u);
-  x = (x & 0x33333333u) + ((x >> 2) & 0x33333333u);
-  x = (x + (x >> 4)) & 0x0f0f0f0fu;
-  return static_cast<int>((x * 0x01010101u) >> 24);
-}
-
-struct ByteTable {
-  float values[256][8];
-  ByteTable() {
-    for (int b = 0; b < 256; ++b) {
-      for (int i = 0; i < 8; ++i) values[b][i] = (b >> i) & 1 ? 1.0f : 0.0f;
+// Where EncodeSections writes. Both sinks take canonical indices shifted by `shift` (the SAD
+// encoding's own-hand slot moves every section along). Every card-knowledge block is written
+// whole (SetKnowledge or ClearBlock), so a float caller zeroes only the other sections.
+struct BitSink {
+  uint64_t* w;  // zeroed by the caller
+  void Set(int i) { bits::SetBit(w, i); }
+  void SetBits(int offset, uint32_t value, int width) { bits::OrBits(w, offset, value, width); }
+  void SetRun(int offset, int n) {
+    for (; n > 0; offset += 32, n -= 32) {
+      const int k = n < 32 ? n : 32;
+      bits::OrBits(w, offset, (uint64_t{1} << k) - 1, k);
     }
   }
-};
-const ByteTable kByteTable;
-
-// Lane masks: bit i of a byte as 0 or 0xffffffff, for branch-free selects that vectorize.
-struct ByteMaskTable {
-  uint32_t values[256][8];
-  ByteMaskTable() {
-    for (int b = 0; b < 256; ++b) {
-      for (int i = 0; i < 8; ++i) values[b][i] = (b >> i) & 1 ? 0xffffffffu : 0u;
-    }
+  void SetKnowledge(int base, const CardKnowledge& k, const Game& g) {
+    const int b = g.num_card_types();
+    bits::OrBits(w, base, g.PlausibilityPattern(k.color_plausible, k.rank_plausible), b);
+    if (k.color >= 0) bits::SetBit(w, base + b + k.color);
+    if (k.rank >= 0) bits::SetBit(w, base + b + g.num_colors() + k.rank);
   }
+  void ClearBlock(int, int) {}
 };
-const ByteMaskTable kByteMaskTable;
 
-// The 32 low bits of `bits` as 32 lane masks.
-inline void ExpandMask(uint32_t bits, uint32_t* out) {
-  for (int k = 0; k < 4; ++k, bits >>= 8) {
-    std::memcpy(out + 8 * k, kByteMaskTable.values[bits & 0xff], 8 * sizeof(uint32_t));
-  }
-}
-
-// Writes `n` bits from bit `offset` as 0.0 / 1.0 floats, eight at a time from a table.
-void ExpandBits(const uint64_t* w, int offset, int n, float* out) {
-  int i = 0;
-  if ((offset & 7) == 0) {
-    // Byte-aligned: walk whole words.
-    while (i + 64 <= n) {
-      uint64_t v = w[(offset + i) >> 6] >> ((offset + i) & 63);
-      const int take = 64 - ((offset + i) & 63);
-      for (int k = 0; k < take; k += 8, v >>= 8) {
-        std::memcpy(out + i + k, kByteTable.values[v & 0xff], 8 * sizeof(float));
+struct FloatSink {
+  float* out;  // zeroed by the caller outside the card-knowledge section
+  int size;    // floats in `out`
+  void Set(int i) { out[i] = 1.0f; }
+  // Fields are written in ascending order, so whole 8-float chunks may run past a field into
+  // later ones (which are written afterwards; the bits past `width` are zeros); only the
+  // buffer's end is a limit.
+  void SetBits(int offset, uint32_t value, int width) {
+    if (offset + 32 <= size) {
+      for (int k = 0; k < width; k += 8, value >>= 8) {
+        std::memcpy(out + offset + k, bits::kTables.floats[value & 0xff], 8 * sizeof(float));
       }
-      i += take;
+    } else {
+      bits::ExpandWord(value, width, out + offset);
     }
   }
-  for (; i + 8 <= n; i += 8) {
-    std::memcpy(out + i, kByteTable.values[ReadBits(w, offset + i, 8)], 8 * sizeof(float));
+  void SetRun(int offset, int n) { std::fill(out + offset, out + offset + n, 1.0f); }
+  void SetKnowledge(int base, const CardKnowledge& k, const Game& g) {
+    const int b = g.num_card_types();
+    const int per_card = b + g.num_colors() + g.num_ranks();
+    SetBits(base, g.PlausibilityPattern(k.color_plausible, k.rank_plausible), b);
+    uint32_t hinted = 0;
+    if (k.color >= 0) hinted |= 1u << k.color;
+    if (k.rank >= 0) hinted |= 1u << (g.num_colors() + k.rank);
+    SetBits(base + b, hinted, per_card - b);
   }
-  if (i < n) {
-    const uint32_t rest = ReadBits(w, offset + i, n - i);
-    for (int k = 0; i + k < n; ++k) out[i + k] = (rest >> k) & 1 ? 1.0f : 0.0f;
+  void ClearBlock(int base, int n) { std::fill(out + base, out + base + n, 0.0f); }
+};
+
+// The public count of each card type left (full deck minus discards minus fireworks) in the
+// forms the V0 belief needs.
+struct CardCounts {
+  int count[kMaxCardTypes];
+  uint32_t at_least[3];  // bit i of at_least[k]: count_i > k
+
+  void Finish(int num_types) {
+    at_least[0] = at_least[1] = at_least[2] = 0;
+    for (int card = 0; card < num_types; ++card) {
+      for (int k = 0; k < count[card]; ++k) at_least[k] |= 1u << card;
+    }
+  }
+};
+
+// Writes the V0 belief of one card with plausibility `pattern` into v[0, num_types): SAD's
+// float computation v_i = float(count_i) / total, total the float sum of the plausible counts.
+// Every partial sum is a small integer, exact in float, so the integer sum gives the same
+// total; with counts of 0-3 each value is one of four quotients, selected per lane without
+// branches (the planes are nested, so exactly one term survives).
+void WriteBelief(uint32_t pattern, const CardCounts& counts, int num_types, float* v) {
+  const int total = bits::PopCount32(pattern & counts.at_least[0]) +
+                    bits::PopCount32(pattern & counts.at_least[1]) +
+                    bits::PopCount32(pattern & counts.at_least[2]);
+  uint32_t quotient[4] = {0, 0, 0, 0};  // bits of the floats c / total
+  if (total > 0) {
+    for (int c = 1; c < 4; ++c) {
+      const float q = static_cast<float>(c) / static_cast<float>(total);
+      std::memcpy(&quotient[c], &q, sizeof(q));
+    }
+  }
+  uint32_t plane[3][32];
+  for (int k = 0; k < 3; ++k) {
+    uint32_t p = pattern & counts.at_least[k];
+    for (int j = 0; j < 4; ++j, p >>= 8) {
+      std::memcpy(plane[k] + 8 * j, bits::kTables.masks[p & 0xff], 8 * sizeof(uint32_t));
+    }
+  }
+  uint32_t lanes[32];
+  for (int i = 0; i < 32; ++i) {
+    lanes[i] = (plane[0][i] & ~plane[1][i] & quotient[1]) |
+               (plane[1][i] & ~plane[2][i] & quotient[2]) | (plane[2][i] & quotient[3]);
+  }
+  std::memcpy(v, lanes, num_types * sizeof(float));
+}
+
+// Replaces the plausibility floats of every card block in `knowledge` (the SAD vector's card
+// knowledge section) by its V0 belief. `pattern_of(slot)` gives each block's plausibility bits;
+// absent cards have pattern 0 and get an all-zero block. Cards with the same plausibility
+// share one belief (at the start of a game all of them do), so each is computed once.
+template <typename PatternOf>
+void WriteBeliefs(const Game& g, const CardCounts& counts, PatternOf pattern_of, float* knowledge) {
+  const int b = g.num_card_types();
+  const int per_card = b + g.num_colors() + g.num_ranks();
+  const int num_slots = g.num_players() * g.hand_size();
+  // Beliefs computed so far, kept here rather than read back from `knowledge`: loading what
+  // was just stored at other offsets stalls on store forwarding.
+  uint32_t seen_pattern[kMaxPlayers * kMaxHandSize];
+  alignas(16) float seen_belief[kMaxPlayers * kMaxHandSize][kMaxCardTypes + 7];
+  int num_seen = 0;
+  for (int slot = 0; slot < num_slots; ++slot) {
+    const uint32_t pattern = pattern_of(slot);
+    int k = 0;
+    while (k < num_seen && seen_pattern[k] != pattern) ++k;
+    if (k == num_seen) {
+      WriteBelief(pattern, counts, b, seen_belief[k]);
+      seen_pattern[num_seen++] = pattern;
+    }
+    std::memcpy(knowledge + slot * per_card, seen_belief[k], b * sizeof(float));
   }
 }
 
@@ -152,100 +187,141 @@ ObservationEncoder::ObservationEncoder(const Game* game) : game_(game), layout_(
   }
 }
 
-void ObservationEncoder::EncodeLastAction(const MoveRecord& rec, int observer, int offset,
-                                          uint64_t* w) const {
-  const Game& g = *game_;
-  const int p = g.num_players();
-  const int h = g.hand_size();
-  const int relative = (rec.player - observer + p) % p;
-  SetBit(w, offset + relative);
-  offset += p;
-  const MoveType type = rec.move.type;
-  static constexpr int kTypeBit[] = {/*kDiscard=*/1, /*kPlay=*/0, /*kRevealColor=*/2,
-                                     /*kRevealRank=*/3};
-  SetBit(w, offset + kTypeBit[static_cast<int>(type)]);
-  offset += 4;
-  const bool hint = type == MoveType::kRevealColor || type == MoveType::kRevealRank;
-  if (hint) SetBit(w, offset + (relative + rec.move.target_offset) % p);
-  offset += p;
-  if (type == MoveType::kRevealColor) SetBit(w, offset + rec.move.color);
-  offset += g.num_colors();
-  if (type == MoveType::kRevealRank) SetBit(w, offset + rec.move.rank);
-  offset += g.num_ranks();
-  if (hint) OrBits(w, offset, rec.reveal_bitmask, h);
-  offset += h;
-  if (!hint) {
-    SetBit(w, offset + rec.move.card_index);
-    SetBit(w, offset + h + g.CardIndex(rec.color, rec.rank));
-  }
-  offset += h + g.num_card_types();
-  if (type == MoveType::kPlay) {
-    if (rec.scored) SetBit(w, offset);
-    if (rec.information_token) SetBit(w, offset + 1);
-  }
-}
-
-void ObservationEncoder::EncodePacked(const State& s, int observer, const MoveRecord* greedy,
-                                      absl::Span<uint64_t> out) const {
+// The canonical sections, and the greedy-action block at canonical_len when `greedy` is given,
+// all at `shift` + their canonical offsets. One definition of the layout for every output.
+template <typename Sink>
+void ObservationEncoder::EncodeSections(const State& s, int observer, const MoveRecord* greedy,
+                                        int shift, Sink* sink) const {
   const Game& g = *game_;
   const EncodingLayout& l = layout_;
   const int p = g.num_players();
   const int h = g.hand_size();
   const int b = g.num_card_types();
-  uint64_t* w = out.data();
-  std::fill(w, w + l.packed_words, uint64_t{0});
 
   // Hands of the other players, observer-relative order, then "hand is short" bits.
-  int offset = l.hands;
+  int offset = shift + l.hands;
   for (int rel = 1; rel < p; ++rel) {
     const int q = (observer + rel) % p;
-    for (int i = 0; i < s.HandCount(q); ++i) SetBit(w, offset + i * b + s.Card(q, i));
+    for (int i = 0; i < s.HandCount(q); ++i) sink->Set(offset + i * b + s.Card(q, i));
     offset += h * b;
   }
   for (int rel = 0; rel < p; ++rel) {
-    if (s.HandCount((observer + rel) % p) < h) SetBit(w, offset + rel);
+    if (s.HandCount((observer + rel) % p) < h) sink->Set(offset + rel);
   }
   offset += p;
 
   // Board: deck-size thermometer, one-hot fireworks, information and life thermometers.
-  SetRun(w, offset, s.DeckSize());
+  sink->SetRun(offset, s.DeckSize());
   offset += g.max_deck_size() - p * h;
   for (int c = 0; c < g.num_colors(); ++c) {
-    if (s.Firework(c) > 0) SetBit(w, offset + s.Firework(c) - 1);
+    if (s.Firework(c) > 0) sink->Set(offset + s.Firework(c) - 1);
     offset += g.num_ranks();
   }
-  SetRun(w, offset, s.InformationTokens());
+  sink->SetRun(offset, s.InformationTokens());
   offset += g.max_information_tokens();
-  SetRun(w, offset, s.LifeTokens());
+  sink->SetRun(offset, s.LifeTokens());
 
   // Discards: a thermometer per card type, as wide as its number of copies (at most 3).
   if (s.NumDiscards() > 0) {
     for (int card = 0; card < b; ++card) {
       const int n = s.DiscardCount(card);
-      if (n > 0) OrBits(w, discard_offset_[card], (uint64_t{1} << n) - 1, n);
+      if (n > 0) sink->SetBits(shift + discard_offset_[card], (1u << n) - 1, n);
     }
   }
 
-  if (s.LastMove().player >= 0) EncodeLastAction(s.LastMove(), observer, l.last_action, w);
+  if (s.LastMove().player >= 0) EncodeLastAction(s.LastMove(), observer, shift + l.last_action, sink);
 
-  // Card knowledge: plausible card types, then the hinted color and rank.
-  offset = l.knowledge;
+  // Card knowledge: plausible card types, then the hinted color and rank; empty slots zero.
+  offset = shift + l.knowledge;
   const int per_card = b + g.num_colors() + g.num_ranks();
   for (int rel = 0; rel < p; ++rel) {
     const int q = (observer + rel) % p;
-    for (int i = 0; i < s.HandCount(q); ++i) {
-      const CardKnowledge& k = s.Knowledge(q, i);
-      const int base = offset + i * per_card;
-      OrBits(w, base, g.PlausibilityPattern(k.color_plausible, k.rank_plausible), b);
-      if (k.color >= 0) SetBit(w, base + b + k.color);
-      if (k.rank >= 0) SetBit(w, base + b + g.num_colors() + k.rank);
-    }
+    const int n = s.HandCount(q);
+    for (int i = 0; i < n; ++i) sink->SetKnowledge(offset + i * per_card, s.Knowledge(q, i), g);
+    if (n < h) sink->ClearBlock(offset + n * per_card, (h - n) * per_card);
     offset += h * per_card;
   }
 
   if (greedy != nullptr && greedy->player >= 0) {
-    EncodeLastAction(*greedy, observer, l.canonical_len, w);
+    EncodeLastAction(*greedy, observer, shift + l.canonical_len, sink);
   }
+}
+
+template <typename Sink>
+void ObservationEncoder::EncodeLastAction(const MoveRecord& rec, int observer, int offset,
+                                          Sink* sink) const {
+  const Game& g = *game_;
+  const int p = g.num_players();
+  const int h = g.hand_size();
+  const int relative = (rec.player - observer + p) % p;
+  sink->Set(offset + relative);
+  offset += p;
+  const MoveType type = rec.move.type;
+  static constexpr int kTypeBit[] = {/*kDiscard=*/1, /*kPlay=*/0, /*kRevealColor=*/2,
+                                     /*kRevealRank=*/3};
+  sink->Set(offset + kTypeBit[static_cast<int>(type)]);
+  offset += 4;
+  const bool hint = type == MoveType::kRevealColor || type == MoveType::kRevealRank;
+  if (hint) sink->Set(offset + (relative + rec.move.target_offset) % p);
+  offset += p;
+  if (type == MoveType::kRevealColor) sink->Set(offset + rec.move.color);
+  offset += g.num_colors();
+  if (type == MoveType::kRevealRank) sink->Set(offset + rec.move.rank);
+  offset += g.num_ranks();
+  if (hint) sink->SetBits(offset, rec.reveal_bitmask, h);
+  offset += h;
+  if (!hint) {
+    sink->Set(offset + rec.move.card_index);
+    sink->Set(offset + h + g.CardIndex(rec.color, rec.rank));
+  }
+  offset += h + g.num_card_types();
+  if (type == MoveType::kPlay) {
+    if (rec.scored) sink->Set(offset);
+    if (rec.information_token) sink->Set(offset + 1);
+  }
+}
+
+void ObservationEncoder::EncodePacked(const State& s, int observer, const MoveRecord* greedy,
+                                      absl::Span<uint64_t> out) const {
+  std::fill(out.begin(), out.begin() + layout_.packed_words, uint64_t{0});
+  BitSink sink{out.data()};
+  EncodeSections(s, observer, greedy, /*shift=*/0, &sink);
+}
+
+void ObservationEncoder::EncodeCanonical(const State& s, int observer,
+                                         absl::Span<float> out) const {
+  std::fill(out.begin(), out.begin() + layout_.knowledge, 0.0f);
+  FloatSink sink{out.data(), layout_.canonical_len};
+  EncodeSections(s, observer, nullptr, /*shift=*/0, &sink);
+}
+
+void ObservationEncoder::EncodeSad(const State& s, int observer, const MoveRecord* greedy,
+                                   bool with_greedy, absl::Span<float> out) const {
+  const Game& g = *game_;
+  const EncodingLayout& l = layout_;
+  const int size = with_greedy ? l.sad_len : l.sad_no_greedy_len;
+  const int knowledge = l.sad_own_hand_len + l.knowledge;
+  std::fill(out.begin(), out.begin() + knowledge, 0.0f);
+  std::fill(out.begin() + knowledge + l.knowledge_len, out.begin() + size, 0.0f);
+  FloatSink sink{out.data(), size};
+  EncodeSections(s, observer, with_greedy ? greedy : nullptr, l.sad_own_hand_len, &sink);
+  CardCounts counts;
+  for (int card = 0; card < g.num_card_types(); ++card) {
+    counts.count[card] = g.CardCopies(card) - s.DiscardCount(card) -
+                         (s.Firework(g.CardColor(card)) > g.CardRank(card) ? 1 : 0);
+  }
+  counts.Finish(g.num_card_types());
+  const int h = g.hand_size();
+  const int p = g.num_players();
+  WriteBeliefs(
+      g, counts,
+      [&](int slot) -> uint32_t {
+        const int q = (observer + slot / h) % p;
+        if (slot % h >= s.HandCount(q)) return 0;
+        const CardKnowledge& k = s.Knowledge(q, slot % h);
+        return g.PlausibilityPattern(k.color_plausible, k.rank_plausible);
+      },
+      out.data() + l.sad_own_hand_len + l.knowledge);
 }
 
 void ObservationEncoder::UnpackCanonical(absl::Span<const uint64_t> packed,
@@ -262,96 +338,32 @@ void ObservationEncoder::UnpackSad(absl::Span<const uint64_t> packed, bool with_
   const int ranks = g.num_ranks();
   float* o = out.data();
 
-  // Own-hand slot all zero, then the canonical sections up to the card knowledge.
+  // Own-hand slot all zero, then the canonical sections with the card knowledge's bits; the
+  // plausibility floats are then replaced by the belief.
   std::fill(o, o + l.sad_own_hand_len, 0.0f);
   o += l.sad_own_hand_len;
-  ExpandBits(w, 0, l.knowledge, o);
+  ExpandBits(w, 0, l.canonical_len, o);
 
-  // Public count of each card type left: full deck minus discards minus fireworks. Both are
-  // read back from the bits, so the belief is a function of the packed form alone.
+  // The counts, read back from the discard and firework bits: the belief is a function of the
+  // packed form alone.
   static constexpr uint8_t kOnes[8] = {0, 1, 1, 2, 1, 2, 2, 3};
-  int count[kMaxCardTypes];
+  CardCounts counts;
   for (int card = 0; card < b; ++card) {
     const int copies = g.CardCopies(card);
-    count[card] = copies - kOnes[ReadBits(w, discard_offset_[card], copies)];
+    counts.count[card] = copies - kOnes[ReadBits(w, discard_offset_[card], copies)];
   }
   const int fireworks = l.board + g.max_deck_size() - g.num_players() * g.hand_size();
   for (int c = 0; c < g.num_colors(); ++c) {
     const uint32_t one_hot = ReadBits(w, fireworks + c * ranks, ranks);
     const int height = one_hot == 0 ? 0 : 32 - __builtin_clz(one_hot);
-    for (int r = 0; r < height; ++r) --count[c * ranks + r];
+    for (int r = 0; r < height; ++r) --counts.count[c * ranks + r];
   }
-  // The counts as bit planes: bit i of at_least[k] is set when count_i > k.
-  uint32_t at_least[3] = {0, 0, 0};
-  for (int card = 0; card < b; ++card) {
-    for (int k = 0; k < count[card]; ++k) at_least[k] |= 1u << card;
-  }
-
-  // V0 belief: plausibility times count, normalised per card, as SAD computes it in float:
-  // v_i = float(count_i) / total with total the float sum of the plausible counts. Every
-  // partial sum is a small integer, exact in float, so the integer sum is the same total; and
-  // with counts of 0-3 each value is one of four quotients, computed once per card.
-  // Absent cards keep an all-zero block. Cards with the same plausibility share one belief
-  // (at the start of a game all of them do), so each distinct pattern is computed once.
-  const int colors_and_ranks = g.num_colors() + g.num_ranks();
-  const int per_card = b + colors_and_ranks;
-  const int num_slots = g.num_players() * g.hand_size();
-  uint32_t seen_pattern[kMaxPlayers * kMaxHandSize];
-  const float* seen_belief[kMaxPlayers * kMaxHandSize];
-  int num_seen = 0;
-  float* belief = o + l.knowledge;
-  for (int slot = 0; slot < num_slots; ++slot) {
-    const int base = l.knowledge + slot * per_card;
-    float* v = belief + slot * per_card;
-    const uint32_t pattern = ReadBits(w, base, b);
-    int k = 0;
-    while (k < num_seen && seen_pattern[k] != pattern) ++k;
-    if (k < num_seen) {
-      std::memcpy(v, seen_belief[k], b * sizeof(float));
-    } else {
-      const int total = PopCount32(pattern & at_least[0]) + PopCount32(pattern & at_least[1]) +
-                        PopCount32(pattern & at_least[2]);
-      uint32_t quotient[4] = {0, 0, 0, 0};  // bits of the floats c / total
-      if (total > 0) {
-        for (int c = 1; c < 4; ++c) {
-          const float q = static_cast<float>(c) / static_cast<float>(total);
-          std::memcpy(&quotient[c], &q, sizeof(q));
-        }
-      }
-      // Lane i takes quotient[count_i] where the card is plausible, else 0: the planes are
-      // nested (count > 2 implies count > 1 implies count > 0), so exactly one term survives.
-      uint32_t plane[3][32];
-      for (int k = 0; k < 3; ++k) ExpandMask(pattern & at_least[k], plane[k]);
-      uint32_t lanes[32];
-      for (int i = 0; i < 32; ++i) {
-        lanes[i] = (plane[0][i] & ~plane[1][i] & quotient[1]) |
-                   (plane[1][i] & ~plane[2][i] & quotient[2]) | (plane[2][i] & quotient[3]);
-      }
-      std::memcpy(v, lanes, b * sizeof(float));
-      seen_pattern[num_seen] = pattern;
-      seen_belief[num_seen++] = v;
-    }
-    const uint32_t hinted = ReadBits(w, base + b, colors_and_ranks);
-    std::memcpy(v + b, kByteTable.values[hinted & 0xff], std::min(8, colors_and_ranks) * sizeof(float));
-    if (colors_and_ranks > 8) {
-      std::memcpy(v + b + 8, kByteTable.values[hinted >> 8], (colors_and_ranks - 8) * sizeof(float));
-    }
-  }
+  counts.Finish(b);
+  const int per_card = b + g.num_colors() + g.num_ranks();
+  WriteBeliefs(
+      g, counts, [&](int slot) { return ReadBits(w, l.knowledge + slot * per_card, b); },
+      o + l.knowledge);
   if (with_greedy) ExpandBits(w, l.canonical_len, l.last_action_len, o + l.canonical_len);
-}
-
-void ObservationEncoder::EncodeCanonical(const State& state, int observer,
-                                         absl::Span<float> out) const {
-  std::array<uint64_t, kMaxPackedWords> packed;
-  EncodePacked(state, observer, nullptr, absl::MakeSpan(packed));
-  UnpackCanonical(packed, out);
-}
-
-void ObservationEncoder::EncodeSad(const State& state, int observer, const MoveRecord* greedy,
-                                   bool with_greedy, absl::Span<float> out) const {
-  std::array<uint64_t, kMaxPackedWords> packed;
-  EncodePacked(state, observer, greedy, absl::MakeSpan(packed));
-  UnpackSad(packed, with_greedy, out);
 }
 
 void ObservationEncoder::EncodeCardStatus(const State& s, int observer,

@@ -70,7 +70,8 @@ class ObservationEncoder {
   void UnpackSad(absl::Span<const uint64_t> packed, bool with_greedy,
                  absl::Span<float> out) const;
 
-  // Convenience: encode then expand.
+  // The same floats straight from the state, without the packed form in between (what the
+  // actor feeds the network): equal to the expansions of EncodePacked, element for element.
   void EncodeCanonical(const State& state, int observer, absl::Span<float> out) const;
   void EncodeSad(const State& state, int observer, const MoveRecord* greedy, bool with_greedy,
                  absl::Span<float> out) const;
@@ -84,8 +85,11 @@ class ObservationEncoder {
   void EncodeOwnCards(const State& state, int observer, absl::Span<int> out) const;
 
  private:
-  void EncodeLastAction(const MoveRecord& record, int observer, int offset,
-                        uint64_t* words) const;
+  template <typename Sink>
+  void EncodeSections(const State& state, int observer, const MoveRecord* greedy, int shift,
+                      Sink* sink) const;
+  template <typename Sink>
+  void EncodeLastAction(const MoveRecord& record, int observer, int offset, Sink* sink) const;
 
   const Game* game_;
   EncodingLayout layout_;

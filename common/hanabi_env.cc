@@ -67,7 +67,14 @@ void HanabiEnv::StartEpisode(int start_player) {
   cut_off_ = false;
   last_dealt_ = -1;
   deals_.clear();
-  while (state_.CardOwed()) DealOne();
+  if (scripted_) {
+    while (state_.CardOwed()) DealOne();
+    return;
+  }
+  state_.DealInitialHands(&rng_);
+  for (int p = 0; p < game_->num_players(); ++p) {
+    for (int i = 0; i < game_->hand_size(); ++i) deals_.push_back(state_.Card(p, i));
+  }
 }
 
 void HanabiEnv::Reset() {
@@ -169,9 +176,17 @@ void HanabiEnv::UnpackObservation(absl::Span<const uint64_t> packed,
 }
 
 void HanabiEnv::WriteObservation(int player, absl::Span<float> out) const {
-  std::array<uint64_t, kMaxPackedWords> packed;
-  WritePackedObservation(player, absl::MakeSpan(packed));
-  UnpackObservation(packed, out);
+  switch (options_.observation) {
+    case ObservationKind::kCanonical:
+      encoder_.EncodeCanonical(state_, player, out);
+      return;
+    case ObservationKind::kBelief:
+      encoder_.EncodeSad(state_, player, &greedy_record_, /*with_greedy=*/false, out);
+      return;
+    case ObservationKind::kSad:
+      encoder_.EncodeSad(state_, player, &greedy_record_, /*with_greedy=*/true, out);
+      return;
+  }
 }
 
 void HanabiEnv::WriteAuxTargets(int player, absl::Span<float> out) const {

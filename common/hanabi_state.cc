@@ -111,6 +111,26 @@ int State::DealRandomCard(Mt19937* rng) {
   return card;
 }
 
+void State::DealInitialHands(Mt19937* rng) {
+  const int h = game_->hand_size();
+  const int types = game_->num_card_types();
+  const CardKnowledge fresh{static_cast<uint8_t>((1u << game_->num_colors()) - 1),
+                            static_cast<uint8_t>((1u << game_->num_ranks()) - 1), -1, -1};
+  for (int p = 0; p < game_->num_players(); ++p) {
+    for (int i = 0; i < h; ++i) {
+      const int card = SampleCardType(deck_count_.data(), types, deck_size_, rng);
+      cards_[p][i] = static_cast<uint8_t>(card);
+      knowledge_[p][i] = fresh;
+      --deck_count_[card];
+      --deck_size_;
+    }
+    hand_count_[p] = static_cast<uint8_t>(h);
+    UpdateHandMasks(p);
+  }
+  initial_deal_done_ = true;
+  UpdateStatusAndLegalMoves();
+}
+
 void State::RemoveFromHand(int player, int slot) {
   const int n = hand_count_[player];
   for (int i = slot; i + 1 < n; ++i) {

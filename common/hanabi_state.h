@@ -75,6 +75,9 @@ class State {
   // not left in the deck. DealRandomCard must only be called when CardOwed().
   absl::Status DealCard(int card);
   int DealRandomCard(Mt19937* rng);
+  // Deals every hand from `rng` (player 0's first), the same cards as PlayerToDeal() rounds of
+  // DealRandomCard, in one pass. Only on a state with empty hands.
+  void DealInitialHands(Mt19937* rng);
 
   // The current player's legal move uids as a bit set (bit uid), empty when terminal or while
   // a card is owed. HLE's order is ascending uid order. Kept up to date by every change, so

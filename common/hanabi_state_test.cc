@@ -184,6 +184,24 @@ TEST_F(StateTest, RandomPlayoutsKeepTheRulesInvariants) {
   }
 }
 
+TEST_F(StateTest, DealInitialHandsDealsWhatCardByCardDealingDeals) {
+  for (int players = 2; players <= 5; ++players) {
+    GameParameters params;
+    params.players = players;
+    auto game = Game::Create(params);
+    ASSERT_TRUE(game.ok());
+    Mt19937 a(players), b(players);
+    for (int episode = 0; episode < 50; ++episode) {
+      State one_pass(game->get(), 0), card_by_card(game->get(), 0);
+      one_pass.DealInitialHands(&a);
+      while (card_by_card.CardOwed()) card_by_card.DealRandomCard(&b);
+      ASSERT_EQ(one_pass.ToString(), card_by_card.ToString());
+      ASSERT_EQ(one_pass.LegalMoves(), card_by_card.LegalMoves());
+    }
+    EXPECT_EQ(a(), b());
+  }
+}
+
 TEST_F(StateTest, RecordForDoesNotChangeTheState) {
   State s = Deal({kR1, kR2, kR3, kR4, kR5, kY1, kY2, kY3, kY4, kY5});
   const std::string before = s.ToString();

@@ -176,7 +176,8 @@ class Replayer {
   }
 
   absl::Status CheckObservations(const Json& obs_list, absl::string_view label) {
-    std::vector<float> actual(obs_len_);
+    std::vector<float> actual(obs_len_), unpacked(obs_len_);
+    std::vector<uint64_t> packed(env_->PackedObservationWords());
     const EncodingLayout& layout = env_->encoder().layout();
     for (int p = 0; p < env_->NumPlayers(); ++p) {
       auto expected = DecodeObservation(obs_list.at(p).get<std::string>(), sad_, obs_len_);
@@ -185,6 +186,16 @@ class Replayer {
       }
       env_->WriteObservation(p, absl::MakeSpan(actual));
       ++observations_;
+      // The packed form (what episodes store) must expand to exactly the same floats.
+      env_->WritePackedObservation(p, absl::MakeSpan(packed));
+      env_->UnpackObservation(packed, absl::MakeSpan(unpacked));
+      if (unpacked != actual) {
+        const int i = static_cast<int>(
+            std::mismatch(actual.begin(), actual.end(), unpacked.begin()).first - actual.begin());
+        return Error(absl::StrCat(label, " of observer ", p),
+                     absl::StrCat("packed form expands to ", unpacked[i], " at element ", i,
+                                  " but the direct encoding has ", actual[i]));
+      }
       for (int i = 0; i < obs_len_; ++i) {
         const float e = (*expected)[i];
         const bool same = sad_ ? std::fabs(e - actual[i]) <= 1e-6f : e == actual[i];
