@@ -53,6 +53,13 @@ class Environment {
 
   // `out` has ObservationSize() floats.
   virtual void WriteObservation(int player, absl::Span<float> out) const = 0;
+  // Every player's observation, player p's at out[p * ObservationSize()]: one call per game
+  // and step for an actor. The same floats as WriteObservation, maybe computed faster.
+  virtual void WriteAllObservations(absl::Span<float> out) const {
+    for (int p = 0; p < NumPlayers(); ++p) {
+      WriteObservation(p, out.subspan(p * ObservationSize(), ObservationSize()));
+    }
+  }
   // `out` has NumActions() floats: 1 for legal, 0 otherwise.
   virtual void WriteLegalMask(int player, absl::Span<float> out) const = 0;
   // The legal actions as a bit set (bit a = action a); never empty.

@@ -41,7 +41,8 @@ void Run(benchmark::State& bench, Work work) {
   HanabiEnvOptions options;
   options.params.players = static_cast<int>(bench.range(0));
   options.params.seed = 1;
-  options.observation = work == Work::kCanonical ? ObservationKind::kCanonical : ObservationKind::kSad;
+  options.observation =
+      work == Work::kCanonical ? ObservationKind::kCanonical : ObservationKind::kSad;
   options.max_episode_length = 0;
   auto created = HanabiEnv::Create(options);
   if (!created.ok()) {
@@ -69,10 +70,7 @@ void Run(benchmark::State& bench, Work work) {
         benchmark::DoNotOptimize(canonical.data());
         break;
       case Work::kSadAll:
-        for (int p = 0; p < players; ++p) {
-          env.WriteObservation(p, absl::MakeSpan(sad).subspan(p * env.ObservationSize(),
-                                                              env.ObservationSize()));
-        }
+        env.WriteAllObservations(absl::MakeSpan(sad));
         benchmark::DoNotOptimize(sad.data());
         break;
       case Work::kPackedAll:

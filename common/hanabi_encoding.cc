@@ -37,6 +37,8 @@ struct BitSink {
 struct FloatSink {
   float* out;  // zeroed by the caller outside the card-knowledge section
   int size;    // floats in `out`
+  // SAD writes the belief over the plausibility floats, so it need not write them first.
+  bool write_plausibility = true;
   void Set(int i) { out[i] = 1.0f; }
   // Fields are written in ascending order, so whole 8-float chunks may run past a field into
   // later ones (which are written afterwards; the bits past `width` are zeros); only the
@@ -54,7 +56,9 @@ struct FloatSink {
   void SetKnowledge(int base, const CardKnowledge& k, const Game& g) {
     const int b = g.num_card_types();
     const int per_card = b + g.num_colors() + g.num_ranks();
-    SetBits(base, g.PlausibilityPattern(k.color_plausible, k.rank_plausible), b);
+    if (write_plausibility) {
+      SetBits(base, g.PlausibilityPattern(k.color_plausible, k.rank_plausible), b);
+    }
     uint32_t hinted = 0;
     if (k.color >= 0) hinted |= 1u << k.color;
     if (k.rank >= 0) hinted |= 1u << (g.num_colors() + k.rank);
@@ -108,14 +112,14 @@ void WriteBelief(uint32_t pattern, const CardCounts& counts, int num_types, floa
   std::memcpy(v, lanes, num_types * sizeof(float));
 }
 
-// Replaces the plausibility floats of every card block in `knowledge` (the SAD vector's card
-// knowledge section) by its V0 belief. `pattern_of(slot)` gives each block's plausibility bits;
-// absent cards have pattern 0 and get an all-zero block. Cards with the same plausibility
-// share one belief (at the start of a game all of them do), so each is computed once.
+// Writes the V0 belief of every card slot to knowledge + slot * stride (over the plausibility
+// floats of a SAD vector's card-knowledge section, or into a table). `pattern_of(slot)` gives
+// each slot's plausibility bits; absent cards have pattern 0 and get all zeros. Cards with the same
+// plausibility share one belief (at the start of a game all of them do), so each is computed once.
 template <typename PatternOf>
-void WriteBeliefs(const Game& g, const CardCounts& counts, PatternOf pattern_of, float* knowledge) {
+void WriteBeliefs(const Game& g, const CardCounts& counts, PatternOf pattern_of, int stride,
+                  float* knowledge) {
   const int b = g.num_card_types();
-  const int per_card = b + g.num_colors() + g.num_ranks();
   const int num_slots = g.num_players() * g.hand_size();
   // Beliefs computed so far, kept here rather than read back from `knowledge`: loading what
   // was just stored at other offsets stalls on store forwarding.
@@ -130,7 +134,7 @@ void WriteBeliefs(const Game& g, const CardCounts& counts, PatternOf pattern_of,
       WriteBelief(pattern, counts, b, seen_belief[k]);
       seen_pattern[num_seen++] = pattern;
     }
-    std::memcpy(knowledge + slot * per_card, seen_belief[k], b * sizeof(float));
+    std::memcpy(knowledge + slot * stride, seen_belief[k], b * sizeof(float));
   }
 }
 
@@ -145,8 +149,8 @@ EncodingLayout::EncodingLayout(const Game& game) {
   hands = 0;
   hands_len = (p - 1) * h * b + p;
   board = hands + hands_len;
-  board_len = game.max_deck_size() - p * h + b + game.max_information_tokens() +
-              game.max_life_tokens();
+  board_len =
+      game.max_deck_size() - p * h + b + game.max_information_tokens() + game.max_life_tokens();
   discards = board + board_len;
   discards_len = game.max_deck_size();
   last_action = discards + discards_len;
@@ -229,7 +233,8 @@ void ObservationEncoder::EncodeSections(const State& s, int observer, const Move
     }
   }
 
-  if (s.LastMove().player >= 0) EncodeLastAction(s.LastMove(), observer, shift + l.last_action, sink);
+  if (s.LastMove().player >= 0)
+    EncodeLastAction(s.LastMove(), observer, shift + l.last_action, sink);
 
   // Card knowledge: plausible card types, then the hinted color and rank; empty slots zero.
   offset = shift + l.knowledge;
@@ -295,16 +300,8 @@ void ObservationEncoder::EncodeCanonical(const State& s, int observer,
   EncodeSections(s, observer, nullptr, /*shift=*/0, &sink);
 }
 
-void ObservationEncoder::EncodeSad(const State& s, int observer, const MoveRecord* greedy,
-                                   bool with_greedy, absl::Span<float> out) const {
+void ObservationEncoder::ComputeBeliefs(const State& s, float* beliefs) const {
   const Game& g = *game_;
-  const EncodingLayout& l = layout_;
-  const int size = with_greedy ? l.sad_len : l.sad_no_greedy_len;
-  const int knowledge = l.sad_own_hand_len + l.knowledge;
-  std::fill(out.begin(), out.begin() + knowledge, 0.0f);
-  std::fill(out.begin() + knowledge + l.knowledge_len, out.begin() + size, 0.0f);
-  FloatSink sink{out.data(), size};
-  EncodeSections(s, observer, with_greedy ? greedy : nullptr, l.sad_own_hand_len, &sink);
   CardCounts counts;
   for (int card = 0; card < g.num_card_types(); ++card) {
     counts.count[card] = g.CardCopies(card) - s.DiscardCount(card) -
@@ -312,16 +309,56 @@ void ObservationEncoder::EncodeSad(const State& s, int observer, const MoveRecor
   }
   counts.Finish(g.num_card_types());
   const int h = g.hand_size();
-  const int p = g.num_players();
   WriteBeliefs(
       g, counts,
       [&](int slot) -> uint32_t {
-        const int q = (observer + slot / h) % p;
+        const int q = slot / h;
         if (slot % h >= s.HandCount(q)) return 0;
         const CardKnowledge& k = s.Knowledge(q, slot % h);
         return g.PlausibilityPattern(k.color_plausible, k.rank_plausible);
       },
-      out.data() + l.sad_own_hand_len + l.knowledge);
+      kMaxCardTypes, beliefs);
+}
+
+void ObservationEncoder::PlaceSad(const State& s, int observer, const MoveRecord* greedy,
+                                  bool with_greedy, const float* beliefs, float* out) const {
+  const Game& g = *game_;
+  const EncodingLayout& l = layout_;
+  const int size = with_greedy ? l.sad_len : l.sad_no_greedy_len;
+  const int knowledge = l.sad_own_hand_len + l.knowledge;
+  std::fill(out, out + knowledge, 0.0f);
+  std::fill(out + knowledge + l.knowledge_len, out + size, 0.0f);
+  FloatSink sink{out, size};
+  sink.write_plausibility = false;
+  EncodeSections(s, observer, with_greedy ? greedy : nullptr, l.sad_own_hand_len, &sink);
+  // Each card's belief, in the observer's hand order; absent cards were cleared above.
+  const int h = g.hand_size();
+  const int p = g.num_players();
+  const int per_card = g.num_card_types() + g.num_colors() + g.num_ranks();
+  for (int rel = 0; rel < p; ++rel) {
+    const int q = (observer + rel) % p;
+    for (int i = 0; i < s.HandCount(q); ++i) {
+      std::memcpy(out + knowledge + (rel * h + i) * per_card, beliefs + (q * h + i) * kMaxCardTypes,
+                  g.num_card_types() * sizeof(float));
+    }
+  }
+}
+
+void ObservationEncoder::EncodeSad(const State& s, int observer, const MoveRecord* greedy,
+                                   bool with_greedy, absl::Span<float> out) const {
+  float beliefs[kMaxPlayers * kMaxHandSize * kMaxCardTypes];
+  ComputeBeliefs(s, beliefs);
+  PlaceSad(s, observer, greedy, with_greedy, beliefs, out.data());
+}
+
+void ObservationEncoder::EncodeSadAll(const State& s, const MoveRecord* greedy, bool with_greedy,
+                                      absl::Span<float> out) const {
+  float beliefs[kMaxPlayers * kMaxHandSize * kMaxCardTypes];
+  ComputeBeliefs(s, beliefs);
+  const int size = with_greedy ? layout_.sad_len : layout_.sad_no_greedy_len;
+  for (int observer = 0; observer < game_->num_players(); ++observer) {
+    PlaceSad(s, observer, greedy, with_greedy, beliefs, out.data() + observer * size);
+  }
 }
 
 void ObservationEncoder::UnpackCanonical(absl::Span<const uint64_t> packed,
@@ -361,7 +398,7 @@ void ObservationEncoder::UnpackSad(absl::Span<const uint64_t> packed, bool with_
   counts.Finish(b);
   const int per_card = b + g.num_colors() + g.num_ranks();
   WriteBeliefs(
-      g, counts, [&](int slot) { return ReadBits(w, l.knowledge + slot * per_card, b); },
+      g, counts, [&](int slot) { return ReadBits(w, l.knowledge + slot * per_card, b); }, per_card,
       o + l.knowledge);
   if (with_greedy) ExpandBits(w, l.canonical_len, l.last_action_len, o + l.canonical_len);
 }

@@ -36,10 +36,10 @@ struct EncodingLayout {
   int last_action = 0, last_action_len = 0;
   int knowledge = 0, knowledge_len = 0;
   int canonical_len = 0;
-  int sad_own_hand_len = 0;     // the all-zero own-hand slot inserted before the hands section
-  int sad_len = 0;              // with the greedy-action block
-  int sad_no_greedy_len = 0;    // the V0-belief encoding without the greedy-action block
-  int packed_bits = 0;          // canonical bits + greedy-action block bits
+  int sad_own_hand_len = 0;   // the all-zero own-hand slot inserted before the hands section
+  int sad_len = 0;            // with the greedy-action block
+  int sad_no_greedy_len = 0;  // the V0-belief encoding without the greedy-action block
+  int packed_bits = 0;        // canonical bits + greedy-action block bits
   int packed_words = 0;
 
   explicit EncodingLayout(const Game& game);
@@ -67,14 +67,17 @@ class ObservationEncoder {
   // Expansions of a packed observation. `out` holds canonical_len, sad_len or
   // sad_no_greedy_len floats respectively.
   void UnpackCanonical(absl::Span<const uint64_t> packed, absl::Span<float> out) const;
-  void UnpackSad(absl::Span<const uint64_t> packed, bool with_greedy,
-                 absl::Span<float> out) const;
+  void UnpackSad(absl::Span<const uint64_t> packed, bool with_greedy, absl::Span<float> out) const;
 
   // The same floats straight from the state, without the packed form in between (what the
   // actor feeds the network): equal to the expansions of EncodePacked, element for element.
   void EncodeCanonical(const State& state, int observer, absl::Span<float> out) const;
   void EncodeSad(const State& state, int observer, const MoveRecord* greedy, bool with_greedy,
                  absl::Span<float> out) const;
+  // Every player's SAD encoding, player p's at out[p * length]: what an actor needs each step.
+  // The beliefs are the same for every observer, so they are computed once.
+  void EncodeSadAll(const State& state, const MoveRecord* greedy, bool with_greedy,
+                    absl::Span<float> out) const;
 
   // Auxiliary-task targets for the observer's own hand, hand_size * 3 floats: per slot a
   // one-hot of [playable, discardable, unknown]. Playable: the firework of its color is at its
@@ -85,6 +88,10 @@ class ObservationEncoder {
   void EncodeOwnCards(const State& state, int observer, absl::Span<int> out) const;
 
  private:
+  // The V0 belief of every card, player-major: beliefs[(p * hand_size + i) * kMaxCardTypes].
+  void ComputeBeliefs(const State& state, float* beliefs) const;
+  void PlaceSad(const State& state, int observer, const MoveRecord* greedy, bool with_greedy,
+                const float* beliefs, float* out) const;
   template <typename Sink>
   void EncodeSections(const State& state, int observer, const MoveRecord* greedy, int shift,
                       Sink* sink) const;

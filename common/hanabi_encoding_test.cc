@@ -74,7 +74,8 @@ std::vector<float> ReferenceSad(const State& s, int observer, const ObservationE
     const int q = (observer + rel) % g.num_players();
     for (int i = 0; i < s.HandCount(q); ++i) {
       const CardKnowledge& k = s.Knowledge(q, i);
-      float* v = out.data() + l.sad_own_hand_len + l.knowledge + (rel * g.hand_size() + i) * per_card;
+      float* v =
+          out.data() + l.sad_own_hand_len + l.knowledge + (rel * g.hand_size() + i) * per_card;
       float total = 0.0f;
       for (int card = 0; card < b; ++card) {
         const bool plausible = ((k.color_plausible >> g.CardColor(card)) & 1) &&
@@ -145,7 +146,8 @@ TEST(ObservationEncoderTest, GreedyBlockIsZeroBeforeTheFirstMove) {
   while (s.CardOwed()) s.DealRandomCard(&rng);
   std::vector<float> sad(enc.layout().sad_len, 7.0f);
   enc.EncodeSad(s, 0, nullptr, true, absl::MakeSpan(sad));
-  for (int i = enc.layout().sad_no_greedy_len; i < enc.layout().sad_len; ++i) EXPECT_EQ(sad[i], 0.0f);
+  for (int i = enc.layout().sad_no_greedy_len; i < enc.layout().sad_len; ++i)
+    EXPECT_EQ(sad[i], 0.0f);
 }
 
 TEST(ObservationEncoderTest, CardStatusAndOwnCards) {

@@ -11,8 +11,8 @@ namespace hanabi {
 absl::Status HanabiEnvOptions::Validate() const {
   if (auto s = params.Validate(); !s.ok()) return s;
   if (max_episode_length < 0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "max_episode_length is ", max_episode_length, "; it must be >= 0 (0: no cut-off)"));
+    return absl::InvalidArgumentError(absl::StrCat("max_episode_length is ", max_episode_length,
+                                                   "; it must be >= 0 (0: no cut-off)"));
   }
   return absl::OkStatus();
 }
@@ -86,13 +86,13 @@ void HanabiEnv::Reset() {
 
 absl::Status HanabiEnv::ResetWithDeals(int start_player, absl::Span<const int> deals) {
   if (start_player < 0 || start_player >= game_->num_players()) {
-    return absl::InvalidArgumentError(absl::StrCat("start player ", start_player,
-                                                   " is not a player of this game"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("start player ", start_player, " is not a player of this game"));
   }
   const int initial = game_->num_players() * game_->hand_size();
   if (static_cast<int>(deals.size()) < initial) {
-    return absl::InvalidArgumentError(absl::StrCat("deal list has ", deals.size(),
-                                                   " cards; the initial deal needs ", initial));
+    return absl::InvalidArgumentError(
+        absl::StrCat("deal list has ", deals.size(), " cards; the initial deal needs ", initial));
   }
   // Check the whole list against the deck before touching the state.
   std::array<int, kMaxCardTypes> left{};
@@ -100,8 +100,8 @@ absl::Status HanabiEnv::ResetWithDeals(int start_player, absl::Span<const int> d
   for (size_t i = 0; i < deals.size(); ++i) {
     const int card = deals[i];
     if (card < 0 || card >= game_->num_card_types() || left[card]-- == 0) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "deal list entry ", i, " (card ", card, ") is not a card left in the deck"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("deal list entry ", i, " (card ", card, ") is not a card left in the deck"));
     }
   }
   scripted_deals_.assign(deals.begin(), deals.end());
@@ -116,20 +116,19 @@ absl::Status HanabiEnv::Step(int action, int greedy_action) {
   const int num_moves = game_->max_moves();
   for (const int a : {action, greedy_action}) {
     if (a < 0 || a >= num_moves || !((legal >> a) & 1)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(a == action ? "action " : "greedy action ", a,
-                       a >= 0 && a < num_moves ? " " + game_->MoveString(a) : "",
-                       " is not legal for player ", state_.CurrentPlayer(), " at step ",
-                       state_.MoveCount()));
+      return absl::InvalidArgumentError(absl::StrCat(
+          a == action ? "action " : "greedy action ", a,
+          a >= 0 && a < num_moves ? " " + game_->MoveString(a) : "", " is not legal for player ",
+          state_.CurrentPlayer(), " at step ", state_.MoveCount()));
     }
   }
   const MoveType type = game_->GetMove(action).type;
-  const bool draws = (type == MoveType::kPlay || type == MoveType::kDiscard) &&
-                     state_.DeckSize() > 0;
+  const bool draws =
+      (type == MoveType::kPlay || type == MoveType::kDiscard) && state_.DeckSize() > 0;
   if (scripted_ && draws && deals_.size() >= scripted_deals_.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the deal list ran out after ", scripted_deals_.size(), " cards at step ",
-        state_.MoveCount()));
+    return absl::InvalidArgumentError(absl::StrCat("the deal list ran out after ",
+                                                   scripted_deals_.size(), " cards at step ",
+                                                   state_.MoveCount()));
   }
   const MoveRecord record = state_.RecordFor(action);
   greedy_record_ = greedy_action == action ? record : state_.RecordFor(greedy_action);
@@ -160,8 +159,7 @@ void HanabiEnv::WritePackedObservation(int player, absl::Span<uint64_t> out) con
   encoder_.EncodePacked(state_, player, &greedy_record_, out);
 }
 
-void HanabiEnv::UnpackObservation(absl::Span<const uint64_t> packed,
-                                  absl::Span<float> out) const {
+void HanabiEnv::UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const {
   switch (options_.observation) {
     case ObservationKind::kCanonical:
       encoder_.UnpackCanonical(packed, out);
@@ -187,6 +185,15 @@ void HanabiEnv::WriteObservation(int player, absl::Span<float> out) const {
       encoder_.EncodeSad(state_, player, &greedy_record_, /*with_greedy=*/true, out);
       return;
   }
+}
+
+void HanabiEnv::WriteAllObservations(absl::Span<float> out) const {
+  if (options_.observation == ObservationKind::kCanonical) {
+    Environment::WriteAllObservations(out);
+    return;
+  }
+  encoder_.EncodeSadAll(state_, &greedy_record_, options_.observation == ObservationKind::kSad,
+                        out);
 }
 
 void HanabiEnv::WriteAuxTargets(int player, absl::Span<float> out) const {

@@ -1,6 +1,7 @@
-// Hanabi as a learning environment: HLE's game and dealing stream (one Mersenne Twister, std::mt19937's sequence, per
-// environment, seeded once and consumed across resets, as HLE's game object does), the chosen
-// observation encoding, legal masks with the no-op, rewards, and the episode-length cut-off.
+// Hanabi as a learning environment: HLE's game and dealing stream (one Mersenne Twister,
+// std::mt19937's sequence, per environment, seeded once and consumed across resets, as HLE's game
+// object does), the chosen observation encoding, legal masks with the no-op, rewards, and the
+// episode-length cut-off.
 #ifndef HANABI_SAD_COMMON_HANABI_ENV_H_
 #define HANABI_SAD_COMMON_HANABI_ENV_H_
 
@@ -10,17 +11,17 @@
 
 #include "absl/status/statusor.h"
 #include "common/environment.h"
-#include "common/hle_random.h"
 #include "common/hanabi_encoding.h"
 #include "common/hanabi_game.h"
 #include "common/hanabi_state.h"
+#include "common/hle_random.h"
 
 namespace hanabi {
 
 enum class ObservationKind {
-  kCanonical,     // HLE's canonical encoding
-  kBelief,        // SAD's encoding without the greedy-action block (the paper's IQL and VDN)
-  kSad,           // SAD's encoding with the greedy-action block
+  kCanonical,  // HLE's canonical encoding
+  kBelief,     // SAD's encoding without the greedy-action block (the paper's IQL and VDN)
+  kSad,        // SAD's encoding with the greedy-action block
 };
 
 struct HanabiEnvOptions {
@@ -58,11 +59,11 @@ class HanabiEnv final : public Environment {
   bool CutOff() const override { return cut_off_; }
 
   void WriteObservation(int player, absl::Span<float> out) const override;
+  void WriteAllObservations(absl::Span<float> out) const override;
   void WriteLegalMask(int player, absl::Span<float> out) const override;
   uint64_t LegalActions(int player) const override;
   void WritePackedObservation(int player, absl::Span<uint64_t> out) const override;
-  void UnpackObservation(absl::Span<const uint64_t> packed,
-                         absl::Span<float> out) const override;
+  void UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const override;
   void WriteAuxTargets(int player, absl::Span<float> out) const override;
 
   const Game& game() const { return *game_; }

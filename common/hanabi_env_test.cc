@@ -1,5 +1,6 @@
 #include "common/hanabi_env.h"
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -89,8 +90,8 @@ TEST(HanabiEnvTest, SameSeedAndMovesGiveTheSameGame) {
 TEST(HanabiEnvTest, RewardsAreScoreDifferencesAndLosingTakesEverythingBack) {
   auto env = MakeEnv(2, 1, 0);
   // Player 0: R1 R2 R3 R4 R5; player 1: five cards it cannot play.
-  ASSERT_TRUE(env->ResetWithDeals(0, {0, 1, 2, 3, 4, 24, 19, 14, 9, 23, 10, 11, 12, 13, 5, 6})
-                  .ok());
+  ASSERT_TRUE(
+      env->ResetWithDeals(0, {0, 1, 2, 3, 4, 24, 19, 14, 9, 23, 10, 11, 12, 13, 5, 6}).ok());
   float total = 0.0f;
   for (int round = 0; round < 3; ++round) {
     ASSERT_TRUE(env->Step(5, 5).ok());
@@ -140,22 +141,28 @@ TEST(HanabiEnvTest, ScriptedDealsAreValidated) {
 }
 
 TEST(HanabiEnvTest, PackedObservationUnpacksToTheObservation) {
-  auto env = MakeEnv(4, 3);
-  env->Reset();
-  std::vector<uint64_t> packed(env->PackedObservationWords());
-  std::vector<float> direct(env->ObservationSize()), unpacked(env->ObservationSize());
-  std::vector<float> aux(env->AuxTargetSize());
-  while (!env->Terminal()) {
-    for (int p = 0; p < env->NumPlayers(); ++p) {
-      env->WriteObservation(p, absl::MakeSpan(direct));
-      env->WritePackedObservation(p, absl::MakeSpan(packed));
-      env->UnpackObservation(packed, absl::MakeSpan(unpacked));
-      ASSERT_EQ(direct, unpacked);
-      env->WriteAuxTargets(p, absl::MakeSpan(aux));
+  for (ObservationKind kind :
+       {ObservationKind::kSad, ObservationKind::kBelief, ObservationKind::kCanonical}) {
+    auto env = MakeEnv(4, 3, 80, kind);
+    env->Reset();
+    std::vector<uint64_t> packed(env->PackedObservationWords());
+    std::vector<float> direct(env->ObservationSize()), unpacked(env->ObservationSize());
+    std::vector<float> aux(env->AuxTargetSize());
+    std::vector<float> all(env->NumPlayers() * env->ObservationSize());
+    while (!env->Terminal()) {
+      env->WriteAllObservations(absl::MakeSpan(all));
+      for (int p = 0; p < env->NumPlayers(); ++p) {
+        env->WriteObservation(p, absl::MakeSpan(direct));
+        ASSERT_TRUE(std::equal(direct.begin(), direct.end(), all.begin() + p * direct.size()));
+        env->WritePackedObservation(p, absl::MakeSpan(packed));
+        env->UnpackObservation(packed, absl::MakeSpan(unpacked));
+        ASSERT_EQ(direct, unpacked);
+        env->WriteAuxTargets(p, absl::MakeSpan(aux));
+      }
+      const uint64_t legal = env->LegalActions(env->CurrentPlayer());
+      const int move = 63 - __builtin_clzll(legal);
+      ASSERT_TRUE(env->Step(move, __builtin_ctzll(legal)).ok());
     }
-    const uint64_t legal = env->LegalActions(env->CurrentPlayer());
-    const int move = 63 - __builtin_clzll(legal);
-    ASSERT_TRUE(env->Step(move, __builtin_ctzll(legal)).ok());
   }
 }
 

@@ -11,9 +11,8 @@ namespace {
 
 absl::Status CheckRange(absl::string_view field, int64_t value, int64_t lo, int64_t hi) {
   if (value < lo || value > hi) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("game parameter '", field, "' is ", value, "; it must be in [", lo, ", ", hi,
-                     "]"));
+    return absl::InvalidArgumentError(absl::StrCat("game parameter '", field, "' is ", value,
+                                                   "; it must be in [", lo, ", ", hi, "]"));
   }
   return absl::OkStatus();
 }
@@ -48,10 +47,10 @@ absl::Status GameParameters::Validate() const {
   if (auto s = CheckRange("seed", seed, -1, 0xffffffffLL); !s.ok()) return s;
   const int deck = DeckSize(colors, ranks);
   if (players * EffectiveHandSize() > deck) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "game parameters 'players' (", players, ") x 'hand_size' (", EffectiveHandSize(),
-        ") need more cards than the deck of ", colors, " colors x ", ranks, " ranks holds (",
-        deck, ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("game parameters 'players' (", players, ") x 'hand_size' (",
+                     EffectiveHandSize(), ") need more cards than the deck of ", colors,
+                     " colors x ", ranks, " ranks holds (", deck, ")"));
   }
   return absl::OkStatus();
 }
@@ -73,9 +72,9 @@ absl::StatusOr<GameParameters> GameParameters::FromPreset(absl::string_view name
     p.max_information_tokens = 3;
     p.max_life_tokens = 1;
   } else {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "unknown Hanabi preset '", name,
-        "'; known presets: Hanabi-Full, Hanabi-Small, Hanabi-Very-Small"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("unknown Hanabi preset '", name,
+                     "'; known presets: Hanabi-Full, Hanabi-Small, Hanabi-Very-Small"));
   }
   if (auto s = p.Validate(); !s.ok()) return s;
   return p;
@@ -89,8 +88,8 @@ absl::StatusOr<GameParameters> GameParameters::FromMap(
     if (key == "random_start_player") {
       const std::string lower = absl::AsciiStrToLower(value);
       if (lower != "true" && lower != "false" && lower != "1" && lower != "0") {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "game parameter 'random_start_player' is '", value, "'; expected true or false"));
+        return absl::InvalidArgumentError(absl::StrCat("game parameter 'random_start_player' is '",
+                                                       value, "'; expected true or false"));
       }
       p.random_start_player = lower == "true" || lower == "1";
       continue;
@@ -115,9 +114,9 @@ absl::StatusOr<GameParameters> GameParameters::FromMap(
       p.seed = v;
     } else if (key == "observation_type") {
       if (v != 1) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "game parameter 'observation_type' is ", v,
-            "; only 1 (card knowledge, HLE's default) is supported"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("game parameter 'observation_type' is ", v,
+                         "; only 1 (card knowledge, HLE's default) is supported"));
       }
     } else {
       return absl::InvalidArgumentError(absl::StrCat("unknown game parameter '", key, "'"));

@@ -97,7 +97,8 @@ class Game {
   // major, color minor), then rank hints likewise.
   const Move& GetMove(int uid) const { return moves_[uid]; }
   int MoveUid(const Move& move) const;
-  // HLE's strings: "(Discard 0)", "(Play 1)", "(Reveal player +1 color R)", "(Reveal player +2 rank 3)".
+  // HLE's strings: "(Discard 0)", "(Play 1)", "(Reveal player +1 color R)", "(Reveal player +2 rank
+  // 3)".
   const std::string& MoveString(int uid) const { return move_strings_[uid]; }
 
   // Bits of a card's plausibility pattern (card-type bits set for every plausible color and

@@ -32,7 +32,7 @@ void State::UpdateStatusAndLegalMoves() {
   const int h = game_->hand_size();
   const int p = cur_player_;
   const uint64_t slots = (uint64_t{1} << hand_count_[p]) - 1;
-  legal_ = slots << h;  // play
+  legal_ = slots << h;                                                  // play
   if (information_ < game_->max_information_tokens()) legal_ |= slots;  // discard
   if (information_ > 0) {
     const int players = game_->num_players();
@@ -167,7 +167,7 @@ MoveRecord State::RecordFor(int uid) const {
       for (int i = 0; i < hand_count_[target]; ++i) {
         const int card = cards_[target][i];
         const bool match = m.type == MoveType::kRevealColor ? game_->CardColor(card) == m.color
-                                                             : game_->CardRank(card) == m.rank;
+                                                            : game_->CardRank(card) == m.rank;
         if (match) r.reveal_bitmask |= static_cast<uint8_t>(1u << i);
       }
       break;
@@ -256,8 +256,8 @@ std::string CardString(const Game& game, int card) {
 
 std::string State::ToString() const {
   const Game& g = *game_;
-  std::string out = absl::StrCat("Life tokens: ", life_, "\nInfo tokens: ", information_,
-                                 "\nFireworks: ");
+  std::string out =
+      absl::StrCat("Life tokens: ", life_, "\nInfo tokens: ", information_, "\nFireworks: ");
   for (int c = 0; c < g.num_colors(); ++c) {
     absl::StrAppend(&out, std::string(1, ColorChar(c)), fireworks_[c], " ");
   }
@@ -284,7 +284,8 @@ std::string State::ToString() const {
     }
   }
   absl::StrAppend(&out, "Deck size: ", deck_size_, "\nDiscards:");
-  for (int i = 0; i < num_discards_; ++i) absl::StrAppend(&out, " ", CardString(g, discard_pile_[i]));
+  for (int i = 0; i < num_discards_; ++i)
+    absl::StrAppend(&out, " ", CardString(g, discard_pile_[i]));
   return out;
 }
 

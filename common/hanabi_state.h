@@ -29,11 +29,11 @@ struct CardKnowledge {
 // HLE's history item for a non-deal move: what the last-action encoding shows.
 struct MoveRecord {
   Move move;
-  int8_t player = -1;           // absolute index of the acting player; -1: no move yet
-  int8_t color = -1;            // card played or discarded
+  int8_t player = -1;  // absolute index of the acting player; -1: no move yet
+  int8_t color = -1;   // card played or discarded
   int8_t rank = -1;
-  uint8_t reveal_bitmask = 0;   // hint: slots of the target's hand that match
-  bool scored = false;          // play: added to a firework
+  uint8_t reveal_bitmask = 0;      // hint: slots of the target's hand that match
+  bool scored = false;             // play: added to a firework
   bool information_token = false;  // play/discard: an information token was regained
 };
 
@@ -118,14 +118,14 @@ class State {
   std::array<uint8_t, kMaxColors> fireworks_{};
   MoveRecord last_move_;
   int8_t cur_player_;
-  int8_t deal_to_ = -1;      // player owed a card after a play/discard, -1 if none
+  int8_t deal_to_ = -1;  // player owed a card after a play/discard, -1 if none
   bool initial_deal_done_ = false;
   uint8_t information_;
   uint8_t life_;
   uint8_t deck_size_;
   uint8_t num_discards_ = 0;
   uint8_t fireworks_sum_ = 0;
-  int8_t turns_to_play_;     // counts down once the deck is empty
+  int8_t turns_to_play_;  // counts down once the deck is empty
   int16_t move_count_ = 0;
   EndStatus status_ = EndStatus::kNotFinished;
   uint64_t legal_ = 0;

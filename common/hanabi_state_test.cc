@@ -225,8 +225,8 @@ TEST_F(StateTest, DealCardRejectsCardsNotInTheDeck) {
 
 TEST_F(StateTest, ToStringMatchesHle) {
   State s = Deal({kR1, kR2, kR3, kR4, kR5, kY1, kY2, kY3, kY4, kG5});
-  Apply(&s, 11);  // player 0 reveals yellow to player 1
-  Apply(&s, 10);  // player 1 reveals red to player 0
+  Apply(&s, 11);      // player 0 reveals yellow to player 1
+  Apply(&s, 10);      // player 1 reveals red to player 0
   Apply(&s, 1, kG1);  // player 0 discards R2
   EXPECT_EQ(s.ToString(),
             "Life tokens: 3\n"

@@ -37,9 +37,9 @@ absl::Status MatrixGameEnv::Step(int action, int greedy_action) {
   if (Terminal()) return absl::InvalidArgumentError("the episode has ended; call Reset()");
   for (const int a : {action, greedy_action}) {
     if (a < 0 || a >= kNumActions) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          a == action ? "action " : "greedy action ", a, " is not legal for player ", step_,
-          " of the matrix game (legal: 0, 1, 2)"));
+      return absl::InvalidArgumentError(absl::StrCat(a == action ? "action " : "greedy action ", a,
+                                                     " is not legal for player ", step_,
+                                                     " of the matrix game (legal: 0, 1, 2)"));
     }
   }
   if (step_ == 0) {

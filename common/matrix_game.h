@@ -64,8 +64,7 @@ class MatrixGameEnv final : public Environment {
   void WriteLegalMask(int player, absl::Span<float> out) const override;
   uint64_t LegalActions(int player) const override;
   void WritePackedObservation(int player, absl::Span<uint64_t> out) const override;
-  void UnpackObservation(absl::Span<const uint64_t> packed,
-                         absl::Span<float> out) const override;
+  void UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const override;
   void WriteAuxTargets(int, absl::Span<float>) const override {}
 
   int card(int player) const { return cards_[player]; }

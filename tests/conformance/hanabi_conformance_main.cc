@@ -47,7 +47,8 @@ int main(int argc, char** argv) {
   for (const std::string& input : inputs) {
     auto list = hanabi::ListTraceFiles(input);
     if (!list.ok()) {
-      std::fprintf(stderr, "hanabi_conformance: %s\n", std::string(list.status().message()).c_str());
+      std::fprintf(stderr, "hanabi_conformance: %s\n",
+                   std::string(list.status().message()).c_str());
       return 1;
     }
     for (const std::string& file : *list) {
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
       observations += summary->observations;
     }
   }
-  std::printf("all %d trace files replay exactly: %ld games, %ld steps, %ld observations\n",
-              files, games, steps, observations);
+  std::printf("all %d trace files replay exactly: %ld games, %ld steps, %ld observations\n", files,
+              games, steps, observations);
   return 0;
 }

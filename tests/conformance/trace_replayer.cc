@@ -131,9 +131,9 @@ class Replayer {
     const Json& moves = config_.at("moves");
     for (int uid = 0; uid < g.max_moves(); ++uid) {
       if (moves.at(uid).get<std::string>() != g.MoveString(uid)) {
-        return Error("config", absl::StrCat("move ", uid, " is \"", moves.at(uid).get<std::string>(),
-                                            "\" but the engine calls it \"", g.MoveString(uid),
-                                            "\""));
+        return Error("config",
+                     absl::StrCat("move ", uid, " is \"", moves.at(uid).get<std::string>(),
+                                  "\" but the engine calls it \"", g.MoveString(uid), "\""));
       }
     }
     return absl::OkStatus();
@@ -163,8 +163,8 @@ class Replayer {
 
  private:
   absl::Status Error(absl::string_view what, absl::string_view message) const {
-    std::string where = absl::StrCat(file_, " [", from_seed_ ? "deals from seed" : "recorded deals",
-                                     "]");
+    std::string where =
+        absl::StrCat(file_, " [", from_seed_ ? "deals from seed" : "recorded deals", "]");
     if (game_ >= 0) absl::StrAppend(&where, " game ", game_);
     if (step_ >= 0) absl::StrAppend(&where, " step ", step_);
     return absl::FailedPreconditionError(absl::StrCat(where, ": ", what, ": ", message));
@@ -200,11 +200,10 @@ class Replayer {
         const float e = (*expected)[i];
         const bool same = sad_ ? std::fabs(e - actual[i]) <= 1e-6f : e == actual[i];
         if (!same) {
-          return Error(
-              absl::StrCat(label, " of observer ", p),
-              absl::StrCat("element ", i, " (section ",
-                           sad_ ? layout.SadSection(i) : layout.CanonicalSection(i),
-                           ") expected ", e, ", engine has ", actual[i]));
+          return Error(absl::StrCat(label, " of observer ", p),
+                       absl::StrCat("element ", i, " (section ",
+                                    sad_ ? layout.SadSection(i) : layout.CanonicalSection(i),
+                                    ") expected ", e, ", engine has ", actual[i]));
         }
       }
     }
@@ -231,8 +230,8 @@ class Replayer {
     const int move = step.at("move").get<int>();
     const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
     const MoveRecord record = s.RecordFor(move);
-    const bool hint = record.move.type == MoveType::kRevealColor ||
-                      record.move.type == MoveType::kRevealRank;
+    const bool hint =
+        record.move.type == MoveType::kRevealColor || record.move.type == MoveType::kRevealRank;
     const int card = hint ? -1 : env_->game().CardIndex(record.color, record.rank);
     if (auto st = env_->Step(move, greedy); !st.ok()) return Error("move", st.message());
     const int expected_card = step.at("card").get<int>();
@@ -321,7 +320,8 @@ absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
       steps.push_back(std::move(line));
     } else if (type == "end") {
       if (game.is_null()) {
-        return absl::InvalidArgumentError(absl::StrCat(path, " line ", i + 1, ": end without game"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, " line ", i + 1, ": end without game"));
       }
       for (Replayer* r : {&from_seed, &from_deals}) {
         if (auto s = r->ReplayGame(game, steps, line); !s.ok()) return s;

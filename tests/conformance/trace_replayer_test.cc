@@ -102,9 +102,8 @@ TEST_F(TraceReplayerTest, DetectsWrongDealsLegalMovesAndCounters) {
   }));
   EXPECT_THAT(deal.status().message(), AllOf(HasSubstr("step 0"), HasSubstr("dealt card")));
 
-  auto legal = ReplayTraceFile(Corrupt("canonical_full_p2_policy0.jsonl.gz", 2, [](Json& step) {
-    step["legal"].erase(0);
-  }));
+  auto legal = ReplayTraceFile(
+      Corrupt("canonical_full_p2_policy0.jsonl.gz", 2, [](Json& step) { step["legal"].erase(0); }));
   EXPECT_THAT(legal.status().message(), HasSubstr("legal moves"));
 
   auto info = ReplayTraceFile(Corrupt("canonical_full_p2_policy0.jsonl.gz", 2, [](Json& step) {
