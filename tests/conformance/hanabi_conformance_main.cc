@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "tests/conformance/trace_replayer.h"
 
 namespace {
@@ -54,7 +55,11 @@ int main(int argc, char** argv) {
     for (const std::string& file : *list) {
       auto summary = hanabi::ReplayTraceFile(file);
       if (!summary.ok()) {
-        std::fprintf(stderr, "MISMATCH %s\n", std::string(summary.status().message()).c_str());
+        // FAILED_PRECONDITION is the engine disagreeing with the trace; anything else is a
+        // trace that could not be read.
+        const bool mismatch = summary.status().code() == absl::StatusCode::kFailedPrecondition;
+        std::fprintf(stderr, "%s %s\n", mismatch ? "MISMATCH" : "ERROR",
+                     std::string(summary.status().message()).c_str());
         return 1;
       }
       std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(), summary->games,

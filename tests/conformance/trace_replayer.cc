@@ -334,6 +334,10 @@ absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
           absl::StrCat(path, " line ", i + 1, ": unknown line type '", type, "'"));
     }
   }
+  if (!game.is_null()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": game ", game.value("game", -1),
+                                                   " has no end line (truncated trace?)"));
+  }
   if (summary.games == 0) return absl::InvalidArgumentError(absl::StrCat(path, ": no games"));
   summary.observations = from_seed.observations() + from_deals.observations();
   return summary;

@@ -127,6 +127,12 @@ TEST_F(TraceReplayerTest, MalformedAndMissingFilesAreClearErrors) {
   EXPECT_EQ(malformed.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(malformed.status().message(), HasSubstr("malformed trace"));
 
+  // A game cut short (no end line) is named, not silently skipped.
+  std::vector<Json> lines = ReadTrace("canonical_full_p2_policy0.jsonl.gz");
+  lines.resize(4);
+  const std::string truncated = WriteFirstGame(lines, "truncated");
+  EXPECT_THAT(ReplayTraceFile(truncated).status().message(), HasSubstr("game 0 has no end line"));
+
   EXPECT_EQ(ReplayTraceFile(kTraces + "/no_such_trace.jsonl.gz").status().code(),
             absl::StatusCode::kNotFound);
   const std::string empty_dir = ::testing::TempDir() + "/no_traces_here";
