@@ -28,8 +28,16 @@ struct XorShift {
   }
 };
 
+// Portable popcount (the default build targets baseline x86-64, where the builtin is a call).
+int PopCount64(uint64_t x) {
+  x = x - ((x >> 1) & 0x5555555555555555ull);
+  x = (x & 0x3333333333333333ull) + ((x >> 2) & 0x3333333333333333ull);
+  x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0full;
+  return static_cast<int>((x * 0x0101010101010101ull) >> 56);
+}
+
 int RandomLegal(uint64_t legal, XorShift* rng) {
-  const int n = __builtin_popcountll(legal);
+  const int n = PopCount64(legal);
   int k = static_cast<int>((static_cast<uint64_t>((*rng)()) * n) >> 32);
   while (k-- > 0) legal &= legal - 1;
   return __builtin_ctzll(legal);

@@ -243,7 +243,7 @@ void State::Apply(const MoveRecord& r) {
   last_move_ = r;
   ++move_count_;
   cur_player_ = static_cast<int8_t>((p + 1) % game_->num_players());
-  UpdateStatusAndLegalMoves();
+  UpdateStatusAndLegalMoves();  // while a card is owed only the status changes
 }
 
 namespace {
