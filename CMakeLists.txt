@@ -38,5 +38,7 @@ include(cmake/project_helpers.cmake)
 
 enable_testing()
 
+add_subdirectory(proto)
 add_subdirectory(common)
+add_subdirectory(replay_server)
 add_subdirectory(tests)

@@ -24,3 +24,14 @@ add_project_executable(hanabi_benchmark
 add_project_executable(hanabi_sample_game
   SOURCES hanabi_sample_game_main.cc
   DEPS hanabi_engine)
+
+# The run config every service reads (proto/run_config.proto) and the factory of its game.
+add_project_library(hanabi_run_config
+  SOURCES run_config.cc episode_recorder.cc
+  DEPS hanabi_engine hanabi_proto)
+
+add_project_test(run_config_test
+  SOURCES run_config_test.cc
+  DEPS hanabi_run_config
+  LABELS unit)
+target_compile_definitions(run_config_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,274 @@
+#include "common/run_config.h"
+
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "common/hanabi_env.h"
+#include "common/matrix_game.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+
+namespace hanabi {
+namespace {
+
+using google::protobuf::FieldDescriptor;
+using google::protobuf::Message;
+using hanabi_sad::GameConfig;
+using hanabi_sad::RunConfig;
+
+// Collects the parser's first error with its position.
+class ErrorCollector : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, int column, const std::string& message) override {
+    if (error_.empty())
+      error_ = absl::StrCat("line ", line + 1, ", column ", column + 1, ": ", message);
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
+absl::Status SetScalar(Message* message, const FieldDescriptor* field, const std::string& value,
+                       const std::string& path) {
+  const auto* reflection = message->GetReflection();
+  auto bad = [&](absl::string_view expected) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("config field '", path, "': '", value, "' is not ", expected));
+  };
+  switch (field->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_INT32: {
+      int32_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("an integer");
+      reflection->SetInt32(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_INT64: {
+      int64_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("an integer");
+      reflection->SetInt64(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_UINT32: {
+      uint32_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("a non-negative integer");
+      reflection->SetUInt32(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_UINT64: {
+      uint64_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("a non-negative integer");
+      reflection->SetUInt64(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_DOUBLE: {
+      double v;
+      if (!absl::SimpleAtod(value, &v)) return bad("a number");
+      reflection->SetDouble(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_FLOAT: {
+      float v;
+      if (!absl::SimpleAtof(value, &v)) return bad("a number");
+      reflection->SetFloat(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_BOOL: {
+      bool v;
+      if (!absl::SimpleAtob(value, &v)) return bad("true or false");
+      reflection->SetBool(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_STRING:
+      reflection->SetString(message, field, value);
+      return absl::OkStatus();
+    case FieldDescriptor::CPPTYPE_ENUM: {
+      const auto* enum_value = field->enum_type()->FindValueByName(value);
+      if (enum_value == nullptr) {
+        std::string names;
+        for (int i = 0; i < field->enum_type()->value_count(); ++i) {
+          absl::StrAppend(&names, i ? ", " : "", field->enum_type()->value(i)->name());
+        }
+        return bad(absl::StrCat("one of ", names));
+      }
+      reflection->SetEnum(message, field, enum_value);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_MESSAGE:
+      break;
+  }
+  return absl::InvalidArgumentError(absl::StrCat("config field '", path, "' is a message"));
+}
+
+absl::Status FieldError(absl::string_view field, absl::string_view problem) {
+  return absl::InvalidArgumentError(absl::StrCat("config field '", field, "' ", problem));
+}
+
+absl::StatusOr<GameParameters> HanabiParameters(const GameConfig& game) {
+  // The preset alone first, so an unknown name is not confused with a bad player count.
+  auto params = GameParameters::FromPreset(game.preset(), kMinPlayers);
+  if (!params.ok()) return FieldError("game.preset", params.status().message());
+  params->players = game.players();
+  if (game.has_colors()) params->colors = game.colors();
+  if (game.has_ranks()) params->ranks = game.ranks();
+  if (game.has_hand_size()) params->hand_size = game.hand_size();
+  if (game.has_max_information_tokens()) {
+    params->max_information_tokens = game.max_information_tokens();
+  }
+  if (game.has_max_life_tokens()) params->max_life_tokens = game.max_life_tokens();
+  params->random_start_player = game.random_start_player();
+  if (auto s = params->Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("config section 'game': ", s.message()));
+  }
+  return params;
+}
+
+}  // namespace
+
+absl::StatusOr<RunConfig> LoadRunConfig(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  RunConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  ErrorCollector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text.str(), &config)) {
+    return absl::InvalidArgumentError(absl::StrCat("config file ", path, ": ", errors.error()));
+  }
+  return config;
+}
+
+absl::Status ApplyOverride(const std::string& assignment, RunConfig* config) {
+  const size_t eq = assignment.find('=');
+  if (eq == std::string::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("config override '", assignment, "' is not of the form field=value"));
+  }
+  const std::string path = assignment.substr(0, eq);
+  const std::string value = assignment.substr(eq + 1);
+  Message* message = config;
+  const std::vector<std::string> parts = absl::StrSplit(path, '.');
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const FieldDescriptor* field = message->GetDescriptor()->FindFieldByName(parts[i]);
+    if (field == nullptr || field->is_repeated()) {
+      return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+    }
+    if (i + 1 < parts.size()) {
+      if (field->cpp_type() != FieldDescriptor::CPPTYPE_MESSAGE) {
+        return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+      }
+      message = message->GetReflection()->MutableMessage(message, field);
+      continue;
+    }
+    return SetScalar(message, field, value, path);
+  }
+  return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+}
+
+absl::Status ValidateRunConfig(const RunConfig& config) {
+  const GameConfig& game = config.game();
+  if (game.kind() == GameConfig::KIND_UNSPECIFIED) return FieldError("game.kind", "must be set");
+  if (game.max_episode_length() < 1 || game.max_episode_length() > 1000) {
+    return FieldError("game.max_episode_length", "must be in [1, 1000]");
+  }
+  if (game.kind() == GameConfig::MATRIX && game.players() != 2) {
+    return FieldError("game.players", "must be 2 for the matrix game");
+  }
+  if (game.kind() == GameConfig::HANABI) {
+    if (game.observation() == GameConfig::OBSERVATION_UNSPECIFIED) {
+      return FieldError("game.observation", "must be set");
+    }
+    if (auto params = HanabiParameters(game); !params.ok()) return params.status();
+  }
+  const hanabi_sad::ReplayConfig& replay = config.replay();
+  if (replay.capacity() < 1) return FieldError("replay.capacity", "must be at least 1");
+  if (!(replay.alpha() >= 0 && replay.alpha() <= 1)) {
+    return FieldError("replay.alpha", "must be in [0, 1]");
+  }
+  if (!(replay.beta() >= 0 && replay.beta() <= 1)) {
+    return FieldError("replay.beta", "must be in [0, 1]");
+  }
+  if (replay.min_size_to_sample() < 1 || replay.min_size_to_sample() > replay.capacity()) {
+    return FieldError("replay.min_size_to_sample", "must be in [1, replay.capacity]");
+  }
+  if (!(replay.max_samples_per_insert() >= 0)) {
+    return FieldError("replay.max_samples_per_insert", "must be >= 0 (0: no cap)");
+  }
+  if (replay.checkpoint_interval_s() < 1) {
+    return FieldError("replay.checkpoint_interval_s", "must be at least 1");
+  }
+  if (replay.stats_log_interval_s() < 1) {
+    return FieldError("replay.stats_log_interval_s", "must be at least 1");
+  }
+  if (replay.max_message_bytes() < (1 << 20)) {
+    return FieldError("replay.max_message_bytes", "must be at least 1 MiB");
+  }
+  if (replay.listen_address().empty()) return FieldError("replay.listen_address", "must be set");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<RunConfig> ResolveRunConfig(const std::string& path,
+                                           const std::vector<std::string>& overrides) {
+  RunConfig config;
+  if (!path.empty()) {
+    auto loaded = LoadRunConfig(path);
+    if (!loaded.ok()) return loaded.status();
+    config = *std::move(loaded);
+  }
+  for (const std::string& o : overrides) {
+    if (auto s = ApplyOverride(o, &config); !s.ok()) return s;
+  }
+  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
+  return config;
+}
+
+absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig& game,
+                                                               uint32_t seed) {
+  if (game.kind() == GameConfig::MATRIX) {
+    MatrixGameOptions options;
+    options.seed = seed;
+    options.greedy_action_input = game.observation() == GameConfig::SAD;
+    return std::unique_ptr<Environment>(new MatrixGameEnv(options));
+  }
+  auto params = HanabiParameters(game);
+  if (!params.ok()) return params.status();
+  HanabiEnvOptions options;
+  options.params = *params;
+  options.params.seed = seed;
+  options.max_episode_length = game.max_episode_length();
+  switch (game.observation()) {
+    case GameConfig::CANONICAL:
+      options.observation = ObservationKind::kCanonical;
+      break;
+    case GameConfig::BELIEF:
+      options.observation = ObservationKind::kBelief;
+      break;
+    default:
+      options.observation = ObservationKind::kSad;
+      break;
+  }
+  auto env = HanabiEnv::Create(options);
+  if (!env.ok()) return env.status();
+  return std::unique_ptr<Environment>(env->release());
+}
+
+absl::StatusOr<GameShape> ShapeOf(const GameConfig& game) {
+  auto env = CreateEnvironment(game, 1);
+  if (!env.ok()) return env.status();
+  GameShape shape;
+  shape.num_players = (*env)->NumPlayers();
+  shape.num_actions = (*env)->NumActions();
+  shape.observation_size = (*env)->ObservationSize();
+  shape.packed_words = (*env)->PackedObservationWords();
+  shape.aux_slots = (*env)->AuxTargetSize() / 3;
+  shape.max_episode_length =
+      game.kind() == GameConfig::MATRIX ? (*env)->MaxEpisodeLength() : game.max_episode_length();
+  return shape;
+}
+
+}  // namespace hanabi

@@ -1,0 +1,121 @@
+#include "common/run_config.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace hanabi {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string WriteFile(const std::string& name, const std::string& text) {
+  const std::string path = ::testing::TempDir() + "/" + name;
+  std::ofstream(path) << text;
+  return path;
+}
+
+TEST(RunConfigTest, DefaultsAreThePapersAndValid) {
+  hanabi_sad::RunConfig config;
+  EXPECT_TRUE(ValidateRunConfig(config).ok());
+  EXPECT_EQ(config.game().players(), 2);
+  EXPECT_EQ(config.game().max_episode_length(), 80);
+  EXPECT_EQ(config.replay().capacity(), 1 << 17);
+  EXPECT_DOUBLE_EQ(config.replay().alpha(), 0.9);
+  EXPECT_DOUBLE_EQ(config.replay().beta(), 0.6);
+  EXPECT_EQ(config.replay().min_size_to_sample(), 10000);
+}
+
+TEST(RunConfigTest, LoadsTextFormatAndReportsSyntaxErrorsWithPosition) {
+  auto ok = LoadRunConfig(WriteFile(
+      "ok.textproto", "game { players: 3 }\nreplay { capacity: 512 min_size_to_sample: 10 }\n"));
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->game().players(), 3);
+  EXPECT_EQ(ok->replay().capacity(), 512);
+
+  auto bad = LoadRunConfig(WriteFile("bad.textproto", "game {\n  playerz: 3\n}\n"));
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad.status().message(), HasSubstr("line 2"));
+  EXPECT_THAT(bad.status().message(), HasSubstr("playerz"));
+  EXPECT_EQ(LoadRunConfig("/no/such/config").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST(RunConfigTest, OverridesSetSingleFields) {
+  hanabi_sad::RunConfig config;
+  ASSERT_TRUE(ApplyOverride("replay.capacity=4096", &config).ok());
+  ASSERT_TRUE(ApplyOverride("game.observation=BELIEF", &config).ok());
+  ASSERT_TRUE(ApplyOverride("game.random_start_player=true", &config).ok());
+  ASSERT_TRUE(ApplyOverride("replay.alpha=0.5", &config).ok());
+  EXPECT_EQ(config.replay().capacity(), 4096);
+  EXPECT_EQ(config.game().observation(), hanabi_sad::GameConfig::BELIEF);
+  EXPECT_TRUE(config.game().random_start_player());
+  EXPECT_DOUBLE_EQ(config.replay().alpha(), 0.5);
+
+  EXPECT_THAT(ApplyOverride("replay.capacityy=1", &config).message(),
+              HasSubstr("no field 'replay.capacityy'"));
+  EXPECT_THAT(ApplyOverride("replay.capacity=lots", &config).message(),
+              HasSubstr("'replay.capacity': 'lots' is not an integer"));
+  EXPECT_THAT(ApplyOverride("game.observation=PIXELS", &config).message(), HasSubstr("one of"));
+  EXPECT_THAT(ApplyOverride("replay", &config).message(), HasSubstr("field=value"));
+  EXPECT_THAT(ApplyOverride("replay=3", &config).message(), HasSubstr("is a message"));
+}
+
+TEST(RunConfigTest, ValidationNamesTheField) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"replay.capacity=0", "'replay.capacity'"},
+      {"replay.alpha=1.5", "'replay.alpha'"},
+      {"replay.beta=-1", "'replay.beta'"},
+      {"replay.min_size_to_sample=200000", "'replay.min_size_to_sample'"},
+      {"replay.max_message_bytes=10", "'replay.max_message_bytes'"},
+      {"game.max_episode_length=0", "'game.max_episode_length'"},
+      {"game.players=7", "'players' is 7"},
+      {"game.preset=Hanabi-Tiny", "'game.preset'"},
+      {"game.hand_size=9", "'hand_size' is 9"},
+  };
+  for (const auto& [assignment, field] : cases) {
+    auto config = ResolveRunConfig("", {assignment});
+    EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument) << assignment;
+    EXPECT_THAT(config.status().message(), HasSubstr(field)) << assignment;
+  }
+  hanabi_sad::RunConfig matrix;
+  matrix.mutable_game()->set_kind(hanabi_sad::GameConfig::MATRIX);
+  matrix.mutable_game()->set_players(3);
+  EXPECT_THAT(ValidateRunConfig(matrix).message(), HasSubstr("'game.players'"));
+}
+
+TEST(RunConfigTest, ShippedConfigsAreValid) {
+  const std::string dir = std::string(HANABI_SOURCE_DIR) + "/deploy/configs";
+  int files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    auto config = ResolveRunConfig(entry.path().string(), {});
+    ASSERT_TRUE(config.ok()) << entry.path() << ": " << config.status();
+    EXPECT_TRUE(ShapeOf(config->game()).ok()) << entry.path();
+    ++files;
+  }
+  EXPECT_GE(files, 18);
+}
+
+TEST(RunConfigTest, ShapesFollowTheGame) {
+  auto sad = ResolveRunConfig("", {});
+  ASSERT_TRUE(sad.ok());
+  auto shape = ShapeOf(sad->game());
+  ASSERT_TRUE(shape.ok());
+  EXPECT_EQ(shape->num_players, 2);
+  EXPECT_EQ(shape->num_actions, 21);
+  EXPECT_EQ(shape->observation_size, 838);
+  EXPECT_EQ(shape->packed_words, 12);
+  EXPECT_EQ(shape->aux_slots, 5);
+  EXPECT_EQ(shape->max_episode_length, 80);
+  auto matrix = ResolveRunConfig("", {"game.kind=MATRIX", "replay.min_size_to_sample=10"});
+  ASSERT_TRUE(matrix.ok()) << matrix.status();
+  auto m = ShapeOf(matrix->game());
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(m->num_actions, 4);
+  EXPECT_EQ(m->aux_slots, 0);
+  EXPECT_EQ(m->max_episode_length, 2);
+}
+
+}  // namespace
+}  // namespace hanabi

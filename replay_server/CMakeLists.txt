@@ -1,0 +1,15 @@
+# The replay server: prioritized replay of whole episodes over gRPC.
+add_project_library(hanabi_replay
+  SOURCES priority_sum_tree.cc episode_validator.cc replay_buffer.cc
+  DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map absl::time
+       ZLIB::ZLIB)
+
+add_project_test(priority_sum_tree_test
+  SOURCES priority_sum_tree_test.cc
+  DEPS hanabi_replay
+  LABELS unit)
+
+add_project_test(replay_buffer_test
+  SOURCES replay_buffer_test.cc episode_validator_test.cc
+  DEPS hanabi_replay
+  LABELS unit)

@@ -1,0 +1,331 @@
+#include "replay_server/replay_buffer.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+
+namespace hanabi::replay {
+namespace {
+
+constexpr char kMagic[8] = {'H', 'S', 'A', 'D', 'R', 'P', 'L', 1};
+// Keeps every episode sampleable: a priority of 0 would make an all-zero buffer unsampleable.
+constexpr double kMinPriority = 1e-8;
+constexpr absl::Duration kRateWindow = absl::Seconds(10);
+
+template <typename T>
+void Put(std::string* out, T value) {
+  out->append(reinterpret_cast<const char*>(&value), sizeof(value));
+}
+
+// Reads a fixed-size value; false when the data ends first.
+template <typename T>
+bool Take(absl::string_view* in, T* value) {
+  if (in->size() < sizeof(T)) return false;
+  std::memcpy(value, in->data(), sizeof(T));
+  in->remove_prefix(sizeof(T));
+  return true;
+}
+
+}  // namespace
+
+ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
+    : options_(options),
+      tree_(static_cast<int>(options.capacity)),
+      slots_(options.capacity),
+      rng_(options.seed) {}
+
+std::string ReplayBuffer::IdentityOf(const hanabi_sad::Episode& e) {
+  return absl::StrCat(e.actor_id(), "#", e.sequence());
+}
+
+double ReplayBuffer::Weight(double priority) const {
+  return std::pow(std::max(priority, kMinPriority), options_.alpha);
+}
+
+void ReplayBuffer::StoreLocked(uint64_t key, double priority,
+                               std::shared_ptr<const hanabi_sad::Episode> e) {
+  const int slot = static_cast<int>(key % options_.capacity);
+  Slot& s = slots_[slot];
+  if (s.episode != nullptr) {
+    index_.erase(IdentityOf(*s.episode));
+    bytes_held_ -= s.bytes;
+    ++evicted_;
+    --size_;
+  }
+  s.key = key;
+  s.priority = priority;
+  s.bytes = static_cast<int64_t>(e->ByteSizeLong());
+  index_[IdentityOf(*e)] = key;
+  s.episode = std::move(e);
+  bytes_held_ += s.bytes;
+  ++size_;
+  (void)tree_.Set(slot, Weight(priority));  // a valid slot and a finite weight >= 0
+}
+
+InsertOutcome ReplayBuffer::Insert(std::shared_ptr<const hanabi_sad::Episode> episode) {
+  const std::string identity = IdentityOf(*episode);
+  absl::MutexLock lock(&mu_);
+  if (auto it = index_.find(identity); it != index_.end()) {
+    ++duplicates_;
+    return {it->second, true};
+  }
+  const uint64_t key = next_key_++;
+  const double priority = episode->initial_priority();
+  StoreLocked(key, priority, std::move(episode));
+  ++inserted_;
+  return {key, false};
+}
+
+bool ReplayBuffer::ReadyLocked(int batch) const {
+  if (closed_) return true;
+  if (size_ < options_.min_size_to_sample || tree_.Total() <= 0) return false;
+  if (options_.max_samples_per_insert > 0 &&
+      static_cast<double>(sampled_ + batch) > options_.max_samples_per_insert * inserted_) {
+    return false;
+  }
+  return true;
+}
+
+absl::StatusOr<std::vector<SampledEpisode>> ReplayBuffer::Sample(int batch, absl::Duration timeout,
+                                                                 int64_t* replay_size) {
+  if (batch < 1) return absl::InvalidArgumentError("batch_size must be at least 1");
+  std::vector<SampledEpisode> out;
+  out.reserve(batch);
+  {
+    absl::MutexLock lock(&mu_);
+    auto ready = [this, batch]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return ReadyLocked(batch); };
+    if (!mu_.AwaitWithTimeout(absl::Condition(&ready), timeout)) {
+      return absl::DeadlineExceededError(absl::StrCat(
+          "replay holds ", size_, " episodes; sampling waits for ", options_.min_size_to_sample,
+          options_.max_samples_per_insert > 0 ? " (or for inserts under the samples-per-insert cap)"
+                                              : ""));
+    }
+    if (closed_) return absl::CancelledError("the replay server is shutting down");
+    const double total = tree_.Total();
+    for (int slot : tree_.SampleStratified(batch, rng_)) {
+      const Slot& s = slots_[slot];
+      out.push_back({s.key, tree_.Get(slot) / total, s.episode});
+    }
+    sampled_ += batch;
+    if (replay_size != nullptr) *replay_size = size_;
+  }
+  return out;
+}
+
+absl::Status ReplayBuffer::UpdatePriorities(absl::Span<const uint64_t> keys,
+                                            absl::Span<const double> priorities, int64_t* updated,
+                                            int64_t* ignored) {
+  if (keys.size() != priorities.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("UpdatePriorities has ", keys.size(),
+                                                   " keys but ", priorities.size(), " priorities"));
+  }
+  for (size_t i = 0; i < priorities.size(); ++i) {
+    if (!std::isfinite(priorities[i]) || priorities[i] < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("priority ", priorities[i], " of key ",
+                                                     keys[i], " must be finite and >= 0"));
+    }
+  }
+  int64_t done = 0;
+  int64_t skipped = 0;
+  absl::MutexLock lock(&mu_);
+  for (size_t i = 0; i < keys.size(); ++i) {
+    const int slot = static_cast<int>(keys[i] % options_.capacity);
+    Slot& s = slots_[slot];
+    if (s.episode == nullptr || s.key != keys[i]) {
+      ++skipped;
+      continue;
+    }
+    s.priority = priorities[i];
+    (void)tree_.Set(slot, Weight(priorities[i]));
+    ++done;
+  }
+  priority_updates_ += done;
+  ignored_updates_ += skipped;
+  if (updated != nullptr) *updated = done;
+  if (ignored != nullptr) *ignored = skipped;
+  return absl::OkStatus();
+}
+
+void ReplayBuffer::RecordRejection(const std::string& reason) {
+  absl::MutexLock lock(&mu_);
+  ++rejected_[reason];
+}
+
+int64_t ReplayBuffer::size() const {
+  absl::MutexLock lock(&mu_);
+  return size_;
+}
+
+hanabi_sad::ReplayStats ReplayBuffer::Stats() const {
+  hanabi_sad::ReplayStats stats;
+  const absl::Time now = absl::Now();
+  absl::MutexLock lock(&mu_);
+  const double window = absl::ToDoubleSeconds(now - rate_time_);
+  if (window > 0) {
+    insert_rate_ = (inserted_ - rate_inserted_) / window;
+    sample_rate_ = (sampled_ - rate_sampled_) / window;
+  }
+  if (now - rate_time_ >= kRateWindow) {
+    rate_time_ = now;
+    rate_inserted_ = inserted_;
+    rate_sampled_ = sampled_;
+  }
+  stats.set_size(size_);
+  stats.set_capacity(options_.capacity);
+  stats.set_inserted(inserted_);
+  stats.set_duplicates(duplicates_);
+  stats.set_sampled(sampled_);
+  stats.set_evicted(evicted_);
+  for (const auto& [reason, count] : rejected_) (*stats.mutable_rejected())[reason] = count;
+  stats.set_priority_updates(priority_updates_);
+  stats.set_ignored_priority_updates(ignored_updates_);
+  stats.set_insert_rate(insert_rate_);
+  stats.set_sample_rate(sample_rate_);
+  stats.set_bytes_held(bytes_held_);
+  stats.set_samples_per_insert(inserted_ > 0 ? static_cast<double>(sampled_) / inserted_ : 0.0);
+  stats.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+  return stats;
+}
+
+void ReplayBuffer::Close() {
+  absl::MutexLock lock(&mu_);
+  closed_ = true;
+}
+
+absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
+                                           const std::string& fingerprint) const {
+  // Take the entries under the lock (shared pointers: cheap), serialize outside it.
+  std::vector<Slot> entries;
+  uint64_t next_key;
+  {
+    absl::MutexLock lock(&mu_);
+    next_key = next_key_;
+    entries.reserve(size_);
+    for (const Slot& s : slots_) {
+      if (s.episode != nullptr) entries.push_back(s);
+    }
+  }
+  std::string data(kMagic, sizeof(kMagic));
+  Put<uint32_t>(&data, static_cast<uint32_t>(fingerprint.size()));
+  data += fingerprint;
+  Put<uint64_t>(&data, static_cast<uint64_t>(options_.capacity));
+  Put<uint64_t>(&data, next_key);
+  Put<uint64_t>(&data, entries.size());
+  std::string bytes;
+  for (const Slot& s : entries) {
+    bytes.clear();
+    s.episode->SerializeToString(&bytes);
+    Put<uint64_t>(&data, s.key);
+    Put<double>(&data, s.priority);
+    Put<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
+    data += bytes;
+  }
+  Put<uint32_t>(&data, static_cast<uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(data.data()),
+                                                   static_cast<uInt>(data.size()))));
+
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0)
+    return absl::InternalError(absl::StrCat("cannot create ", tmp, ": ", strerror(errno)));
+  size_t written = 0;
+  while (written < data.size()) {
+    const ssize_t n = ::write(fd, data.data() + written, data.size() - written);
+    if (n <= 0) {
+      const std::string err = strerror(errno);
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      return absl::InternalError(absl::StrCat("writing ", tmp, ": ", err));
+    }
+    written += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    ::unlink(tmp.c_str());
+    return absl::InternalError(absl::StrCat("flushing ", tmp, ": ", strerror(errno)));
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    ::unlink(tmp.c_str());
+    return absl::InternalError(absl::StrCat("renaming ", tmp, " to ", path, ": ", strerror(errno)));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
+                                             const std::string& fingerprint) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string data = buffer.str();
+  auto corrupt = [&](absl::string_view what) {
+    return absl::DataLossError(absl::StrCat("replay checkpoint ", path, " is corrupt: ", what));
+  };
+  if (data.size() < sizeof(kMagic) + 4 || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
+    return corrupt("not a replay checkpoint (bad magic)");
+  }
+  uint32_t stored_crc;
+  std::memcpy(&stored_crc, data.data() + data.size() - 4, 4);
+  const uint32_t crc = static_cast<uint32_t>(
+      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size() - 4)));
+  if (crc != stored_crc) return corrupt("checksum mismatch (truncated or damaged)");
+
+  absl::string_view in_view(data.data() + sizeof(kMagic), data.size() - sizeof(kMagic) - 4);
+  uint32_t fp_len;
+  if (!Take(&in_view, &fp_len) || in_view.size() < fp_len) return corrupt("short header");
+  const std::string stored_fp(in_view.substr(0, fp_len));
+  in_view.remove_prefix(fp_len);
+  uint64_t capacity, next_key, count;
+  if (!Take(&in_view, &capacity) || !Take(&in_view, &next_key) || !Take(&in_view, &count)) {
+    return corrupt("short header");
+  }
+  if (stored_fp != fingerprint) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("replay checkpoint ", path, " was written for another game or config (",
+                     stored_fp, "); this server runs ", fingerprint));
+  }
+  if (capacity != static_cast<uint64_t>(options_.capacity)) {
+    return absl::FailedPreconditionError(absl::StrCat("replay checkpoint ", path, " has capacity ",
+                                                      capacity, ", this server ",
+                                                      options_.capacity));
+  }
+  struct Entry {
+    uint64_t key;
+    double priority;
+    std::shared_ptr<hanabi_sad::Episode> episode;
+  };
+  std::vector<Entry> entries;
+  entries.reserve(count);
+  for (uint64_t i = 0; i < count; ++i) {
+    Entry e;
+    uint32_t len;
+    if (!Take(&in_view, &e.key) || !Take(&in_view, &e.priority) || !Take(&in_view, &len) ||
+        in_view.size() < len) {
+      return corrupt(absl::StrCat("entry ", i, " of ", count, " is cut short"));
+    }
+    e.episode = std::make_shared<hanabi_sad::Episode>();
+    if (!e.episode->ParseFromArray(in_view.data(), static_cast<int>(len))) {
+      return corrupt(absl::StrCat("entry ", i, " does not parse"));
+    }
+    in_view.remove_prefix(len);
+    if (e.key >= next_key || !std::isfinite(e.priority) || e.priority < 0) {
+      return corrupt(absl::StrCat("entry ", i, " has an impossible key or priority"));
+    }
+    entries.push_back(std::move(e));
+  }
+  if (!in_view.empty()) return corrupt("trailing bytes");
+
+  absl::MutexLock lock(&mu_);
+  if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");
+  for (Entry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
+  next_key_ = next_key;
+  return absl::OkStatus();
+}
+
+}  // namespace hanabi::replay

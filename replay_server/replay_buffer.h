@@ -1,0 +1,129 @@
+// The prioritized store of whole episodes behind the replay service.
+//
+// Episodes get increasing keys; key k lives in slot k % capacity, so a full buffer evicts the
+// oldest episode (FIFO). Sampling draws episodes with probability proportional to
+// priority^alpha (a PrioritySumTree), stratified over the batch. An episode is identified by
+// (actor_id, sequence) as well, so a resent episode is stored once.
+//
+// Thread-safe: any number of inserting, sampling and updating threads. The lock covers only
+// the tree and index updates; episodes are immutable and shared, so copying them for a
+// response happens outside it.
+#ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_BUFFER_H_
+#define HANABI_SAD_REPLAY_SERVER_REPLAY_BUFFER_H_
+
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "absl/types/span.h"
+#include "proto/episode.pb.h"
+#include "proto/replay_service.pb.h"
+#include "replay_server/priority_sum_tree.h"
+
+namespace hanabi::replay {
+
+struct ReplayBufferOptions {
+  int64_t capacity = 1 << 17;
+  double alpha = 0.9;
+  int64_t min_size_to_sample = 10000;
+  double max_samples_per_insert = 0;  // 0: no cap
+  uint64_t seed = 1;
+};
+
+struct SampledEpisode {
+  uint64_t key = 0;
+  double probability = 0;
+  std::shared_ptr<const hanabi_sad::Episode> episode;
+};
+
+struct InsertOutcome {
+  uint64_t key = 0;
+  bool duplicate = false;
+};
+
+class ReplayBuffer {
+ public:
+  explicit ReplayBuffer(const ReplayBufferOptions& options);
+
+  // Stores a validated episode with its initial priority, evicting the oldest when full.
+  InsertOutcome Insert(std::shared_ptr<const hanabi_sad::Episode> episode);
+
+  // Draws `batch` episodes. Waits while fewer than min_size_to_sample are stored or the
+  // samples-per-insert cap is reached: DEADLINE_EXCEEDED once `timeout` has passed,
+  // CANCELLED once Close() was called. `replay_size` receives the size the draw saw.
+  absl::StatusOr<std::vector<SampledEpisode>> Sample(int batch, absl::Duration timeout,
+                                                     int64_t* replay_size);
+
+  // Sets new priorities by key. Keys no longer stored are ignored and counted.
+  // INVALID_ARGUMENT (nothing applied) for mismatched lengths or a negative or non-finite
+  // priority.
+  absl::Status UpdatePriorities(absl::Span<const uint64_t> keys,
+                                absl::Span<const double> priorities, int64_t* updated,
+                                int64_t* ignored);
+
+  // Counts an episode the service rejected, under `reason`.
+  void RecordRejection(const std::string& reason);
+
+  hanabi_sad::ReplayStats Stats() const;
+  int64_t size() const;
+
+  // Wakes every waiting Sample with CANCELLED; later Samples fail at once.
+  void Close();
+
+  // Writes every stored episode, key and priority to `path` atomically (a temporary file,
+  // fsync, rename), tagged with `fingerprint` (what the episodes must match to be restored).
+  absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint) const;
+  // Loads a checkpoint into an empty buffer. NOT_FOUND if there is none; FAILED_PRECONDITION
+  // when it was written for another fingerprint or capacity; DATA_LOSS when it is truncated
+  // or corrupt. On error the buffer stays empty.
+  absl::Status RestoreCheckpoint(const std::string& path, const std::string& fingerprint);
+
+ private:
+  struct Slot {
+    uint64_t key = 0;
+    double priority = 0;
+    std::shared_ptr<const hanabi_sad::Episode> episode;  // null: empty slot
+    int64_t bytes = 0;
+  };
+  static std::string IdentityOf(const hanabi_sad::Episode& e);
+  double Weight(double priority) const;
+  void StoreLocked(uint64_t key, double priority, std::shared_ptr<const hanabi_sad::Episode> e)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  bool ReadyLocked(int batch) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  const ReplayBufferOptions options_;
+  const absl::Time start_ = absl::Now();
+  mutable absl::Mutex mu_;
+  PrioritySumTree tree_ ABSL_GUARDED_BY(mu_);
+  std::vector<Slot> slots_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, uint64_t> index_ ABSL_GUARDED_BY(mu_);
+  std::mt19937_64 rng_ ABSL_GUARDED_BY(mu_);
+  uint64_t next_key_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t size_ ABSL_GUARDED_BY(mu_) = 0;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  // Counters for Stats().
+  int64_t inserted_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t duplicates_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t sampled_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t evicted_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t priority_updates_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t ignored_updates_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t bytes_held_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::flat_hash_map<std::string, int64_t> rejected_ ABSL_GUARDED_BY(mu_);
+  // Rates are measured against the last snapshot older than kRateWindow.
+  mutable absl::Time rate_time_ ABSL_GUARDED_BY(mu_) = start_;
+  mutable int64_t rate_inserted_ ABSL_GUARDED_BY(mu_) = 0;
+  mutable int64_t rate_sampled_ ABSL_GUARDED_BY(mu_) = 0;
+  mutable double insert_rate_ ABSL_GUARDED_BY(mu_) = 0;
+  mutable double sample_rate_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+}  // namespace hanabi::replay
+
+#endif  // HANABI_SAD_REPLAY_SERVER_REPLAY_BUFFER_H_
