@@ -1,1 +1,252 @@
+#include "replay_server/replay_buffer.h"
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <random>
+#include <thread>
+
+#include "common/episode_recorder.h"
+#include "common/run_config.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
+
+namespace hanabi::replay {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Small recorded episodes with a chosen identity and priority.
+class EpisodeSource {
+ public:
+  EpisodeSource() {
+    auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small"});
+    env_ = *CreateEnvironment(config->game(), 5);
+  }
+  std::shared_ptr<const hanabi_sad::Episode> Make(const std::string& actor, uint64_t seq,
+                                                  float priority) {
+    auto e =
+        std::make_shared<hanabi_sad::Episode>(RecordRandomEpisode(env_.get(), &rng_, actor, seq));
+    e->set_initial_priority(priority);
+    return e;
+  }
+
+ private:
+  std::unique_ptr<Environment> env_;
+  std::mt19937_64 rng_{9};
+};
+
+ReplayBufferOptions Options(int64_t capacity, int64_t min_size = 1) {
+  ReplayBufferOptions o;
+  o.capacity = capacity;
+  o.min_size_to_sample = min_size;
+  o.alpha = 0.9;
+  return o;
+}
+
+TEST(ReplayBufferTest, InsertGivesIncreasingKeysAndStoresResendsOnce) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(8));
+  EXPECT_EQ(buffer.Insert(source.Make("a", 0, 1)).key, 0u);
+  EXPECT_EQ(buffer.Insert(source.Make("a", 1, 1)).key, 1u);
+  EXPECT_EQ(buffer.Insert(source.Make("b", 0, 1)).key, 2u);
+  const InsertOutcome again = buffer.Insert(source.Make("a", 1, 1));
+  EXPECT_TRUE(again.duplicate);
+  EXPECT_EQ(again.key, 1u);
+  EXPECT_EQ(buffer.size(), 3);
+  const auto stats = buffer.Stats();
+  EXPECT_EQ(stats.inserted(), 3);
+  EXPECT_EQ(stats.duplicates(), 1);
+  EXPECT_GT(stats.bytes_held(), 0);
+}
+
+TEST(ReplayBufferTest, EvictsTheOldestFirst) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(4));
+  for (uint64_t i = 0; i < 6; ++i) buffer.Insert(source.Make("a", i, 1));
+  EXPECT_EQ(buffer.size(), 4);
+  EXPECT_EQ(buffer.Stats().evicted(), 2);
+  // Keys 0 and 1 are gone: their updates are ignored; 2..5 remain.
+  int64_t updated = 0, ignored = 0;
+  ASSERT_TRUE(buffer.UpdatePriorities({0, 1, 2, 5}, {1, 1, 1, 1}, &updated, &ignored).ok());
+  EXPECT_EQ(updated, 2);
+  EXPECT_EQ(ignored, 2);
+  EXPECT_EQ(buffer.Stats().ignored_priority_updates(), 2);
+  // An evicted episode's identity may be stored again (as a new episode).
+  EXPECT_FALSE(buffer.Insert(source.Make("a", 0, 1)).duplicate);
+  int64_t size = 0;
+  auto sample = buffer.Sample(64, absl::Seconds(1), &size);
+  ASSERT_TRUE(sample.ok());
+  for (const auto& s : *sample) EXPECT_GE(s.key, 3u);
+}
+
+TEST(ReplayBufferTest, ProbabilitiesArePriorityToTheAlphaOverTheTotal) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(8));
+  const double priorities[] = {1.0, 2.0, 4.0, 0.5};
+  for (int i = 0; i < 4; ++i) buffer.Insert(source.Make("a", i, priorities[i]));
+  double total = 0;
+  for (double p : priorities) total += std::pow(p, 0.9);
+  std::map<uint64_t, int> counts;
+  const int draws = 20000;
+  int64_t size = 0;
+  for (int i = 0; i < draws / 16; ++i) {
+    auto sample = buffer.Sample(16, absl::Seconds(1), &size);
+    ASSERT_TRUE(sample.ok());
+    EXPECT_EQ(size, 4);
+    for (const auto& s : *sample) {
+      EXPECT_NEAR(s.probability, std::pow(priorities[s.key], 0.9) / total, 1e-12);
+      ++counts[s.key];
+    }
+  }
+  for (int k = 0; k < 4; ++k) {
+    const double p = std::pow(priorities[k], 0.9) / total;
+    EXPECT_NEAR(counts[k], draws * p, 4 * std::sqrt(draws * p * (1 - p))) << k;
+  }
+  EXPECT_EQ(buffer.Stats().sampled(), draws);
+}
+
+TEST(ReplayBufferTest, UpdatedPrioritiesChangeTheProbabilities) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(8));
+  buffer.Insert(source.Make("a", 0, 1));
+  buffer.Insert(source.Make("a", 1, 1));
+  ASSERT_TRUE(buffer.UpdatePriorities({1}, {3.0}, nullptr, nullptr).ok());
+  auto sample = buffer.Sample(2, absl::Seconds(1), nullptr);
+  ASSERT_TRUE(sample.ok());
+  const double total = 1 + std::pow(3.0, 0.9);
+  for (const auto& s : *sample) {
+    EXPECT_NEAR(s.probability, (s.key == 1 ? std::pow(3.0, 0.9) : 1.0) / total, 1e-12);
+  }
+  EXPECT_THAT(buffer.UpdatePriorities({0}, {-1}, nullptr, nullptr).message(),
+              HasSubstr("must be finite"));
+  EXPECT_THAT(buffer.UpdatePriorities({0}, {NAN}, nullptr, nullptr).message(),
+              HasSubstr("must be finite"));
+  EXPECT_THAT(buffer.UpdatePriorities({0, 1}, {1}, nullptr, nullptr).message(),
+              HasSubstr("2 keys but 1 priorities"));
+}
+
+TEST(ReplayBufferTest, SamplingWaitsForTheMinimumSizeAndCloseWakesIt) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(16, /*min_size=*/3));
+  buffer.Insert(source.Make("a", 0, 1));
+  EXPECT_EQ(buffer.Sample(1, absl::Milliseconds(10), nullptr).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
+  std::thread closer([&] {
+    // The sampler below is waiting (or about to): either way it must come back CANCELLED.
+    buffer.Close();
+  });
+  const auto status = buffer.Sample(1, absl::Seconds(30), nullptr).status();
+  closer.join();
+  EXPECT_EQ(status.code(), absl::StatusCode::kCancelled);
+}
+
+TEST(ReplayBufferTest, SamplingResumesWhenEnoughEpisodesArrive) {
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(16, /*min_size=*/2));
+  buffer.Insert(source.Make("a", 0, 1));
+  std::thread inserter([&] { buffer.Insert(source.Make("a", 1, 1)); });
+  auto sample = buffer.Sample(4, absl::Seconds(30), nullptr);
+  inserter.join();
+  ASSERT_TRUE(sample.ok()) << sample.status();
+  EXPECT_EQ(sample->size(), 4u);
+}
+
+TEST(ReplayBufferTest, SamplesPerInsertCapHoldsSamplingBack) {
+  EpisodeSource source;
+  ReplayBufferOptions o = Options(16);
+  o.max_samples_per_insert = 2;
+  ReplayBuffer buffer(o);
+  buffer.Insert(source.Make("a", 0, 1));
+  ASSERT_TRUE(buffer.Sample(2, absl::Seconds(1), nullptr).ok());
+  EXPECT_EQ(buffer.Sample(1, absl::Milliseconds(10), nullptr).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
+  buffer.Insert(source.Make("a", 1, 1));
+  EXPECT_TRUE(buffer.Sample(2, absl::Seconds(1), nullptr).ok());
+}
+
+TEST(ReplayBufferTest, RejectionsAreCountedByReason) {
+  ReplayBuffer buffer(Options(4));
+  buffer.RecordRejection("num_steps");
+  buffer.RecordRejection("num_steps");
+  buffer.RecordRejection("actions");
+  const auto stats = buffer.Stats();
+  EXPECT_EQ(stats.rejected().at("num_steps"), 2);
+  EXPECT_EQ(stats.rejected().at("actions"), 1);
+}
+
+class CheckpointTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    path_ = ::testing::TempDir() + "/replay_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".ckpt";
+    for (uint64_t i = 0; i < 7; ++i) buffer_.Insert(source_.Make("a", i, 0.5f + i));
+    ASSERT_TRUE(buffer_.UpdatePriorities({6}, {9.0}, nullptr, nullptr).ok());
+    ASSERT_TRUE(buffer_.WriteCheckpoint(path_, "game-A").ok());
+  }
+  std::string ReadFile() {
+    std::ifstream in(path_, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+  void WriteFile(const std::string& data) {
+    std::ofstream(path_, std::ios::binary | std::ios::trunc) << data;
+  }
+
+  EpisodeSource source_;
+  ReplayBuffer buffer_{Options(5)};
+  std::string path_;
+};
+
+TEST_F(CheckpointTest, RoundTripRestoresEpisodesKeysAndPriorities) {
+  ReplayBuffer restored(Options(5));
+  ASSERT_TRUE(restored.RestoreCheckpoint(path_, "game-A").ok());
+  EXPECT_EQ(restored.size(), 5);
+  // Keys continue where they stopped, and resends of stored episodes are still recognised.
+  EXPECT_TRUE(restored.Insert(source_.Make("a", 6, 1)).duplicate);
+  EXPECT_EQ(restored.Insert(source_.Make("a", 7, 1)).key, 7u);
+  auto original = buffer_.Sample(200, absl::Seconds(1), nullptr);
+  ASSERT_TRUE(original.ok());
+  std::map<uint64_t, std::pair<double, std::string>> before;
+  for (const auto& s : *original) before[s.key] = {s.probability, s.episode->SerializeAsString()};
+  ReplayBuffer again(Options(5));
+  ASSERT_TRUE(again.RestoreCheckpoint(path_, "game-A").ok());
+  auto sample = again.Sample(200, absl::Seconds(1), nullptr);
+  ASSERT_TRUE(sample.ok());
+  for (const auto& s : *sample) {
+    ASSERT_TRUE(before.count(s.key)) << s.key;
+    EXPECT_NEAR(s.probability, before[s.key].first, 1e-12);
+    EXPECT_EQ(s.episode->SerializeAsString(), before[s.key].second);
+  }
+  EXPECT_FALSE(std::ifstream(path_ + ".tmp").good()) << "no temporary file left behind";
+}
+
+TEST_F(CheckpointTest, MismatchedCorruptTruncatedAndMissingCheckpointsAreErrors) {
+  ReplayBuffer other_game(Options(5));
+  EXPECT_EQ(other_game.RestoreCheckpoint(path_, "game-B").code(),
+            absl::StatusCode::kFailedPrecondition);
+  ReplayBuffer other_capacity(Options(6));
+  EXPECT_THAT(other_capacity.RestoreCheckpoint(path_, "game-A").message(), HasSubstr("capacity 5"));
+
+  const std::string good = ReadFile();
+  std::string flipped = good;
+  flipped[flipped.size() / 2] ^= 0x40;
+  WriteFile(flipped);
+  ReplayBuffer corrupt(Options(5));
+  EXPECT_EQ(corrupt.RestoreCheckpoint(path_, "game-A").code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(corrupt.size(), 0);
+
+  WriteFile(good.substr(0, good.size() - 100));
+  ReplayBuffer truncated(Options(5));
+  EXPECT_EQ(truncated.RestoreCheckpoint(path_, "game-A").code(), absl::StatusCode::kDataLoss);
+
+  WriteFile("not a checkpoint");
+  EXPECT_THAT(truncated.RestoreCheckpoint(path_, "game-A").message(), HasSubstr("bad magic"));
+
+  ReplayBuffer missing(Options(5));
+  EXPECT_EQ(missing.RestoreCheckpoint(path_ + ".nope", "game-A").code(),
+            absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace hanabi::replay
