@@ -1,6 +1,6 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
-  SOURCES priority_sum_tree.cc episode_validator.cc replay_buffer.cc
+  SOURCES priority_sum_tree.cc episode_validator.cc replay_buffer.cc replay_service.cc
   DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map absl::time
        ZLIB::ZLIB)
 
@@ -12,4 +12,17 @@ add_project_test(priority_sum_tree_test
 add_project_test(replay_buffer_test
   SOURCES replay_buffer_test.cc episode_validator_test.cc
   DEPS hanabi_replay
+  LABELS unit)
+
+add_project_library(hanabi_replay_server
+  SOURCES replay_server.cc
+  DEPS hanabi_replay spdlog::spdlog)
+
+add_project_executable(replay_server
+  SOURCES replay_server_main.cc
+  DEPS hanabi_replay_server absl::flags absl::flags_parse absl::flags_usage)
+
+add_project_test(replay_service_test
+  SOURCES replay_service_test.cc
+  DEPS hanabi_replay_server
   LABELS unit)

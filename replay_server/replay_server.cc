@@ -1,0 +1,135 @@
+#include "replay_server/replay_server.h"
+
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "spdlog/spdlog.h"
+
+namespace hanabi::replay {
+
+std::string ReplayServer::Fingerprint(const hanabi_sad::RunConfig& config) {
+  return config.game().ShortDebugString();
+}
+
+ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape)
+    : config_(config) {
+  ReplayBufferOptions options;
+  options.capacity = config.replay().capacity();
+  options.alpha = config.replay().alpha();
+  options.min_size_to_sample = config.replay().min_size_to_sample();
+  options.max_samples_per_insert = config.replay().max_samples_per_insert();
+  buffer_ = std::make_unique<ReplayBuffer>(options);
+  service_ = std::make_unique<ReplayServiceImpl>(config, shape, buffer_.get());
+}
+
+absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
+    const hanabi_sad::RunConfig& config) {
+  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
+  auto shape = ShapeOf(config.game());
+  if (!shape.ok()) return shape.status();
+  std::unique_ptr<ReplayServer> server(new ReplayServer(config, *shape));
+
+  const std::string& path = config.replay().checkpoint_path();
+  if (!path.empty()) {
+    const absl::Status restored = server->buffer_->RestoreCheckpoint(path, Fingerprint(config));
+    if (restored.ok()) {
+      spdlog::info("restored {} episodes from {}", server->buffer_->size(), path);
+    } else if (absl::IsNotFound(restored)) {
+      spdlog::info("no checkpoint at {} yet; starting empty", path);
+    } else {
+      return restored;
+    }
+  }
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config.replay().listen_address(), grpc::InsecureServerCredentials(),
+                           &server->port_);
+  builder.SetMaxReceiveMessageSize(config.replay().max_message_bytes());
+  builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
+  builder.RegisterService(server->service_.get());
+  server->server_ = builder.BuildAndStart();
+  if (server->server_ == nullptr || server->port_ == 0) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", config.replay().listen_address()));
+  }
+  spdlog::info("replay server listening on port {} (capacity {}, alpha {}, min size {})",
+               server->port_, config.replay().capacity(), config.replay().alpha(),
+               config.replay().min_size_to_sample());
+  server->background_ = std::thread([s = server.get()] { s->BackgroundLoop(); });
+  return server;
+}
+
+ReplayServer::~ReplayServer() {
+  if (auto s = Shutdown(); !s.ok())
+    spdlog::error("replay server shutdown: {}", std::string(s.message()));
+}
+
+absl::Status ReplayServer::Checkpoint() {
+  const std::string& path = config_.replay().checkpoint_path();
+  if (path.empty()) return absl::OkStatus();
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::error_code ec;
+  if (!dir.empty()) std::filesystem::create_directories(dir, ec);
+  const absl::Time start = absl::Now();
+  if (auto s = buffer_->WriteCheckpoint(path, Fingerprint(config_)); !s.ok()) return s;
+  spdlog::info("checkpoint: {} episodes to {} in {:.2f} s", buffer_->size(), path,
+               absl::ToDoubleSeconds(absl::Now() - start));
+  return absl::OkStatus();
+}
+
+void ReplayServer::BackgroundLoop() {
+  const absl::Duration stats_every = absl::Seconds(config_.replay().stats_log_interval_s());
+  const absl::Duration checkpoint_every = absl::Seconds(config_.replay().checkpoint_interval_s());
+  absl::Time next_stats = absl::Now() + stats_every;
+  absl::Time next_checkpoint = absl::Now() + checkpoint_every;
+  absl::MutexLock lock(&mu_);
+  while (true) {
+    const absl::Time wake = std::min(next_stats, next_checkpoint);
+    mu_.AwaitWithDeadline(absl::Condition(&stopping_), wake);
+    if (stopping_) return;
+    mu_.Unlock();
+    const absl::Time now = absl::Now();
+    if (now >= next_stats) {
+      const hanabi_sad::ReplayStats s = buffer_->Stats();
+      std::vector<std::string> rejected;
+      for (const auto& [reason, count] : s.rejected())
+        rejected.push_back(absl::StrCat(reason, "=", count));
+      spdlog::info(
+          "replay: size {}/{} inserted {} sampled {} evicted {} duplicates {} rejected [{}] "
+          "insert {:.1f}/s sample {:.1f}/s held {:.1f} MB samples/insert {:.2f}",
+          s.size(), s.capacity(), s.inserted(), s.sampled(), s.evicted(), s.duplicates(),
+          absl::StrJoin(rejected, " "), s.insert_rate(), s.sample_rate(), s.bytes_held() / 1e6,
+          s.samples_per_insert());
+      next_stats = now + stats_every;
+    }
+    if (now >= next_checkpoint) {
+      if (auto st = Checkpoint(); !st.ok())
+        spdlog::error("checkpoint failed: {}", std::string(st.message()));
+      next_checkpoint = absl::Now() + checkpoint_every;
+    }
+    mu_.Lock();
+  }
+}
+
+absl::Status ReplayServer::Shutdown() {
+  if (stopped_) return absl::OkStatus();
+  stopped_ = true;
+  spdlog::info("replay server stopping");
+  service_->BeginShutdown();
+  buffer_->Close();
+  // Refuses new calls at once; in-flight ones get a moment, then are cancelled.
+  if (server_ != nullptr)
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  {
+    absl::MutexLock lock(&mu_);
+    stopping_ = true;
+  }
+  if (background_.joinable()) background_.join();
+  const absl::Status s = Checkpoint();
+  spdlog::info("replay server stopped");
+  return s;
+}
+
+}  // namespace hanabi::replay

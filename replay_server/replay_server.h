@@ -1,0 +1,58 @@
+// The replay server's life cycle: restore the checkpoint, serve ReplayService and the standard
+// gRPC health service, log a stats line and checkpoint periodically, and shut down cleanly
+// (stop accepting, cancel streams, final checkpoint).
+#ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_SERVER_H_
+#define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVER_H_
+
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "grpcpp/grpcpp.h"
+#include "proto/run_config.pb.h"
+#include "replay_server/replay_buffer.h"
+#include "replay_server/replay_service.h"
+
+namespace hanabi::replay {
+
+class ReplayServer {
+ public:
+  // Validates the config, restores replay.checkpoint_path when it exists, and starts serving
+  // on replay.listen_address (port 0 picks a free port; see port()). A corrupt or mismatched
+  // checkpoint is an error and nothing is started (DATA_LOSS / FAILED_PRECONDITION); so is an
+  // address that cannot be bound (UNAVAILABLE).
+  static absl::StatusOr<std::unique_ptr<ReplayServer>> Create(const hanabi_sad::RunConfig& config);
+
+  ~ReplayServer();
+
+  int port() const { return port_; }
+  ReplayBuffer& buffer() { return *buffer_; }
+
+  // Stops accepting, ends open streams with CANCELLED, joins the background thread and writes
+  // the final checkpoint. Idempotent; the destructor calls it.
+  absl::Status Shutdown();
+
+  // The string a checkpoint is tagged with: the game it holds episodes of.
+  static std::string Fingerprint(const hanabi_sad::RunConfig& config);
+
+ private:
+  ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape);
+  void BackgroundLoop();
+  absl::Status Checkpoint();
+
+  const hanabi_sad::RunConfig config_;
+  std::unique_ptr<ReplayBuffer> buffer_;
+  std::unique_ptr<ReplayServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  absl::Mutex mu_;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  bool stopped_ = false;
+  std::thread background_;
+};
+
+}  // namespace hanabi::replay
+
+#endif  // HANABI_SAD_REPLAY_SERVER_REPLAY_SERVER_H_

@@ -1,0 +1,68 @@
+// replay_server: the prioritized episode replay of a hanabi-sad run.
+#include <csignal>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "common/run_config.h"
+#include "replay_server/replay_server.h"
+#include "spdlog/spdlog.h"
+
+ABSL_FLAG(std::string, config, "", "Run config file (text format, proto/run_config.proto).");
+ABSL_FLAG(std::vector<std::string>, set, {},
+          "Comma-separated field=value overrides of the config, e.g. "
+          "--set=replay.capacity=65536,replay.min_size_to_sample=1000");
+ABSL_FLAG(std::string, listen, "", "Address to listen on (overrides replay.listen_address).");
+ABSL_FLAG(std::string, port_file, "",
+          "Write the port actually bound here once serving (for listen addresses with port 0).");
+
+namespace {
+
+volatile std::sig_atomic_t g_stop = 0;
+void OnSignal(int) { g_stop = 1; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "Serves the prioritized replay of whole episodes over gRPC (ReplayService): actors insert, "
+      "the learner samples and updates priorities.\n  replay_server --config FILE [--set "
+      "field=value,...] [--listen HOST:PORT]\nStops cleanly, with a final checkpoint, on SIGTERM "
+      "or SIGINT.");
+  absl::ParseCommandLine(argc, argv);
+  std::vector<std::string> overrides = absl::GetFlag(FLAGS_set);
+  if (!absl::GetFlag(FLAGS_listen).empty()) {
+    overrides.push_back(absl::StrCat("replay.listen_address=", absl::GetFlag(FLAGS_listen)));
+  }
+  auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), overrides);
+  if (!config.ok()) {
+    spdlog::error("{}", std::string(config.status().message()));
+    return 2;
+  }
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  auto server = hanabi::replay::ReplayServer::Create(*config);
+  if (!server.ok()) {
+    spdlog::error("cannot start: {}", std::string(server.status().message()));
+    return 1;
+  }
+  if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
+    const std::string tmp = path + ".tmp";
+    if (std::FILE* f = std::fopen(tmp.c_str(), "w")) {
+      std::fprintf(f, "%d\n", (*server)->port());
+      std::fclose(f);
+      std::rename(tmp.c_str(), path.c_str());
+    }
+  }
+  while (!g_stop) absl::SleepFor(absl::Milliseconds(100));
+  spdlog::info("signal received");
+  const absl::Status s = (*server)->Shutdown();
+  if (!s.ok()) {
+    spdlog::error("shutdown: {}", std::string(s.message()));
+    return 1;
+  }
+  return 0;
+}

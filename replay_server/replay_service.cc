@@ -1,0 +1,120 @@
+#include "replay_server/replay_service.h"
+
+#include <memory>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "replay_server/episode_validator.h"
+
+namespace hanabi::replay {
+namespace {
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+const grpc::Status kShuttingDown(grpc::StatusCode::CANCELLED, "the replay server is shutting down");
+
+// How long one wait for a sampleable buffer lasts before the stream checks for cancellation.
+constexpr absl::Duration kSampleWaitSlice = absl::Milliseconds(200);
+
+}  // namespace
+
+ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
+                                     ReplayBuffer* buffer)
+    : config_(config), shape_(shape), buffer_(buffer) {}
+
+grpc::Status ReplayServiceImpl::InsertEpisodes(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
+        stream) {
+  hanabi_sad::InsertEpisodesRequest request;
+  hanabi_sad::InsertEpisodesResponse response;
+  while (!shutting_down_ && stream->Read(&request)) {
+    response.Clear();
+    for (hanabi_sad::Episode& episode : *request.mutable_episodes()) {
+      hanabi_sad::InsertResult* result = response.add_results();
+      result->set_actor_id(episode.actor_id());
+      result->set_sequence(episode.sequence());
+      std::string reason;
+      if (absl::Status s = ValidateEpisode(episode, shape_, &reason); !s.ok()) {
+        buffer_->RecordRejection(reason);
+        result->set_error_code(static_cast<int>(s.code()));
+        result->set_error(std::string(s.message()));
+        continue;
+      }
+      const InsertOutcome outcome =
+          buffer_->Insert(std::make_shared<const hanabi_sad::Episode>(std::move(episode)));
+      result->set_key(outcome.key);
+      result->set_duplicate(outcome.duplicate);
+    }
+    if (!stream->Write(response)) break;  // the client went away
+  }
+  if (shutting_down_ || context->IsCancelled()) return kShuttingDown;
+  return grpc::Status::OK;
+}
+
+grpc::Status ReplayServiceImpl::SampleEpisodes(
+    grpc::ServerContext* context, const hanabi_sad::SampleEpisodesRequest* request,
+    grpc::ServerWriter<hanabi_sad::SampleEpisodesResponse>* writer) {
+  if (request->batch_size() < 1) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "batch_size must be at least 1");
+  }
+  if (request->batch_size() > config_.replay().capacity()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("batch_size ", request->batch_size(),
+                                     " exceeds the replay capacity ", config_.replay().capacity()));
+  }
+  int64_t sent = 0;
+  hanabi_sad::SampleEpisodesResponse response;
+  while (request->max_batches() == 0 || sent < request->max_batches()) {
+    if (shutting_down_) return kShuttingDown;
+    if (context->IsCancelled())
+      return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+    int64_t size = 0;
+    auto batch = buffer_->Sample(request->batch_size(), kSampleWaitSlice, &size);
+    if (batch.status().code() == absl::StatusCode::kDeadlineExceeded) continue;
+    if (batch.status().code() == absl::StatusCode::kCancelled) return kShuttingDown;
+    if (!batch.ok()) return ToGrpc(batch.status());
+    // The episodes are shared and immutable: copying them happens outside the buffer's lock.
+    response.Clear();
+    response.set_replay_size(size);
+    for (const SampledEpisode& s : *batch) {
+      hanabi_sad::SampledEpisode* out = response.add_episodes();
+      out->set_key(s.key);
+      out->set_probability(s.probability);
+      *out->mutable_episode() = *s.episode;
+    }
+    if (!writer->Write(response)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
+    ++sent;
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext*,
+                                                 const hanabi_sad::UpdatePrioritiesRequest* request,
+                                                 hanabi_sad::UpdatePrioritiesResponse* response) {
+  if (shutting_down_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "shutting down");
+  int64_t updated = 0;
+  int64_t ignored = 0;
+  const absl::Status s =
+      buffer_->UpdatePriorities(request->keys(), request->priorities(), &updated, &ignored);
+  if (!s.ok()) return ToGrpc(s);
+  response->set_updated(updated);
+  response->set_ignored_evicted(ignored);
+  return grpc::Status::OK;
+}
+
+grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext*, const hanabi_sad::GetStatsRequest*,
+                                         hanabi_sad::GetStatsResponse* response) {
+  *response->mutable_stats() = buffer_->Stats();
+  return grpc::Status::OK;
+}
+
+grpc::Status ReplayServiceImpl::GetConfig(grpc::ServerContext*, const hanabi_sad::GetConfigRequest*,
+                                          hanabi_sad::GetConfigResponse* response) {
+  *response->mutable_config() = config_;
+  return grpc::Status::OK;
+}
+
+}  // namespace hanabi::replay

@@ -1,0 +1,48 @@
+// The gRPC ReplayService (proto/replay_service.proto) over a ReplayBuffer: validates incoming
+// episodes against the run's game, streams sampled batches, applies priority updates.
+// Thread-safe: gRPC calls it from its own threads.
+#ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
+#define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
+
+#include <atomic>
+
+#include "common/run_config.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "replay_server/replay_buffer.h"
+
+namespace hanabi::replay {
+
+class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
+ public:
+  // `buffer` must outlive the service.
+  ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
+                    ReplayBuffer* buffer);
+
+  grpc::Status InsertEpisodes(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
+                               hanabi_sad::InsertEpisodesRequest>* stream) override;
+  grpc::Status SampleEpisodes(
+      grpc::ServerContext* context, const hanabi_sad::SampleEpisodesRequest* request,
+      grpc::ServerWriter<hanabi_sad::SampleEpisodesResponse>* writer) override;
+  grpc::Status UpdatePriorities(grpc::ServerContext* context,
+                                const hanabi_sad::UpdatePrioritiesRequest* request,
+                                hanabi_sad::UpdatePrioritiesResponse* response) override;
+  grpc::Status GetStats(grpc::ServerContext* context, const hanabi_sad::GetStatsRequest* request,
+                        hanabi_sad::GetStatsResponse* response) override;
+  grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
+                         hanabi_sad::GetConfigResponse* response) override;
+
+  // From now on streams end with CANCELLED and new calls are refused with UNAVAILABLE.
+  void BeginShutdown() { shutting_down_ = true; }
+
+ private:
+  const hanabi_sad::RunConfig config_;
+  const GameShape shape_;
+  ReplayBuffer* buffer_;
+  std::atomic<bool> shutting_down_{false};
+};
+
+}  // namespace hanabi::replay
+
+#endif  // HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
