@@ -1,7 +1,8 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
   SOURCES priority_sum_tree.cc episode_validator.cc replay_buffer.cc replay_service.cc
-  DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map absl::time
+  DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map
+       absl::flat_hash_set absl::cleanup absl::time
        ZLIB::ZLIB)
 
 add_project_test(priority_sum_tree_test

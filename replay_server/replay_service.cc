@@ -3,6 +3,7 @@
 #include <memory>
 #include <utility>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "replay_server/episode_validator.h"
 
@@ -24,10 +25,30 @@ ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const 
                                      ReplayBuffer* buffer)
     : config_(config), shape_(shape), buffer_(buffer) {}
 
+void ReplayServiceImpl::BeginShutdown() {
+  absl::MutexLock lock(&streams_mu_);
+  shutting_down_ = true;
+  for (grpc::ServerContext* context : streams_) context->TryCancel();
+}
+
+bool ReplayServiceImpl::Track(grpc::ServerContext* context) {
+  absl::MutexLock lock(&streams_mu_);
+  if (shutting_down_) return false;
+  streams_.insert(context);
+  return true;
+}
+
+void ReplayServiceImpl::Untrack(grpc::ServerContext* context) {
+  absl::MutexLock lock(&streams_mu_);
+  streams_.erase(context);
+}
+
 grpc::Status ReplayServiceImpl::InsertEpisodes(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
         stream) {
+  if (!Track(context)) return kShuttingDown;
+  absl::Cleanup untrack = [this, context] { Untrack(context); };
   hanabi_sad::InsertEpisodesRequest request;
   hanabi_sad::InsertEpisodesResponse response;
   while (!shutting_down_ && stream->Read(&request)) {
@@ -65,6 +86,8 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
                         absl::StrCat("batch_size ", request->batch_size(),
                                      " exceeds the replay capacity ", config_.replay().capacity()));
   }
+  if (!Track(context)) return kShuttingDown;
+  absl::Cleanup untrack = [this, context] { Untrack(context); };
   int64_t sent = 0;
   hanabi_sad::SampleEpisodesResponse response;
   while (request->max_batches() == 0 || sent < request->max_batches()) {

@@ -6,6 +6,8 @@
 
 #include <atomic>
 
+#include "absl/container/flat_hash_set.h"
+#include "absl/synchronization/mutex.h"
 #include "common/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "replay_server/replay_buffer.h"
@@ -33,14 +35,21 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override;
 
-  // From now on streams end with CANCELLED and new calls are refused with UNAVAILABLE.
-  void BeginShutdown() { shutting_down_ = true; }
+  // From now on open streams end with CANCELLED (woken at once, also from a blocking read)
+  // and new calls are refused.
+  void BeginShutdown();
 
  private:
+  // Registers a streaming call so BeginShutdown can cancel it; false when already shutting down.
+  bool Track(grpc::ServerContext* context);
+  void Untrack(grpc::ServerContext* context);
+
   const hanabi_sad::RunConfig config_;
   const GameShape shape_;
   ReplayBuffer* buffer_;
   std::atomic<bool> shutting_down_{false};
+  absl::Mutex streams_mu_;
+  absl::flat_hash_set<grpc::ServerContext*> streams_ ABSL_GUARDED_BY(streams_mu_);
 };
 
 }  // namespace hanabi::replay

@@ -1,1 +1,251 @@
+// ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
+#include <memory>
+#include <random>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include "common/episode_recorder.h"
+#include "gmock/gmock.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
 #include "gtest/gtest.h"
+#include "replay_server/replay_server.h"
+
+namespace hanabi::replay {
+namespace {
+
+using hanabi_sad::InsertEpisodesRequest;
+using hanabi_sad::InsertEpisodesResponse;
+using ::testing::HasSubstr;
+
+class ReplayServiceTest : public ::testing::Test {
+ protected:
+  void Start(const std::vector<std::string>& overrides) {
+    std::vector<std::string> all = {"game.preset=Hanabi-Very-Small", "replay.capacity=64",
+                                    "replay.min_size_to_sample=4",
+                                    "replay.listen_address=127.0.0.1:0"};
+    all.insert(all.end(), overrides.begin(), overrides.end());
+    auto config = ResolveRunConfig("", all);
+    ASSERT_TRUE(config.ok()) << config.status();
+    config_ = *config;
+    auto server = ReplayServer::Create(config_);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = *std::move(server);
+    channel_ = grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
+                                   grpc::InsecureChannelCredentials());
+    stub_ = hanabi_sad::ReplayService::NewStub(channel_);
+    env_ = *CreateEnvironment(config_.game(), 11);
+  }
+  void SetUp() override { Start({}); }
+
+  hanabi_sad::Episode Make(const std::string& actor, uint64_t seq) {
+    return RecordRandomEpisode(env_.get(), &rng_, actor, seq);
+  }
+
+  // Inserts over one stream, one request per call to `batches`, returning every result.
+  std::vector<hanabi_sad::InsertResult> Insert(
+      const std::vector<std::vector<hanabi_sad::Episode>>& batches) {
+    grpc::ClientContext context;
+    auto stream = stub_->InsertEpisodes(&context);
+    std::vector<hanabi_sad::InsertResult> results;
+    for (const auto& batch : batches) {
+      InsertEpisodesRequest request;
+      for (const auto& e : batch) *request.add_episodes() = e;
+      EXPECT_TRUE(stream->Write(request));
+      InsertEpisodesResponse response;
+      EXPECT_TRUE(stream->Read(&response));
+      EXPECT_EQ(response.results_size(), static_cast<int>(batch.size()));
+      results.insert(results.end(), response.results().begin(), response.results().end());
+    }
+    stream->WritesDone();
+    EXPECT_TRUE(stream->Finish().ok());
+    return results;
+  }
+
+  hanabi_sad::ReplayStats Stats() {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatsResponse response;
+    EXPECT_TRUE(stub_->GetStats(&context, {}, &response).ok());
+    return response.stats();
+  }
+
+  hanabi_sad::RunConfig config_;
+  std::unique_ptr<ReplayServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<hanabi_sad::ReplayService::Stub> stub_;
+  std::unique_ptr<Environment> env_;
+  std::mt19937_64 rng_{5};
+};
+
+TEST_F(ReplayServiceTest, InsertAcknowledgesEveryEpisodeWithItsKey) {
+  const auto results = Insert({{Make("a", 0), Make("a", 1)}, {Make("a", 2)}});
+  ASSERT_EQ(results.size(), 3u);
+  for (uint64_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(results[i].key(), i);
+    EXPECT_EQ(results[i].sequence(), i);
+    EXPECT_FALSE(results[i].duplicate());
+    EXPECT_EQ(results[i].error_code(), 0);
+  }
+  EXPECT_EQ(Stats().size(), 3);
+}
+
+TEST_F(ReplayServiceTest, ResendAfterReconnectIsNotStoredTwice) {
+  const hanabi_sad::Episode e0 = Make("a", 0), e1 = Make("a", 1);
+  Insert({{e0, e1}});
+  const auto again = Insert({{e1, Make("a", 2)}});  // a new stream, as after a reconnect
+  EXPECT_TRUE(again[0].duplicate());
+  EXPECT_EQ(again[0].key(), 1u);
+  EXPECT_FALSE(again[1].duplicate());
+  const auto stats = Stats();
+  EXPECT_EQ(stats.size(), 3);
+  EXPECT_EQ(stats.duplicates(), 1);
+}
+
+TEST_F(ReplayServiceTest, InvalidEpisodesAreRejectedAloneAndCounted) {
+  hanabi_sad::Episode bad = Make("a", 1);
+  bad.set_num_steps(500);
+  hanabi_sad::Episode wrong_players = Make("a", 2);
+  wrong_players.set_num_players(4);
+  const auto results = Insert({{Make("a", 0), bad, wrong_players}});
+  EXPECT_EQ(results[0].error_code(), 0);
+  EXPECT_EQ(results[1].error_code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_THAT(results[1].error(), HasSubstr("num_steps"));
+  EXPECT_THAT(results[2].error(), HasSubstr("players"));
+  const auto stats = Stats();
+  EXPECT_EQ(stats.size(), 1);
+  EXPECT_EQ(stats.rejected().at("num_steps"), 1);
+  EXPECT_EQ(stats.rejected().at("num_players"), 1);
+}
+
+TEST_F(ReplayServiceTest, SamplingStreamsBatchesWithProbabilitiesAndSize) {
+  std::vector<hanabi_sad::Episode> batch;
+  for (uint64_t i = 0; i < 6; ++i) batch.push_back(Make("a", i));
+  Insert({batch});
+  grpc::ClientContext context;
+  hanabi_sad::SampleEpisodesRequest request;
+  request.set_batch_size(5);
+  request.set_max_batches(3);
+  auto reader = stub_->SampleEpisodes(&context, request);
+  hanabi_sad::SampleEpisodesResponse response;
+  int batches = 0;
+  while (reader->Read(&response)) {
+    ++batches;
+    EXPECT_EQ(response.episodes_size(), 5);
+    EXPECT_EQ(response.replay_size(), 6);
+    for (const auto& s : response.episodes()) {
+      EXPECT_LT(s.key(), 6u);
+      EXPECT_GT(s.probability(), 0.0);
+      EXPECT_EQ(s.episode().actor_id(), "a");
+      EXPECT_EQ(s.episode().sequence(), s.key());
+    }
+  }
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(batches, 3);
+
+  grpc::ClientContext bad_context;
+  request.set_batch_size(0);
+  auto bad = stub_->SampleEpisodes(&bad_context, request);
+  while (bad->Read(&response)) {
+  }
+  EXPECT_EQ(bad->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(ReplayServiceTest, PriorityUpdatesIgnoreEvictedKeysAndRejectBadInput) {
+  Insert({{Make("a", 0), Make("a", 1)}});
+  grpc::ClientContext context;
+  hanabi_sad::UpdatePrioritiesRequest request;
+  for (uint64_t k : {0, 1, 99}) request.add_keys(k);
+  for (double p : {2.0, 0.5, 1.0}) request.add_priorities(p);
+  hanabi_sad::UpdatePrioritiesResponse response;
+  ASSERT_TRUE(stub_->UpdatePriorities(&context, request, &response).ok());
+  EXPECT_EQ(response.updated(), 2);
+  EXPECT_EQ(response.ignored_evicted(), 1);
+
+  grpc::ClientContext bad_context;
+  request.add_keys(5);
+  const grpc::Status bad = stub_->UpdatePriorities(&bad_context, request, &response);
+  EXPECT_EQ(bad.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(bad.error_message(), HasSubstr("4 keys but 3 priorities"));
+}
+
+TEST_F(ReplayServiceTest, ManyConcurrentWritersAllLand) {
+  constexpr int kWriters = 8;
+  constexpr int kEach = 6;
+  std::vector<std::vector<hanabi_sad::Episode>> episodes(kWriters);
+  for (int w = 0; w < kWriters; ++w) {
+    for (int i = 0; i < kEach; ++i) episodes[w].push_back(Make(absl::StrCat("w", w), i));
+  }
+  std::vector<std::vector<hanabi_sad::InsertResult>> results(kWriters);
+  std::vector<std::thread> threads;
+  for (int w = 0; w < kWriters; ++w) {
+    threads.emplace_back([&, w] {
+      for (const auto& e : episodes[w]) {
+        auto r = Insert({{e}});
+        results[w].insert(results[w].end(), r.begin(), r.end());
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  std::set<uint64_t> keys;
+  for (const auto& r : results) {
+    for (const auto& result : r) keys.insert(result.key());
+  }
+  EXPECT_EQ(keys.size(), static_cast<size_t>(kWriters * kEach));
+  EXPECT_EQ(Stats().size(), kWriters * kEach);
+}
+
+TEST_F(ReplayServiceTest, ShutdownEndsOpenStreamsWithCancelled) {
+  Insert({{Make("a", 0)}});  // below min_size_to_sample: the sampler below waits
+  grpc::ClientContext sample_context, insert_context;
+  hanabi_sad::SampleEpisodesRequest request;
+  request.set_batch_size(2);
+  auto sampler = stub_->SampleEpisodes(&sample_context, request);
+  auto inserter = stub_->InsertEpisodes(&insert_context);
+  InsertEpisodesRequest insert;
+  *insert.add_episodes() = Make("a", 1);
+  ASSERT_TRUE(inserter->Write(insert));
+  InsertEpisodesResponse ack;
+  ASSERT_TRUE(inserter->Read(&ack));
+  ASSERT_TRUE(server_->Shutdown().ok());
+  hanabi_sad::SampleEpisodesResponse response;
+  EXPECT_FALSE(sampler->Read(&response));
+  EXPECT_EQ(sampler->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_FALSE(inserter->Read(&ack));
+  EXPECT_EQ(inserter->Finish().error_code(), grpc::StatusCode::CANCELLED);
+}
+
+TEST_F(ReplayServiceTest, ServesItsConfigAndTheHealthService) {
+  grpc::ClientContext context;
+  hanabi_sad::GetConfigResponse response;
+  ASSERT_TRUE(stub_->GetConfig(&context, {}, &response).ok());
+  EXPECT_EQ(response.config().game().preset(), "Hanabi-Very-Small");
+  EXPECT_EQ(response.config().replay().capacity(), 64);
+  EXPECT_EQ(Stats().capacity(), 64);
+  EXPECT_TRUE(
+      channel_->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(5)));
+}
+
+TEST_F(ReplayServiceTest, RestartRestoresEveryEpisodeAndPriority) {
+  const std::string path = ::testing::TempDir() + "/service_restart.ckpt";
+  std::remove(path.c_str());
+  server_.reset();
+  Start({"replay.checkpoint_path=" + path});
+  Insert({{Make("a", 0), Make("a", 1), Make("a", 2), Make("a", 3)}});
+  ASSERT_TRUE(server_->Shutdown().ok());
+  server_.reset();
+  Start({"replay.checkpoint_path=" + path});
+  EXPECT_EQ(Stats().size(), 4);
+  EXPECT_TRUE(Insert({{Make("a", 3)}})[0].duplicate());
+  // Another game refuses the checkpoint and does not start.
+  server_.reset();
+  auto other = ResolveRunConfig(
+      "", {"game.preset=Hanabi-Small", "replay.capacity=64", "replay.min_size_to_sample=4",
+           "replay.listen_address=127.0.0.1:0", "replay.checkpoint_path=" + path});
+  ASSERT_TRUE(other.ok());
+  auto refused = ReplayServer::Create(*other);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+}  // namespace
+}  // namespace hanabi::replay
