@@ -27,3 +27,9 @@ add_project_test(replay_service_test
   SOURCES replay_service_test.cc
   DEPS hanabi_replay_server
   LABELS unit)
+
+add_project_executable(replay_bench
+  SOURCES replay_bench_main.cc
+  DEPS hanabi_run_config hanabi_proto hanabi_test_support absl::flags absl::flags_parse
+       absl::flags_usage)
+add_dependencies(replay_bench replay_server)
