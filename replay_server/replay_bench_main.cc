@@ -79,7 +79,8 @@ int64_t ResidentBytes(pid_t pid) {
   while (std::getline(in, line)) {
     if (line.rfind("VmRSS:", 0) == 0) {
       int64_t kb = 0;
-      (void)absl::SimpleAtoi(absl::StripAsciiWhitespace(absl::StripSuffix(line.substr(6), "kB")), &kb);
+      (void)absl::SimpleAtoi(absl::StripAsciiWhitespace(absl::StripSuffix(line.substr(6), "kB")),
+                             &kb);
       return kb * 1024;
     }
   }
@@ -240,7 +241,7 @@ int main(int argc, char** argv) {
       "  \"server_exit_code\": %d\n}\n",
       steps / pool.size(), bytes / pool.size(), insert_1, insert_8, batches_per_s, batch,
       latency_ms[latency_ms.size() / 2], latency_ms[latency_ms.size() * 99 / 100],
-      static_cast<long long>(size), size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0,
-      code.ok() ? *code : -1);
+      static_cast<long long>(size),
+      size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0, code.ok() ? *code : -1);
   return 0;
 }

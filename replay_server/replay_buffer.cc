@@ -51,34 +51,34 @@ double ReplayBuffer::Weight(double priority) const {
 }
 
 void ReplayBuffer::StoreLocked(uint64_t key, double priority,
-                               std::shared_ptr<const hanabi_sad::Episode> e) {
+                               std::shared_ptr<const StoredEpisode> e) {
   const int slot = static_cast<int>(key % options_.capacity);
   Slot& s = slots_[slot];
   if (s.episode != nullptr) {
-    index_.erase(IdentityOf(*s.episode));
+    index_.erase(IdentityOf(s.episode->rest));
     bytes_held_ -= s.bytes;
     ++evicted_;
     --size_;
   }
   s.key = key;
   s.priority = priority;
-  s.bytes = static_cast<int64_t>(e->ByteSizeLong());
-  index_[IdentityOf(*e)] = key;
+  s.bytes = e->bytes;
+  index_[IdentityOf(e->rest)] = key;
   s.episode = std::move(e);
   bytes_held_ += s.bytes;
   ++size_;
   (void)tree_.Set(slot, Weight(priority));  // a valid slot and a finite weight >= 0
 }
 
-InsertOutcome ReplayBuffer::Insert(std::shared_ptr<const hanabi_sad::Episode> episode) {
-  const std::string identity = IdentityOf(*episode);
+InsertOutcome ReplayBuffer::Insert(std::shared_ptr<const StoredEpisode> episode) {
+  const std::string identity = IdentityOf(episode->rest);
   absl::MutexLock lock(&mu_);
   if (auto it = index_.find(identity); it != index_.end()) {
     ++duplicates_;
     return {it->second, true};
   }
   const uint64_t key = next_key_++;
-  const double priority = episode->initial_priority();
+  const double priority = episode->rest.initial_priority();
   StoreLocked(key, priority, std::move(episode));
   ++inserted_;
   return {key, false};
@@ -221,8 +221,7 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
   Put<uint64_t>(&data, entries.size());
   std::string bytes;
   for (const Slot& s : entries) {
-    bytes.clear();
-    s.episode->SerializeToString(&bytes);
+    bytes = s.episode->Serialize();
     Put<uint64_t>(&data, s.key);
     Put<double>(&data, s.priority);
     Put<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
@@ -298,7 +297,7 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   struct Entry {
     uint64_t key;
     double priority;
-    std::shared_ptr<hanabi_sad::Episode> episode;
+    std::shared_ptr<const StoredEpisode> episode;
   };
   std::vector<Entry> entries;
   entries.reserve(count);
@@ -309,10 +308,9 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
         in_view.size() < len) {
       return corrupt(absl::StrCat("entry ", i, " of ", count, " is cut short"));
     }
-    e.episode = std::make_shared<hanabi_sad::Episode>();
-    if (!e.episode->ParseFromArray(in_view.data(), static_cast<int>(len))) {
-      return corrupt(absl::StrCat("entry ", i, " does not parse"));
-    }
+    auto parsed = StoredEpisode::Parse(std::string(in_view.substr(0, len)));
+    if (!parsed.ok()) return corrupt(absl::StrCat("entry ", i, ": ", parsed.status().message()));
+    e.episode = *std::move(parsed);
     in_view.remove_prefix(len);
     if (e.key >= next_key || !std::isfinite(e.priority) || e.priority < 0) {
       return corrupt(absl::StrCat("entry ", i, " has an impossible key or priority"));

@@ -25,6 +25,7 @@
 #include "proto/episode.pb.h"
 #include "proto/replay_service.pb.h"
 #include "replay_server/priority_sum_tree.h"
+#include "replay_server/stored_episode.h"
 
 namespace hanabi::replay {
 
@@ -39,7 +40,7 @@ struct ReplayBufferOptions {
 struct SampledEpisode {
   uint64_t key = 0;
   double probability = 0;
-  std::shared_ptr<const hanabi_sad::Episode> episode;
+  std::shared_ptr<const StoredEpisode> episode;
 };
 
 struct InsertOutcome {
@@ -52,7 +53,7 @@ class ReplayBuffer {
   explicit ReplayBuffer(const ReplayBufferOptions& options);
 
   // Stores a validated episode with its initial priority, evicting the oldest when full.
-  InsertOutcome Insert(std::shared_ptr<const hanabi_sad::Episode> episode);
+  InsertOutcome Insert(std::shared_ptr<const StoredEpisode> episode);
 
   // Draws `batch` episodes. Waits while fewer than min_size_to_sample are stored or the
   // samples-per-insert cap is reached: DEADLINE_EXCEEDED once `timeout` has passed,
@@ -88,12 +89,12 @@ class ReplayBuffer {
   struct Slot {
     uint64_t key = 0;
     double priority = 0;
-    std::shared_ptr<const hanabi_sad::Episode> episode;  // null: empty slot
+    std::shared_ptr<const StoredEpisode> episode;  // null: empty slot
     int64_t bytes = 0;
   };
   static std::string IdentityOf(const hanabi_sad::Episode& e);
   double Weight(double priority) const;
-  void StoreLocked(uint64_t key, double priority, std::shared_ptr<const hanabi_sad::Episode> e)
+  void StoreLocked(uint64_t key, double priority, std::shared_ptr<const StoredEpisode> e)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool ReadyLocked(int batch) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 

@@ -24,12 +24,11 @@ class EpisodeSource {
     auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small"});
     env_ = *CreateEnvironment(config->game(), 5);
   }
-  std::shared_ptr<const hanabi_sad::Episode> Make(const std::string& actor, uint64_t seq,
-                                                  float priority) {
-    auto e =
-        std::make_shared<hanabi_sad::Episode>(RecordRandomEpisode(env_.get(), &rng_, actor, seq));
-    e->set_initial_priority(priority);
-    return e;
+  std::shared_ptr<const StoredEpisode> Make(const std::string& actor, uint64_t seq,
+                                            float priority) {
+    hanabi_sad::Episode e = RecordRandomEpisode(env_.get(), &rng_, actor, seq);
+    e.set_initial_priority(priority);
+    return StoredEpisode::Compact(std::move(e));
   }
 
  private:
@@ -208,7 +207,7 @@ TEST_F(CheckpointTest, RoundTripRestoresEpisodesKeysAndPriorities) {
   auto original = buffer_.Sample(200, absl::Seconds(1), nullptr);
   ASSERT_TRUE(original.ok());
   std::map<uint64_t, std::pair<double, std::string>> before;
-  for (const auto& s : *original) before[s.key] = {s.probability, s.episode->SerializeAsString()};
+  for (const auto& s : *original) before[s.key] = {s.probability, s.episode->Serialize()};
   ReplayBuffer again(Options(5));
   ASSERT_TRUE(again.RestoreCheckpoint(path_, "game-A").ok());
   auto sample = again.Sample(200, absl::Seconds(1), nullptr);
@@ -216,7 +215,7 @@ TEST_F(CheckpointTest, RoundTripRestoresEpisodesKeysAndPriorities) {
   for (const auto& s : *sample) {
     ASSERT_TRUE(before.count(s.key)) << s.key;
     EXPECT_NEAR(s.probability, before[s.key].first, 1e-12);
-    EXPECT_EQ(s.episode->SerializeAsString(), before[s.key].second);
+    EXPECT_EQ(s.episode->Serialize(), before[s.key].second);
   }
   EXPECT_FALSE(std::ifstream(path_ + ".tmp").good()) << "no temporary file left behind";
 }

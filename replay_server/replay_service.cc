@@ -64,8 +64,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
         result->set_error(std::string(s.message()));
         continue;
       }
-      const InsertOutcome outcome =
-          buffer_->Insert(std::make_shared<const hanabi_sad::Episode>(std::move(episode)));
+      const InsertOutcome outcome = buffer_->Insert(StoredEpisode::Compact(std::move(episode)));
       result->set_key(outcome.key);
       result->set_duplicate(outcome.duplicate);
     }
@@ -106,7 +105,7 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
       hanabi_sad::SampledEpisode* out = response.add_episodes();
       out->set_key(s.key);
       out->set_probability(s.probability);
-      *out->mutable_episode() = *s.episode;
+      s.episode->Expand(out->mutable_episode());
     }
     if (!writer->Write(response)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
     ++sent;
