@@ -1,10 +1,12 @@
 // ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
+#include <atomic>
 #include <memory>
 #include <random>
 #include <set>
 #include <thread>
 #include <vector>
 
+#include "absl/synchronization/barrier.h"
 #include "common/episode_recorder.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
@@ -22,7 +24,7 @@ using ::testing::HasSubstr;
 class ReplayServiceTest : public ::testing::Test {
  protected:
   void Start(const std::vector<std::string>& overrides) {
-    std::vector<std::string> all = {"game.preset=Hanabi-Very-Small", "replay.capacity=64",
+    std::vector<std::string> all = {"game.preset=Hanabi-Very-Small", "replay.capacity=128",
                                     "replay.min_size_to_sample=4",
                                     "replay.listen_address=127.0.0.1:0"};
     all.insert(all.end(), overrides.begin(), overrides.end());
@@ -195,6 +197,54 @@ TEST_F(ReplayServiceTest, ManyConcurrentWritersAllLand) {
   EXPECT_EQ(Stats().size(), kWriters * kEach);
 }
 
+TEST_F(ReplayServiceTest, SixtyFourOpenInsertStreamsWhileTheLearnerSamples) {
+  Insert({{Make("seed", 0), Make("seed", 1), Make("seed", 2), Make("seed", 3)}});
+  constexpr int kStreams = 64;
+  std::vector<hanabi_sad::Episode> episodes;
+  for (int i = 0; i < kStreams; ++i) episodes.push_back(Make(absl::StrCat("actor", i), 0));
+  std::atomic<bool> inserting{true};
+  std::atomic<int> batches{0};
+  grpc::ClientContext sample_context;
+  std::thread sampler([&] {
+    hanabi_sad::SampleEpisodesRequest request;
+    request.set_batch_size(8);
+    auto reader = stub_->SampleEpisodes(&sample_context, request);
+    hanabi_sad::SampleEpisodesResponse response;
+    while (inserting && reader->Read(&response)) ++batches;
+    sample_context.TryCancel();
+    while (reader->Read(&response)) {
+    }
+    reader->Finish();
+  });
+  // Every stream is open before any of them writes.
+  auto* opened = new absl::Barrier(kStreams);  // deleted by the thread Block() picks
+  std::atomic<int> acked{0};
+  std::vector<std::thread> actors;
+  for (int i = 0; i < kStreams; ++i) {
+    actors.emplace_back([&, i] {
+      grpc::ClientContext context;
+      auto stream = stub_->InsertEpisodes(&context);
+      if (opened->Block()) delete opened;
+      InsertEpisodesRequest request;
+      *request.add_episodes() = episodes[i];
+      InsertEpisodesResponse response;
+      if (stream->Write(request) && stream->Read(&response) &&
+          response.results(0).error_code() == 0) {
+        ++acked;
+      }
+      stream->WritesDone();
+      EXPECT_TRUE(stream->Finish().ok());
+    });
+  }
+  for (auto& t : actors) t.join();
+  const int batches_during_inserts = batches;
+  inserting = false;
+  sampler.join();
+  EXPECT_EQ(acked, kStreams);
+  EXPECT_EQ(Stats().size(), kStreams + 4);
+  EXPECT_GT(batches_during_inserts, 0) << "inserts must not stall sampling";
+}
+
 TEST_F(ReplayServiceTest, ShutdownEndsOpenStreamsWithCancelled) {
   Insert({{Make("a", 0)}});  // below min_size_to_sample: the sampler below waits
   grpc::ClientContext sample_context, insert_context;
@@ -220,8 +270,8 @@ TEST_F(ReplayServiceTest, ServesItsConfigAndTheHealthService) {
   hanabi_sad::GetConfigResponse response;
   ASSERT_TRUE(stub_->GetConfig(&context, {}, &response).ok());
   EXPECT_EQ(response.config().game().preset(), "Hanabi-Very-Small");
-  EXPECT_EQ(response.config().replay().capacity(), 64);
-  EXPECT_EQ(Stats().capacity(), 64);
+  EXPECT_EQ(response.config().replay().capacity(), 128);
+  EXPECT_EQ(Stats().capacity(), 128);
   EXPECT_TRUE(
       channel_->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(5)));
 }
@@ -240,7 +290,7 @@ TEST_F(ReplayServiceTest, RestartRestoresEveryEpisodeAndPriority) {
   // Another game refuses the checkpoint and does not start.
   server_.reset();
   auto other = ResolveRunConfig(
-      "", {"game.preset=Hanabi-Small", "replay.capacity=64", "replay.min_size_to_sample=4",
+      "", {"game.preset=Hanabi-Small", "replay.capacity=128", "replay.min_size_to_sample=4",
            "replay.listen_address=127.0.0.1:0", "replay.checkpoint_path=" + path});
   ASSERT_TRUE(other.ok());
   auto refused = ReplayServer::Create(*other);
