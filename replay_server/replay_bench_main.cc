@@ -90,7 +90,8 @@ int64_t ResidentBytes(pid_t pid) {
 // Inserts `count` episodes from the pool over `streams` concurrent streams, pipelined:
 // each stream's writer runs ahead of its acknowledgement reader. Returns episodes/s.
 double InsertRate(hanabi_sad::ReplayService::Stub* stub, const std::vector<Episode>& pool,
-                  int streams, int64_t count, std::atomic<uint64_t>* next_sequence) {
+                  int streams, int64_t count, std::atomic<uint64_t>* next_sequence,
+                  std::atomic<int64_t>* rejected) {
   constexpr int kPerRequest = 8;
   const absl::Time start = absl::Now();
   std::vector<std::thread> threads;
@@ -103,6 +104,7 @@ double InsertRate(hanabi_sad::ReplayService::Stub* stub, const std::vector<Episo
       std::thread reader([&] {
         hanabi_sad::InsertEpisodesResponse response;
         for (int64_t r = 0; r < requests && stream->Read(&response); ++r) {
+          for (const auto& result : response.results()) *rejected += result.error_code() != 0;
         }
       });
       int64_t sent = 0;
@@ -160,17 +162,7 @@ int main(int argc, char** argv) {
   args.SetMaxReceiveMessageSize(64 << 20);
   auto stub = hanabi_sad::ReplayService::NewStub(
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
-  pid_t server_pid = 0;
-  {
-    // The server is our child; find its pid through /proc for the memory figure.
-    for (const auto& entry : std::filesystem::directory_iterator("/proc")) {
-      int pid = 0;
-      if (!absl::SimpleAtoi(entry.path().filename().string(), &pid)) continue;
-      std::ifstream cmd(entry.path() / "cmdline");
-      std::string text((std::istreambuf_iterator<char>(cmd)), {});
-      if (text.find(port_file) != std::string::npos) server_pid = pid;
-    }
-  }
+  const pid_t server_pid = child->pid();
 
   hanabi::HanabiEnvOptions options;
   options.params.players = 2;
@@ -186,11 +178,12 @@ int main(int argc, char** argv) {
   }
   const int64_t base_rss = ResidentBytes(server_pid);
   std::atomic<uint64_t> sequence{0};
+  std::atomic<int64_t> rejected{0};
   const int rate_episodes = absl::GetFlag(FLAGS_rate_episodes);
-  const double insert_1 = InsertRate(stub.get(), pool, 1, rate_episodes, &sequence);
-  const double insert_8 = InsertRate(stub.get(), pool, 8, rate_episodes, &sequence);
+  const double insert_1 = InsertRate(stub.get(), pool, 1, rate_episodes, &sequence, &rejected);
+  const double insert_8 = InsertRate(stub.get(), pool, 8, rate_episodes, &sequence, &rejected);
   const int64_t remaining = capacity - static_cast<int64_t>(sequence.load());
-  if (remaining > 0) InsertRate(stub.get(), pool, 8, remaining, &sequence);
+  if (remaining > 0) InsertRate(stub.get(), pool, 8, remaining, &sequence, &rejected);
   hanabi_sad::GetStatsResponse stats;
   {
     grpc::ClientContext context;
@@ -238,10 +231,11 @@ int main(int argc, char** argv) {
       "  \"sample_batches_per_s\": %.1f,\n  \"sample_batch_size\": %d,\n"
       "  \"sample_latency_ms_p50\": %.2f,\n  \"sample_latency_ms_p99\": %.2f,\n"
       "  \"stored_episodes\": %lld,\n  \"resident_bytes_per_stored_episode\": %.0f,\n"
-      "  \"server_exit_code\": %d\n}\n",
+      "  \"rejected_inserts\": %lld,\n  \"server_exit_code\": %d\n}\n",
       steps / pool.size(), bytes / pool.size(), insert_1, insert_8, batches_per_s, batch,
       latency_ms[latency_ms.size() / 2], latency_ms[latency_ms.size() * 99 / 100],
       static_cast<long long>(size),
-      size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0, code.ok() ? *code : -1);
+      size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0,
+      static_cast<long long>(rejected.load()), code.ok() ? *code : -1);
   return 0;
 }

@@ -27,6 +27,7 @@ class ChildProcess {
   // is still running after `timeout`.
   absl::StatusOr<int> Wait(absl::Duration timeout);
   bool running() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
 
  private:
   explicit ChildProcess(pid_t pid) : pid_(pid) {}
