@@ -35,3 +35,17 @@ add_project_test(run_config_test
   DEPS hanabi_run_config
   LABELS unit)
 target_compile_definitions(run_config_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The recurrent Q-network (LibTorch), shared by the actor and the learner.
+add_project_library(hanabi_r2d2_net
+  SOURCES r2d2_net.cc
+  DEPS torch absl::status absl::statusor absl::strings)
+
+add_project_test(r2d2_net_test
+  SOURCES r2d2_net_test.cc
+  DEPS hanabi_r2d2_net
+  LABELS unit)
+
+add_project_executable(r2d2_net_benchmark
+  SOURCES r2d2_net_benchmark.cc
+  DEPS hanabi_r2d2_net benchmark::benchmark)

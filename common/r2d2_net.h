@@ -1,0 +1,79 @@
+// The recurrent Q-network of the SAD paper (R2D2-style, its appendix): Linear(obs, 512) + ReLU,
+// a 2-layer LSTM of 512 units, dueling heads (value Linear(512, 1), advantage Linear(512, A),
+// Q = V + A - mean(A)) and, for SAD + aux, a head Linear(512, slots * 3) predicting each own
+// card's status (playable / discardable / unknown). Sizes are options; the paper's are the
+// defaults. Shared by the actor and the learner.
+//
+// One forward pass serves both: acting feeds one step ([1, B, obs]) and carries the hidden
+// state; training feeds a whole episode ([T, B, obs]) from the zero state (episodes are stored
+// whole, so no burn-in is needed). A module is used by one thread at a time.
+#ifndef HANABI_SAD_COMMON_R2D2_NET_H_
+#define HANABI_SAD_COMMON_R2D2_NET_H_
+
+#include <cstdint>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "torch/torch.h"
+
+namespace hanabi {
+
+struct R2d2Options {
+  int64_t observation_size = 0;
+  int64_t num_actions = 0;  // with the no-op
+  int64_t hidden_size = 512;
+  int64_t lstm_layers = 2;
+  int64_t aux_slots = 0;  // 0: no auxiliary head
+
+  // INVALID_ARGUMENT naming the bad option.
+  absl::Status Validate() const;
+  // Number of parameters of the network these options describe.
+  int64_t NumParameters() const;
+};
+
+struct R2d2Hidden {
+  torch::Tensor h;  // [layers, B, hidden]
+  torch::Tensor c;  // [layers, B, hidden]
+};
+
+struct R2d2Output {
+  torch::Tensor q;           // [T, B, A]: every action's Q, illegal ones included
+  torch::Tensor value;       // [T, B]: the dueling value head
+  torch::Tensor aux_logits;  // [T, B, slots, 3], undefined without the auxiliary head
+  R2d2Hidden hidden;         // the state after the last step
+};
+
+class R2d2NetImpl : public torch::nn::Module {
+ public:
+  explicit R2d2NetImpl(const R2d2Options& options);
+
+  const R2d2Options& options() const { return options_; }
+  // The zero state for a batch of B sequences, on the module's device.
+  R2d2Hidden InitialHidden(int64_t batch) const;
+  // obs [T, B, observation_size] (float32, the module's device).
+  R2d2Output Forward(const torch::Tensor& obs, const R2d2Hidden& hidden);
+
+ private:
+  R2d2Options options_;
+  torch::nn::Linear input_{nullptr};
+  torch::nn::LSTM lstm_{nullptr};
+  torch::nn::Linear value_{nullptr};
+  torch::nn::Linear advantage_{nullptr};
+  torch::nn::Linear aux_{nullptr};
+};
+TORCH_MODULE(R2d2Net);
+
+// The network, or INVALID_ARGUMENT for bad options.
+absl::StatusOr<R2d2Net> CreateR2d2Net(const R2d2Options& options);
+
+// argmax over the legal actions (legal [.., A], 1 = legal): illegal actions never win, however
+// large their Q. Every row must have a legal action (the no-op always is for waiting seats).
+torch::Tensor GreedyActions(const torch::Tensor& q, const torch::Tensor& legal);
+
+// Checks an observation batch against the network: FAILED_PRECONDITION naming the shapes when
+// it does not match (a batch from another game or encoding).
+absl::Status CheckObservationShape(const R2d2Options& options, const torch::Tensor& obs);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_R2D2_NET_H_
