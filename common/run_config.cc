@@ -209,6 +209,43 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("replay.max_message_bytes", "must be at least 1 MiB");
   }
   if (replay.listen_address().empty()) return FieldError("replay.listen_address", "must be set");
+
+  const hanabi_sad::LearnerConfig& learner = config.learner();
+  if (learner.method() == hanabi_sad::LearnerConfig::METHOD_UNSPECIFIED) {
+    return FieldError("learner.method", "must be set");
+  }
+  if (game.kind() == GameConfig::HANABI) {
+    const bool sad = learner.method() == hanabi_sad::LearnerConfig::SAD ||
+                     learner.method() == hanabi_sad::LearnerConfig::SAD_AUX;
+    if (sad != (game.observation() == GameConfig::SAD)) {
+      return FieldError("game.observation",
+                        sad ? "must be SAD for the SAD methods (they need the greedy-action input)"
+                            : "must not be SAD for IQL and VDN (use BELIEF or CANONICAL)");
+    }
+  }
+  if (learner.method() == hanabi_sad::LearnerConfig::SAD_AUX && game.kind() != GameConfig::HANABI) {
+    return FieldError("learner.method", "SAD_AUX needs a Hanabi game (the matrix game has no cards)");
+  }
+  if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
+  if (learner.batch_size() > replay.capacity()) {
+    return FieldError("learner.batch_size", "must not exceed replay.capacity");
+  }
+  if (!(learner.learning_rate() > 0)) return FieldError("learner.learning_rate", "must be > 0");
+  if (!(learner.adam_eps() > 0)) return FieldError("learner.adam_eps", "must be > 0");
+  if (!(learner.gamma() > 0 && learner.gamma() <= 1)) {
+    return FieldError("learner.gamma", "must be in (0, 1]");
+  }
+  if (learner.n_step() < 1) return FieldError("learner.n_step", "must be at least 1");
+  if (learner.target_sync_interval() < 1) {
+    return FieldError("learner.target_sync_interval", "must be at least 1");
+  }
+  if (!(learner.max_grad_norm() > 0)) return FieldError("learner.max_grad_norm", "must be > 0");
+  if (!(learner.aux_weight() >= 0)) return FieldError("learner.aux_weight", "must be >= 0");
+  if (learner.device() != "cpu" && learner.device().rfind("cuda", 0) != 0) {
+    return FieldError("learner.device", "must be cpu, cuda or cuda:N");
+  }
+  if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
+  if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
   return absl::OkStatus();
 }
 

@@ -73,6 +73,14 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"game.players=7", "'players' is 7"},
       {"game.preset=Hanabi-Tiny", "'game.preset'"},
       {"game.hand_size=9", "'hand_size' is 9"},
+      {"learner.batch_size=0", "'learner.batch_size'"},
+      {"learner.gamma=2", "'learner.gamma'"},
+      {"learner.n_step=0", "'learner.n_step'"},
+      {"learner.device=tpu", "'learner.device'"},
+      {"learner.learning_rate=0", "'learner.learning_rate'"},
+      {"game.observation=BELIEF", "'game.observation' must be SAD for the SAD methods"},
+      {"learner.method=IQL", "'game.observation' must not be SAD"},
+      {"model.hidden_size=0", "'model.hidden_size'"},
   };
   for (const auto& [assignment, field] : cases) {
     auto config = ResolveRunConfig("", {assignment});
