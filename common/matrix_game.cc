@@ -65,10 +65,10 @@ void MatrixGameEnv::WriteLegalMask(int player, absl::Span<float> out) const {
 }
 
 void MatrixGameEnv::WritePackedObservation(int player, absl::Span<uint64_t> out) const {
-  uint64_t bits = uint64_t{1} << cards_[player];
+  uint64_t bits = (uint64_t{1} << cards_[player]) | (uint64_t{1} << (2 + player));
   if (action0_ >= 0) {
-    bits |= uint64_t{1} << (2 + action0_);
-    if (options_.greedy_action_input) bits |= uint64_t{1} << (5 + greedy0_);
+    bits |= uint64_t{1} << (4 + action0_);
+    if (options_.greedy_action_input) bits |= uint64_t{1} << (7 + greedy0_);
   }
   out[0] = bits;
 }

@@ -8,8 +8,10 @@
 //
 // Observation of player p (kObservationSize floats):
 //   [0, 2)  one-hot of p's own card
-//   [2, 5)  one-hot of player 0's executed action, once it has acted
-//   [5, 8)  one-hot of player 0's greedy action, once it has acted (SAD's greedy-action
+//   [2, 4)  one-hot of p's seat: with parameter sharing one network plays both seats, and
+//           nothing else tells them apart (both see a card and player 0's action)
+//   [4, 7)  one-hot of player 0's executed action, once it has acted
+//   [7, 10) one-hot of player 0's greedy action, once it has acted (SAD's greedy-action
 //           input; all zero when `greedy_action_input` is off)
 #ifndef HANABI_SAD_COMMON_MATRIX_GAME_H_
 #define HANABI_SAD_COMMON_MATRIX_GAME_H_
@@ -31,7 +33,7 @@ struct MatrixGameOptions {
 class MatrixGameEnv final : public Environment {
  public:
   static constexpr int kNumActions = 3;
-  static constexpr int kObservationSize = 8;
+  static constexpr int kObservationSize = 10;
   // [card0][card1][action0][action1]
   static constexpr int kPayoff[2][2][3][3] = {
       {{{10, 0, 0}, {4, 8, 4}, {10, 0, 0}}, {{0, 0, 10}, {4, 8, 4}, {0, 0, 10}}},

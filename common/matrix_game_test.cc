@@ -66,17 +66,17 @@ TEST(MatrixGameTest, MiddleScoresEightAndTheBestJointPolicyScoresTen) {
   EXPECT_EQ(best, 10.0);
 }
 
-TEST(MatrixGameTest, ObservationsShowOwnCardAndPlayerZerosActions) {
+TEST(MatrixGameTest, ObservationsShowOwnCardSeatAndPlayerZerosActions) {
   MatrixGameEnv env(MatrixGameOptions{});
   ASSERT_TRUE(env.ResetWithCards(1, 0).ok());
-  std::vector<float> obs(8);
+  std::vector<float> obs(10);
   env.WriteObservation(0, absl::MakeSpan(obs));
-  EXPECT_EQ(obs, (std::vector<float>{0, 1, 0, 0, 0, 0, 0, 0}));
+  EXPECT_EQ(obs, (std::vector<float>{0, 1, 1, 0, 0, 0, 0, 0, 0, 0}));
   env.WriteObservation(1, absl::MakeSpan(obs));
-  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 0, 0, 0, 0, 0}));
+  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 1, 0, 0, 0, 0, 0, 0}));
   ASSERT_TRUE(env.Step(2, 0).ok());  // executes 2, greedy was 0
   env.WriteObservation(1, absl::MakeSpan(obs));
-  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 0, 1, 1, 0, 0}));
+  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 1, 0, 0, 1, 1, 0, 0}));
 
   MatrixGameOptions no_greedy;
   no_greedy.greedy_action_input = false;
@@ -84,7 +84,7 @@ TEST(MatrixGameTest, ObservationsShowOwnCardAndPlayerZerosActions) {
   ASSERT_TRUE(iql.ResetWithCards(1, 0).ok());
   ASSERT_TRUE(iql.Step(2, 0).ok());
   iql.WriteObservation(1, absl::MakeSpan(obs));
-  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 0, 1, 0, 0, 0}));
+  EXPECT_EQ(obs, (std::vector<float>{1, 0, 0, 1, 0, 0, 1, 0, 0, 0}));
 }
 
 TEST(MatrixGameTest, LegalMasksAndErrors) {

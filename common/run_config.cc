@@ -224,7 +224,8 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     }
   }
   if (learner.method() == hanabi_sad::LearnerConfig::SAD_AUX && game.kind() != GameConfig::HANABI) {
-    return FieldError("learner.method", "SAD_AUX needs a Hanabi game (the matrix game has no cards)");
+    return FieldError("learner.method",
+                      "SAD_AUX needs a Hanabi game (the matrix game has no cards)");
   }
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {

@@ -1,0 +1,63 @@
+// One learner's networks and optimiser: the online and target R2D2 networks, Adam, gradient
+// clipping and the periodic target sync, applied to training batches with the configured
+// method's loss. Used by one thread; Step and the accessors must not run concurrently.
+#ifndef HANABI_SAD_LEARNER_TRAINER_H_
+#define HANABI_SAD_LEARNER_TRAINER_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/r2d2_net.h"
+#include "common/run_config.h"
+#include "learner/td_loss.h"
+#include "learner/training_batch.h"
+#include "torch/torch.h"
+
+namespace hanabi::learner {
+
+struct StepStats {
+  double loss = 0;
+  double td_loss = 0;
+  double aux_loss = 0;
+  double mean_q = 0;               // Q of the executed actions over valid steps
+  double grad_norm = 0;            // before clipping
+  std::vector<double> priorities;  // per episode, in batch order
+};
+
+class Trainer {
+ public:
+  // INVALID_ARGUMENT for a config that does not validate; UNAVAILABLE for a device this build
+  // cannot use (for example cuda on Debian's CPU LibTorch).
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const hanabi_sad::RunConfig& config);
+
+  // One update. FAILED_PRECONDITION when the batch does not fit the network; INTERNAL for a
+  // LibTorch failure (with its message).
+  absl::StatusOr<StepStats> Step(const TrainingBatch& batch);
+
+  int64_t updates() const { return updates_; }
+  R2d2Net& online() { return online_; }
+  R2d2Net& target() { return target_; }
+  const torch::Device& device() const { return device_; }
+  const R2d2Options& net_options() const { return net_options_; }
+
+ private:
+  Trainer(const hanabi_sad::RunConfig& config, const R2d2Options& options, torch::Device device);
+  void SyncTarget();
+
+  const hanabi_sad::RunConfig config_;
+  const R2d2Options net_options_;
+  torch::Device device_;
+  LossOptions loss_options_;
+  R2d2Net online_;
+  R2d2Net target_;
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+  int64_t updates_ = 0;
+};
+
+Method MethodOf(const hanabi_sad::LearnerConfig& learner);
+
+}  // namespace hanabi::learner
+
+#endif  // HANABI_SAD_LEARNER_TRAINER_H_

@@ -1,0 +1,155 @@
+#include "learner/trainer.h"
+
+#include <random>
+#include <vector>
+
+#include "common/episode_recorder.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "learner/training_batch.h"
+
+namespace hanabi::learner {
+namespace {
+
+using ::testing::HasSubstr;
+
+hanabi_sad::RunConfig SmallHanabi(const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> o = {"game.preset=Hanabi-Very-Small", "model.hidden_size=32",
+                                "model.lstm_layers=1",           "replay.capacity=1000",
+                                "replay.min_size_to_sample=1",   "learner.learning_rate=1e-3"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  auto config = ResolveRunConfig("", o);
+  EXPECT_TRUE(config.ok()) << config.status();
+  return *config;
+}
+
+// A batch of recorded random episodes of the config's game.
+struct Recorded {
+  std::vector<hanabi_sad::Episode> episodes;
+  std::vector<const hanabi_sad::Episode*> pointers;
+  std::vector<uint64_t> keys;
+  std::vector<double> probabilities;
+};
+
+Recorded Record(Environment* env, int n) {
+  Recorded r;
+  std::mt19937_64 rng(8);
+  for (int i = 0; i < n; ++i) r.episodes.push_back(RecordRandomEpisode(env, &rng, "t", i));
+  for (int i = 0; i < n; ++i) {
+    r.pointers.push_back(&r.episodes[i]);
+    r.keys.push_back(100 + i);
+    r.probabilities.push_back(1.0 / (i + 2));
+  }
+  return r;
+}
+
+TEST(TrainingBatchTest, UnpacksEpisodesIntoPaddedTensors) {
+  const auto config = SmallHanabi({"learner.method=SAD_AUX"});
+  auto env = *CreateEnvironment(config.game(), 4);
+  const GameShape shape = *ShapeOf(config.game());
+  Recorded r = Record(env.get(), 3);
+  auto batch = MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 10, 0.6);
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  int64_t t_max = 0;
+  for (const auto& e : r.episodes) t_max = std::max<int64_t>(t_max, e.num_steps());
+  EXPECT_EQ(batch->obs.sizes(), (std::vector<int64_t>{t_max, 3, 2, shape.observation_size}));
+  EXPECT_EQ(batch->legal.sizes(), (std::vector<int64_t>{t_max, 3, 2, shape.num_actions}));
+  EXPECT_EQ(batch->aux_targets.sizes(), (std::vector<int64_t>{t_max, 3, 2, shape.aux_slots}));
+  EXPECT_EQ(batch->keys, r.keys);
+  // Observation (t, b, p) is the engine's expansion of the stored packed words.
+  const auto& e = r.episodes[1];
+  std::vector<float> expected(shape.observation_size);
+  const auto* packed = reinterpret_cast<const uint64_t*>(e.observations().data().data());
+  env->UnpackObservation(
+      absl::MakeConstSpan(packed + (1 * 2 + 1) * shape.packed_words, shape.packed_words),
+      absl::MakeSpan(expected));
+  const torch::Tensor got = batch->obs[1][1][1];
+  for (int64_t i = 0; i < shape.observation_size; ++i) {
+    ASSERT_EQ(got[i].item<float>(), expected[i]) << i;
+  }
+  for (int b = 0; b < 3; ++b) {
+    const int64_t len = r.episodes[b].num_steps();
+    EXPECT_EQ(batch->lengths[b].item<int64_t>(), len);
+    if (len < t_max) {
+      EXPECT_EQ(batch->rewards[len][b].item<float>(), 0.0f) << "padding";
+    }
+  }
+  // Importance weights: (N P)^-0.6 normalised by the largest (the smallest probability).
+  EXPECT_FLOAT_EQ(batch->weights[2].item<float>(), 1.0f);
+  EXPECT_NEAR(batch->weights[0].item<float>(), std::pow((1 / 2.0) / (1 / 4.0), -0.6), 1e-6);
+}
+
+TEST(TrainingBatchTest, EpisodesOfAnotherGameAreNamed) {
+  const auto config = SmallHanabi();
+  auto env = *CreateEnvironment(config.game(), 4);
+  auto other = SmallHanabi({"game.preset=Hanabi-Small"});
+  auto other_env = *CreateEnvironment(other.game(), 4);
+  Recorded r = Record(other_env.get(), 2);
+  auto batch = MakeTrainingBatch(*env, *ShapeOf(config.game()), r.pointers, r.keys, r.probabilities,
+                                 10, 0.6);
+  EXPECT_EQ(batch.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(batch.status().message(), HasSubstr("does not fit this learner's game"));
+  EXPECT_EQ(
+      MakeTrainingBatch(*env, *ShapeOf(config.game()), r.pointers, {1}, r.probabilities, 10, 0.6)
+          .status()
+          .code(),
+      absl::StatusCode::kInvalidArgument);
+}
+
+TEST(TrainerTest, RepeatedStepsOnOneBatchDriveItsLossDown) {
+  torch::set_num_threads(1);
+  for (const char* method : {"SAD", "SAD_AUX"}) {
+    const auto config = SmallHanabi({std::string("learner.method=") + method});
+    auto trainer = Trainer::Create(config);
+    ASSERT_TRUE(trainer.ok()) << trainer.status();
+    auto env = *CreateEnvironment(config.game(), 4);
+    Recorded r = Record(env.get(), 8);
+    auto batch = MakeTrainingBatch(*env, *ShapeOf(config.game()), r.pointers, r.keys,
+                                   r.probabilities, 8, 0.6);
+    ASSERT_TRUE(batch.ok());
+    auto first = (*trainer)->Step(*batch);
+    ASSERT_TRUE(first.ok()) << first.status();
+    EXPECT_EQ(first->priorities.size(), 8u);
+    EXPECT_GT(first->grad_norm, 0.0);
+    StepStats last = *first;
+    for (int i = 0; i < 150; ++i) last = *(*trainer)->Step(*batch);
+    EXPECT_LT(last.loss, 0.5 * first->loss) << method;
+    if (std::string(method) == "SAD_AUX") {
+      EXPECT_LT(last.aux_loss, first->aux_loss);
+    }
+    EXPECT_EQ((*trainer)->updates(), 151);
+  }
+}
+
+TEST(TrainerTest, TheTargetNetworkFollowsEverySyncInterval) {
+  const auto config = SmallHanabi({"learner.target_sync_interval=3"});
+  auto trainer = Trainer::Create(config);
+  ASSERT_TRUE(trainer.ok());
+  auto env = *CreateEnvironment(config.game(), 4);
+  Recorded r = Record(env.get(), 4);
+  auto batch = *MakeTrainingBatch(*env, *ShapeOf(config.game()), r.pointers, r.keys,
+                                  r.probabilities, 4, 0.6);
+  auto same = [&] {
+    auto a = (*trainer)->online()->parameters();
+    auto b = (*trainer)->target()->parameters();
+    for (size_t i = 0; i < a.size(); ++i) {
+      if (!torch::equal(a[i], b[i])) return false;
+    }
+    return true;
+  };
+  EXPECT_TRUE(same()) << "the target starts as a copy";
+  for (int i = 1; i <= 6; ++i) {
+    ASSERT_TRUE((*trainer)->Step(batch).ok());
+    EXPECT_EQ(same(), i % 3 == 0) << "after update " << i;
+  }
+}
+
+TEST(TrainerTest, AnUnavailableDeviceIsAClearError) {
+  if (torch::cuda::is_available()) GTEST_SKIP() << "this build has CUDA";
+  auto trainer = Trainer::Create(SmallHanabi({"learner.device=cuda"}));
+  EXPECT_EQ(trainer.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_THAT(trainer.status().message(), HasSubstr("no usable CUDA device"));
+}
+
+}  // namespace
+}  // namespace hanabi::learner

@@ -1,0 +1,78 @@
+#include "learner/training_batch.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "absl/strings/str_cat.h"
+#include "replay_server/episode_validator.h"
+#include "replay_server/importance_weights.h"
+
+namespace hanabi::learner {
+
+absl::StatusOr<TrainingBatch> MakeTrainingBatch(
+    const Environment& env, const GameShape& shape,
+    absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
+    absl::Span<const double> probabilities, int64_t replay_size, double beta) {
+  if (episodes.empty() || episodes.size() != keys.size() ||
+      episodes.size() != probabilities.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "a training batch needs as many episodes (", episodes.size(), "), keys (", keys.size(),
+        ") and probabilities (", probabilities.size(), "), at least one"));
+  }
+  int64_t t_max = 0;
+  for (size_t i = 0; i < episodes.size(); ++i) {
+    std::string reason;
+    if (absl::Status s = replay::ValidateEpisode(*episodes[i], shape, &reason); !s.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("sampled episode ", i, " does not fit this learner's game: ", s.message()));
+    }
+    t_max = std::max<int64_t>(t_max, episodes[i]->num_steps());
+  }
+  auto weights = replay::ImportanceWeights(probabilities, replay_size, beta);
+  if (!weights.ok()) return weights.status();
+
+  const int64_t B = static_cast<int64_t>(episodes.size());
+  const int64_t P = shape.num_players, O = shape.observation_size, A = shape.num_actions;
+  const int64_t W = shape.packed_words, H = shape.aux_slots;
+  TrainingBatch batch;
+  batch.obs = torch::zeros({t_max, B, P, O});
+  batch.legal = torch::zeros({t_max, B, P, A});
+  batch.actions = torch::zeros({t_max, B, P}, torch::kInt64);
+  batch.rewards = torch::zeros({t_max, B});
+  batch.lengths = torch::zeros({B}, torch::kInt64);
+  batch.weights = torch::tensor(std::vector<float>(weights->begin(), weights->end()));
+  if (H > 0) batch.aux_targets = torch::full({t_max, B, P, H}, 3, torch::kInt64);
+  batch.keys.assign(keys.begin(), keys.end());
+
+  float* obs = batch.obs.data_ptr<float>();
+  float* legal = batch.legal.data_ptr<float>();
+  int64_t* actions = batch.actions.data_ptr<int64_t>();
+  float* rewards = batch.rewards.data_ptr<float>();
+  int64_t* aux = H > 0 ? batch.aux_targets.data_ptr<int64_t>() : nullptr;
+  for (int64_t b = 0; b < B; ++b) {
+    const hanabi_sad::Episode& e = *episodes[b];
+    const int64_t T = e.num_steps();
+    batch.lengths.data_ptr<int64_t>()[b] = T;
+    const auto* packed = reinterpret_cast<const uint64_t*>(e.observations().data().data());
+    const auto* masks = reinterpret_cast<const uint64_t*>(e.legal_masks().data().data());
+    const auto* acts = reinterpret_cast<const uint8_t*>(e.actions().data().data());
+    const auto* aux_in = reinterpret_cast<const uint8_t*>(e.aux_targets().data().data());
+    for (int64_t t = 0; t < T; ++t) {
+      float r;
+      std::memcpy(&r, e.rewards().data().data() + 4 * t, sizeof(r));
+      rewards[t * B + b] = r;
+      for (int64_t p = 0; p < P; ++p) {
+        const int64_t row = (t * B + b) * P + p;  // index into [T, B, P]
+        const int64_t in = t * P + p;             // index into the episode's [T, P]
+        env.UnpackObservation(absl::MakeConstSpan(packed + in * W, W),
+                              absl::MakeSpan(obs + row * O, O));
+        for (int64_t a = 0; a < A; ++a) legal[row * A + a] = (masks[in] >> a) & 1 ? 1.0f : 0.0f;
+        actions[row] = acts[in];
+        for (int64_t h = 0; h < H; ++h) aux[row * H + h] = aux_in[in * H + h];
+      }
+    }
+  }
+  return batch;
+}
+
+}  // namespace hanabi::learner

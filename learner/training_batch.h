@@ -1,0 +1,41 @@
+// Turns a sampled batch of episodes (wire form, packed observations) into the float tensors
+// of one training step, with the engine's own unpacking, so the learner sees exactly what the
+// actor fed its network.
+#ifndef HANABI_SAD_LEARNER_TRAINING_BATCH_H_
+#define HANABI_SAD_LEARNER_TRAINING_BATCH_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "common/environment.h"
+#include "common/run_config.h"
+#include "proto/episode.pb.h"
+#include "torch/torch.h"
+
+namespace hanabi::learner {
+
+// B episodes padded to the longest, T steps; P seats; O floats per observation; A actions.
+struct TrainingBatch {
+  torch::Tensor obs;           // [T, B, P, O] float32
+  torch::Tensor legal;         // [T, B, P, A] float32, 1 = legal
+  torch::Tensor actions;       // [T, B, P] int64, executed
+  torch::Tensor rewards;       // [T, B] float32, zero past each episode's end
+  torch::Tensor lengths;       // [B] int64
+  torch::Tensor weights;       // [B] float32 importance weights
+  torch::Tensor aux_targets;   // [T, B, P, H] int64 (3 = empty slot), undefined without aux
+  std::vector<uint64_t> keys;  // replay keys, for the priority update
+};
+
+// `env` supplies the observation unpacking of the run's game. FAILED_PRECONDITION naming the
+// mismatch when an episode does not fit the game (a replay server serving another game);
+// INVALID_ARGUMENT for mismatched argument lengths or bad probabilities.
+absl::StatusOr<TrainingBatch> MakeTrainingBatch(
+    const Environment& env, const GameShape& shape,
+    absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
+    absl::Span<const double> probabilities, int64_t replay_size, double beta);
+
+}  // namespace hanabi::learner
+
+#endif  // HANABI_SAD_LEARNER_TRAINING_BATCH_H_
