@@ -49,3 +49,13 @@ add_project_test(r2d2_net_test
 add_project_executable(r2d2_net_benchmark
   SOURCES r2d2_net_benchmark.cc
   DEPS hanabi_r2d2_net benchmark::benchmark)
+
+# Network weights on the wire (learner -> actors).
+add_project_library(hanabi_model_weights
+  SOURCES model_weights.cc
+  DEPS hanabi_r2d2_net hanabi_proto)
+
+add_project_test(model_weights_test
+  SOURCES model_weights_test.cc
+  DEPS hanabi_model_weights
+  LABELS unit)

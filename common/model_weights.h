@@ -1,0 +1,42 @@
+// Network weights on the wire: every named parameter of an R2d2Net as a float32 tensor,
+// versioned and split into chunks under a byte limit (the paper's network is about 18 MB).
+// The learner exports and the actor imports; a mismatch in names or shapes (weights of another
+// game or architecture) is refused, naming the first difference.
+#ifndef HANABI_SAD_COMMON_MODEL_WEIGHTS_H_
+#define HANABI_SAD_COMMON_MODEL_WEIGHTS_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "common/r2d2_net.h"
+#include "proto/learner_service.pb.h"
+
+namespace hanabi {
+
+// The network's parameters, copied to the CPU.
+std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net);
+
+// Loads `weights` into `net` (on its device). FAILED_PRECONDITION naming the tensor when a
+// name is missing or unknown or a shape or dtype differs; nothing is changed then.
+absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net);
+
+// Splits versioned weights into chunks of at most about `max_chunk_bytes` (a tensor larger than
+// that gets a chunk of its own). The first chunk carries the version and tensor count.
+std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version,
+                                                   std::vector<hanabi_sad::NamedTensor> weights,
+                                                   int64_t max_chunk_bytes);
+
+struct VersionedWeights {
+  int64_t version = -1;
+  std::vector<hanabi_sad::NamedTensor> tensors;
+};
+
+// Joins the chunks of one GetWeights stream. INVALID_ARGUMENT when the count in the first
+// chunk does not match what arrived.
+absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_MODEL_WEIGHTS_H_
