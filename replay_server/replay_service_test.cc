@@ -200,26 +200,34 @@ TEST_F(ReplayServiceTest, ManyConcurrentWritersAllLand) {
 TEST_F(ReplayServiceTest, SixtyFourOpenInsertStreamsWhileTheLearnerSamples) {
   Insert({{Make("seed", 0), Make("seed", 1), Make("seed", 2), Make("seed", 3)}});
   constexpr int kStreams = 64;
+  constexpr int kBatchesWhileOpen = 20;
   std::vector<hanabi_sad::Episode> episodes;
   for (int i = 0; i < kStreams; ++i) episodes.push_back(Make(absl::StrCat("actor", i), 0));
-  std::atomic<bool> inserting{true};
-  std::atomic<int> batches{0};
+  absl::Mutex mu;
+  int batches = 0;    // guarded by mu
+  int acked = 0;      // guarded by mu
+  bool done = false;  // guarded by mu
   grpc::ClientContext sample_context;
   std::thread sampler([&] {
     hanabi_sad::SampleEpisodesRequest request;
     request.set_batch_size(8);
     auto reader = stub_->SampleEpisodes(&sample_context, request);
     hanabi_sad::SampleEpisodesResponse response;
-    while (inserting && reader->Read(&response)) ++batches;
+    while (reader->Read(&response)) {
+      absl::MutexLock lock(&mu);
+      ++batches;
+      if (done) break;
+    }
     sample_context.TryCancel();
     while (reader->Read(&response)) {
     }
     reader->Finish();
   });
-  // Every stream is open before any of them writes.
+  // Every stream is opened, inserts and is acknowledged, and then stays open until the sampler
+  // has delivered kBatchesWhileOpen more batches: 64 open insert streams must not stall it.
   auto* opened = new absl::Barrier(kStreams);  // deleted by the thread Block() picks
-  std::atomic<int> acked{0};
   std::vector<std::thread> actors;
+  int batches_at_ack = 0;
   for (int i = 0; i < kStreams; ++i) {
     actors.emplace_back([&, i] {
       grpc::ClientContext context;
@@ -230,19 +238,29 @@ TEST_F(ReplayServiceTest, SixtyFourOpenInsertStreamsWhileTheLearnerSamples) {
       InsertEpisodesResponse response;
       if (stream->Write(request) && stream->Read(&response) &&
           response.results(0).error_code() == 0) {
-        ++acked;
+        absl::MutexLock lock(&mu);
+        if (++acked == kStreams) batches_at_ack = batches;
+      }
+      {
+        absl::MutexLock lock(&mu);
+        auto enough = [&] {
+          return acked == kStreams && batches >= batches_at_ack + kBatchesWhileOpen;
+        };
+        mu.AwaitWithTimeout(absl::Condition(&enough), absl::Seconds(60));
       }
       stream->WritesDone();
       EXPECT_TRUE(stream->Finish().ok());
     });
   }
   for (auto& t : actors) t.join();
-  const int batches_during_inserts = batches;
-  inserting = false;
+  {
+    absl::MutexLock lock(&mu);
+    EXPECT_EQ(acked, kStreams);
+    EXPECT_GE(batches, batches_at_ack + kBatchesWhileOpen) << "sampling stalled";
+    done = true;
+  }
   sampler.join();
-  EXPECT_EQ(acked, kStreams);
   EXPECT_EQ(Stats().size(), kStreams + 4);
-  EXPECT_GT(batches_during_inserts, 0) << "inserts must not stall sampling";
 }
 
 TEST_F(ReplayServiceTest, ShutdownEndsOpenStreamsWithCancelled) {
