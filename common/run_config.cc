@@ -186,7 +186,10 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     if (auto params = HanabiParameters(game); !params.ok()) return params.status();
   }
   const hanabi_sad::ReplayConfig& replay = config.replay();
-  if (replay.capacity() < 1) return FieldError("replay.capacity", "must be at least 1");
+  // The sum tree indexes slots with int; 2^26 episodes is far beyond any machine's memory.
+  if (replay.capacity() < 1 || replay.capacity() > (int64_t{1} << 26)) {
+    return FieldError("replay.capacity", "must be in [1, 2^26]");
+  }
   if (!(replay.alpha() >= 0 && replay.alpha() <= 1)) {
     return FieldError("replay.alpha", "must be in [0, 1]");
   }

@@ -65,6 +65,7 @@ TEST(RunConfigTest, OverridesSetSingleFields) {
 TEST(RunConfigTest, ValidationNamesTheField) {
   const std::pair<const char*, const char*> cases[] = {
       {"replay.capacity=0", "'replay.capacity'"},
+      {"replay.capacity=100000000000", "'replay.capacity'"},
       {"replay.alpha=1.5", "'replay.alpha'"},
       {"replay.beta=-1", "'replay.beta'"},
       {"replay.min_size_to_sample=200000", "'replay.min_size_to_sample'"},

@@ -70,7 +70,8 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
     }
     if (!stream->Write(response)) break;  // the client went away
   }
-  if (shutting_down_ || context->IsCancelled()) return kShuttingDown;
+  if (shutting_down_) return kShuttingDown;
+  if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   return grpc::Status::OK;
 }
 
