@@ -1,7 +1,8 @@
-# The learner: the loss, training batches from sampled episodes, the trainer.
+# The learner: the loss, training batches from sampled episodes, the trainer, the service.
 add_project_library(hanabi_learner
-  SOURCES td_loss.cc training_batch.cc trainer.cc
-  DEPS hanabi_r2d2_net hanabi_replay torch absl::status absl::statusor absl::strings)
+  SOURCES td_loss.cc training_batch.cc trainer.cc learner_service.cc
+  DEPS hanabi_r2d2_net hanabi_model_weights hanabi_replay torch absl::status absl::statusor
+       absl::strings absl::synchronization absl::time)
 
 add_project_test(td_loss_test
   SOURCES td_loss_test.cc
@@ -10,5 +11,10 @@ add_project_test(td_loss_test
 
 add_project_test(trainer_test
   SOURCES trainer_test.cc
+  DEPS hanabi_learner
+  LABELS unit)
+
+add_project_test(learner_service_test
+  SOURCES learner_service_test.cc
   DEPS hanabi_learner
   LABELS unit)

@@ -1,0 +1,54 @@
+#include "learner/learner_service.h"
+
+#include "common/model_weights.h"
+
+namespace hanabi::learner {
+
+LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes)
+    : config_(config), max_chunk_bytes_(max_chunk_bytes) {}
+
+int64_t LearnerServiceImpl::Publish(R2d2Net& net) {
+  std::vector<hanabi_sad::NamedTensor> weights = ExportWeights(net);
+  absl::MutexLock lock(&mu_);
+  ++version_;
+  chunks_ =
+      std::make_shared<const Chunks>(ChunkWeights(version_, std::move(weights), max_chunk_bytes_));
+  return version_;
+}
+
+int64_t LearnerServiceImpl::version() const {
+  absl::MutexLock lock(&mu_);
+  return version_;
+}
+
+std::map<std::string, absl::Time> LearnerServiceImpl::ActorsSeen() const {
+  absl::MutexLock lock(&mu_);
+  return actors_;
+}
+
+grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
+                                            const hanabi_sad::GetWeightsRequest* request,
+                                            grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) {
+  std::shared_ptr<const Chunks> chunks;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!request->actor_id().empty()) actors_[request->actor_id()] = absl::Now();
+    if (chunks_ == nullptr || request->have_version() >= version_) return grpc::Status::OK;
+    chunks = chunks_;  // shared: writing happens outside the lock
+  }
+  for (const hanabi_sad::WeightsChunk& chunk : *chunks) {
+    if (context->IsCancelled() || !writer->Write(chunk)) {
+      return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext*,
+                                           const hanabi_sad::GetConfigRequest*,
+                                           hanabi_sad::GetConfigResponse* response) {
+  *response->mutable_config() = config_;
+  return grpc::Status::OK;
+}
+
+}  // namespace hanabi::learner
