@@ -59,3 +59,8 @@ add_project_test(model_weights_test
   SOURCES model_weights_test.cc
   DEPS hanabi_model_weights
   LABELS unit)
+
+add_project_test(blocking_queue_test
+  SOURCES blocking_queue_test.cc
+  DEPS absl::synchronization absl::time
+  LABELS unit)
