@@ -1,8 +1,8 @@
 # The learner: the loss, training batches from sampled episodes, the trainer, the service.
 add_project_library(hanabi_learner
-  SOURCES td_loss.cc training_batch.cc trainer.cc learner_service.cc
+  SOURCES td_loss.cc training_batch.cc trainer.cc learner_service.cc learner.cc
   DEPS hanabi_r2d2_net hanabi_model_weights hanabi_replay torch absl::status absl::statusor
-       absl::strings absl::synchronization absl::time)
+       absl::strings absl::synchronization absl::time spdlog::spdlog)
 
 add_project_test(td_loss_test
   SOURCES td_loss_test.cc
@@ -18,3 +18,7 @@ add_project_test(learner_service_test
   SOURCES learner_service_test.cc
   DEPS hanabi_learner
   LABELS unit)
+
+add_project_executable(learner
+  SOURCES learner_main.cc
+  DEPS hanabi_learner absl::flags absl::flags_parse absl::flags_usage)

@@ -13,3 +13,12 @@ add_project_test(replay_server_restart_test
 target_compile_definitions(replay_server_restart_test PRIVATE
   REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>")
 add_dependencies(replay_server_restart_test replay_server)
+
+add_project_test(learner_trains_from_replay_test
+  SOURCES integration/learner_trains_from_replay_test.cc
+  DEPS hanabi_test_support hanabi_run_config hanabi_proto
+  LABELS integration
+  TIMEOUT 300)
+target_compile_definitions(learner_trains_from_replay_test PRIVATE
+  REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>")
+add_dependencies(learner_trains_from_replay_test replay_server learner)

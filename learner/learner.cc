@@ -1,0 +1,217 @@
+#include "learner/learner.h"
+
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "common/blocking_queue.h"
+#include "learner/training_batch.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "spdlog/spdlog.h"
+
+namespace hanabi::learner {
+namespace {
+
+constexpr int64_t kWeightsChunkBytes = 4 << 20;
+
+struct PriorityUpdate {
+  std::vector<uint64_t> keys;
+  std::vector<double> priorities;
+};
+
+// The sampler's stream, cancellable from another thread.
+class SampleStream {
+ public:
+  void Cancel() {
+    absl::MutexLock lock(&mu_);
+    cancelled_ = true;
+    if (context_ != nullptr) context_->TryCancel();
+  }
+  // Streams batches into `out` until cancelled, reconnecting after errors.
+  void Run(hanabi_sad::ReplayService::Stub* stub, int batch_size,
+           BlockingQueue<hanabi_sad::SampleEpisodesResponse>* out) {
+    absl::Duration backoff = absl::Milliseconds(200);
+    while (true) {
+      grpc::ClientContext context;
+      {
+        absl::MutexLock lock(&mu_);
+        if (cancelled_) return;
+        context_ = &context;
+      }
+      hanabi_sad::SampleEpisodesRequest request;
+      request.set_batch_size(batch_size);
+      auto reader = stub->SampleEpisodes(&context, request);
+      hanabi_sad::SampleEpisodesResponse response;
+      bool got = false;
+      while (reader->Read(&response)) {
+        got = true;
+        if (!out->Push(std::move(response))) break;
+        response = {};
+      }
+      const grpc::Status status = reader->Finish();
+      {
+        absl::MutexLock lock(&mu_);
+        context_ = nullptr;
+        if (cancelled_) return;
+      }
+      if (got) backoff = absl::Milliseconds(200);
+      spdlog::warn("sample stream ended ({}); reconnecting in {}", status.error_message(),
+                   absl::FormatDuration(backoff));
+      absl::SleepFor(backoff);
+      backoff = std::min(backoff * 2, absl::Seconds(10));
+    }
+  }
+
+ private:
+  absl::Mutex mu_;
+  grpc::ClientContext* context_ ABSL_GUARDED_BY(mu_) = nullptr;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunConfig& config) {
+  auto trainer = Trainer::Create(config);
+  if (!trainer.ok()) return trainer.status();
+  std::unique_ptr<Learner> learner(new Learner(config));
+  learner->trainer_ = *std::move(trainer);
+  learner->service_ = std::make_unique<LearnerServiceImpl>(config, kWeightsChunkBytes);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config.learner().listen_address(), grpc::InsecureServerCredentials(),
+                           &learner->port_);
+  builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
+  builder.RegisterService(learner->service_.get());
+  learner->server_ = builder.BuildAndStart();
+  if (learner->server_ == nullptr || learner->port_ == 0) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", config.learner().listen_address()));
+  }
+  learner->service_->Publish(learner->trainer_->online());
+  spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
+               learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
+  return learner;
+}
+
+Learner::~Learner() {
+  if (server_ != nullptr) server_->Shutdown(std::chrono::system_clock::now());
+}
+
+absl::Status Learner::Run(const std::atomic<bool>& stop) {
+  const std::string address = config_.learner().replay_address().empty()
+                                  ? config_.replay().listen_address()
+                                  : config_.learner().replay_address();
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(config_.replay().max_message_bytes());
+  args.SetMaxSendMessageSize(config_.replay().max_message_bytes());
+  auto stub = hanabi_sad::ReplayService::NewStub(
+      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+
+  // Wait for the replay server and check its game.
+  absl::Time next_note = absl::Now();
+  while (!stop) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    hanabi_sad::GetConfigResponse response;
+    const grpc::Status status = stub->GetConfig(&context, {}, &response);
+    if (status.ok()) {
+      if (response.config().game().SerializeAsString() != config_.game().SerializeAsString()) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("the replay server at ", address, " serves another game (",
+                         response.config().game().ShortDebugString(), "); this learner trains ",
+                         config_.game().ShortDebugString()));
+      }
+      spdlog::info("connected to the replay server at {}", address);
+      break;
+    }
+    if (absl::Now() >= next_note) {
+      spdlog::info("waiting for the replay server at {} ({})", address, status.error_message());
+      next_note = absl::Now() + absl::Seconds(10);
+    }
+    absl::SleepFor(absl::Milliseconds(500));
+  }
+  if (stop) return absl::OkStatus();
+
+  auto env = CreateEnvironment(config_.game(), 1);
+  if (!env.ok()) return env.status();
+  auto shape = ShapeOf(config_.game());
+  if (!shape.ok()) return shape.status();
+
+  BlockingQueue<hanabi_sad::SampleEpisodesResponse> batches(4);
+  BlockingQueue<PriorityUpdate> updates(16);
+  SampleStream stream;
+  std::thread sampler([&] { stream.Run(stub.get(), config_.learner().batch_size(), &batches); });
+  std::thread updater([&] {
+    while (auto u = updates.Pop()) {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+      hanabi_sad::UpdatePrioritiesRequest request;
+      for (size_t i = 0; i < u->keys.size(); ++i) {
+        request.add_keys(u->keys[i]);
+        request.add_priorities(u->priorities[i]);
+      }
+      hanabi_sad::UpdatePrioritiesResponse response;
+      const grpc::Status s = stub->UpdatePriorities(&context, request, &response);
+      if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
+    }
+  });
+
+  absl::Status result = absl::OkStatus();
+  const absl::Duration log_every = absl::Seconds(config_.learner().log_interval_s());
+  absl::Time next_log = absl::Now() + log_every;
+  int64_t logged_updates = trainer_->updates();
+  absl::Time logged_at = absl::Now();
+  StepStats last;
+  int64_t replay_size = 0;
+  while (!stop && result.ok()) {
+    auto response = batches.Pop(absl::Milliseconds(200));
+    if (!response) continue;
+    std::vector<const hanabi_sad::Episode*> episodes;
+    std::vector<uint64_t> keys;
+    std::vector<double> probabilities;
+    for (const auto& s : response->episodes()) {
+      episodes.push_back(&s.episode());
+      keys.push_back(s.key());
+      probabilities.push_back(s.probability());
+    }
+    replay_size = response->replay_size();
+    auto batch = MakeTrainingBatch(**env, *shape, episodes, keys, probabilities, replay_size,
+                                   config_.replay().beta());
+    if (!batch.ok()) {
+      result = batch.status();
+      break;
+    }
+    auto stats = trainer_->Step(*batch);
+    if (!stats.ok()) {
+      result = stats.status();
+      break;
+    }
+    last = *stats;
+    updates.Push({std::move(keys), stats->priorities});
+    if (trainer_->updates() % config_.learner().publish_interval() == 0) {
+      service_->Publish(trainer_->online());
+    }
+    if (absl::Now() >= next_log) {
+      const double rate =
+          (trainer_->updates() - logged_updates) / absl::ToDoubleSeconds(absl::Now() - logged_at);
+      spdlog::info(
+          "learner: {} updates ({:.1f}/s) loss {:.4f} mean Q {:.3f} grad norm {:.2f} replay {} "
+          "weights v{}",
+          trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
+          service_->version());
+      logged_updates = trainer_->updates();
+      logged_at = absl::Now();
+      next_log = absl::Now() + log_every;
+    }
+  }
+  stream.Cancel();
+  batches.Close();
+  sampler.join();
+  updates.Close();
+  updater.join();
+  spdlog::info("learner stopped after {} updates", trainer_->updates());
+  return result;
+}
+
+}  // namespace hanabi::learner

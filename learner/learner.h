@@ -1,0 +1,47 @@
+// The learner's main loop: connect to the replay server (waiting, and saying so, while it is
+// unreachable), check that it serves this run's game, then train: a sampler thread keeps
+// batches streaming in, the training thread turns them into updates, an updater thread sends
+// the new priorities back without blocking the next update, and every publish_interval updates
+// the weights go to the LearnerService for the actors.
+#ifndef HANABI_SAD_LEARNER_LEARNER_H_
+#define HANABI_SAD_LEARNER_LEARNER_H_
+
+#include <atomic>
+#include <memory>
+
+#include "absl/status/statusor.h"
+#include "grpcpp/grpcpp.h"
+#include "learner/learner_service.h"
+#include "learner/trainer.h"
+#include "proto/run_config.pb.h"
+
+namespace hanabi::learner {
+
+class Learner {
+ public:
+  // Builds the trainer and starts serving on learner.listen_address (port 0 picks one; see
+  // port()). Errors as Trainer::Create; UNAVAILABLE when the address cannot be bound.
+  static absl::StatusOr<std::unique_ptr<Learner>> Create(const hanabi_sad::RunConfig& config);
+  ~Learner();
+
+  int port() const { return port_; }
+  LearnerServiceImpl& service() { return *service_; }
+
+  // Trains until `stop` is set, then returns OK. FAILED_PRECONDITION when the replay server
+  // serves another game (its config's game differs) or sends episodes that do not fit; an
+  // unreachable replay server is waited for, never an error.
+  absl::Status Run(const std::atomic<bool>& stop);
+
+ private:
+  explicit Learner(const hanabi_sad::RunConfig& config) : config_(config) {}
+
+  const hanabi_sad::RunConfig config_;
+  std::unique_ptr<Trainer> trainer_;
+  std::unique_ptr<LearnerServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+};
+
+}  // namespace hanabi::learner
+
+#endif  // HANABI_SAD_LEARNER_LEARNER_H_

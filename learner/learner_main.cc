@@ -1,0 +1,60 @@
+// learner: trains the run's agents from the replay server and serves their weights.
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "common/run_config.h"
+#include "learner/learner.h"
+#include "spdlog/spdlog.h"
+
+ABSL_FLAG(std::string, config, "", "Run config file (text format, proto/run_config.proto).");
+ABSL_FLAG(std::vector<std::string>, set, {},
+          "Comma-separated field=value overrides of the config, e.g. "
+          "--set=learner.batch_size=32,learner.device=cuda");
+ABSL_FLAG(std::string, port_file, "",
+          "Write the port actually bound here once serving (for listen addresses with port 0).");
+
+namespace {
+std::atomic<bool> g_stop{false};
+void OnSignal(int) { g_stop = true; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "Trains IQL / VDN / SAD / SAD+aux from the replay server's prioritized batches and serves "
+      "the weights to actors (LearnerService).\n  learner --config FILE [--set field=value,...]\n"
+      "Waits for the replay server while it is unreachable; stops cleanly on SIGTERM or SIGINT.");
+  absl::ParseCommandLine(argc, argv);
+  auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), absl::GetFlag(FLAGS_set));
+  if (!config.ok()) {
+    spdlog::error("{}", std::string(config.status().message()));
+    return 2;
+  }
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  auto learner = hanabi::learner::Learner::Create(*config);
+  if (!learner.ok()) {
+    spdlog::error("cannot start: {}", std::string(learner.status().message()));
+    return 1;
+  }
+  if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
+    const std::string tmp = path + ".tmp";
+    if (std::FILE* f = std::fopen(tmp.c_str(), "w")) {
+      std::fprintf(f, "%d\n", (*learner)->port());
+      std::fclose(f);
+      std::rename(tmp.c_str(), path.c_str());
+    }
+  }
+  const absl::Status s = (*learner)->Run(g_stop);
+  if (!s.ok()) {
+    spdlog::error("{}", std::string(s.message()));
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,178 @@
+// The real replay_server and learner executables on 127.0.0.1 (ports picked at run time): the
+// learner waits for the replay server, trains from episodes a test client inserts, publishes
+// new weights versions, and both stop cleanly on SIGTERM. A learner for another game refuses a
+// replay server and exits with an error.
+#include <signal.h>
+
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <random>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "common/episode_recorder.h"
+#include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "proto/learner_service.grpc.pb.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "tests/child_process.h"
+
+namespace hanabi {
+namespace {
+
+using testing::ChildProcess;
+
+const char* kGame = "game.preset=Hanabi-Very-Small";
+const char* kSmall =
+    "model.hidden_size=16,model.lstm_layers=1,learner.batch_size=8,learner.publish_interval=2,"
+    "replay.capacity=512,replay.min_size_to_sample=16";
+
+class Services : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/learner_it_" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+
+  int StartReplay(const std::string& game) {
+    auto child = ChildProcess::Start(
+        {REPLAY_SERVER_BINARY, "--listen=127.0.0.1:0", "--port_file=" + dir_ + "/replay.port",
+         absl::StrCat("--set=", game, ",", kSmall)},
+        dir_ + "/replay.log");
+    EXPECT_TRUE(child.ok());
+    replay_.emplace(*std::move(child));
+    return ReadPort(dir_ + "/replay.port");
+  }
+
+  void StartLearner(const std::string& game, int replay_port) {
+    auto child = ChildProcess::Start(
+        {LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
+         absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
+                      "learner.replay_address=127.0.0.1:", replay_port)},
+        dir_ + "/learner.log");
+    EXPECT_TRUE(child.ok());
+    learner_.emplace(*std::move(child));
+  }
+
+  int ReadPort(const std::string& path) {
+    auto text = testing::WaitForFile(path, absl::Seconds(60));
+    EXPECT_TRUE(text.ok()) << text.status() << " (logs in " << dir_ << ")";
+    int port = 0;
+    if (text.ok()) {
+      EXPECT_TRUE(absl::SimpleAtoi(absl::StripAsciiWhitespace(*text), &port));
+    }
+    return port;
+  }
+
+  std::string Log(const std::string& name) {
+    std::ifstream in(dir_ + "/" + name);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  }
+
+  void InsertEpisodes(int replay_port, int n) {
+    auto config = ResolveRunConfig("", {kGame});
+    auto env = *CreateEnvironment(config->game(), 2);
+    std::mt19937_64 rng(6);
+    auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
+        absl::StrCat("127.0.0.1:", replay_port), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    auto stream = stub->InsertEpisodes(&context);
+    hanabi_sad::InsertEpisodesRequest request;
+    for (int i = 0; i < n; ++i)
+      *request.add_episodes() = RecordRandomEpisode(env.get(), &rng, "it", i);
+    ASSERT_TRUE(stream->Write(request));
+    hanabi_sad::InsertEpisodesResponse response;
+    ASSERT_TRUE(stream->Read(&response));
+    for (const auto& r : response.results()) ASSERT_EQ(r.error_code(), 0) << r.error();
+    stream->WritesDone();
+    ASSERT_TRUE(stream->Finish().ok());
+  }
+
+  std::string dir_;
+  std::optional<ChildProcess> replay_;
+  std::optional<ChildProcess> learner_;
+};
+
+TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
+  // A learner whose replay server is not there waits, says so, and still stops cleanly.
+  StartLearner(kGame, /*replay_port=*/1);  // nothing listens on port 1
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  const absl::Time wait_deadline = absl::Now() + absl::Seconds(30);
+  while (Log("learner.log").find("waiting for the replay server") == std::string::npos &&
+         absl::Now() < wait_deadline) {
+    absl::SleepFor(absl::Milliseconds(50));
+  }
+  EXPECT_NE(Log("learner.log").find("waiting for the replay server"), std::string::npos);
+  learner_->Signal(SIGTERM);
+  ASSERT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
+  std::filesystem::remove(dir_ + "/learner.port");
+
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  StartLearner(kGame, replay_port);
+  const int learner_port = ReadPort(dir_ + "/learner.port");
+  ASSERT_GT(learner_port, 0);
+  InsertEpisodes(replay_port, 64);
+
+  auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
+  int64_t version = -1;
+  const absl::Time deadline = absl::Now() + absl::Seconds(90);
+  while (version < 5 && absl::Now() < deadline) {
+    grpc::ClientContext context;
+    hanabi_sad::GetWeightsRequest request;
+    request.set_have_version(version);
+    request.set_actor_id("integration-test");
+    auto reader = stub->GetWeights(&context, request);
+    hanabi_sad::WeightsChunk chunk;
+    bool first = true;
+    while (reader->Read(&chunk)) {
+      if (first) version = chunk.version();
+      first = false;
+    }
+    ASSERT_TRUE(reader->Finish().ok());
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  EXPECT_GE(version, 5) << "the learner published new weights as it trained\n"
+                        << Log("learner.log");
+
+  // The new priorities came back to the replay server.
+  {
+    auto replay = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
+        absl::StrCat("127.0.0.1:", replay_port), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    hanabi_sad::GetStatsResponse stats;
+    ASSERT_TRUE(replay->GetStats(&context, {}, &stats).ok());
+    EXPECT_GT(stats.stats().priority_updates(), 0);
+    EXPECT_GT(stats.stats().sampled(), 0);
+  }
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0) << Log("replay.log");
+  EXPECT_NE(Log("learner.log").find("learner stopped after"), std::string::npos);
+}
+
+TEST_F(Services, ALearnerForAnotherGameRefusesTheReplayServer) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  StartLearner("game.preset=Hanabi-Small", replay_port);
+  auto code = learner_->Wait(absl::Seconds(60));
+  ASSERT_TRUE(code.ok()) << code.status();
+  EXPECT_EQ(*code, 1);
+  EXPECT_NE(Log("learner.log").find("serves another game"), std::string::npos)
+      << Log("learner.log");
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
+}
+
+}  // namespace
+}  // namespace hanabi
