@@ -252,6 +252,12 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("learner.publish_interval", "must be at least 1");
   }
   if (learner.log_interval_s() < 1) return FieldError("learner.log_interval_s", "must be >= 1");
+  if (learner.checkpoint_interval() < 1) {
+    return FieldError("learner.checkpoint_interval", "must be at least 1");
+  }
+  if (learner.keep_checkpoints() < 1) {
+    return FieldError("learner.keep_checkpoints", "must be at least 1");
+  }
   if (learner.listen_address().empty()) return FieldError("learner.listen_address", "must be set");
   if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
   if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");

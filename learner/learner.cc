@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/blocking_queue.h"
+#include "learner/checkpoints.h"
 #include "learner/training_batch.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "spdlog/spdlog.h"
@@ -88,10 +89,30 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     return absl::UnavailableError(
         absl::StrCat("cannot listen on ", config.learner().listen_address()));
   }
+  if (const std::string& dir = config.learner().checkpoint_dir(); !dir.empty()) {
+    auto restored =
+        RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config), learner->trainer_.get());
+    if (!restored.ok()) return restored.status();
+    if (*restored) {
+      spdlog::info("resumed from {} at update {}", dir, learner->trainer_->updates());
+    }
+  }
   learner->service_->Publish(learner->trainer_->online());
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
                learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
   return learner;
+}
+
+absl::Status Learner::Checkpoint() {
+  const std::string& dir = config_.learner().checkpoint_dir();
+  if (dir.empty()) return absl::OkStatus();
+  if (auto s = WriteCheckpoint(dir, config_.learner().keep_checkpoints(),
+                               Trainer::Fingerprint(config_), trainer_.get());
+      !s.ok()) {
+    return s;
+  }
+  spdlog::info("checkpoint at update {} in {}", trainer_->updates(), dir);
+  return absl::OkStatus();
 }
 
 Learner::~Learner() {
@@ -192,6 +213,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
     if (trainer_->updates() % config_.learner().publish_interval() == 0) {
       service_->Publish(trainer_->online());
     }
+    if (!config_.learner().checkpoint_dir().empty() &&
+        trainer_->updates() % config_.learner().checkpoint_interval() == 0) {
+      result = Checkpoint();
+    }
     if (absl::Now() >= next_log) {
       const double rate =
           (trainer_->updates() - logged_updates) / absl::ToDoubleSeconds(absl::Now() - logged_at);
@@ -210,6 +235,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   sampler.join();
   updates.Close();
   updater.join();
+  if (result.ok()) result = Checkpoint();  // nothing learned is lost on shutdown
   spdlog::info("learner stopped after {} updates", trainer_->updates());
   return result;
 }

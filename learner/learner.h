@@ -19,21 +19,25 @@ namespace hanabi::learner {
 
 class Learner {
  public:
-  // Builds the trainer and starts serving on learner.listen_address (port 0 picks one; see
-  // port()). Errors as Trainer::Create; UNAVAILABLE when the address cannot be bound.
+  // Builds the trainer, resumes from the newest checkpoint in learner.checkpoint_dir (a
+  // checkpoint of another game or network is an error), and starts serving on
+  // learner.listen_address (port 0 picks one; see port()). Errors as Trainer::Create;
+  // UNAVAILABLE when the address cannot be bound.
   static absl::StatusOr<std::unique_ptr<Learner>> Create(const hanabi_sad::RunConfig& config);
   ~Learner();
 
   int port() const { return port_; }
   LearnerServiceImpl& service() { return *service_; }
 
-  // Trains until `stop` is set, then returns OK. FAILED_PRECONDITION when the replay server
-  // serves another game (its config's game differs) or sends episodes that do not fit; an
-  // unreachable replay server is waited for, never an error.
+  // Trains until `stop` is set, writes a final checkpoint, then returns OK. FAILED_PRECONDITION
+  // when the replay server serves another game (its config's game differs) or sends episodes that
+  // do not fit; an unreachable replay server is waited for, never an error.
   absl::Status Run(const std::atomic<bool>& stop);
 
  private:
   explicit Learner(const hanabi_sad::RunConfig& config) : config_(config) {}
+  // Writes a checkpoint when learner.checkpoint_dir is set.
+  absl::Status Checkpoint();
 
   const hanabi_sad::RunConfig config_;
   std::unique_ptr<Trainer> trainer_;

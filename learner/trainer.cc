@@ -70,6 +70,76 @@ void Trainer::SyncTarget() {
   for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
 }
 
+std::string Trainer::Fingerprint(const hanabi_sad::RunConfig& config) {
+  return absl::StrCat("game {", config.game().ShortDebugString(), "} model {",
+                      config.model().ShortDebugString(), "} method ",
+                      hanabi_sad::LearnerConfig::Method_Name(config.learner().method()));
+}
+
+absl::Status Trainer::Save(const std::string& path, const std::string& fingerprint) {
+  try {
+    torch::serialize::OutputArchive archive;
+    torch::serialize::OutputArchive online, target, optimizer;
+    online_->save(online);
+    target_->save(target);
+    optimizer_->save(optimizer);
+    archive.write("online", online);
+    archive.write("target", target);
+    archive.write("optimizer", optimizer);
+    archive.write("updates", c10::IValue(updates_));
+    archive.write("fingerprint", c10::IValue(fingerprint));
+    archive.save_to(path);
+    return absl::OkStatus();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("saving ", path, ": ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status Trainer::Load(const std::string& path, const std::string& fingerprint) {
+  torch::serialize::InputArchive archive;
+  c10::IValue stored_fingerprint, updates;
+  try {
+    archive.load_from(path, device_);
+    archive.read("fingerprint", stored_fingerprint);
+    archive.read("updates", updates);
+  } catch (const c10::Error& e) {
+    return absl::DataLossError(
+        absl::StrCat("checkpoint ", path, " cannot be read: ", e.what_without_backtrace()));
+  }
+  if (!stored_fingerprint.isString() || stored_fingerprint.toStringRef() != fingerprint) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("checkpoint ", path, " is for ",
+                     stored_fingerprint.isString() ? stored_fingerprint.toStringRef() : "?",
+                     "; this learner is ", fingerprint));
+  }
+  // Load into copies first, so a failure leaves this trainer as it was.
+  R2d2Net online(net_options_), target(net_options_);
+  online->to(device_);
+  target->to(device_);
+  auto optimizer = std::make_unique<torch::optim::Adam>(
+      online->parameters(), torch::optim::AdamOptions(config_.learner().learning_rate())
+                                .eps(config_.learner().adam_eps()));
+  try {
+    torch::serialize::InputArchive a, b, c;
+    archive.read("online", a);
+    archive.read("target", b);
+    archive.read("optimizer", c);
+    online->load(a);
+    target->load(b);
+    optimizer->load(c);
+  } catch (const c10::Error& e) {
+    return absl::DataLossError(
+        absl::StrCat("checkpoint ", path, " is damaged: ", e.what_without_backtrace()));
+  }
+  online_ = online;
+  target_ = target;
+  target_->eval();
+  for (auto& p : target_->parameters()) p.set_requires_grad(false);
+  optimizer_ = std::move(optimizer);
+  updates_ = updates.toInt();
+  return absl::OkStatus();
+}
+
 absl::StatusOr<StepStats> Trainer::Step(const TrainingBatch& batch) {
   const int64_t T = batch.obs.size(0), B = batch.obs.size(1), P = batch.obs.size(2);
   const torch::Tensor flat = batch.obs.view({T, B * P, batch.obs.size(3)});

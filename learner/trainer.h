@@ -37,6 +37,15 @@ class Trainer {
   absl::StatusOr<StepStats> Step(const TrainingBatch& batch);
 
   int64_t updates() const { return updates_; }
+
+  // Everything a resumed run needs: both networks, the optimizer's moments, the update count,
+  // and `fingerprint` (what the networks are for). Load: FAILED_PRECONDITION naming both
+  // fingerprints when they differ, DATA_LOSS for a file LibTorch cannot read; the trainer is
+  // unchanged on error.
+  absl::Status Save(const std::string& path, const std::string& fingerprint);
+  absl::Status Load(const std::string& path, const std::string& fingerprint);
+  // Game, model and method: what a checkpoint must match.
+  static std::string Fingerprint(const hanabi_sad::RunConfig& config);
   R2d2Net& online() { return online_; }
   R2d2Net& target() { return target_; }
   const torch::Device& device() const { return device_; }

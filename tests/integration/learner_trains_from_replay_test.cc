@@ -54,6 +54,7 @@ class Services : public ::testing::Test {
     auto child = ChildProcess::Start(
         {LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
          absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
+                      "learner.checkpoint_dir=", dir_, "/checkpoints,",
                       "learner.replay_address=127.0.0.1:", replay_port)},
         dir_ + "/learner.log");
     EXPECT_TRUE(child.ok());
@@ -159,6 +160,14 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   replay_->Signal(SIGTERM);
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0) << Log("replay.log");
   EXPECT_NE(Log("learner.log").find("learner stopped after"), std::string::npos);
+  // A final checkpoint was written; a restarted learner resumes from it.
+  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/checkpoints"));
+  std::filesystem::remove(dir_ + "/learner.port");
+  StartLearner(kGame, /*replay_port=*/1);
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
 }
 
 TEST_F(Services, ALearnerForAnotherGameRefusesTheReplayServer) {

@@ -1,0 +1,23 @@
+// The learner's checkpoint directory: checkpoint-<updates>.pt files written atomically (a
+// temporary file renamed into place), the newest few kept.
+#ifndef HANABI_SAD_LEARNER_CHECKPOINTS_H_
+#define HANABI_SAD_LEARNER_CHECKPOINTS_H_
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "learner/trainer.h"
+
+namespace hanabi::learner {
+
+// Writes the trainer's state as checkpoint-<updates>.pt and deletes all but the newest `keep`.
+absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string& fingerprint,
+                             Trainer* trainer);
+
+// Loads the newest checkpoint in `dir`: false when there is none. Errors as Trainer::Load.
+absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::string& fingerprint,
+                                             Trainer* trainer);
+
+}  // namespace hanabi::learner
+
+#endif  // HANABI_SAD_LEARNER_CHECKPOINTS_H_
