@@ -2,8 +2,8 @@ add_subdirectory(conformance)
 
 # Shared fixtures for tests that run the real executables.
 add_project_library(hanabi_test_support
-  SOURCES child_process.cc
-  DEPS absl::status absl::statusor absl::time absl::strings)
+  SOURCES child_process.cc replay_test_client.cc
+  DEPS hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
 add_project_test(replay_server_restart_test
   SOURCES integration/replay_server_restart_test.cc

@@ -20,6 +20,7 @@
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
+#include "tests/replay_test_client.h"
 
 namespace hanabi {
 namespace {
@@ -84,17 +85,9 @@ class Services : public ::testing::Test {
     std::mt19937_64 rng(6);
     auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
         absl::StrCat("127.0.0.1:", replay_port), grpc::InsecureChannelCredentials()));
-    grpc::ClientContext context;
-    auto stream = stub->InsertEpisodes(&context);
-    hanabi_sad::InsertEpisodesRequest request;
-    for (int i = 0; i < n; ++i)
-      *request.add_episodes() = RecordRandomEpisode(env.get(), &rng, "it", i);
-    ASSERT_TRUE(stream->Write(request));
-    hanabi_sad::InsertEpisodesResponse response;
-    ASSERT_TRUE(stream->Read(&response));
-    for (const auto& r : response.results()) ASSERT_EQ(r.error_code(), 0) << r.error();
-    stream->WritesDone();
-    ASSERT_TRUE(stream->Finish().ok());
+    std::vector<hanabi_sad::Episode> episodes;
+    for (int i = 0; i < n; ++i) episodes.push_back(RecordRandomEpisode(env.get(), &rng, "it", i));
+    ASSERT_TRUE(testing::InsertAll(*stub, episodes).ok());
   }
 
   std::string dir_;

@@ -17,6 +17,7 @@
 #include "gtest/gtest.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
+#include "tests/replay_test_client.h"
 
 namespace hanabi {
 namespace {
@@ -90,18 +91,12 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   ASSERT_NO_FATAL_FAILURE(server.Start());
   constexpr int kEpisodes = 40;
   {
-    grpc::ClientContext context;
-    auto stream = server.stub().InsertEpisodes(&context);
-    hanabi_sad::InsertEpisodesRequest request;
+    std::vector<hanabi_sad::Episode> episodes;
     for (int i = 0; i < kEpisodes; ++i) {
-      *request.add_episodes() = RecordRandomEpisode(env->get(), &rng, "actor", i);
+      episodes.push_back(RecordRandomEpisode(env->get(), &rng, "actor", i));
     }
-    ASSERT_TRUE(stream->Write(request));
-    hanabi_sad::InsertEpisodesResponse response;
-    ASSERT_TRUE(stream->Read(&response));
-    for (const auto& r : response.results()) ASSERT_EQ(r.error_code(), 0) << r.error();
-    stream->WritesDone();
-    ASSERT_TRUE(stream->Finish().ok());
+    const absl::Status inserted = testing::InsertAll(server.stub(), episodes);
+    ASSERT_TRUE(inserted.ok()) << inserted;
   }
   {
     grpc::ClientContext context;
