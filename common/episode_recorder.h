@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common/environment.h"
+#include "common/hanabi_env.h"
 #include "proto/episode.pb.h"
 
 namespace hanabi {
@@ -48,6 +49,12 @@ class EpisodeRecorder {
 // a realistic episode for tests and benchmarks.
 hanabi_sad::Episode RecordRandomEpisode(Environment* env, std::mt19937_64* rng,
                                         const std::string& actor_id, uint64_t sequence);
+
+// Plays one Hanabi episode that runs about as long as a trained agent's (about 60 moves for 2
+// players): play a card known to be playable, else mostly hint, else discard. For benchmarks
+// that need realistic episode lengths.
+hanabi_sad::Episode RecordLongEpisode(HanabiEnv* env, std::mt19937_64* rng,
+                                      const std::string& actor_id, uint64_t sequence);
 
 }  // namespace hanabi
 

@@ -255,6 +255,7 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.checkpoint_interval() < 1) {
     return FieldError("learner.checkpoint_interval", "must be at least 1");
   }
+  if (learner.max_updates() < 0) return FieldError("learner.max_updates", "must be >= 0");
   if (learner.keep_checkpoints() < 1) {
     return FieldError("learner.keep_checkpoints", "must be at least 1");
   }

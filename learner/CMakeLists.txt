@@ -27,3 +27,8 @@ add_project_test(checkpoints_test
   SOURCES checkpoints_test.cc
   DEPS hanabi_learner
   LABELS unit)
+
+add_project_executable(learner_bench
+  SOURCES learner_bench_main.cc
+  DEPS hanabi_learner hanabi_test_support absl::flags absl::flags_parse absl::flags_usage)
+add_dependencies(learner_bench replay_server)

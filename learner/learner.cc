@@ -178,6 +178,36 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
     }
   });
 
+  // Unpacking into float tensors runs ahead of the training step on its own thread.
+  struct Prepared {
+    TrainingBatch batch;
+    int64_t replay_size = 0;
+  };
+  BlockingQueue<Prepared> prepared(2);
+  absl::Mutex error_mu;
+  absl::Status batch_error;  // guarded by error_mu
+  std::thread batcher([&] {
+    while (auto response = batches.Pop()) {
+      std::vector<const hanabi_sad::Episode*> episodes;
+      std::vector<uint64_t> keys;
+      std::vector<double> probabilities;
+      for (const auto& s : response->episodes()) {
+        episodes.push_back(&s.episode());
+        keys.push_back(s.key());
+        probabilities.push_back(s.probability());
+      }
+      auto batch = MakeTrainingBatch(**env, *shape, episodes, keys, probabilities,
+                                     response->replay_size(), config_.replay().beta());
+      if (!batch.ok()) {
+        absl::MutexLock lock(&error_mu);
+        batch_error = batch.status();
+        break;
+      }
+      if (!prepared.Push({*std::move(batch), response->replay_size()})) break;
+    }
+    prepared.Close();
+  });
+
   absl::Status result = absl::OkStatus();
   const absl::Duration log_every = absl::Seconds(config_.learner().log_interval_s());
   absl::Time next_log = absl::Now() + log_every;
@@ -185,31 +215,28 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   absl::Time logged_at = absl::Now();
   StepStats last;
   int64_t replay_size = 0;
-  while (!stop && result.ok()) {
-    auto response = batches.Pop(absl::Milliseconds(200));
-    if (!response) continue;
-    std::vector<const hanabi_sad::Episode*> episodes;
-    std::vector<uint64_t> keys;
-    std::vector<double> probabilities;
-    for (const auto& s : response->episodes()) {
-      episodes.push_back(&s.episode());
-      keys.push_back(s.key());
-      probabilities.push_back(s.probability());
+  const int64_t max_updates = config_.learner().max_updates();
+  const absl::Time started = absl::Now();
+  const int64_t updates_at_start = trainer_->updates();
+  absl::Duration waiting;
+  while (!stop && result.ok() &&
+         (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
+    const absl::Time wait_start = absl::Now();
+    auto next = prepared.Pop(absl::Milliseconds(200));
+    waiting += absl::Now() - wait_start;
+    if (!next) {
+      absl::MutexLock lock(&error_mu);
+      result = batch_error;
+      continue;
     }
-    replay_size = response->replay_size();
-    auto batch = MakeTrainingBatch(**env, *shape, episodes, keys, probabilities, replay_size,
-                                   config_.replay().beta());
-    if (!batch.ok()) {
-      result = batch.status();
-      break;
-    }
-    auto stats = trainer_->Step(*batch);
+    replay_size = next->replay_size;
+    auto stats = trainer_->Step(next->batch);
     if (!stats.ok()) {
       result = stats.status();
       break;
     }
     last = *stats;
-    updates.Push({std::move(keys), stats->priorities});
+    updates.Push({next->batch.keys, stats->priorities});
     if (trainer_->updates() % config_.learner().publish_interval() == 0) {
       service_->Publish(trainer_->online());
     }
@@ -222,17 +249,23 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
           (trainer_->updates() - logged_updates) / absl::ToDoubleSeconds(absl::Now() - logged_at);
       spdlog::info(
           "learner: {} updates ({:.1f}/s) loss {:.4f} mean Q {:.3f} grad norm {:.2f} replay {} "
-          "weights v{}",
+          "weights v{} waiting for data {:.0f}%",
           trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
-          service_->version());
+          service_->version(),
+          100 * absl::ToDoubleSeconds(waiting) / absl::ToDoubleSeconds(absl::Now() - started));
       logged_updates = trainer_->updates();
       logged_at = absl::Now();
       next_log = absl::Now() + log_every;
     }
   }
+  timing_.total_s = absl::ToDoubleSeconds(absl::Now() - started);
+  timing_.waiting_for_data_s = absl::ToDoubleSeconds(waiting);
+  timing_.updates = trainer_->updates() - updates_at_start;
   stream.Cancel();
   batches.Close();
+  prepared.Close();
   sampler.join();
+  batcher.join();
   updates.Close();
   updater.join();
   if (result.ok()) result = Checkpoint();  // nothing learned is lost on shutdown

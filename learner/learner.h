@@ -27,9 +27,19 @@ class Learner {
   ~Learner();
 
   int port() const { return port_; }
+  const Trainer& trainer() const { return *trainer_; }
+
+  // Where the training thread's time went during Run.
+  struct Timing {
+    double total_s = 0;
+    double waiting_for_data_s = 0;  // blocked on the sampled-batch queue
+    int64_t updates = 0;
+  };
+  Timing timing() const { return timing_; }
   LearnerServiceImpl& service() { return *service_; }
 
-  // Trains until `stop` is set, writes a final checkpoint, then returns OK. FAILED_PRECONDITION
+  // Trains until `stop` is set (or learner.max_updates is reached), writes a final
+  // checkpoint, then returns OK. FAILED_PRECONDITION
   // when the replay server serves another game (its config's game differs) or sends episodes that
   // do not fit; an unreachable replay server is waited for, never an error.
   absl::Status Run(const std::atomic<bool>& stop);
@@ -44,6 +54,7 @@ class Learner {
   std::unique_ptr<LearnerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
+  Timing timing_;
 };
 
 }  // namespace hanabi::learner

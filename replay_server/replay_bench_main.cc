@@ -41,38 +41,6 @@ namespace {
 
 using hanabi_sad::Episode;
 
-// A game that runs long: play a card known to be playable, else hint, else discard.
-Episode LongEpisode(hanabi::HanabiEnv* env, std::mt19937_64* rng, uint64_t sequence) {
-  hanabi::EpisodeRecorder recorder(env);
-  env->Reset();
-  recorder.Begin();
-  const hanabi::Game& g = env->game();
-  while (!env->Terminal()) {
-    const hanabi::State& s = env->state();
-    const uint64_t legal = s.LegalMoves();
-    const int p = s.CurrentPlayer();
-    int move = -1;
-    for (int i = 0; i < s.HandCount(p) && move < 0; ++i) {
-      const int card = s.Card(p, i);
-      if (s.Firework(g.CardColor(card)) == g.CardRank(card)) move = g.hand_size() + i;
-    }
-    const uint64_t hints = legal >> (2 * g.hand_size()) << (2 * g.hand_size());
-    if (move < 0 && hints != 0 && (*rng)() % 3 != 0) {
-      std::vector<int> options;
-      for (int a = 0; a < 64; ++a) {
-        if ((hints >> a) & 1) options.push_back(a);
-      }
-      move = options[(*rng)() % options.size()];
-    }
-    if (move < 0) move = __builtin_ctzll(legal);  // discard slot 0 when allowed, else play it
-    recorder.RecordStep(move, move);
-    (void)env->Step(move, move);
-    recorder.RecordReward(env->Reward());
-  }
-  return recorder.Finish("bench", sequence, 1.0f + static_cast<float>((*rng)() % 100) / 10.0f,
-                         env->Score(), 0.0f, 0);
-}
-
 int64_t ResidentBytes(pid_t pid) {
   std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
   std::string line;
@@ -172,7 +140,7 @@ int main(int argc, char** argv) {
   std::vector<Episode> pool;
   double steps = 0, bytes = 0;
   for (int i = 0; i < 512; ++i) {
-    pool.push_back(LongEpisode(env.get(), &rng, i));
+    pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "bench", i));
     steps += pool.back().num_steps();
     bytes += static_cast<double>(pool.back().ByteSizeLong());
   }

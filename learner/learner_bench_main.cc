@@ -1,0 +1,163 @@
+// learner_bench: learner updates/s against a real replay_server on loopback, next to the same
+// training step on a preloaded batch (the compute ceiling), and the share of the training
+// thread's time spent waiting for data. Prints JSON.
+#include <signal.h>
+
+#include <atomic>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "common/episode_recorder.h"
+#include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "learner/learner.h"
+#include "learner/training_batch.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "spdlog/spdlog.h"
+#include "tests/child_process.h"
+#include "tests/replay_test_client.h"
+
+ABSL_FLAG(std::string, server, "", "replay_server executable (default: ../replay_server/ next to this)");
+ABSL_FLAG(int, paper_updates, 4, "Updates measured with the paper's network.");
+ABSL_FLAG(int, small_updates, 100, "Updates measured with the small CPU profile.");
+ABSL_FLAG(int, episodes, 1024, "Episodes inserted before training.");
+
+namespace {
+
+struct Result {
+  double pipeline_updates_per_s = 0;
+  double ceiling_updates_per_s = 0;
+  double waiting_fraction = 0;
+};
+
+absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std::string>& profile,
+                               int updates, int episodes) {
+  const std::string dir = (std::filesystem::temp_directory_path() / "learner_bench").string();
+  std::filesystem::create_directories(dir);
+  const std::string port_file = dir + "/replay.port";
+  std::filesystem::remove(port_file);
+  std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
+  for (const auto& p : profile) absl::StrAppend(&set, ",", p);
+  auto child = hanabi::testing::ChildProcess::Start(
+      {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log");
+  if (!child.ok()) return child.status();
+  auto port = hanabi::testing::WaitForFile(port_file, absl::Seconds(30));
+  if (!port.ok()) return port.status();
+  const std::string address = absl::StrCat("127.0.0.1:", absl::StripAsciiWhitespace(*port));
+
+  std::vector<std::string> overrides = {"replay.capacity=4096", "replay.min_size_to_sample=256",
+                                        "learner.listen_address=127.0.0.1:0",
+                                        "learner.replay_address=" + address,
+                                        absl::StrCat("learner.max_updates=", updates)};
+  overrides.insert(overrides.end(), profile.begin(), profile.end());
+  auto config = hanabi::ResolveRunConfig("", overrides);
+  if (!config.ok()) return config.status();
+
+  // Realistic episodes into the replay server.
+  hanabi::HanabiEnvOptions options;
+  options.params.players = 2;
+  options.params.seed = 1;
+  auto env = *hanabi::HanabiEnv::Create(options);
+  std::mt19937_64 rng(3);
+  std::vector<hanabi_sad::Episode> pool;
+  for (int i = 0; i < episodes; ++i) pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "b", i));
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  auto stub = hanabi_sad::ReplayService::NewStub(
+      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+  if (auto s = hanabi::testing::InsertAll(*stub, pool); !s.ok()) return s;
+
+  Result result;
+  {
+    auto learner = hanabi::learner::Learner::Create(*config);
+    if (!learner.ok()) return learner.status();
+    std::atomic<bool> stop{false};
+    if (auto s = (*learner)->Run(stop); !s.ok()) return s;
+    const auto timing = (*learner)->timing();
+    result.pipeline_updates_per_s = timing.updates / timing.total_s;
+    result.waiting_fraction = timing.waiting_for_data_s / timing.total_s;
+  }
+  // The ceiling: the same step on one preloaded batch.
+  {
+    grpc::ClientContext context;
+    hanabi_sad::SampleEpisodesRequest request;
+    request.set_batch_size(config->learner().batch_size());
+    request.set_max_batches(1);
+    auto reader = stub->SampleEpisodes(&context, request);
+    hanabi_sad::SampleEpisodesResponse response;
+    reader->Read(&response);
+    while (reader->Read(&response)) {
+    }
+    (void)reader->Finish();
+    std::vector<const hanabi_sad::Episode*> episodes_ptr;
+    std::vector<uint64_t> keys;
+    std::vector<double> probabilities;
+    for (const auto& s : response.episodes()) {
+      episodes_ptr.push_back(&s.episode());
+      keys.push_back(s.key());
+      probabilities.push_back(s.probability());
+    }
+    auto game_env = *hanabi::CreateEnvironment(config->game(), 1);
+    auto batch = hanabi::learner::MakeTrainingBatch(*game_env, *hanabi::ShapeOf(config->game()),
+                                                    episodes_ptr, keys, probabilities,
+                                                    response.replay_size(), 0.6);
+    if (!batch.ok()) return batch.status();
+    auto trainer = hanabi::learner::Trainer::Create(*config);
+    if (!trainer.ok()) return trainer.status();
+    (void)(*trainer)->Step(*batch);  // warm-up
+    const absl::Time start = absl::Now();
+    for (int i = 0; i < updates; ++i) {
+      if (auto s = (*trainer)->Step(*batch); !s.ok()) return s.status();
+    }
+    result.ceiling_updates_per_s = updates / absl::ToDoubleSeconds(absl::Now() - start);
+  }
+  child->Signal(SIGTERM);
+  (void)child->Wait(absl::Seconds(30));
+  return result;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "Measures learner updates/s against a real replay_server on loopback, the compute ceiling "
+      "on a preloaded batch, and the time spent waiting for data. Prints JSON.");
+  absl::ParseCommandLine(argc, argv);
+  spdlog::set_level(spdlog::level::warn);
+  std::string server = absl::GetFlag(FLAGS_server);
+  if (server.empty()) {
+    server = (std::filesystem::path(argv[0]).parent_path().parent_path() / "replay_server" /
+              "replay_server")
+                 .string();
+  }
+  const std::vector<std::pair<std::string, std::vector<std::string>>> profiles = {
+      {"paper_network_batch_64", {}},
+      {"small_profile_batch_64", {"model.hidden_size=128", "model.lstm_layers=1"}}};
+  std::printf("{\n");
+  for (size_t i = 0; i < profiles.size(); ++i) {
+    const int updates =
+        i == 0 ? absl::GetFlag(FLAGS_paper_updates) : absl::GetFlag(FLAGS_small_updates);
+    auto r = Measure(server, profiles[i].second, updates, absl::GetFlag(FLAGS_episodes));
+    if (!r.ok()) {
+      std::fprintf(stderr, "learner_bench: %s\n", std::string(r.status().message()).c_str());
+      return 1;
+    }
+    std::printf(
+        "  \"%s\": {\"updates_per_s\": %.3f, \"ceiling_updates_per_s\": %.3f, "
+        "\"pipeline_cost\": %.3f, \"waiting_for_data\": %.3f}%s\n",
+        profiles[i].first.c_str(), r->pipeline_updates_per_s, r->ceiling_updates_per_s,
+        1.0 - r->pipeline_updates_per_s / r->ceiling_updates_per_s, r->waiting_fraction,
+        i + 1 < profiles.size() ? "," : "");
+  }
+  std::printf("}\n");
+  return 0;
+}
