@@ -52,7 +52,8 @@ if command -v update-alternatives >/dev/null; then
   fi
 fi
 
-if [[ ! -f $build_dir/build.ninja ]]; then
+# Configure a new build directory, or again whenever extra CMake arguments are given.
+if [[ ! -f $build_dir/build.ninja || -n ${CMAKE_ARGS:-} ]]; then
   echo "setup: configuring $build_dir ($build_type)"
   # shellcheck disable=SC2086
   cmake -S "$repo" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" ${CMAKE_ARGS:-}
