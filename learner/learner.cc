@@ -236,6 +236,23 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       break;
     }
     last = *stats;
+    {
+      hanabi_sad::LearnerStatus status;
+      const double elapsed = absl::ToDoubleSeconds(absl::Now() - started);
+      const int64_t done = trainer_->updates() - updates_at_start;
+      status.set_updates(trainer_->updates());
+      status.set_updates_per_s(done / elapsed);
+      status.set_samples_per_s(done * config_.learner().batch_size() / elapsed);
+      status.set_loss(last.loss);
+      status.set_mean_q(last.mean_q);
+      status.set_grad_norm(last.grad_norm);
+      double sum = 0;
+      for (double p : last.priorities) sum += p;
+      status.set_mean_priority(last.priorities.empty() ? 0 : sum / last.priorities.size());
+      status.set_replay_size(replay_size);
+      status.set_waiting_for_data(absl::ToDoubleSeconds(waiting) / elapsed);
+      service_->UpdateStatus(status);
+    }
     updates.Push({next->batch.keys, stats->priorities});
     if (trainer_->updates() % config_.learner().publish_interval() == 0) {
       service_->Publish(trainer_->online());

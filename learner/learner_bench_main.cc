@@ -26,7 +26,8 @@
 #include "tests/child_process.h"
 #include "tests/replay_test_client.h"
 
-ABSL_FLAG(std::string, server, "", "replay_server executable (default: ../replay_server/ next to this)");
+ABSL_FLAG(std::string, server, "",
+          "replay_server executable (default: ../replay_server/ next to this)");
 ABSL_FLAG(int, paper_updates, 4, "Updates measured with the paper's network.");
 ABSL_FLAG(int, small_updates, 100, "Updates measured with the small CPU profile.");
 ABSL_FLAG(int, episodes, 1024, "Episodes inserted before training.");
@@ -54,10 +55,9 @@ absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std:
   if (!port.ok()) return port.status();
   const std::string address = absl::StrCat("127.0.0.1:", absl::StripAsciiWhitespace(*port));
 
-  std::vector<std::string> overrides = {"replay.capacity=4096", "replay.min_size_to_sample=256",
-                                        "learner.listen_address=127.0.0.1:0",
-                                        "learner.replay_address=" + address,
-                                        absl::StrCat("learner.max_updates=", updates)};
+  std::vector<std::string> overrides = {
+      "replay.capacity=4096", "replay.min_size_to_sample=256", "learner.listen_address=127.0.0.1:0",
+      "learner.replay_address=" + address, absl::StrCat("learner.max_updates=", updates)};
   overrides.insert(overrides.end(), profile.begin(), profile.end());
   auto config = hanabi::ResolveRunConfig("", overrides);
   if (!config.ok()) return config.status();
@@ -69,7 +69,8 @@ absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std:
   auto env = *hanabi::HanabiEnv::Create(options);
   std::mt19937_64 rng(3);
   std::vector<hanabi_sad::Episode> pool;
-  for (int i = 0; i < episodes; ++i) pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "b", i));
+  for (int i = 0; i < episodes; ++i)
+    pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "b", i));
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   auto stub = hanabi_sad::ReplayService::NewStub(

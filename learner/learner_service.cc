@@ -51,4 +51,31 @@ grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
+void LearnerServiceImpl::UpdateStatus(const hanabi_sad::LearnerStatus& status) {
+  absl::MutexLock lock(&mu_);
+  status_ = status;
+}
+
+hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
+  const absl::Time now = absl::Now();
+  absl::MutexLock lock(&mu_);
+  hanabi_sad::LearnerStatus status = status_;
+  status.set_weights_version(version_);
+  status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+  status.clear_actors();
+  for (const auto& [id, seen] : actors_) {
+    hanabi_sad::ActorSeen* a = status.add_actors();
+    a->set_actor_id(id);
+    a->set_seconds_ago(absl::ToDoubleSeconds(now - seen));
+  }
+  return status;
+}
+
+grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext*,
+                                           const hanabi_sad::GetStatusRequest*,
+                                           hanabi_sad::GetStatusResponse* response) {
+  *response->mutable_status() = Status();
+  return grpc::Status::OK;
+}
+
 }  // namespace hanabi::learner

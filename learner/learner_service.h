@@ -30,11 +30,18 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // The actors that asked for weights, with when they last did.
   std::map<std::string, absl::Time> ActorsSeen() const;
 
+  // The training loop's latest figures; GetStatus adds the weights version, uptime and the
+  // actors seen.
+  void UpdateStatus(const hanabi_sad::LearnerStatus& status);
+  hanabi_sad::LearnerStatus Status() const;
+
   grpc::Status GetWeights(grpc::ServerContext* context,
                           const hanabi_sad::GetWeightsRequest* request,
                           grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) override;
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override;
+  grpc::Status GetStatus(grpc::ServerContext* context, const hanabi_sad::GetStatusRequest* request,
+                         hanabi_sad::GetStatusResponse* response) override;
 
  private:
   using Chunks = std::vector<hanabi_sad::WeightsChunk>;
@@ -44,6 +51,8 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   int64_t version_ ABSL_GUARDED_BY(mu_) = -1;
   std::shared_ptr<const Chunks> chunks_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, absl::Time> actors_ ABSL_GUARDED_BY(mu_);
+  hanabi_sad::LearnerStatus status_ ABSL_GUARDED_BY(mu_);
+  const absl::Time start_ = absl::Now();
 };
 
 }  // namespace hanabi::learner

@@ -88,5 +88,27 @@ TEST_F(LearnerServiceTest, RemembersWhichActorsAskedAndServesTheConfig) {
   EXPECT_EQ(response.config().model().hidden_size(), 16);
 }
 
+TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
+  hanabi_sad::LearnerStatus update;
+  update.set_updates(42);
+  update.set_loss(0.5);
+  update.set_replay_size(1000);
+  service_->UpdateStatus(update);
+  service_->Publish(net_);
+  Fetch(-1, "actor-3");
+  grpc::ClientContext context;
+  hanabi_sad::GetStatusResponse response;
+  ASSERT_TRUE(stub_->GetStatus(&context, {}, &response).ok());
+  const auto& s = response.status();
+  EXPECT_EQ(s.updates(), 42);
+  EXPECT_DOUBLE_EQ(s.loss(), 0.5);
+  EXPECT_EQ(s.replay_size(), 1000);
+  EXPECT_EQ(s.weights_version(), 0);
+  EXPECT_GT(s.uptime_s(), 0.0);
+  ASSERT_EQ(s.actors_size(), 1);
+  EXPECT_EQ(s.actors(0).actor_id(), "actor-3");
+  EXPECT_GE(s.actors(0).seconds_ago(), 0.0);
+}
+
 }  // namespace
 }  // namespace hanabi::learner

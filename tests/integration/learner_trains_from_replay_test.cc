@@ -138,6 +138,15 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   EXPECT_GE(version, 5) << "the learner published new weights as it trained\n"
                         << Log("learner.log");
 
+  // The learner's status reflects the training.
+  {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatusResponse status;
+    ASSERT_TRUE(stub->GetStatus(&context, {}, &status).ok());
+    EXPECT_GE(status.status().updates(), 10);
+    EXPECT_GT(status.status().replay_size(), 0);
+    EXPECT_GE(status.status().actors_size(), 1) << "the test asked for weights as an actor";
+  }
   // The new priorities came back to the replay server.
   {
     auto replay = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
