@@ -61,7 +61,11 @@ class Environment {
     }
   }
   // `out` has NumActions() floats: 1 for legal, 0 otherwise.
-  virtual void WriteLegalMask(int player, absl::Span<float> out) const = 0;
+  // Derived from LegalActions, the one definition of what is legal.
+  void WriteLegalMask(int player, absl::Span<float> out) const {
+    const uint64_t legal = LegalActions(player);
+    for (int a = 0; a < NumActions(); ++a) out[a] = (legal >> a) & 1 ? 1.0f : 0.0f;
+  }
   // The legal actions as a bit set (bit a = action a); never empty.
   virtual uint64_t LegalActions(int player) const = 0;
   // `out` has PackedObservationWords() words; UnpackObservation turns them back into exactly

@@ -150,11 +150,6 @@ uint64_t HanabiEnv::LegalActions(int player) const {
   return state_.LegalMoves();
 }
 
-void HanabiEnv::WriteLegalMask(int player, absl::Span<float> out) const {
-  const uint64_t legal = LegalActions(player);
-  for (int a = 0; a < NumActions(); ++a) out[a] = (legal >> a) & 1 ? 1.0f : 0.0f;
-}
-
 void HanabiEnv::WritePackedObservation(int player, absl::Span<uint64_t> out) const {
   encoder_.EncodePacked(state_, player, &greedy_record_, out);
 }

@@ -60,7 +60,6 @@ class HanabiEnv final : public Environment {
 
   void WriteObservation(int player, absl::Span<float> out) const override;
   void WriteAllObservations(absl::Span<float> out) const override;
-  void WriteLegalMask(int player, absl::Span<float> out) const override;
   uint64_t LegalActions(int player) const override;
   void WritePackedObservation(int player, absl::Span<uint64_t> out) const override;
   void UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const override;

@@ -59,11 +59,6 @@ uint64_t MatrixGameEnv::LegalActions(int player) const {
   return (uint64_t{1} << kNumActions) - 1;
 }
 
-void MatrixGameEnv::WriteLegalMask(int player, absl::Span<float> out) const {
-  const uint64_t legal = LegalActions(player);
-  for (int a = 0; a < NumActions(); ++a) out[a] = (legal >> a) & 1 ? 1.0f : 0.0f;
-}
-
 void MatrixGameEnv::WritePackedObservation(int player, absl::Span<uint64_t> out) const {
   uint64_t bits = (uint64_t{1} << cards_[player]) | (uint64_t{1} << (2 + player));
   if (action0_ >= 0) {

@@ -63,7 +63,6 @@ class MatrixGameEnv final : public Environment {
   bool CutOff() const override { return false; }
 
   void WriteObservation(int player, absl::Span<float> out) const override;
-  void WriteLegalMask(int player, absl::Span<float> out) const override;
   uint64_t LegalActions(int player) const override;
   void WritePackedObservation(int player, absl::Span<uint64_t> out) const override;
   void UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const override;
