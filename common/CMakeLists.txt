@@ -27,7 +27,7 @@ add_project_executable(hanabi_sample_game
 
 # The run config every service reads (proto/run_config.proto) and the factory of its game.
 add_project_library(hanabi_run_config
-  SOURCES run_config.cc episode_recorder.cc
+  SOURCES run_config.cc episode_recorder.cc port_file.cc
   DEPS hanabi_engine hanabi_proto)
 
 add_project_test(run_config_test

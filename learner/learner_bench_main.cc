@@ -51,9 +51,9 @@ absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std:
   auto child = hanabi::testing::ChildProcess::Start(
       {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log");
   if (!child.ok()) return child.status();
-  auto port = hanabi::testing::WaitForFile(port_file, absl::Seconds(30));
+  auto port = hanabi::testing::WaitForPort(port_file, absl::Seconds(30));
   if (!port.ok()) return port.status();
-  const std::string address = absl::StrCat("127.0.0.1:", absl::StripAsciiWhitespace(*port));
+  const std::string address = absl::StrCat("127.0.0.1:", *port);
 
   std::vector<std::string> overrides = {
       "replay.capacity=4096", "replay.min_size_to_sample=256", "learner.listen_address=127.0.0.1:0",

@@ -9,6 +9,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "common/port_file.h"
 #include "common/run_config.h"
 #include "learner/learner.h"
 #include "spdlog/spdlog.h"
@@ -44,11 +45,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
-    const std::string tmp = path + ".tmp";
-    if (std::FILE* f = std::fopen(tmp.c_str(), "w")) {
-      std::fprintf(f, "%d\n", (*learner)->port());
-      std::fclose(f);
-      std::rename(tmp.c_str(), path.c_str());
+    if (auto s = hanabi::WritePortFile(path, (*learner)->port()); !s.ok()) {
+      spdlog::error("{}", std::string(s.message()));
+      return 1;
     }
   }
   const absl::Status s = (*learner)->Run(g_stop);

@@ -120,12 +120,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "replay_bench: %s\n", std::string(child.status().message()).c_str());
     return 1;
   }
-  auto port = hanabi::testing::WaitForFile(port_file, absl::Seconds(30));
+  auto port = hanabi::testing::WaitForPort(port_file, absl::Seconds(30));
   if (!port.ok()) {
     std::fprintf(stderr, "replay_bench: the server did not start (%s)\n", dir.c_str());
     return 1;
   }
-  const std::string address = absl::StrCat("127.0.0.1:", absl::StripAsciiWhitespace(*port));
+  const std::string address = absl::StrCat("127.0.0.1:", *port);
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   auto stub = hanabi_sad::ReplayService::NewStub(

@@ -7,6 +7,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
+#include "common/port_file.h"
 #include "common/run_config.h"
 #include "replay_server/replay_server.h"
 #include "spdlog/spdlog.h"
@@ -50,11 +51,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
-    const std::string tmp = path + ".tmp";
-    if (std::FILE* f = std::fopen(tmp.c_str(), "w")) {
-      std::fprintf(f, "%d\n", (*server)->port());
-      std::fclose(f);
-      std::rename(tmp.c_str(), path.c_str());
+    if (auto s = hanabi::WritePortFile(path, (*server)->port()); !s.ok()) {
+      spdlog::error("{}", std::string(s.message()));
+      return 1;
     }
   }
   while (!g_stop) absl::SleepFor(absl::Milliseconds(100));

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
 namespace hanabi::testing {
@@ -73,6 +75,16 @@ absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration 
   }
   return absl::DeadlineExceededError(
       absl::StrCat("no ", path, " after ", absl::FormatDuration(timeout)));
+}
+
+absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout) {
+  auto text = WaitForFile(path, timeout);
+  if (!text.ok()) return text.status();
+  int port = 0;
+  if (!absl::SimpleAtoi(absl::StripAsciiWhitespace(*text), &port) || port <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(path, " does not hold a port: ", *text));
+  }
+  return port;
 }
 
 }  // namespace hanabi::testing

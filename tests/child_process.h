@@ -37,6 +37,9 @@ class ChildProcess {
 // Waits until `path` exists and is non-empty; returns its contents, or DEADLINE_EXCEEDED.
 absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration timeout);
 
+// Waits for a service's port file (common/port_file.h) and returns the port.
+absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout);
+
 }  // namespace hanabi::testing
 
 #endif  // HANABI_SAD_TESTS_CHILD_PROCESS_H_

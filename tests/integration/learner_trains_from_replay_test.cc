@@ -63,13 +63,9 @@ class Services : public ::testing::Test {
   }
 
   int ReadPort(const std::string& path) {
-    auto text = testing::WaitForFile(path, absl::Seconds(60));
-    EXPECT_TRUE(text.ok()) << text.status() << " (logs in " << dir_ << ")";
-    int port = 0;
-    if (text.ok()) {
-      EXPECT_TRUE(absl::SimpleAtoi(absl::StripAsciiWhitespace(*text), &port));
-    }
-    return port;
+    auto port = testing::WaitForPort(path, absl::Seconds(60));
+    EXPECT_TRUE(port.ok()) << port.status() << " (logs in " << dir_ << ")";
+    return port.ok() ? *port : 0;
   }
 
   std::string Log(const std::string& name) {

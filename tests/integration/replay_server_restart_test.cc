@@ -38,10 +38,9 @@ class ReplayServerProcess {
         dir_ + "/replay_server.log");
     ASSERT_TRUE(child.ok()) << child.status();
     child_.emplace(*std::move(child));
-    auto port = testing::WaitForFile(port_file, absl::Seconds(30));
+    auto port = testing::WaitForPort(port_file, absl::Seconds(30));
     ASSERT_TRUE(port.ok()) << port.status() << " (see " << dir_ << "/replay_server.log)";
-    int p = 0;
-    ASSERT_TRUE(absl::SimpleAtoi(absl::StripAsciiWhitespace(*port), &p));
+    const int p = *port;
     stub_ = hanabi_sad::ReplayService::NewStub(
         grpc::CreateChannel(absl::StrCat("127.0.0.1:", p), grpc::InsecureChannelCredentials()));
   }
