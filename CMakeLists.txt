@@ -30,6 +30,11 @@ find_package(GTest CONFIG REQUIRED)
 find_package(benchmark CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)
+# Debian's libcpp-httplib-dev is a compiled library with a pkg-config file and no CMake config.
+# Its Cflags carry the CPPHTTPLIB_*_SUPPORT defines the library was built with; code that
+# includes httplib.h must see the same ones, so it is used only through this target.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(httplib REQUIRED IMPORTED_TARGET cpp-httplib)
 # LibTorch: Debian's CPU build by default. For a CUDA build point CMAKE_PREFIX_PATH at a CUDA
 # LibTorch, e.g. -DCMAKE_PREFIX_PATH="$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')".
 find_package(Torch CONFIG REQUIRED)
@@ -42,4 +47,5 @@ add_subdirectory(proto)
 add_subdirectory(common)
 add_subdirectory(replay_server)
 add_subdirectory(learner)
+add_subdirectory(actor)
 add_subdirectory(tests)

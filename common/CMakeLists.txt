@@ -25,6 +25,18 @@ add_project_executable(hanabi_sample_game
   SOURCES hanabi_sample_game_main.cc
   DEPS hanabi_engine)
 
+# Played games in hanab.live's JSON replay format. Apart from the engine so that the engine
+# stays Abseil-only; the JSON writer is private to it.
+add_project_library(hanabi_export
+  SOURCES hanab_live_export.cc
+  DEPS hanabi_engine)
+target_link_libraries(hanabi_export PRIVATE nlohmann_json::nlohmann_json)
+
+add_project_test(hanab_live_export_test
+  SOURCES hanab_live_export_test.cc
+  DEPS hanabi_export nlohmann_json::nlohmann_json
+  LABELS unit)
+
 # The run config every service reads (proto/run_config.proto) and the factory of its game.
 add_project_library(hanabi_run_config
   SOURCES run_config.cc episode_recorder.cc port_file.cc
@@ -50,10 +62,10 @@ add_project_executable(r2d2_net_benchmark
   SOURCES r2d2_net_benchmark.cc
   DEPS hanabi_r2d2_net benchmark::benchmark)
 
-# Network weights on the wire (learner -> actors).
+# Network weights on the wire (learner -> actors) and the network a run config describes.
 add_project_library(hanabi_model_weights
-  SOURCES model_weights.cc
-  DEPS hanabi_r2d2_net hanabi_proto)
+  SOURCES model_weights.cc net_options.cc
+  DEPS hanabi_r2d2_net hanabi_run_config hanabi_proto)
 
 add_project_test(model_weights_test
   SOURCES model_weights_test.cc
@@ -63,4 +75,18 @@ add_project_test(model_weights_test
 add_project_test(blocking_queue_test
   SOURCES blocking_queue_test.cc
   DEPS absl::synchronization absl::time
+  LABELS unit)
+
+# K games stepped in lockstep by one policy (actor, evaluation), and greedy evaluation.
+add_project_library(hanabi_game_group
+  SOURCES game_group.cc
+  DEPS hanabi_run_config)
+
+add_project_library(hanabi_evaluation
+  SOURCES evaluation.cc
+  DEPS hanabi_game_group hanabi_r2d2_net)
+
+add_project_test(game_group_test
+  SOURCES game_group_test.cc evaluation_test.cc
+  DEPS hanabi_evaluation hanabi_model_weights
   LABELS unit)

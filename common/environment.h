@@ -31,6 +31,8 @@ class Environment {
   virtual int AuxTargetSize() const = 0;
   // Steps after which an episode is cut off; 0 for none.
   virtual int MaxEpisodeLength() const = 0;
+  // The best score a game can reach (a "perfect" game).
+  virtual int MaxScore() const = 0;
 
   // Starts the next episode, drawing from the environment's own random stream (seeded once at
   // creation and consumed across resets).

@@ -42,6 +42,7 @@ class HanabiEnv final : public Environment {
   int PackedObservationWords() const override { return encoder_.layout().packed_words; }
   int AuxTargetSize() const override { return 3 * game_->hand_size(); }
   int MaxEpisodeLength() const override { return options_.max_episode_length; }
+  int MaxScore() const override { return game_->max_score(); }
 
   void Reset() override;
   // Starts an episode with the given first mover whose cards come from `deals` in order (the

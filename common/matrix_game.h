@@ -48,6 +48,7 @@ class MatrixGameEnv final : public Environment {
   int PackedObservationWords() const override { return 1; }
   int AuxTargetSize() const override { return 0; }
   int MaxEpisodeLength() const override { return 2; }
+  int MaxScore() const override { return 10; }
 
   void Reset() override;
   // Starts an episode with the given cards instead of random ones (tests, evaluation over

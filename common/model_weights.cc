@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "grpcpp/grpcpp.h"
 
 namespace hanabi {
 namespace {
@@ -96,6 +97,27 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
                                                    out.tensors.size(), " arrived"));
   }
   return out;
+}
+
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(hanabi_sad::LearnerService::Stub& stub,
+                                                            int64_t have_version,
+                                                            const std::string& actor_id) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  hanabi_sad::GetWeightsRequest request;
+  request.set_have_version(have_version);
+  request.set_actor_id(actor_id);
+  auto reader = stub.GetWeights(&context, request);
+  std::vector<hanabi_sad::WeightsChunk> chunks;
+  hanabi_sad::WeightsChunk chunk;
+  while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
+  if (const grpc::Status s = reader->Finish(); !s.ok()) {
+    return absl::UnavailableError(absl::StrCat("GetWeights: ", s.error_message()));
+  }
+  if (chunks.empty()) return std::nullopt;
+  auto weights = AssembleWeights(chunks);
+  if (!weights.ok()) return weights.status();
+  return std::optional<VersionedWeights>(*std::move(weights));
 }
 
 }  // namespace hanabi

@@ -6,12 +6,14 @@
 #define HANABI_SAD_COMMON_MODEL_WEIGHTS_H_
 
 #include <cstdint>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "common/r2d2_net.h"
-#include "proto/learner_service.pb.h"
+#include "proto/learner_service.grpc.pb.h"
 
 namespace hanabi {
 
@@ -36,6 +38,13 @@ struct VersionedWeights {
 // Joins the chunks of one GetWeights stream. INVALID_ARGUMENT when the count in the first
 // chunk does not match what arrived.
 absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
+
+// Asks a learner (LearnerService.GetWeights) for weights newer than `have_version`:
+// nullopt when there is nothing newer. UNAVAILABLE when the learner cannot be reached (with
+// gRPC's message), INVALID_ARGUMENT for a broken chunk stream.
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(hanabi_sad::LearnerService::Stub& stub,
+                                                            int64_t have_version,
+                                                            const std::string& actor_id);
 
 }  // namespace hanabi
 

@@ -20,6 +20,12 @@ absl::Status R2d2Options::Validate() const {
         {"lstm_layers", lstm_layers}}) {
     if (auto s = positive(name, value); !s.ok()) return s;
   }
+  if (tabular && (observation_size > kMaxTabularObservation || aux_slots > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("a tabular network takes at most ", kMaxTabularObservation,
+                     " binary observation values and no auxiliary head; got ", observation_size,
+                     " and ", aux_slots, " aux slots"));
+  }
   if (aux_slots < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("network option 'aux_slots' is ", aux_slots, "; it must be >= 0"));
@@ -28,6 +34,7 @@ absl::Status R2d2Options::Validate() const {
 }
 
 int64_t R2d2Options::NumParameters() const {
+  if (tabular) return (int64_t{1} << observation_size) * num_actions;
   const int64_t h = hidden_size;
   int64_t n = observation_size * h + h;              // input layer
   n += lstm_layers * (4 * h * (h + h) + 2 * 4 * h);  // LSTM: W_ih, W_hh and two biases per layer
@@ -38,6 +45,15 @@ int64_t R2d2Options::NumParameters() const {
 }
 
 R2d2NetImpl::R2d2NetImpl(const R2d2Options& options) : options_(options) {
+  if (options.tabular) {
+    // Small random entries break the ties between actions, as a tabular agent's arbitrary
+    // initial greedy choice would.
+    table_ = register_parameter(
+        "table", 0.1 * torch::randn({int64_t{1} << options.observation_size, options.num_actions}));
+    powers_ = register_buffer(
+        "powers", torch::pow(2, torch::arange(options.observation_size, torch::kInt64)));
+    return;
+  }
   const int64_t h = options.hidden_size;
   input_ = register_module("input", torch::nn::Linear(options.observation_size, h));
   lstm_ = register_module(
@@ -50,12 +66,20 @@ R2d2NetImpl::R2d2NetImpl(const R2d2Options& options) : options_(options) {
 }
 
 R2d2Hidden R2d2NetImpl::InitialHidden(int64_t batch) const {
-  const auto tensor_options = input_->weight.options();
+  const auto tensor_options = options_.tabular ? table_.options() : input_->weight.options();
   return {torch::zeros({options_.lstm_layers, batch, options_.hidden_size}, tensor_options),
           torch::zeros({options_.lstm_layers, batch, options_.hidden_size}, tensor_options)};
 }
 
 R2d2Output R2d2NetImpl::Forward(const torch::Tensor& obs, const R2d2Hidden& hidden) {
+  if (options_.tabular) {
+    const torch::Tensor row = (obs.round().to(torch::kInt64) * powers_).sum(-1);  // [T, B]
+    R2d2Output result;
+    result.q = table_.index_select(0, row.flatten()).view({obs.size(0), obs.size(1), -1});
+    result.value = std::get<0>(result.q.max(-1));
+    result.hidden = hidden;
+    return result;
+  }
   const torch::Tensor x = torch::relu(input_->forward(obs));  // [T, B, H]
   auto [out, state] = lstm_->forward(x, std::make_tuple(hidden.h, hidden.c));
   R2d2Output result;

@@ -7,6 +7,10 @@
 // One forward pass serves both: acting feeds one step ([1, B, obs]) and carries the hidden
 // state; training feeds a whole episode ([T, B, obs]) from the zero state (episodes are stored
 // whole, so no burn-in is needed). A module is used by one thread at a time.
+//
+// The tabular option replaces all of it with a lookup table of Q-values, one row per distinct
+// binary observation (the paper's tabular agents for the matrix game): the same interface, no
+// memory (the hidden state passes through unchanged).
 #ifndef HANABI_SAD_COMMON_R2D2_NET_H_
 #define HANABI_SAD_COMMON_R2D2_NET_H_
 
@@ -14,6 +18,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/model_limits.h"
 #include "torch/torch.h"
 
 namespace hanabi {
@@ -24,6 +29,8 @@ struct R2d2Options {
   int64_t hidden_size = 512;
   int64_t lstm_layers = 2;
   int64_t aux_slots = 0;  // 0: no auxiliary head
+  // A Q-table over observations of at most kMaxTabularObservation binary values.
+  bool tabular = false;
 
   // INVALID_ARGUMENT naming the bad option.
   absl::Status Validate() const;
@@ -60,6 +67,8 @@ class R2d2NetImpl : public torch::nn::Module {
   torch::nn::Linear value_{nullptr};
   torch::nn::Linear advantage_{nullptr};
   torch::nn::Linear aux_{nullptr};
+  torch::Tensor table_;   // tabular: [2^observation_size, num_actions]
+  torch::Tensor powers_;  // tabular: [observation_size], 2^i, the row of an observation
 };
 TORCH_MODULE(R2d2Net);
 

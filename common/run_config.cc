@@ -8,6 +8,7 @@
 #include "absl/strings/str_split.h"
 #include "common/hanabi_env.h"
 #include "common/matrix_game.h"
+#include "common/model_limits.h"
 #include "google/protobuf/io/tokenizer.h"
 #include "google/protobuf/text_format.h"
 
@@ -170,6 +171,30 @@ absl::Status ApplyOverride(const std::string& assignment, RunConfig* config) {
   return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
 }
 
+namespace {
+
+absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
+  if (actor.threads() < 0) return FieldError("actor.threads", "must be >= 0 (0: one per core)");
+  if (actor.games_per_thread() < 1) {
+    return FieldError("actor.games_per_thread", "must be at least 1");
+  }
+  if (actor.device() != "cpu" && actor.device().rfind("cuda", 0) != 0) {
+    return FieldError("actor.device", "must be cpu, cuda or cuda:N");
+  }
+  if (!(actor.base_epsilon() >= 0 && actor.base_epsilon() <= 1)) {
+    return FieldError("actor.base_epsilon", "must be in [0, 1]");
+  }
+  if (!(actor.epsilon_alpha() >= 0)) return FieldError("actor.epsilon_alpha", "must be >= 0");
+  if (actor.send_queue_episodes() < 1) {
+    return FieldError("actor.send_queue_episodes", "must be at least 1");
+  }
+  if (!(actor.weights_poll_s() > 0)) return FieldError("actor.weights_poll_s", "must be > 0");
+  if (actor.log_interval_s() < 1) return FieldError("actor.log_interval_s", "must be >= 1");
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status ValidateRunConfig(const RunConfig& config) {
   const GameConfig& game = config.game();
   if (game.kind() == GameConfig::KIND_UNSPECIFIED) return FieldError("game.kind", "must be set");
@@ -260,9 +285,20 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("learner.keep_checkpoints", "must be at least 1");
   }
   if (learner.listen_address().empty()) return FieldError("learner.listen_address", "must be set");
+  if (learner.eval_interval() < 0) return FieldError("learner.eval_interval", "must be >= 0");
+  if (learner.eval_games() < 1) return FieldError("learner.eval_games", "must be at least 1");
   if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
   if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
-  return absl::OkStatus();
+  if (config.model().tabular()) {
+    auto shape = ShapeOf(game);
+    if (!shape.ok()) return shape.status();
+    if (shape->observation_size > kMaxTabularObservation) {
+      return FieldError("model.tabular",
+                        absl::StrCat("needs observations of at most ", kMaxTabularObservation,
+                                     " values; this game's have ", shape->observation_size));
+    }
+  }
+  return ValidateActorConfig(config.actor());
 }
 
 absl::StatusOr<RunConfig> ResolveRunConfig(const std::string& path,
@@ -319,6 +355,7 @@ absl::StatusOr<GameShape> ShapeOf(const GameConfig& game) {
   shape.observation_size = (*env)->ObservationSize();
   shape.packed_words = (*env)->PackedObservationWords();
   shape.aux_slots = (*env)->AuxTargetSize() / 3;
+  shape.max_score = (*env)->MaxScore();
   shape.max_episode_length =
       game.kind() == GameConfig::MATRIX ? (*env)->MaxEpisodeLength() : game.max_episode_length();
   return shape;

@@ -37,6 +37,7 @@ struct GameShape {
   int packed_words = 0;      // uint64 words per packed observation
   int aux_slots = 0;         // own-hand slots with auxiliary targets; 0: none
   int max_episode_length = 0;
+  int max_score = 0;
 };
 
 // The environment of the config's game. `seed` seeds its dealing stream. INVALID_ARGUMENT

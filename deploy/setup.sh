@@ -6,6 +6,7 @@
 #   deploy/setup.sh                  # install what is missing, configure, build
 #   BUILD_TYPE=Debug deploy/setup.sh # another CMake build type
 #   BUILD_DIR=/path deploy/setup.sh  # another build directory (default: build/)
+#   SKIP_BUILD=1 deploy/setup.sh     # install the packages only (deploy/docker/Dockerfile)
 #
 # Extra CMake arguments can be passed in CMAKE_ARGS, e.g. a CUDA LibTorch:
 #   CMAKE_ARGS="-DCMAKE_PREFIX_PATH=$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')"
@@ -17,6 +18,7 @@ build_type=${BUILD_TYPE:-Release}
 
 # Everything comes from Debian 12's archive. libopenblas0-pthread matters: without it Debian's
 # LibTorch falls back to the reference BLAS and the paper's LSTM runs about ten times slower.
+# docker-compose (v1.29) is for the test that checks deploy/docker/docker-compose.yml.
 packages=(
   g++ make cmake ninja-build ccache pkg-config
   libabsl-dev
@@ -25,6 +27,8 @@ packages=(
   libtorch-dev libopenblas0-pthread
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev zlib1g-dev
+  libcpp-httplib-dev
+  docker-compose
 )
 
 missing=()
@@ -51,6 +55,8 @@ if command -v update-alternatives >/dev/null; then
     echo "setup: fix: update-alternatives --set libblas.so.3-x86_64-linux-gnu <openblas path>" >&2
   fi
 fi
+
+if [[ ${SKIP_BUILD:-0} == 1 ]]; then exit 0; fi
 
 # Configure a new build directory, or again whenever extra CMake arguments are given.
 if [[ ! -f $build_dir/build.ninja || -n ${CMAKE_ARGS:-} ]]; then

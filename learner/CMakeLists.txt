@@ -1,8 +1,19 @@
+# The learner's status for monitoring (JSON and Prometheus text, served over HTTP) and its metrics
+# files (JSON lines and a TensorBoard event file). No LibTorch.
+add_project_library(hanabi_learner_status
+  SOURCES status_format.cc status_http.cc tfrecord.cc metrics_writer.cc
+  DEPS hanabi_proto absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
+       absl::strings absl::synchronization absl::time spdlog::spdlog nlohmann_json::nlohmann_json)
+# Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).
+target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
+
 # The learner: the loss, training batches from sampled episodes, the trainer, the service.
 add_project_library(hanabi_learner
   SOURCES td_loss.cc training_batch.cc trainer.cc checkpoints.cc learner_service.cc learner.cc
-  DEPS hanabi_r2d2_net hanabi_model_weights hanabi_replay torch absl::status absl::statusor
-       absl::strings absl::synchronization absl::time spdlog::spdlog)
+          periodic_evaluator.cc
+  DEPS hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay hanabi_learner_status
+       torch
+       absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
 
 add_project_test(td_loss_test
   SOURCES td_loss_test.cc
@@ -32,3 +43,35 @@ add_project_executable(learner_bench
   SOURCES learner_bench_main.cc
   DEPS hanabi_learner hanabi_test_support absl::flags absl::flags_parse absl::flags_usage)
 add_dependencies(learner_bench replay_server)
+
+add_project_test(matrix_game_solve_test
+  SOURCES matrix_game_solve_test.cc
+  DEPS hanabi_learner hanabi_replay_server hanabi_evaluation hanabi_game_group hanabi_test_support
+  LABELS unit
+  TIMEOUT 300)
+target_compile_definitions(matrix_game_solve_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_project_test(status_format_test
+  SOURCES status_format_test.cc
+  DEPS hanabi_learner_status
+  LABELS unit)
+
+add_project_test(status_http_test
+  SOURCES status_http_test.cc
+  DEPS hanabi_learner_status PkgConfig::httplib
+  LABELS unit)
+
+add_project_test(tfrecord_test
+  SOURCES tfrecord_test.cc
+  DEPS hanabi_learner_status
+  LABELS unit)
+
+add_project_test(metrics_writer_test
+  SOURCES metrics_writer_test.cc
+  DEPS hanabi_learner_status
+  LABELS unit)
+
+add_project_executable(evaluate
+  SOURCES evaluate_main.cc
+  DEPS hanabi_learner hanabi_evaluation hanabi_export absl::flags absl::flags_parse
+       absl::flags_usage absl::str_format)

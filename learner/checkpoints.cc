@@ -9,6 +9,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
+#include "common/net_options.h"
 
 namespace hanabi::learner {
 namespace {
@@ -53,6 +54,40 @@ absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::
   if (all.empty()) return false;
   if (auto s = trainer->Load(all.back().second, fingerprint); !s.ok()) return s;
   return true;
+}
+
+absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
+  CheckpointPolicy policy;
+  policy.path = path;
+  if (std::filesystem::is_directory(path)) {
+    const auto all = List(path);
+    if (all.empty()) return absl::NotFoundError(absl::StrCat("no checkpoint-*.pt in ", path));
+    policy.path = all.back().second;
+  } else if (!std::filesystem::exists(path)) {
+    return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(policy.path, torch::kCPU);
+    c10::IValue config, updates;
+    archive.read("config", config);
+    archive.read("updates", updates);
+    if (!config.isString() || !policy.config.ParseFromString(config.toStringRef())) {
+      return absl::DataLossError(absl::StrCat(policy.path, ": the run config does not parse"));
+    }
+    policy.updates = updates.toInt();
+    auto options = NetOptionsFor(policy.config);
+    if (!options.ok()) return options.status();
+    policy.net = R2d2Net(*options);
+    torch::serialize::InputArchive online;
+    archive.read("online", online);
+    policy.net->load(online);
+    policy.net->eval();
+  } catch (const c10::Error& e) {
+    return absl::DataLossError(
+        absl::StrCat("checkpoint ", policy.path, " cannot be read: ", e.what_without_backtrace()));
+  }
+  return policy;
 }
 
 }  // namespace hanabi::learner

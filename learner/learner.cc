@@ -98,6 +98,33 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     }
   }
   learner->service_->Publish(learner->trainer_->online());
+  const hanabi_sad::LearnerConfig& l = config.learner();
+  if (!l.run_dir().empty()) {
+    auto metrics = MetricsWriter::Create(l.run_dir());
+    if (!metrics.ok()) return metrics.status();
+    learner->metrics_ = *std::move(metrics);
+  }
+  if (l.eval_interval() > 0) {
+    Learner* self = learner.get();
+    auto evaluator = PeriodicEvaluator::Create(config, [self](const hanabi_sad::Evaluation& e) {
+      self->service_->SetEvaluation(e);
+      if (self->metrics_ != nullptr) {
+        (void)self->metrics_->Write(e.at_update(), {{"eval/mean_score", e.mean_score()},
+                                                    {"eval/sem", e.sem()},
+                                                    {"eval/perfect_rate", e.perfect_rate()}});
+      }
+    });
+    if (!evaluator.ok()) return evaluator.status();
+    learner->evaluator_ = *std::move(evaluator);
+  }
+  if (!l.http_address().empty()) {
+    LearnerServiceImpl* service = learner->service_.get();
+    auto http = StatusHttpServer::Create(l.http_address(), [service] { return service->Status(); });
+    if (!http.ok()) return http.status();
+    learner->http_ = *std::move(http);
+    spdlog::info("status at http://{}:{}/status and /metrics",
+                 l.http_address().substr(0, l.http_address().rfind(':')), learner->http_->port());
+  }
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
                learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
   return learner;
@@ -116,7 +143,26 @@ absl::Status Learner::Checkpoint() {
 }
 
 Learner::~Learner() {
+  evaluator_.reset();  // its callback uses the service and the metrics writer
+  http_.reset();
   if (server_ != nullptr) server_->Shutdown(std::chrono::system_clock::now());
+}
+
+void Learner::WriteMetrics(const hanabi_sad::LearnerStatus& status) {
+  if (metrics_ == nullptr) return;
+  const absl::Status s = metrics_->Write(
+      status.updates(), {{"train/loss", status.loss()},
+                         {"train/mean_q", status.mean_q()},
+                         {"train/grad_norm", status.grad_norm()},
+                         {"train/mean_priority", status.mean_priority()},
+                         {"train/updates_per_s", status.updates_per_s()},
+                         {"train/samples_per_s", status.samples_per_s()},
+                         {"train/waiting_for_data", status.waiting_for_data()},
+                         {"replay/size", static_cast<double>(status.replay_size())},
+                         {"replay/insert_rate", status.replay_insert_rate()},
+                         {"replay/sample_rate", status.replay_sample_rate()},
+                         {"weights/version", static_cast<double>(status.weights_version())}});
+  if (!s.ok()) spdlog::warn("metrics: {}", std::string(s.message()));
 }
 
 absl::Status Learner::Run(const std::atomic<bool>& stop) {
@@ -219,6 +265,8 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   const absl::Time started = absl::Now();
   const int64_t updates_at_start = trainer_->updates();
   absl::Duration waiting;
+  double insert_rate = 0, sample_rate = 0;
+  absl::Time next_replay_stats = absl::Now();
   while (!stop && result.ok() &&
          (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
     const absl::Time wait_start = absl::Now();
@@ -251,11 +299,26 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       status.set_mean_priority(last.priorities.empty() ? 0 : sum / last.priorities.size());
       status.set_replay_size(replay_size);
       status.set_waiting_for_data(absl::ToDoubleSeconds(waiting) / elapsed);
+      if (absl::Now() >= next_replay_stats) {  // the replay's rates, every few seconds
+        grpc::ClientContext context;
+        context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+        hanabi_sad::GetStatsResponse stats;
+        if (stub->GetStats(&context, {}, &stats).ok()) {
+          insert_rate = stats.stats().insert_rate();
+          sample_rate = stats.stats().sample_rate();
+        }
+        next_replay_stats = absl::Now() + absl::Seconds(5);
+      }
+      status.set_replay_insert_rate(insert_rate);
+      status.set_replay_sample_rate(sample_rate);
       service_->UpdateStatus(status);
     }
     updates.Push({next->batch.keys, stats->priorities});
     if (trainer_->updates() % config_.learner().publish_interval() == 0) {
       service_->Publish(trainer_->online());
+    }
+    if (evaluator_ != nullptr && trainer_->updates() % config_.learner().eval_interval() == 0) {
+      evaluator_->Submit(trainer_->online(), trainer_->updates());
     }
     if (!config_.learner().checkpoint_dir().empty() &&
         trainer_->updates() % config_.learner().checkpoint_interval() == 0) {
@@ -270,6 +333,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
           trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
           service_->version(),
           100 * absl::ToDoubleSeconds(waiting) / absl::ToDoubleSeconds(absl::Now() - started));
+      WriteMetrics(service_->Status());
       logged_updates = trainer_->updates();
       logged_at = absl::Now();
       next_log = absl::Now() + log_every;

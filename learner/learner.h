@@ -2,7 +2,10 @@
 // unreachable), check that it serves this run's game, then train: a sampler thread keeps
 // batches streaming in, the training thread turns them into updates, an updater thread sends
 // the new priorities back without blocking the next update, and every publish_interval updates
-// the weights go to the LearnerService for the actors.
+// the weights go to the LearnerService for the actors. Every eval_interval updates a snapshot
+// of the weights is evaluated greedily on another thread. The status is served over gRPC and
+// HTTP (/status, /metrics) and written over time to the run directory (metrics.jsonl and
+// TensorBoard event files).
 #ifndef HANABI_SAD_LEARNER_LEARNER_H_
 #define HANABI_SAD_LEARNER_LEARNER_H_
 
@@ -12,6 +15,9 @@
 #include "absl/status/statusor.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/learner_service.h"
+#include "learner/metrics_writer.h"
+#include "learner/periodic_evaluator.h"
+#include "learner/status_http.h"
 #include "learner/trainer.h"
 #include "proto/run_config.pb.h"
 
@@ -27,6 +33,8 @@ class Learner {
   ~Learner();
 
   int port() const { return port_; }
+  // The HTTP status port (GET /status, GET /metrics); 0 when learner.http_address is empty.
+  int http_port() const { return http_ == nullptr ? 0 : http_->port(); }
   const Trainer& trainer() const { return *trainer_; }
 
   // Where the training thread's time went during Run.
@@ -48,11 +56,16 @@ class Learner {
   explicit Learner(const hanabi_sad::RunConfig& config) : config_(config) {}
   // Writes a checkpoint when learner.checkpoint_dir is set.
   absl::Status Checkpoint();
+  // The scalars of `status` into the run directory's metrics, when there is one.
+  void WriteMetrics(const hanabi_sad::LearnerStatus& status);
 
   const hanabi_sad::RunConfig config_;
   std::unique_ptr<Trainer> trainer_;
   std::unique_ptr<LearnerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<StatusHttpServer> http_;
+  std::unique_ptr<MetricsWriter> metrics_;
+  std::unique_ptr<PeriodicEvaluator> evaluator_;
   int port_ = 0;
   Timing timing_;
 };

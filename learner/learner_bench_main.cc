@@ -55,9 +55,13 @@ absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std:
   if (!port.ok()) return port.status();
   const std::string address = absl::StrCat("127.0.0.1:", *port);
 
-  std::vector<std::string> overrides = {
-      "replay.capacity=4096", "replay.min_size_to_sample=256", "learner.listen_address=127.0.0.1:0",
-      "learner.replay_address=" + address, absl::StrCat("learner.max_updates=", updates)};
+  std::vector<std::string> overrides = {"replay.capacity=4096",
+                                        "replay.min_size_to_sample=256",
+                                        "learner.listen_address=127.0.0.1:0",
+                                        "learner.http_address=",
+                                        "learner.eval_interval=0",
+                                        "learner.replay_address=" + address,
+                                        absl::StrCat("learner.max_updates=", updates)};
   overrides.insert(overrides.end(), profile.begin(), profile.end());
   auto config = hanabi::ResolveRunConfig("", overrides);
   if (!config.ok()) return config.status();

@@ -20,6 +20,8 @@ ABSL_FLAG(std::vector<std::string>, set, {},
           "--set=learner.batch_size=32,learner.device=cuda");
 ABSL_FLAG(std::string, port_file, "",
           "Write the port actually bound here once serving (for listen addresses with port 0).");
+ABSL_FLAG(std::string, http_port_file, "",
+          "Write the HTTP status port actually bound here (for http_address with port 0).");
 
 namespace {
 std::atomic<bool> g_stop{false};
@@ -30,7 +32,10 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Trains IQL / VDN / SAD / SAD+aux from the replay server's prioritized batches and serves "
       "the weights to actors (LearnerService).\n  learner --config FILE [--set field=value,...]\n"
-      "Waits for the replay server while it is unreachable; stops cleanly on SIGTERM or SIGINT.");
+      "Serves GET /status (JSON) and GET /metrics (Prometheus) on learner.http_address, writes\n"
+      "metrics.jsonl and TensorBoard event files to learner.run_dir, checkpoints to\n"
+      "learner.checkpoint_dir (and resumes from them). Waits for the replay server while it is\n"
+      "unreachable; stops cleanly (final checkpoint) on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
   auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), absl::GetFlag(FLAGS_set));
   if (!config.ok()) {
@@ -46,6 +51,12 @@ int main(int argc, char** argv) {
   }
   if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
     if (auto s = hanabi::WritePortFile(path, (*learner)->port()); !s.ok()) {
+      spdlog::error("{}", std::string(s.message()));
+      return 1;
+    }
+  }
+  if (const std::string path = absl::GetFlag(FLAGS_http_port_file); !path.empty()) {
+    if (auto s = hanabi::WritePortFile(path, (*learner)->http_port()); !s.ok()) {
       spdlog::error("{}", std::string(s.message()));
       return 1;
     }

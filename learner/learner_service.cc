@@ -56,12 +56,18 @@ void LearnerServiceImpl::UpdateStatus(const hanabi_sad::LearnerStatus& status) {
   status_ = status;
 }
 
+void LearnerServiceImpl::SetEvaluation(const hanabi_sad::Evaluation& evaluation) {
+  absl::MutexLock lock(&mu_);
+  evaluation_ = evaluation;
+}
+
 hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
   const absl::Time now = absl::Now();
   absl::MutexLock lock(&mu_);
   hanabi_sad::LearnerStatus status = status_;
   status.set_weights_version(version_);
   status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+  if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
   status.clear_actors();
   for (const auto& [id, seen] : actors_) {
     hanabi_sad::ActorSeen* a = status.add_actors();

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,8 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // The training loop's latest figures; GetStatus adds the weights version, uptime and the
   // actors seen.
   void UpdateStatus(const hanabi_sad::LearnerStatus& status);
+  // The latest finished evaluation, kept across UpdateStatus calls.
+  void SetEvaluation(const hanabi_sad::Evaluation& evaluation);
   hanabi_sad::LearnerStatus Status() const;
 
   grpc::Status GetWeights(grpc::ServerContext* context,
@@ -52,6 +55,7 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   std::shared_ptr<const Chunks> chunks_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, absl::Time> actors_ ABSL_GUARDED_BY(mu_);
   hanabi_sad::LearnerStatus status_ ABSL_GUARDED_BY(mu_);
+  std::optional<hanabi_sad::Evaluation> evaluation_ ABSL_GUARDED_BY(mu_);
   const absl::Time start_ = absl::Now();
 };
 

@@ -1,6 +1,7 @@
 #include "learner/trainer.h"
 
 #include "absl/strings/str_cat.h"
+#include "common/net_options.h"
 
 namespace hanabi::learner {
 
@@ -36,31 +37,12 @@ Trainer::Trainer(const hanabi_sad::RunConfig& config, const R2d2Options& options
 
 absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const hanabi_sad::RunConfig& config) {
   if (auto s = ValidateRunConfig(config); !s.ok()) return s;
-  auto shape = ShapeOf(config.game());
-  if (!shape.ok()) return shape.status();
-  R2d2Options options;
-  options.observation_size = shape->observation_size;
-  options.num_actions = shape->num_actions;
-  options.hidden_size = config.model().hidden_size();
-  options.lstm_layers = config.model().lstm_layers();
-  options.aux_slots =
-      config.learner().method() == hanabi_sad::LearnerConfig::SAD_AUX ? shape->aux_slots : 0;
-  if (auto s = options.Validate(); !s.ok()) return s;
-  // LibTorch reports an unknown or unavailable device by exception.
-  try {
-    torch::Device device(config.learner().device());
-    if (device.is_cuda() && !torch::cuda::is_available()) {
-      return absl::UnavailableError(absl::StrCat(
-          "learner.device is ", config.learner().device(),
-          " but this build's LibTorch has no usable CUDA device; build against a CUDA LibTorch "
-          "(README: a CUDA build) or use cpu"));
-    }
-    torch::manual_seed(config.learner().seed());
-    return std::unique_ptr<Trainer>(new Trainer(config, options, device));
-  } catch (const c10::Error& e) {
-    return absl::UnavailableError(absl::StrCat("learner.device ", config.learner().device(), ": ",
-                                               e.what_without_backtrace()));
-  }
+  auto options = NetOptionsFor(config);
+  if (!options.ok()) return options.status();
+  auto device = DeviceFor(config.learner().device(), "learner.device");
+  if (!device.ok()) return device.status();
+  torch::manual_seed(config.learner().seed());
+  return std::unique_ptr<Trainer>(new Trainer(config, *options, *device));
 }
 
 void Trainer::SyncTarget() {
@@ -88,6 +70,8 @@ absl::Status Trainer::Save(const std::string& path, const std::string& fingerpri
     archive.write("optimizer", optimizer);
     archive.write("updates", c10::IValue(updates_));
     archive.write("fingerprint", c10::IValue(fingerprint));
+    // The whole run config, so tools (evaluate) can rebuild the network and its game.
+    archive.write("config", c10::IValue(config_.SerializeAsString()));
     archive.save_to(path);
     return absl::OkStatus();
   } catch (const c10::Error& e) {

@@ -1,7 +1,7 @@
 # The project's messages and services: one library of generated code, included as
 # "proto/foo.pb.h" and "proto/foo.grpc.pb.h".
 set(PROTO_FILES tensor.proto episode.proto run_config.proto replay_service.proto
-                learner_service.proto)
+                learner_service.proto tensorboard_event.proto)
 set(GRPC_PROTO_FILES replay_service.proto learner_service.proto)
 set(GEN_ROOT "${CMAKE_BINARY_DIR}/gen")
 file(MAKE_DIRECTORY "${GEN_ROOT}/proto")

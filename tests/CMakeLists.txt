@@ -22,3 +22,9 @@ add_project_test(learner_trains_from_replay_test
 target_compile_definitions(learner_trains_from_replay_test PRIVATE
   REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>")
 add_dependencies(learner_trains_from_replay_test replay_server learner)
+
+# The deploy scripts and deploy/docker/docker-compose.yml (bash -n, --help, docker-compose
+# config); skipped (77) where docker-compose is not installed.
+add_test(NAME deploy_files_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_files_test.sh" "${PROJECT_SOURCE_DIR}")
+set_tests_properties(deploy_files_test PROPERTIES LABELS unit TIMEOUT 120 SKIP_RETURN_CODE 77)

@@ -55,6 +55,7 @@ class Services : public ::testing::Test {
     auto child = ChildProcess::Start(
         {LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
          absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
+                      "learner.http_address=127.0.0.1:0,learner.eval_interval=0,",
                       "learner.checkpoint_dir=", dir_, "/checkpoints,",
                       "learner.replay_address=127.0.0.1:", replay_port)},
         dir_ + "/learner.log");

@@ -1,0 +1,15 @@
+# The actor: games stepped in lockstep by threads, one batched forward pass for all of them,
+# episodes streamed to the replay server, weights pulled from the learner.
+add_project_library(hanabi_actor
+  SOURCES inference_batcher.cc episode_sender.cc actor.cc
+  DEPS hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto torch
+       absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
+
+add_project_executable(actor
+  SOURCES actor_main.cc
+  DEPS hanabi_actor absl::flags absl::flags_parse absl::flags_usage)
+
+add_project_test(actor_test
+  SOURCES inference_batcher_test.cc episode_sender_test.cc
+  DEPS hanabi_actor hanabi_replay_server hanabi_run_config
+  LABELS unit)

@@ -1,0 +1,330 @@
+#include "actor/actor.h"
+
+#include <unistd.h>
+
+#include <memory>
+#include <random>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "actor/episode_sender.h"
+#include "actor/inference_batcher.h"
+#include "common/game_group.h"
+#include "common/model_weights.h"
+#include "common/net_options.h"
+#include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "proto/learner_service.grpc.pb.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "spdlog/spdlog.h"
+
+namespace hanabi::actor {
+namespace {
+
+std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_message_bytes) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(max_message_bytes);
+  args.SetMaxSendMessageSize(max_message_bytes);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+
+// Calls `get` until it succeeds or `stop`, logging every 10 s that it waits for `what`.
+template <typename Get>
+grpc::Status WaitFor(const std::string& what, const std::atomic<bool>& stop, Get get) {
+  absl::Time next_note = absl::Now();
+  while (!stop) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    const grpc::Status status = get(context);
+    if (status.ok()) return status;
+    if (absl::Now() >= next_note) {
+      spdlog::info("waiting for {} ({})", what, status.error_message());
+      next_note = absl::Now() + absl::Seconds(10);
+    }
+    absl::SleepFor(absl::Milliseconds(500));
+  }
+  return grpc::Status(grpc::StatusCode::CANCELLED, "stopped");
+}
+
+std::string DefaultActorId() {
+  char host[256] = "actor";
+  gethostname(host, sizeof(host) - 1);
+  // The start time keeps a restarted process's (actor_id, sequence) pairs new.
+  return absl::StrCat(host, ":", getpid(), ":", absl::ToUnixSeconds(absl::Now()));
+}
+
+// What the acting threads count, read by the log line.
+struct Counters {
+  std::atomic<int64_t> steps{0};  // environment steps over all games
+  std::atomic<int64_t> episodes{0};
+  std::atomic<int64_t> score_sum{0};
+  std::atomic<int64_t> engine_ns{0};
+  std::atomic<int64_t> inference_ns{0};
+  std::atomic<int64_t> sending_ns{0};
+};
+
+int64_t Nanos(absl::Time since) { return absl::ToInt64Nanoseconds(absl::Now() - since); }
+
+}  // namespace
+
+absl::Status ActorOptions::Validate() const {
+  if (learner_address.empty()) return absl::InvalidArgumentError("--learner must be HOST:PORT");
+  if (replay_address.empty()) return absl::InvalidArgumentError("--replay must be HOST:PORT");
+  if (num_actors < 1) return absl::InvalidArgumentError("--num_actors must be at least 1");
+  if (actor_index < -1 || actor_index >= num_actors) {
+    return absl::InvalidArgumentError(absl::StrCat("--actor_index is ", actor_index,
+                                                   "; it must be in [0, --num_actors) or auto"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
+                                                     const std::atomic<bool>& stop) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  auto stub = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, 64 << 20));
+  hanabi_sad::GetConfigResponse response;
+  const grpc::Status status =
+      WaitFor(absl::StrCat("the learner at ", options.learner_address), stop,
+              [&](grpc::ClientContext& c) { return stub->GetConfig(&c, {}, &response); });
+  if (!status.ok()) return absl::CancelledError("stopped while waiting for the learner");
+  hanabi_sad::RunConfig config = response.config();
+  hanabi_sad::ActorConfig& actor = *config.mutable_actor();
+  if (options.threads >= 0) actor.set_threads(options.threads);
+  if (options.games_per_thread >= 0) actor.set_games_per_thread(options.games_per_thread);
+  if (!options.device.empty()) actor.set_device(options.device);
+  if (actor.threads() == 0) {
+    actor.set_threads(static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  }
+  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
+  return config;
+}
+
+absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& config,
+                      const std::atomic<bool>& stop) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  const hanabi_sad::ActorConfig& ac = config.actor();
+  const int max_message = config.replay().max_message_bytes();
+
+  // The replay server must serve the learner's game.
+  auto replay = hanabi_sad::ReplayService::NewStub(Channel(options.replay_address, max_message));
+  hanabi_sad::GetConfigResponse replay_config;
+  if (!WaitFor(absl::StrCat("the replay server at ", options.replay_address), stop,
+               [&](grpc::ClientContext& c) { return replay->GetConfig(&c, {}, &replay_config); })
+           .ok()) {
+    return absl::OkStatus();  // stopped while waiting
+  }
+  if (replay_config.config().game().SerializeAsString() != config.game().SerializeAsString()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the replay server at ", options.replay_address, " serves another game (",
+                     replay_config.config().game().ShortDebugString(), ") than the learner at ",
+                     options.learner_address, " (", config.game().ShortDebugString(), ")"));
+  }
+
+  auto net_options = NetOptionsFor(config);
+  if (!net_options.ok()) return net_options.status();
+  auto device = DeviceFor(ac.device(), "actor.device");
+  if (!device.ok()) return device.status();
+  auto net = CreateR2d2Net(*net_options);
+  if (!net.ok()) return net.status();
+  const int threads = ac.threads() > 0 ? ac.threads() : 1;
+  const int games = ac.games_per_thread();
+  InferenceBatcher batcher(*net, *device, threads);
+
+  const std::string actor_id = options.actor_id.empty() ? DefaultActorId() : options.actor_id;
+  auto learner = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, max_message));
+  // The first weights before acting: the learner publishes version 0 when it starts.
+  while (!stop && batcher.weights_version() < 0) {
+    auto pulled = PullWeights(*learner, -1, actor_id);
+    if (!pulled.ok()) {
+      if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
+      spdlog::info("waiting for weights from the learner ({})",
+                   std::string(pulled.status().message()));
+      absl::SleepFor(absl::Seconds(1));
+      continue;
+    }
+    if (!pulled->has_value()) continue;
+    if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) return s;
+    // Swapped in by the batcher thread before its next pass.
+    while (!stop && batcher.weights_version() < 0) {
+      (void)batcher.Infer(
+          {torch::zeros({1, net_options->observation_size}), batcher.InitialHidden(1)});
+    }
+  }
+  if (stop) return absl::OkStatus();
+
+  // Exploration slots: this process's games are a contiguous block of the run's list.
+  const int slots_here = threads * games;
+  const int all_slots = options.num_actors * slots_here;
+  int index = options.actor_index;
+  if (index < 0) {
+    index = static_cast<int>(std::random_device{}() % options.num_actors);
+    spdlog::info("actor index auto: took place {} of {}", index, options.num_actors);
+  }
+  const int first_slot = index * slots_here;
+  const bool per_seat = config.learner().method() == hanabi_sad::LearnerConfig::IQL;
+
+  Counters counters;
+  std::atomic<bool> acting_stop{false};
+  std::vector<std::shared_ptr<GameGroup>> groups;
+  for (int t = 0; t < threads; ++t) {
+    GameGroupOptions group_options;
+    group_options.record = true;
+    group_options.per_seat_priority = per_seat;
+    group_options.n_step = config.learner().n_step();
+    group_options.gamma = config.learner().gamma();
+    group_options.actor_id = absl::StrCat(actor_id, "/t", t);
+    group_options.exploration_seed =
+        static_cast<uint64_t>(ac.seed()) * 1000003u + static_cast<uint64_t>(first_slot + t * games);
+    std::vector<std::unique_ptr<Environment>> envs;
+    for (int g = 0; g < games; ++g) {
+      const int slot = first_slot + t * games + g;
+      group_options.epsilons.push_back(
+          ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
+      auto env = CreateEnvironment(config.game(), static_cast<uint32_t>(ac.seed()) * 7919u + slot);
+      if (!env.ok()) return env.status();
+      envs.push_back(*std::move(env));
+    }
+    groups.push_back(std::make_shared<GameGroup>(std::move(envs), std::move(group_options)));
+  }
+  // Weights: a background thread asks for newer ones and hands them to the batcher.
+  absl::Notification stop_weights;
+  std::atomic<int64_t> learner_version{batcher.weights_version()};
+  std::atomic<int64_t> fetched_version{batcher.weights_version()};
+  std::thread weights_thread([&] {
+    const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
+    while (!stop_weights.WaitForNotificationWithTimeout(poll)) {
+      auto pulled = PullWeights(*learner, fetched_version, actor_id);
+      if (!pulled.ok()) {
+        spdlog::warn("weights: {}", std::string(pulled.status().message()));
+        continue;
+      }
+      if (pulled->has_value()) {
+        const int64_t version = (*pulled)->version;
+        if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) {
+          spdlog::error("{}", std::string(s.message()));
+          continue;
+        }
+        fetched_version = version;
+      }
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+      hanabi_sad::GetStatusResponse status;
+      if (learner->GetStatus(&context, {}, &status).ok()) {
+        learner_version = status.status().weights_version();
+      }
+    }
+  });
+
+  EpisodeSenderOptions sender_options;
+  sender_options.replay_address = options.replay_address;
+  sender_options.queue_episodes = ac.send_queue_episodes();
+  sender_options.max_message_bytes = max_message;
+  EpisodeSender sender(sender_options);
+
+  std::vector<std::thread> workers;
+  for (const auto& group : groups) {
+    workers.emplace_back([&, group] {
+      const int rows = group->rows();
+      torch::Tensor obs = torch::empty({rows, group->observation_size()});
+      std::vector<float> legal(static_cast<size_t>(rows) * group->num_actions());
+      R2d2Hidden hidden = batcher.InitialHidden(rows);
+      std::vector<FinishedGame> finished;
+      while (!acting_stop) {
+        absl::Time t0 = absl::Now();
+        group->WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
+                           absl::MakeSpan(legal));
+        counters.engine_ns += Nanos(t0);
+        t0 = absl::Now();
+        auto reply = batcher.Infer({obs, hidden});
+        counters.inference_ns += Nanos(t0);
+        if (!reply.ok()) {
+          if (reply.status().code() != absl::StatusCode::kCancelled) {
+            spdlog::error("{}", std::string(reply.status().message()));
+          }
+          return;
+        }
+        hidden = reply->hidden;
+        t0 = absl::Now();
+        finished.clear();
+        group->Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()),
+                   reply->weights_version, &finished);
+        counters.steps += group->num_games();
+        counters.engine_ns += Nanos(t0);
+        t0 = absl::Now();
+        for (FinishedGame& f : finished) {
+          const int players = group->num_players();
+          hidden.h.narrow(1, f.game * players, players).zero_();
+          hidden.c.narrow(1, f.game * players, players).zero_();
+          counters.episodes += 1;
+          counters.score_sum += f.score;
+          if (!sender.Send(std::move(f.episode))) return;
+        }
+        counters.sending_ns += Nanos(t0);
+      }
+    });
+  }
+  spdlog::info(
+      "actor {}: {} threads x {} games of {} (exploration slots {}..{} of {}), "
+      "learner {}, replay {}",
+      actor_id, threads, games, config.game().ShortDebugString(), first_slot,
+      first_slot + slots_here - 1, all_slots, options.learner_address, options.replay_address);
+
+  // The periodic log line, until stopped.
+  const absl::Duration log_every = absl::Seconds(ac.log_interval_s());
+  absl::Time last = absl::Now();
+  int64_t last_steps = 0, last_episodes = 0, last_score = 0, last_engine = 0, last_inference = 0,
+          last_sending = 0;
+  InferenceBatcher::Stats last_batch;
+  while (!stop) {
+    absl::SleepFor(absl::Milliseconds(200));
+    if (absl::Now() - last < log_every) continue;
+    const double dt = absl::ToDoubleSeconds(absl::Now() - last);
+    const int64_t steps = counters.steps, episodes = counters.episodes, score = counters.score_sum,
+                  engine = counters.engine_ns, inference = counters.inference_ns,
+                  sending = counters.sending_ns;
+    const InferenceBatcher::Stats batch = batcher.stats();
+    const double busy = static_cast<double>((engine - last_engine) + (inference - last_inference) +
+                                            (sending - last_sending));
+    const int64_t passes = batch.passes - last_batch.passes;
+    const EpisodeSender::Stats sent = sender.stats();
+    spdlog::info(
+        "actor: {:.0f} steps/s, {:.1f} episodes/s, mean score {:.2f}, forward batch {:.0f}, "
+        "weights v{} (lag {}), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
+        "queued {} acknowledged {}{}",
+        (steps - last_steps) / dt, (episodes - last_episodes) / dt,
+        episodes > last_episodes
+            ? static_cast<double>(score - last_score) / (episodes - last_episodes)
+            : 0.0,
+        passes > 0 ? static_cast<double>(batch.rows - last_batch.rows) / passes : 0.0,
+        batcher.weights_version(),
+        std::max<int64_t>(0, learner_version - batcher.weights_version()),
+        busy > 0 ? 100 * (engine - last_engine) / busy : 0.0,
+        busy > 0 ? 100 * (inference - last_inference) / busy : 0.0,
+        busy > 0 ? 100 * (sending - last_sending) / busy : 0.0, sent.queued, sent.acknowledged,
+        sent.connected ? "" : " (replay server unreachable)");
+    last = absl::Now();
+    last_steps = steps;
+    last_episodes = episodes;
+    last_score = score;
+    last_engine = engine;
+    last_inference = inference;
+    last_sending = sending;
+    last_batch = batch;
+  }
+
+  // Shutdown: stop acting, send what is queued (bounded), join everything.
+  acting_stop = true;
+  batcher.Close();
+  const int64_t unsent = sender.Stop(options.flush_deadline);
+  for (std::thread& w : workers) w.join();
+  stop_weights.Notify();
+  weights_thread.join();
+  const EpisodeSender::Stats sent = sender.stats();
+  spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sent.acknowledged, unsent);
+  return absl::OkStatus();
+}
+
+}  // namespace hanabi::actor

@@ -1,0 +1,151 @@
+#include "actor/inference_batcher.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "spdlog/spdlog.h"
+
+namespace hanabi::actor {
+
+InferenceBatcher::InferenceBatcher(R2d2Net net, torch::Device device, int clients,
+                                   absl::Duration max_wait)
+    : net_(std::move(net)), device_(device), clients_(clients), max_wait_(max_wait) {
+  net_->to(device_);
+  net_->eval();
+  for (const auto& item : net_->named_parameters()) {
+    shapes_[item.key()] =
+        std::vector<int64_t>(item.value().sizes().begin(), item.value().sizes().end());
+  }
+  thread_ = std::thread([this] { Loop(); });
+}
+
+InferenceBatcher::~InferenceBatcher() {
+  Close();
+  thread_.join();
+}
+
+void InferenceBatcher::Close() {
+  absl::MutexLock lock(&mu_);
+  closed_ = true;
+}
+
+absl::StatusOr<InferenceReply> InferenceBatcher::Infer(InferenceRequest request) {
+  std::future<absl::StatusOr<InferenceReply>> reply;
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return absl::CancelledError("the inference batcher is closed");
+    pending_.push_back({std::move(request), {}});
+    reply = pending_.back().reply.get_future();
+  }
+  return reply.get();
+}
+
+absl::Status InferenceBatcher::SetWeights(VersionedWeights weights) {
+  // Checked here, on the caller's thread, against the shapes taken at construction, so a bad
+  // version never reaches the batcher thread.
+  if (weights.tensors.size() != shapes_.size()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "weights v", weights.version, " have ", weights.tensors.size(),
+        " tensors; this actor's network has ", shapes_.size(), " (another game or architecture)"));
+  }
+  for (const auto& t : weights.tensors) {
+    auto it = shapes_.find(t.name());
+    const std::vector<int64_t> shape(t.tensor().shape().begin(), t.tensor().shape().end());
+    if (it == shapes_.end() || it->second != shape) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("weights v", weights.version, " tensor '", t.name(),
+                       "' does not fit this actor's network (another game or architecture)"));
+    }
+  }
+  absl::MutexLock lock(&mu_);
+  new_weights_ = std::move(weights);
+  return absl::OkStatus();
+}
+
+int64_t InferenceBatcher::weights_version() const {
+  absl::MutexLock lock(&mu_);
+  return version_;
+}
+
+R2d2Hidden InferenceBatcher::InitialHidden(int64_t rows) const { return net_->InitialHidden(rows); }
+
+InferenceBatcher::Stats InferenceBatcher::stats() const {
+  absl::MutexLock lock(&mu_);
+  return stats_;
+}
+
+void InferenceBatcher::Loop() {
+  while (true) {
+    std::vector<Pending> batch;
+    std::optional<VersionedWeights> weights;
+    {
+      absl::MutexLock lock(&mu_);
+      auto any = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) { return closed_ || !pending_.empty(); };
+      mu_.Await(absl::Condition(&any));
+      auto all = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
+        return closed_ || static_cast<int>(pending_.size()) >= clients_;
+      };
+      mu_.AwaitWithTimeout(absl::Condition(&all), max_wait_);
+      if (closed_) {
+        for (Pending& p : pending_) p.reply.set_value(absl::CancelledError("batcher closed"));
+        pending_.clear();
+        return;
+      }
+      batch.swap(pending_);
+      weights.swap(new_weights_);
+    }
+    if (weights) {  // between two passes
+      const absl::Status s = ImportWeights(weights->tensors, net_);
+      if (s.ok()) {
+        absl::MutexLock lock(&mu_);
+        version_ = weights->version;
+      } else {
+        spdlog::error("weights v{} refused: {}", weights->version, std::string(s.message()));
+      }
+    }
+    RunPass(batch);
+  }
+}
+
+void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
+  std::vector<torch::Tensor> obs, h, c;
+  std::vector<int64_t> rows;
+  for (Pending& p : batch) {
+    obs.push_back(p.request.obs);
+    h.push_back(p.request.hidden.h);
+    c.push_back(p.request.hidden.c);
+    rows.push_back(p.request.obs.size(0));
+  }
+  int64_t version;
+  {
+    absl::MutexLock lock(&mu_);
+    version = version_;
+  }
+  try {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor x = torch::cat(obs, 0).to(device_).unsqueeze(0);  // [1, N, O]
+    R2d2Output out = net_->Forward(x, {torch::cat(h, 1), torch::cat(c, 1)});
+    const torch::Tensor q = out.q.squeeze(0).to(torch::kCPU).contiguous();
+    int64_t offset = 0;
+    for (size_t i = 0; i < batch.size(); ++i) {
+      InferenceReply reply;
+      reply.q = q.narrow(0, offset, rows[i]);
+      reply.hidden = {out.hidden.h.narrow(1, offset, rows[i]),
+                      out.hidden.c.narrow(1, offset, rows[i])};
+      reply.weights_version = version;
+      offset += rows[i];
+      batch[i].reply.set_value(std::move(reply));
+    }
+    absl::MutexLock lock(&mu_);
+    ++stats_.passes;
+    stats_.rows += offset;
+    stats_.requests += static_cast<int64_t>(batch.size());
+  } catch (const c10::Error& e) {
+    for (Pending& p : batch) {
+      p.reply.set_value(
+          absl::InternalError(absl::StrCat("forward pass: ", e.what_without_backtrace())));
+    }
+  }
+}
+
+}  // namespace hanabi::actor

@@ -1,0 +1,91 @@
+// One batched forward pass for the requests of all actor threads on the shared inference
+// device (the batching idea of rela's batcher): each thread hands over its games' rows
+// (observations and recurrent state) and waits; the batcher thread joins whatever requests
+// have arrived, once every registered thread has one in or a short wait has passed, runs the
+// network once, and gives each thread its slice back. New weights are swapped in between two
+// forward passes, never during one.
+#ifndef HANABI_SAD_ACTOR_INFERENCE_BATCHER_H_
+#define HANABI_SAD_ACTOR_INFERENCE_BATCHER_H_
+
+#include <cstdint>
+#include <future>
+#include <map>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "common/model_weights.h"
+#include "common/r2d2_net.h"
+
+namespace hanabi::actor {
+
+struct InferenceRequest {
+  torch::Tensor obs;  // [rows, O] float32 on the CPU
+  R2d2Hidden hidden;  // [layers, rows, H] on the batcher's device
+};
+
+struct InferenceReply {
+  torch::Tensor q;    // [rows, A] float32 on the CPU
+  R2d2Hidden hidden;  // the state after this step, on the device
+  int64_t weights_version = -1;
+};
+
+class InferenceBatcher {
+ public:
+  // `net` lives on `device` and is used by the batcher thread only. `clients` threads will
+  // call Infer; a pass starts once all of them are waiting or `max_wait` after the first.
+  InferenceBatcher(R2d2Net net, torch::Device device, int clients,
+                   absl::Duration max_wait = absl::Milliseconds(2));
+  ~InferenceBatcher();  // Close()s and joins
+
+  // Blocks until the pass that includes this request is done. CANCELLED after Close();
+  // INTERNAL with LibTorch's message if the pass failed.
+  absl::StatusOr<InferenceReply> Infer(InferenceRequest request);
+
+  // Weights for the next pass (the newest given wins). Checked against the network before the
+  // swap: FAILED_PRECONDITION (and nothing swapped) when they do not fit.
+  absl::Status SetWeights(VersionedWeights weights);
+  int64_t weights_version() const;
+
+  // The zero state for `rows` rows, on the device.
+  R2d2Hidden InitialHidden(int64_t rows) const;
+
+  // Wakes every waiter (they get CANCELLED) and stops the batcher thread.
+  void Close();
+
+  struct Stats {
+    int64_t passes = 0;
+    int64_t rows = 0;      // rows over all passes: rows / passes is the mean batch
+    int64_t requests = 0;  // requests over all passes
+  };
+  Stats stats() const;
+
+ private:
+  struct Pending {
+    InferenceRequest request;
+    std::promise<absl::StatusOr<InferenceReply>> reply;
+  };
+  void Loop();
+  void RunPass(std::vector<Pending>& batch);
+
+  R2d2Net net_;
+  const torch::Device device_;
+  const int clients_;
+  const absl::Duration max_wait_;
+  std::map<std::string, std::vector<int64_t>> shapes_;  // of the network's parameters
+  mutable absl::Mutex mu_;
+  std::vector<Pending> pending_ ABSL_GUARDED_BY(mu_);
+  std::optional<VersionedWeights> new_weights_ ABSL_GUARDED_BY(mu_);
+  int64_t version_ ABSL_GUARDED_BY(mu_) = -1;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  Stats stats_ ABSL_GUARDED_BY(mu_);
+  std::thread thread_;
+};
+
+}  // namespace hanabi::actor
+
+#endif  // HANABI_SAD_ACTOR_INFERENCE_BATCHER_H_

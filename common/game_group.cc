@@ -1,0 +1,153 @@
+#include "common/game_group.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+namespace hanabi {
+
+float ApeXEpsilon(int i, int m, double base, double alpha) {
+  if (m <= 1) return static_cast<float>(base);
+  return static_cast<float>(std::pow(base, 1.0 + alpha * i / (m - 1)));
+}
+
+GameGroup::GameGroup(std::vector<std::unique_ptr<Environment>> games, GameGroupOptions options)
+    : games_(std::move(games)), options_(std::move(options)), rng_(options_.exploration_seed) {
+  players_ = games_.front()->NumPlayers();
+  obs_size_ = games_.front()->ObservationSize();
+  num_actions_ = games_.front()->NumActions();
+  slots_.resize(games_.size());
+  for (int g = 0; g < num_games(); ++g) {
+    Slot& slot = slots_[g];
+    slot.epsilon = g < static_cast<int>(options_.epsilons.size()) ? options_.epsilons[g] : 0.0f;
+    if (options_.record) slot.recorder = std::make_unique<EpisodeRecorder>(games_[g].get());
+    if (options_.max_episodes > 0 && started_ >= options_.max_episodes) {
+      slot.active = false;
+      continue;
+    }
+    StartEpisode(g);
+  }
+  active_ = static_cast<int>(
+      std::count_if(slots_.begin(), slots_.end(), [](const Slot& s) { return s.active; }));
+}
+
+void GameGroup::StartEpisode(int g) {
+  Slot& slot = slots_[g];
+  games_[g]->Reset();
+  if (slot.recorder) slot.recorder->Begin();
+  slot.q_taken.clear();
+  slot.q_greedy.clear();
+  slot.rewards.clear();
+  ++started_;
+  if (options_.on_reset) options_.on_reset(g, *games_[g]);
+}
+
+void GameGroup::WriteInputs(absl::Span<float> obs, absl::Span<float> legal) const {
+  for (int g = 0; g < num_games(); ++g) {
+    const Environment& env = *games_[g];
+    env.WriteAllObservations(obs.subspan(static_cast<size_t>(g) * players_ * obs_size_,
+                                         static_cast<size_t>(players_) * obs_size_));
+    for (int p = 0; p < players_; ++p) {
+      env.WriteLegalMask(
+          p, legal.subspan(static_cast<size_t>(g * players_ + p) * num_actions_, num_actions_));
+    }
+  }
+}
+
+void GameGroup::Act(absl::Span<const float> q, int64_t weights_version,
+                    std::vector<FinishedGame>* finished) {
+  std::uniform_real_distribution<float> uniform(0.0f, 1.0f);
+  for (int g = 0; g < num_games(); ++g) {
+    Slot& slot = slots_[g];
+    if (!slot.active) continue;
+    Environment& env = *games_[g];
+    const int acting = env.CurrentPlayer();
+    int action = env.NoOpAction();
+    int greedy = env.NoOpAction();
+    for (int p = 0; p < players_; ++p) {
+      const float* row = q.data() + static_cast<size_t>(g * players_ + p) * num_actions_;
+      const uint64_t legal = env.LegalActions(p);
+      int best = -1;
+      for (int a = 0; a < num_actions_; ++a) {
+        if (((legal >> a) & 1) && (best < 0 || row[a] > row[best])) best = a;
+      }
+      int executed = best;
+      if (p == acting) {
+        greedy = best;
+        executed = best;
+        if (slot.epsilon > 0 && uniform(rng_) < slot.epsilon) {
+          const int count = __builtin_popcountll(legal);
+          int pick = static_cast<int>(rng_() % count);
+          for (int a = 0; a < num_actions_; ++a) {
+            if (((legal >> a) & 1) && pick-- == 0) {
+              executed = a;
+              break;
+            }
+          }
+        }
+        action = executed;
+      }
+      if (slot.recorder) {
+        slot.q_taken.push_back(row[executed]);
+        slot.q_greedy.push_back(row[best]);
+      }
+    }
+    if (slot.recorder) slot.recorder->RecordStep(action, greedy);
+    if (options_.on_move) options_.on_move(g, env, action);
+    // Legal by construction: both come from LegalActions of the acting seat.
+    (void)env.Step(action, greedy);
+    if (slot.recorder) {
+      slot.recorder->RecordReward(env.Reward());
+      slot.rewards.push_back(env.Reward());
+    }
+    if (!env.Terminal()) continue;
+    if (options_.on_end) options_.on_end(g, env);
+    FinishedGame done;
+    done.game = g;
+    done.score = env.Score();
+    done.steps = env.StepCount();
+    done.epsilon = slot.epsilon;
+    if (slot.recorder) {
+      done.episode =
+          slot.recorder->Finish(options_.actor_id, sequence_++, InitialPriority(slot, done.steps),
+                                done.score, slot.epsilon, weights_version);
+    }
+    finished->push_back(std::move(done));
+    if (options_.max_episodes == 0 || started_ < options_.max_episodes) {
+      StartEpisode(g);
+    } else {
+      slot.active = false;
+      --active_;
+    }
+  }
+}
+
+float GameGroup::InitialPriority(const Slot& slot, int steps) const {
+  // The learner's formula (learner/td_loss.h) on the actor's own Q-values: the online network
+  // is also the bootstrap network here, so the greedy Q is the bootstrap value.
+  const int seats = options_.per_seat_priority ? players_ : 1;
+  auto value = [&](const std::vector<float>& per_seat, int t, int seat) {
+    if (options_.per_seat_priority) return per_seat[static_cast<size_t>(t) * players_ + seat];
+    float sum = 0;
+    for (int p = 0; p < players_; ++p) sum += per_seat[static_cast<size_t>(t) * players_ + p];
+    return sum;
+  };
+  double max_abs = 0, sum_abs = 0;
+  for (int t = 0; t < steps; ++t) {
+    double ret = 0, discount = 1;
+    for (int k = 0; k < options_.n_step && t + k < steps; ++k) {
+      ret += discount * slot.rewards[t + k];
+      discount *= options_.gamma;
+    }
+    if (t + options_.n_step >= steps) discount = 0;  // no bootstrap at or past the end
+    for (int seat = 0; seat < seats; ++seat) {
+      const double next = discount == 0 ? 0 : value(slot.q_greedy, t + options_.n_step, seat);
+      const double delta = std::abs(ret + discount * next - value(slot.q_taken, t, seat));
+      max_abs = std::max(max_abs, delta);
+      sum_abs += delta;
+    }
+  }
+  return static_cast<float>(0.9 * max_abs + 0.1 * sum_abs / (static_cast<double>(steps) * seats));
+}
+
+}  // namespace hanabi

@@ -1,0 +1,114 @@
+// K games that one thread steps in lockstep with one policy: the unit of acting shared by the
+// actor, the learner's evaluation and the evaluation tool. Torch-free: the caller runs the
+// network on the observations the group writes and hands back the Q-values.
+//
+// Each step: WriteInputs() writes every seat's observation and legal mask of every game into
+// one contiguous buffer (row = game * players + seat); the caller runs one forward pass over
+// those rows (carrying each row's recurrent state); Act() takes the Q-values, picks each
+// acting seat's greedy and epsilon-greedy action (waiting seats take the no-op), steps every
+// game (SAD: teammates receive the greedy action through the engine's greedy-action channel
+// while the epsilon-greedy one is executed), records episodes, and reports the games that
+// finished; those are reset at once and the caller must zero their rows' recurrent state.
+#ifndef HANABI_SAD_COMMON_GAME_GROUP_H_
+#define HANABI_SAD_COMMON_GAME_GROUP_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/types/span.h"
+#include "common/environment.h"
+#include "common/episode_recorder.h"
+#include "proto/episode.pb.h"
+
+namespace hanabi {
+
+struct GameGroupOptions {
+  // Exploration rate of each game (every player of a game uses the same); empty: greedy.
+  std::vector<float> epsilons;
+  // Record whole episodes in wire form (the actor); off for evaluation.
+  bool record = false;
+  // Initial priorities follow the learner's loss: per seat for IQL, summed over seats else.
+  bool per_seat_priority = false;
+  int n_step = 3;
+  double gamma = 0.999;
+  // Episodes identify as (actor_id, sequence); sequences count up from 0 per group.
+  std::string actor_id;
+  uint64_t exploration_seed = 1;
+  // Episodes to start in total (the first K included); 0: no limit. Once reached, finished
+  // games stay finished (their rows keep the no-op) and done() becomes true when all are.
+  int64_t max_episodes = 0;
+  // Called before each executed move (game index, its environment before the step, action);
+  // for recorders such as the hanab.live export.
+  std::function<void(int, const Environment&, int)> on_move;
+  // Called after each (re)set of a game (game index, its environment).
+  std::function<void(int, const Environment&)> on_reset;
+  // Called when a game ends, before it is reset (game index, its final state).
+  std::function<void(int, const Environment&)> on_end;
+};
+
+struct FinishedGame {
+  int game = 0;
+  int score = 0;
+  int steps = 0;
+  float epsilon = 0;
+  hanabi_sad::Episode episode;  // when recording
+};
+
+class GameGroup {
+ public:
+  // `games` are K environments of the same game; each is reset here.
+  GameGroup(std::vector<std::unique_ptr<Environment>> games, GameGroupOptions options);
+
+  int num_games() const { return static_cast<int>(games_.size()); }
+  int num_players() const { return players_; }
+  int rows() const { return num_games() * players_; }
+  int observation_size() const { return obs_size_; }
+  int num_actions() const { return num_actions_; }
+  bool done() const { return active_ == 0; }
+  const Environment& game(int g) const { return *games_[g]; }
+
+  // obs has rows() * observation_size() floats, legal rows() * num_actions().
+  void WriteInputs(absl::Span<float> obs, absl::Span<float> legal) const;
+
+  // q: rows() * num_actions() Q-values for the state WriteInputs described. Appends the games
+  // that finished to `finished` (their episodes stamped with `weights_version`).
+  void Act(absl::Span<const float> q, int64_t weights_version, std::vector<FinishedGame>* finished);
+
+ private:
+  struct Slot {
+    bool active = true;
+    float epsilon = 0;
+    std::unique_ptr<EpisodeRecorder> recorder;
+    // Per step and seat, for the initial priority: Q of the executed action and the greedy
+    // (max legal) Q; and the team reward.
+    std::vector<float> q_taken;
+    std::vector<float> q_greedy;
+    std::vector<float> rewards;
+  };
+  void StartEpisode(int g);
+  float InitialPriority(const Slot& slot, int steps) const;
+
+  std::vector<std::unique_ptr<Environment>> games_;
+  GameGroupOptions options_;
+  std::vector<Slot> slots_;
+  int players_ = 0;
+  int obs_size_ = 0;
+  int num_actions_ = 0;
+  int active_ = 0;
+  int64_t started_ = 0;
+  uint64_t sequence_ = 0;
+  std::mt19937_64 rng_;
+};
+
+// Ape-X exploration (the paper): slot i of m uses base^(1 + alpha * i / (m - 1)); with one
+// slot, base itself.
+float ApeXEpsilon(int i, int m, double base, double alpha);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_GAME_GROUP_H_

@@ -1,0 +1,31 @@
+# One image for the three hanabi-sad services (replay_server, learner, actor): Debian 12 with
+# the packages deploy/setup.sh installs, and the Release build it makes. deploy/docker/
+# docker-compose.yml builds and runs it; by hand, from the repository root:
+#
+#   docker build -f deploy/docker/Dockerfile -t hanabi-sad .
+#   docker run --rm hanabi-sad deploy/run_replay_server.sh --help
+#
+# The services are started through deploy/run_*.sh (SKIP_SETUP=1 is set: the image is built).
+FROM debian:12-slim
+
+WORKDIR /opt/hanabi-sad
+
+# The packages first, in their own layer, so a source change only rebuilds the code.
+COPY deploy/setup.sh deploy/setup.sh
+RUN SKIP_BUILD=1 deploy/setup.sh && rm -rf /var/lib/apt/lists/*
+
+COPY . .
+# ccache has nothing to reuse in a one-off build; keep its cache out of the image.
+RUN CCACHE_DIR=/tmp/ccache deploy/setup.sh && rm -rf /tmp/ccache
+
+# The services run as an unprivileged user and write only under /data (named volumes in the
+# compose file take the ownership of these directories when first created).
+RUN useradd --system --no-create-home --shell /usr/sbin/nologin hanabi \
+    && mkdir -p /data/replay /data/learner \
+    && chown hanabi:hanabi /data/replay /data/learner
+USER hanabi
+ENV SKIP_SETUP=1
+
+# Replay server, learner gRPC, learner HTTP (/status, /metrics).
+EXPOSE 7100 7200 7280
+CMD ["deploy/run_replay_server.sh", "--help"]

@@ -1,0 +1,86 @@
+# A whole hanabi-sad run in containers: the replay server, the learner and any number of
+# actors, from one image (deploy/docker/Dockerfile). From the repository root:
+#
+#   docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
+#   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
+#   curl localhost:7280/status                    # the learner's HTTP endpoints
+#   docker-compose -f deploy/docker/docker-compose.yml up -d --scale actor=8   # more actors
+#   docker-compose -f deploy/docker/docker-compose.yml stop   # SIGTERM: final checkpoints
+#
+# (`docker compose` (v2) reads the same file.) Settings, from the environment or an .env file
+# beside this file, all optional:
+#   HANABI_CONFIG       run config inside the image (default deploy/configs/sad_2p.textproto;
+#                       the image holds deploy/configs/, rebuild after editing one)
+#   HANABI_REPLAY_SET   extra --set overrides for the replay server, e.g. replay.capacity=131072
+#   HANABI_LEARNER_SET  extra --set overrides for the learner, e.g. learner.max_updates=100000
+#   HANABI_HTTP_PORT    host port of the learner's HTTP endpoints (default 7280)
+#
+# State lives in named volumes: replay-data (the replay checkpoint) and learner-data (run dir
+# with metrics and TensorBoard files, and the learner's checkpoints); `up` again resumes from
+# them, `down -v` deletes them. The gRPC ports stay inside the compose network; to add actors
+# on other machines (deploy/run_actor.sh), publish 7100 and 7200 as well.
+
+x-hanabi: &hanabi
+  build:
+    context: ../..
+    dockerfile: deploy/docker/Dockerfile
+  image: hanabi-sad:latest
+  # A small init as PID 1 forwards SIGTERM to the service and reaps what it leaves.
+  init: true
+
+services:
+  replay:
+    <<: *hanabi
+    command:
+      - deploy/run_replay_server.sh
+      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p.textproto}
+      - --listen=0.0.0.0:7100
+      - --checkpoint=/data/replay/replay.ckpt
+      - --set=${HANABI_REPLAY_SET:-}
+    volumes:
+      - replay-data:/data/replay
+    restart: unless-stopped
+    # The final checkpoint writes and fsyncs every stored episode (up to 2^17: over a gigabyte).
+    stop_grace_period: 5m
+
+  learner:
+    <<: *hanabi
+    command:
+      - deploy/run_learner.sh
+      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p.textproto}
+      - --listen=0.0.0.0:7200
+      - --http=0.0.0.0:7280
+      - --replay=replay:7100
+      - --run_dir=/data/learner/run
+      - --checkpoint_dir=/data/learner/checkpoints
+      - --set=${HANABI_LEARNER_SET:-}
+    volumes:
+      - learner-data:/data/learner
+    ports:
+      - "${HANABI_HTTP_PORT:-7280}:7280"
+    depends_on:
+      - replay
+    # Exit 0 is a finished run (learner.max_updates); restart only after a failure.
+    restart: on-failure
+    # It finishes the update in flight (seconds for the paper's network on a CPU), then writes
+    # its checkpoint.
+    stop_grace_period: 2m
+
+  # Scalable: no container_name and no host ports, so `--scale actor=N` starts N of them, each
+  # taking the next free actor slot from the learner.
+  actor:
+    <<: *hanabi
+    command:
+      - deploy/run_actor.sh
+      - --learner=learner:7200
+      - --replay=replay:7100
+      - --actor_index=auto
+    depends_on:
+      - learner
+      - replay
+    restart: on-failure
+    stop_grace_period: 30s
+
+volumes:
+  replay-data:
+  learner-data:

@@ -1,0 +1,163 @@
+#include "learner/status_http.h"
+
+#include <sys/socket.h>
+
+#include <thread>
+#include <utility>
+
+#include "absl/algorithm/container.h"
+#include "absl/base/thread_annotations.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "httplib.h"
+#include "learner/status_format.h"
+#include "spdlog/spdlog.h"
+
+namespace hanabi::learner {
+namespace {
+
+// Two workers are plenty for a status page and a scrape every few seconds.
+constexpr int kWorkers = 2;
+// Bound how long a slow or idle client holds a worker, and so how long the destructor waits.
+constexpr time_t kIoTimeoutSeconds = 2;
+constexpr time_t kKeepAliveSeconds = 1;
+
+struct HostPort {
+  std::string host;
+  int port;
+};
+
+absl::StatusOr<HostPort> ParseAddress(const std::string& address) {
+  const absl::Status invalid = absl::InvalidArgumentError(absl::StrCat(
+      "status HTTP address \"", address, "\" is not host:port with a port in 0..65535"));
+  const size_t colon = address.rfind(':');
+  if (colon == std::string::npos) return invalid;
+  std::string host = address.substr(0, colon);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  } else if (host.find_first_of("[]:") != std::string::npos) {
+    return invalid;  // IPv6 needs its brackets
+  }
+  const absl::string_view port_text = absl::string_view(address).substr(colon + 1);
+  int port = 0;
+  if (host.empty() || port_text.empty() || port_text.size() > 5 ||
+      !absl::c_all_of(port_text, absl::ascii_isdigit) || !absl::SimpleAtoi(port_text, &port) ||
+      port > 65535) {
+    return invalid;
+  }
+  return HostPort{std::move(host), port};
+}
+
+}  // namespace
+
+class StatusHttpServer::Serving {
+ public:
+  explicit Serving(std::function<hanabi_sad::LearnerStatus()> status);
+  ~Serving();
+
+  // Binds; false when it cannot. Then Start() serves on a new thread.
+  bool Bind(const HostPort& address);
+  void Start();
+  int port() const { return port_; }
+
+ private:
+  void Serve();  // the listening thread's body
+
+  const std::function<hanabi_sad::LearnerStatus()> status_;
+  httplib::Server server_;
+  int port_ = 0;
+  absl::Mutex mu_;
+  bool serve_returned_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;
+};
+
+StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> status)
+    : status_(std::move(status)) {
+  server_.Get("/status", [this](const httplib::Request&, httplib::Response& response) {
+    response.set_content(StatusJson(status_()), "application/json");
+  });
+  server_.Get("/metrics", [this](const httplib::Request&, httplib::Response& response) {
+    response.set_content(PrometheusText(status_()), "text/plain; version=0.0.4");
+  });
+  server_.set_error_handler([](const httplib::Request&, httplib::Response& response) {
+    if (response.status != 404) return;
+    response.set_content(
+        "not found; the learner serves GET /status (JSON) and GET /metrics (Prometheus text)\n",
+        "text/plain");
+  });
+  // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
+  // silently take half the requests; SO_REUSEADDR only allows a quick restart.
+  server_.set_socket_options([](int socket) {
+    int yes = 1;
+    setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
+  server_.new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
+  server_.set_read_timeout(kIoTimeoutSeconds);
+  server_.set_write_timeout(kIoTimeoutSeconds);
+  server_.set_keep_alive_timeout(kKeepAliveSeconds);
+}
+
+bool StatusHttpServer::Serving::Bind(const HostPort& address) {
+  if (address.port == 0) {
+    port_ = server_.bind_to_any_port(address.host);
+    return port_ > 0;
+  }
+  port_ = address.port;
+  return server_.bind_to_port(address.host, address.port);
+}
+
+void StatusHttpServer::Serving::Start() {
+  thread_ = std::thread([this] { Serve(); });
+}
+
+void StatusHttpServer::Serving::Serve() {
+  if (!server_.listen_after_bind()) {
+    spdlog::error("status HTTP server on port {}: accept failed; no longer serving", port_);
+  }
+  absl::MutexLock lock(&mu_);
+  serve_returned_ = true;
+}
+
+StatusHttpServer::Serving::~Serving() {
+  if (!thread_.joinable()) return;  // never started
+  {
+    // httplib's stop() does nothing until the accept loop runs (is_running()), and 0.11 cannot
+    // say when it starts, hence the short waits; a second stop() could close the socket twice,
+    // so there is exactly one, unless the loop has already ended on its own.
+    absl::MutexLock lock(&mu_);
+    while (!serve_returned_ && !server_.is_running()) {
+      mu_.AwaitWithTimeout(absl::Condition(&serve_returned_), absl::Milliseconds(1));
+    }
+    if (!serve_returned_) server_.stop();
+  }
+  thread_.join();
+  spdlog::info("status HTTP server on port {} stopped", port_);
+}
+
+StatusHttpServer::StatusHttpServer(std::unique_ptr<Serving> serving)
+    : serving_(std::move(serving)) {}
+
+StatusHttpServer::~StatusHttpServer() = default;
+
+int StatusHttpServer::port() const { return serving_->port(); }
+
+absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
+    const std::string& address, std::function<hanabi_sad::LearnerStatus()> status) {
+  absl::StatusOr<HostPort> parsed = ParseAddress(address);
+  if (!parsed.ok()) return parsed.status();
+  auto serving = std::make_unique<Serving>(std::move(status));
+  if (!serving->Bind(*parsed)) {
+    return absl::UnavailableError(absl::StrCat("cannot bind the status HTTP server to ", address,
+                                               " (in use, or not this machine's?)"));
+  }
+  serving->Start();
+  spdlog::info("status HTTP server listening on {}:{} (GET /status, GET /metrics)", parsed->host,
+               serving->port());
+  return std::unique_ptr<StatusHttpServer>(new StatusHttpServer(std::move(serving)));
+}
+
+}  // namespace hanabi::learner

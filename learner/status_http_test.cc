@@ -1,0 +1,127 @@
+// StatusHttpServer on 127.0.0.1 with a port picked at run time, queried with httplib's client.
+#include "learner/status_http.h"
+
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "httplib.h"
+#include "learner/status_format.h"
+#include "nlohmann/json.hpp"
+
+namespace hanabi::learner {
+namespace {
+
+using ::testing::HasSubstr;
+
+class StatusHttpServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    status_.set_updates(7);
+    status_.set_loss(0.25);
+    status_.add_actors()->set_actor_id("a0");
+    auto server = StatusHttpServer::Create("127.0.0.1:0", [this] { return status_; });
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = *std::move(server);
+    ASSERT_GT(server_->port(), 0);
+    client_ = std::make_unique<httplib::Client>("127.0.0.1", server_->port());
+    client_->set_connection_timeout(5);
+    client_->set_read_timeout(5);
+  }
+
+  httplib::Result Get(const std::string& path) {
+    httplib::Result result = client_->Get(path.c_str());
+    EXPECT_TRUE(result) << path << ": " << httplib::to_string(result.error());
+    return result;
+  }
+
+  hanabi_sad::LearnerStatus status_;  // read by the server's workers, set before they start
+  std::unique_ptr<StatusHttpServer> server_;
+  std::unique_ptr<httplib::Client> client_;
+};
+
+TEST_F(StatusHttpServerTest, ServesTheStatusAsJson) {
+  httplib::Result result = Get("/status");
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->status, 200);
+  EXPECT_EQ(result->get_header_value("Content-Type"), "application/json");
+  EXPECT_EQ(result->body, StatusJson(status_));
+  const nlohmann::json json = nlohmann::json::parse(result->body);
+  EXPECT_EQ(json["updates"], "7");
+  EXPECT_EQ(json["actors"][0]["actor_id"], "a0");
+}
+
+TEST_F(StatusHttpServerTest, ServesTheMetricsAsPrometheusText) {
+  httplib::Result result = Get("/metrics");
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->status, 200);
+  EXPECT_EQ(result->get_header_value("Content-Type"), "text/plain; version=0.0.4");
+  EXPECT_EQ(result->body, PrometheusText(status_));
+  EXPECT_THAT(result->body, HasSubstr("\nhanabi_learner_updates 7\n"));
+}
+
+TEST_F(StatusHttpServerTest, AnswersOtherPathsWith404NamingTheEndpoints) {
+  for (const char* path : {"/", "/status/x", "/metricsz", "/favicon.ico"}) {
+    httplib::Result result = Get(path);
+    ASSERT_TRUE(result);
+    EXPECT_EQ(result->status, 404) << path;
+    EXPECT_THAT(result->body, HasSubstr("/status")) << path;
+    EXPECT_THAT(result->body, HasSubstr("/metrics")) << path;
+  }
+}
+
+TEST_F(StatusHttpServerTest, RefusesAPortInUseNamingTheAddress) {
+  const std::string address = absl::StrCat("127.0.0.1:", server_->port());
+  auto second = StatusHttpServer::Create(address, [] { return hanabi_sad::LearnerStatus(); });
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable) << second.status();
+  EXPECT_THAT(second.status().message(), HasSubstr(address));
+}
+
+TEST(StatusHttpServerAddressTest, RefusesAnAddressThatIsNotHostPort) {
+  for (const char* address :
+       {"", "127.0.0.1", "127.0.0.1:", ":8080", "127.0.0.1:http", "127.0.0.1:65536", "127.0.0.1:-1",
+        "127.0.0.1: 80", "::1:80", "[::1]", "[]:80"}) {
+    auto server = StatusHttpServer::Create(address, [] { return hanabi_sad::LearnerStatus(); });
+    ASSERT_FALSE(server.ok()) << address;
+    EXPECT_EQ(server.status().code(), absl::StatusCode::kInvalidArgument)
+        << address << ": " << server.status();
+  }
+}
+
+TEST(StatusHttpServerAddressTest, RefusesAnAddressNotOfThisMachine) {
+  // 192.0.2.0/24 is reserved for documentation (RFC 5737): numeric, so no name lookup, and no
+  // machine's own address.
+  auto server = StatusHttpServer::Create("192.0.2.1:0", [] { return hanabi_sad::LearnerStatus(); });
+  ASSERT_FALSE(server.ok());
+  EXPECT_EQ(server.status().code(), absl::StatusCode::kUnavailable) << server.status();
+  EXPECT_THAT(server.status().message(), HasSubstr("192.0.2.1:0"));
+}
+
+TEST(StatusHttpServerLifeTest, StopsWhenDestroyedRightAfterCreate) {
+  // The destructor must not wait forever when the accept loop has not started yet.
+  for (int i = 0; i < 20; ++i) {
+    auto server =
+        StatusHttpServer::Create("127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); });
+    ASSERT_TRUE(server.ok()) << server.status();
+  }
+}
+
+TEST(StatusHttpServerLifeTest, StopsWithAKeepAliveConnectionStillOpen) {
+  auto server = StatusHttpServer::Create("127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); });
+  ASSERT_TRUE(server.ok()) << server.status();
+  httplib::Client client("127.0.0.1", (*server)->port());
+  client.set_keep_alive(true);
+  for (int i = 0; i < 3; ++i) {
+    httplib::Result result = client.Get("/metrics");
+    ASSERT_TRUE(result) << httplib::to_string(result.error());
+    EXPECT_EQ(result->status, 200);
+  }
+  server->reset();  // the client's connection is still open
+}
+
+}  // namespace
+}  // namespace hanabi::learner
