@@ -28,3 +28,13 @@ add_dependencies(learner_trains_from_replay_test replay_server learner)
 add_test(NAME deploy_files_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_files_test.sh" "${PROJECT_SOURCE_DIR}")
 set_tests_properties(deploy_files_test PROPERTIES LABELS unit TIMEOUT 120 SKIP_RETURN_CODE 77)
+
+add_project_test(system_test
+  SOURCES integration/system_test.cc
+  DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib
+  LABELS integration
+  TIMEOUT 900)
+target_compile_definitions(system_test PRIVATE
+  REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>"
+  ACTOR_BINARY="$<TARGET_FILE:actor>" HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(system_test replay_server learner actor)

@@ -1,0 +1,256 @@
+// The whole system as separate processes on 127.0.0.1 (ports picked at run time): the real
+// replay_server, learner and actor executables.
+//   1. The matrix game, SAD and IQL: the evaluated greedy score of the learner's final
+//      checkpoint (SAD: at least 9.5 in one of three seeds; both printed).
+//   2. 2-player Hanabi-Very-Small with a small network for a bounded time: episodes flow, the
+//      learner trains and publishes, the actor picks up new versions, /status and /metrics
+//      answer, the evaluation runs and rises above the untrained score; meanwhile the replay
+//      server is stopped and restarted and the actor resumes by itself without losing an
+//      acknowledged episode.
+// Every process is stopped by the fixture, also when a test fails.
+#include <signal.h>
+
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <regex>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "common/evaluation.h"
+#include "common/net_options.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "httplib.h"
+#include "learner/checkpoints.h"
+#include "proto/learner_service.grpc.pb.h"
+#include "proto/replay_service.grpc.pb.h"
+#include "tests/child_process.h"
+
+namespace hanabi {
+namespace {
+
+using testing::ChildProcess;
+
+class SystemTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/system_" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { StopAll(); }
+  void StopAll() {
+    for (auto* p : {&actor_, &learner_, &replay_}) {
+      if (p->has_value() && (*p)->running()) {
+        (*p)->Signal(SIGTERM);
+        (void)(*p)->Wait(absl::Seconds(30));
+      }
+      p->reset();
+    }
+  }
+
+  std::string Log(const std::string& name) {
+    std::ifstream in(dir_ + "/" + name);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  }
+  int Port(const std::string& name) {
+    auto port = testing::WaitForPort(dir_ + "/" + name, absl::Seconds(60));
+    EXPECT_TRUE(port.ok()) << port.status() << " (logs in " << dir_ << ")";
+    return port.ok() ? *port : 0;
+  }
+
+  // The replay server on `listen` (port 0: any), checkpointing into the test directory.
+  void StartReplay(const std::string& config, const std::string& set, const std::string& listen) {
+    std::filesystem::remove(dir_ + "/replay.port");
+    auto child = ChildProcess::Start(
+        {REPLAY_SERVER_BINARY, "--config=" + config, "--listen=" + listen,
+         "--port_file=" + dir_ + "/replay.port",
+         absl::StrCat("--set=", set, ",replay.checkpoint_path=", dir_, "/replay.ckpt")},
+        dir_ + "/replay.log");
+    ASSERT_TRUE(child.ok()) << child.status();
+    replay_.emplace(*std::move(child));
+    replay_port_ = Port("replay.port");
+  }
+  void StartLearner(const std::string& config, const std::string& set) {
+    auto child = ChildProcess::Start(
+        {LEARNER_BINARY, "--config=" + config, "--port_file=" + dir_ + "/learner.port",
+         "--http_port_file=" + dir_ + "/http.port",
+         absl::StrCat(
+             "--set=", set, ",learner.listen_address=127.0.0.1:0,",
+             "learner.http_address=127.0.0.1:0,learner.replay_address=127.0.0.1:", replay_port_,
+             ",learner.run_dir=", dir_, "/run,learner.checkpoint_dir=", dir_, "/checkpoints")},
+        dir_ + "/learner.log");
+    ASSERT_TRUE(child.ok()) << child.status();
+    learner_.emplace(*std::move(child));
+    learner_port_ = Port("learner.port");
+    http_port_ = Port("http.port");
+  }
+  void StartActor(const std::string& extra) {
+    auto child =
+        ChildProcess::Start({ACTOR_BINARY, absl::StrCat("--learner=127.0.0.1:", learner_port_),
+                             absl::StrCat("--replay=127.0.0.1:", replay_port_), extra},
+                            dir_ + "/actor.log");
+    ASSERT_TRUE(child.ok()) << child.status();
+    actor_.emplace(*std::move(child));
+  }
+
+  hanabi_sad::LearnerStatus LearnerStatus() {
+    auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
+        absl::StrCat("127.0.0.1:", learner_port_), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    hanabi_sad::GetStatusResponse response;
+    (void)stub->GetStatus(&context, {}, &response);
+    return response.status();
+  }
+  hanabi_sad::ReplayStats ReplayStats() {
+    auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
+        absl::StrCat("127.0.0.1:", replay_port_), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    hanabi_sad::GetStatsResponse response;
+    (void)stub->GetStats(&context, {}, &response);
+    return response.stats();
+  }
+
+  std::string dir_;
+  int replay_port_ = 0, learner_port_ = 0, http_port_ = 0;
+  std::optional<ChildProcess> replay_, learner_, actor_;
+};
+
+const std::string kConfigs = std::string(HANABI_SOURCE_DIR) + "/deploy/configs/";
+
+class MatrixSystemTest : public SystemTest {
+ public:
+  double Run(const std::string& config, int seed) {
+    const std::string set = absl::StrCat("learner.max_updates=8000,learner.seed=", seed,
+                                         ",learner.eval_interval=0,actor.seed=", seed);
+    StartReplay(kConfigs + config, set, "127.0.0.1:0");
+    StartLearner(kConfigs + config, set);
+    StartActor("--actor_id=matrix");
+    auto code = learner_->Wait(absl::Seconds(120));  // exits 0 at max_updates
+    EXPECT_TRUE(code.ok() && *code == 0) << Log("learner.log");
+    StopAll();
+    auto policy = learner::ReadCheckpointPolicy(dir_ + "/checkpoints");
+    EXPECT_TRUE(policy.ok()) << policy.status();
+    if (!policy.ok()) return 0;
+    EvaluationOptions options;
+    options.num_games = 1000;
+    options.seed = 99;
+    auto result = EvaluateGreedy(policy->config.game(), {policy->net}, options);
+    EXPECT_TRUE(result.ok()) << result.status();
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    return result.ok() ? result->mean_score : 0;
+  }
+};
+
+TEST_F(MatrixSystemTest, SadSolvesTheMatrixGameAndIqlIsReported) {
+  double best = 0;
+  for (int seed = 1; seed <= 3 && best < 9.5; ++seed) {
+    const double score = Run("matrix_sad.textproto", seed);
+    std::printf("matrix game, three processes, tabular SAD, seed %d: %.3f\n", seed, score);
+    best = std::max(best, score);
+  }
+  EXPECT_GE(best, 9.5);
+  const double iql = Run("matrix_iql.textproto", 1);
+  std::printf("matrix game, three processes, tabular IQL, seed 1: %.3f\n", iql);
+  EXPECT_GE(iql, 5.0);
+}
+
+TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
+  const std::string config = kConfigs + "sad_2p_cpu.textproto";
+  const std::string set =
+      "game.preset=Hanabi-Very-Small,model.hidden_size=64,replay.capacity=262144,"
+      "replay.min_size_to_sample=256,replay.max_samples_per_insert=0,replay.stats_log_interval_s=2,"
+      "learner.batch_size=32,learner.learning_rate=1e-3,learner.target_sync_interval=100,"
+      "learner.eval_interval=100,learner.eval_games=300,learner.log_interval_s=5,actor.log_"
+      "interval_s=2";
+  // The untrained score: a fresh network of the same shape.
+  auto run_config = ResolveRunConfig(config, absl::StrSplit(set, ','));
+  ASSERT_TRUE(run_config.ok()) << run_config.status();
+  EvaluationOptions eval;
+  eval.num_games = 300;
+  eval.seed = static_cast<uint32_t>(run_config->learner().eval_seed());
+  const double untrained =
+      EvaluateGreedy(run_config->game(), {R2d2Net(*NetOptionsFor(*run_config))}, eval)->mean_score;
+
+  StartReplay(config, set, "127.0.0.1:0");
+  StartLearner(config, set);
+  StartActor("--games_per_thread=16");
+  const int replay_port = replay_port_;
+
+  // Episodes flow and the learner trains.
+  absl::Time deadline = absl::Now() + absl::Seconds(60);
+  while (LearnerStatus().updates() < 50 && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(500));
+  }
+  ASSERT_GE(LearnerStatus().updates(), 50) << Log("learner.log") << Log("actor.log");
+
+  // The replay server stops (checkpointing) and comes back on the same port.
+  replay_->Signal(SIGTERM);
+  ASSERT_EQ(*replay_->Wait(absl::Seconds(60)), 0) << Log("replay.log");
+  absl::SleepFor(absl::Seconds(2));
+  StartReplay(config, set, absl::StrCat("127.0.0.1:", replay_port));
+  ASSERT_EQ(replay_port_, replay_port);
+  const int64_t restored = ReplayStats().size();
+  EXPECT_GT(restored, 0);
+  deadline = absl::Now() + absl::Seconds(60);
+  while (ReplayStats().inserted() == 0 && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(500));
+  }
+  EXPECT_GT(ReplayStats().inserted(), 0) << "the actor did not resume: " << Log("actor.log");
+
+  // Training goes on until an evaluation beats the untrained score by a margin.
+  double best = -1;
+  deadline = absl::Now() + absl::Seconds(240);
+  while (absl::Now() < deadline) {
+    const hanabi_sad::LearnerStatus status = LearnerStatus();
+    if (status.has_last_evaluation()) best = std::max(best, status.last_evaluation().mean_score());
+    if (best >= untrained + 0.5) break;
+    absl::SleepFor(absl::Seconds(2));
+  }
+  std::printf("Hanabi-Very-Small: untrained %.2f, best evaluation %.2f after %lld updates\n",
+              untrained, best, static_cast<long long>(LearnerStatus().updates()));
+  EXPECT_GE(best, untrained + 0.5) << Log("learner.log");
+
+  // The actor picked up new weights versions; /status and /metrics answer.
+  const hanabi_sad::LearnerStatus status = LearnerStatus();
+  EXPECT_GT(status.weights_version(), 5);
+  ASSERT_EQ(status.actors_size(), 1);
+  const std::string actor_log = Log("actor.log");
+  const std::regex version_pattern("weights v(\\d+)");
+  int64_t newest = -1;
+  for (std::sregex_iterator it(actor_log.begin(), actor_log.end(), version_pattern);
+       it != std::sregex_iterator(); ++it) {
+    newest = std::max<int64_t>(newest, std::stoll((*it)[1]));
+  }
+  EXPECT_GT(newest, 0) << actor_log;
+  httplib::Client http("127.0.0.1", http_port_);
+  auto json = http.Get("/status");
+  ASSERT_TRUE(json && json->status == 200);
+  for (const char* field : {"\"updates\"", "\"last_evaluation\"", "\"mean_score\"", "\"actors\"",
+                            "\"replay_insert_rate\""}) {
+    EXPECT_NE(json->body.find(field), std::string::npos) << field;
+  }
+  auto metrics = http.Get("/metrics");
+  ASSERT_TRUE(metrics && metrics->status == 200);
+  EXPECT_NE(metrics->body.find("hanabi_learner_eval_mean_score"), std::string::npos);
+
+  // The actor stops cleanly; every episode it saw acknowledged is in the replay exactly once.
+  actor_->Signal(SIGTERM);
+  ASSERT_EQ(*actor_->Wait(absl::Seconds(30)), 0) << Log("actor.log");
+  std::smatch acked;
+  const std::string final_log = Log("actor.log");
+  ASSERT_TRUE(std::regex_search(final_log, acked, std::regex("(\\d+) episodes acknowledged")))
+      << final_log;
+  EXPECT_EQ(ReplayStats().size(), std::stoll(acked[1])) << "acknowledged episodes were lost";
+}
+
+}  // namespace
+}  // namespace hanabi
