@@ -13,3 +13,7 @@ add_project_test(actor_test
   SOURCES inference_batcher_test.cc episode_sender_test.cc
   DEPS hanabi_actor hanabi_replay_server hanabi_run_config
   LABELS unit)
+
+add_project_executable(actor_bench
+  SOURCES actor_bench_main.cc
+  DEPS hanabi_actor absl::flags absl::flags_parse)

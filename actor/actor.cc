@@ -159,8 +159,14 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   const int slots_here = threads * games;
   const int all_slots = options.num_actors * slots_here;
   int index = options.actor_index;
+  // Deals and exploration draws follow from the seed and the slot, so a run is repeatable;
+  // processes placed at random also mix in a random value, or two that land on the same place
+  // would play the same games.
+  uint32_t seed = static_cast<uint32_t>(ac.seed());
   if (index < 0) {
-    index = static_cast<int>(std::random_device{}() % options.num_actors);
+    std::random_device random;
+    index = static_cast<int>(random() % options.num_actors);
+    seed += random();
     spdlog::info("actor index auto: took place {} of {}", index, options.num_actors);
   }
   const int first_slot = index * slots_here;
@@ -177,13 +183,13 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     group_options.gamma = config.learner().gamma();
     group_options.actor_id = absl::StrCat(actor_id, "/t", t);
     group_options.exploration_seed =
-        static_cast<uint64_t>(ac.seed()) * 1000003u + static_cast<uint64_t>(first_slot + t * games);
+        static_cast<uint64_t>(seed) * 1000003u + static_cast<uint64_t>(first_slot + t * games);
     std::vector<std::unique_ptr<Environment>> envs;
     for (int g = 0; g < games; ++g) {
       const int slot = first_slot + t * games + g;
       group_options.epsilons.push_back(
           ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
-      auto env = CreateEnvironment(config.game(), static_cast<uint32_t>(ac.seed()) * 7919u + slot);
+      auto env = CreateEnvironment(config.game(), seed * 7919u + static_cast<uint32_t>(slot));
       if (!env.ok()) return env.status();
       envs.push_back(*std::move(env));
     }
@@ -195,12 +201,18 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   std::atomic<int64_t> fetched_version{batcher.weights_version()};
   std::thread weights_thread([&] {
     const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
+    absl::Time next_warning = absl::InfinitePast();
     while (!stop_weights.WaitForNotificationWithTimeout(poll)) {
       auto pulled = PullWeights(*learner, fetched_version, actor_id);
       if (!pulled.ok()) {
-        spdlog::warn("weights: {}", std::string(pulled.status().message()));
+        if (absl::Now() >= next_warning) {  // acting goes on with the weights it has
+          spdlog::warn("no new weights from the learner at {}: {}", options.learner_address,
+                       std::string(pulled.status().message()));
+          next_warning = absl::Now() + absl::Seconds(30);
+        }
         continue;
       }
+      next_warning = absl::InfinitePast();
       if (pulled->has_value()) {
         const int64_t version = (*pulled)->version;
         if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) {

@@ -75,3 +75,8 @@ add_project_executable(evaluate
   SOURCES evaluate_main.cc
   DEPS hanabi_learner hanabi_evaluation hanabi_export absl::flags absl::flags_parse
        absl::flags_usage absl::str_format)
+
+add_project_test(periodic_evaluator_test
+  SOURCES periodic_evaluator_test.cc
+  DEPS hanabi_learner
+  LABELS unit)

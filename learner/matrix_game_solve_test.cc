@@ -36,11 +36,11 @@ absl::Status PullInto(hanabi_sad::LearnerService::Stub& stub, int64_t* have, R2d
 // Trains `config_file` for `updates` updates and returns the greedy score over 1,000 deals.
 // The learner and the generator run concurrently, so a run is not exactly repeatable.
 double TrainAndEvaluate(const std::string& config_file, int updates, int seed) {
-  auto config =
-      ResolveRunConfig(absl::StrCat(HANABI_SOURCE_DIR, "/deploy/configs/", config_file),
-                       {"replay.listen_address=127.0.0.1:0", "learner.listen_address=127.0.0.1:0",
-                        "learner.http_address=", "learner.eval_interval=0",
-                        "learner.log_interval_s=5", absl::StrCat("learner.max_updates=", updates)});
+  auto config = ResolveRunConfig(
+      absl::StrCat(HANABI_SOURCE_DIR, "/deploy/configs/", config_file),
+      {"replay.listen_address=127.0.0.1:0", "learner.listen_address=127.0.0.1:0",
+       "learner.http_address=", "learner.eval_interval=0", "learner.log_interval_s=5",
+       absl::StrCat("learner.max_updates=", updates), absl::StrCat("learner.seed=", seed)});
   EXPECT_TRUE(config.ok()) << config.status();
   auto replay = replay::ReplayServer::Create(*config);
   EXPECT_TRUE(replay.ok()) << replay.status();
@@ -113,8 +113,8 @@ double TrainAndEvaluate(const std::string& config_file, int updates, int seed) {
 }
 
 // Five seeds: SAD must solve the game (>= 9.5) in at least one; the mean is printed. Measured
-// here: most seeds reach 10, the others settle on 9 (card 0 -> the safe middle action) or, less
-// often, stop mid-switch between two signalling conventions (README, the matrix game).
+// here: most seeds reach 10, the others settle on 9 (one card -> the safe middle action) or,
+// less often, stop between two signalling conventions (README, the matrix game).
 TEST(MatrixGameSolveTest, SadLearnsToSignalItsCard) {
   double best = 0, sum = 0;
   for (int seed = 1; seed <= 5; ++seed) {

@@ -36,5 +36,6 @@ add_project_test(system_test
   TIMEOUT 900)
 target_compile_definitions(system_test PRIVATE
   REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>"
-  ACTOR_BINARY="$<TARGET_FILE:actor>" HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(system_test replay_server learner actor)
+  ACTOR_BINARY="$<TARGET_FILE:actor>" EVALUATE_BINARY="$<TARGET_FILE:evaluate>"
+  HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(system_test replay_server learner actor evaluate)
