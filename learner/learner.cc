@@ -209,7 +209,11 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   BlockingQueue<PriorityUpdate> updates(16);
   SampleStream stream;
   std::thread sampler([&] { stream.Run(stub.get(), config_.learner().batch_size(), &batches); });
+  // The updater thread also polls the replay's rates for the status, every few seconds, so the
+  // training thread never waits on that call.
+  std::atomic<double> insert_rate{0}, sample_rate{0};
   std::thread updater([&] {
+    absl::Time next_replay_stats = absl::Now();
     while (auto u = updates.Pop()) {
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
@@ -221,6 +225,16 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       hanabi_sad::UpdatePrioritiesResponse response;
       const grpc::Status s = stub->UpdatePriorities(&context, request, &response);
       if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
+      if (absl::Now() >= next_replay_stats) {
+        grpc::ClientContext stats_context;
+        stats_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+        hanabi_sad::GetStatsResponse stats;
+        if (stub->GetStats(&stats_context, {}, &stats).ok()) {
+          insert_rate = stats.stats().insert_rate();
+          sample_rate = stats.stats().sample_rate();
+        }
+        next_replay_stats = absl::Now() + absl::Seconds(5);
+      }
     }
   });
 
@@ -265,8 +279,6 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   const absl::Time started = absl::Now();
   const int64_t updates_at_start = trainer_->updates();
   absl::Duration waiting;
-  double insert_rate = 0, sample_rate = 0;
-  absl::Time next_replay_stats = absl::Now();
   while (!stop && result.ok() &&
          (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
     const absl::Time wait_start = absl::Now();
@@ -299,16 +311,6 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       status.set_mean_priority(last.priorities.empty() ? 0 : sum / last.priorities.size());
       status.set_replay_size(replay_size);
       status.set_waiting_for_data(absl::ToDoubleSeconds(waiting) / elapsed);
-      if (absl::Now() >= next_replay_stats) {  // the replay's rates, every few seconds
-        grpc::ClientContext context;
-        context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
-        hanabi_sad::GetStatsResponse stats;
-        if (stub->GetStats(&context, {}, &stats).ok()) {
-          insert_rate = stats.stats().insert_rate();
-          sample_rate = stats.stats().sample_rate();
-        }
-        next_replay_stats = absl::Now() + absl::Seconds(5);
-      }
       status.set_replay_insert_rate(insert_rate);
       status.set_replay_sample_rate(sample_rate);
       service_->UpdateStatus(status);
