@@ -131,12 +131,12 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   if (!net.ok()) return net.status();
   const int threads = ac.threads() > 0 ? ac.threads() : 1;
   const int games = ac.games_per_thread();
-  InferenceBatcher batcher(*net, *device, threads);
 
   const std::string actor_id = options.actor_id.empty() ? DefaultActorId() : options.actor_id;
   auto learner = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, max_message));
   // The first weights before acting: the learner publishes version 0 when it starts.
-  while (!stop && batcher.weights_version() < 0) {
+  int64_t first_version = -1;
+  while (!stop && first_version < 0) {
     auto pulled = PullWeights(*learner, -1, actor_id);
     if (!pulled.ok()) {
       if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
@@ -145,15 +145,15 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
       absl::SleepFor(absl::Seconds(1));
       continue;
     }
-    if (!pulled->has_value()) continue;
-    if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) return s;
-    // Swapped in by the batcher thread before its next pass.
-    while (!stop && batcher.weights_version() < 0) {
-      (void)batcher.Infer(
-          {torch::zeros({1, net_options->observation_size}), batcher.InitialHidden(1)});
+    if (!pulled->has_value()) {  // nothing published yet
+      absl::SleepFor(absl::Milliseconds(200));
+      continue;
     }
+    if (auto s = ImportWeights((*pulled)->tensors, *net); !s.ok()) return s;
+    first_version = (*pulled)->version;
   }
   if (stop) return absl::OkStatus();
+  InferenceBatcher batcher(*net, *device, threads, first_version);
 
   // Exploration slots: this process's games are a contiguous block of the run's list.
   const int slots_here = threads * games;

@@ -8,8 +8,12 @@
 namespace hanabi::actor {
 
 InferenceBatcher::InferenceBatcher(R2d2Net net, torch::Device device, int clients,
-                                   absl::Duration max_wait)
-    : net_(std::move(net)), device_(device), clients_(clients), max_wait_(max_wait) {
+                                   int64_t weights_version, absl::Duration max_wait)
+    : net_(std::move(net)),
+      device_(device),
+      clients_(clients),
+      max_wait_(max_wait),
+      version_(weights_version) {
   net_->to(device_);
   net_->eval();
   for (const auto& item : net_->named_parameters()) {

@@ -21,7 +21,8 @@ TEST(InferenceBatcherTest, OnePassServesEveryThreadWithItsOwnRows) {
   R2d2Net net = *CreateR2d2Net(SmallNet());
   R2d2Net reference = *CreateR2d2Net(SmallNet());
   ASSERT_TRUE(ImportWeights(ExportWeights(net), reference).ok());
-  InferenceBatcher batcher(net, torch::kCPU, /*clients=*/2, absl::Seconds(5));
+  InferenceBatcher batcher(net, torch::kCPU, /*clients=*/2, /*weights_version=*/-1,
+                           absl::Seconds(5));
   const torch::Tensor a = torch::rand({3, 6});
   const torch::Tensor b = torch::rand({5, 6});
   absl::StatusOr<InferenceReply> reply_a, reply_b;
