@@ -172,6 +172,13 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(config_.replay().max_message_bytes());
   args.SetMaxSendMessageSize(config_.replay().max_message_bytes());
+  // The sample stream's flow-control window stays at 64 KB (no BDP growth): the server streams
+  // batches as fast as the window allows, and with a grown window hundreds of small batches
+  // waited in flight, so the learner trained on samples (and priorities) hundreds of updates
+  // old (measured on the matrix game: a data lag of ~500 versions, ~70 with this window). The
+  // learner's own queue still holds a few batches ahead.
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 * 1024);
   auto stub = hanabi_sad::ReplayService::NewStub(
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
 
@@ -242,6 +249,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   struct Prepared {
     TrainingBatch batch;
     int64_t replay_size = 0;
+    double mean_weights_version = 0;  // of the policies that played the episodes
   };
   BlockingQueue<Prepared> prepared(2);
   absl::Mutex error_mu;
@@ -263,7 +271,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
         batch_error = batch.status();
         break;
       }
-      if (!prepared.Push({*std::move(batch), response->replay_size()})) break;
+      double versions = 0;
+      for (const hanabi_sad::Episode* e : episodes) versions += e->weights_version();
+      const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
+      if (!prepared.Push({*std::move(batch), response->replay_size(), mean_version})) break;
     }
     prepared.Close();
   });
@@ -275,6 +286,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   absl::Time logged_at = absl::Now();
   StepStats last;
   int64_t replay_size = 0;
+  double data_lag = 0;
   const int64_t max_updates = config_.learner().max_updates();
   const absl::Time started = absl::Now();
   const int64_t updates_at_start = trainer_->updates();
@@ -290,6 +302,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       continue;
     }
     replay_size = next->replay_size;
+    data_lag = static_cast<double>(service_->version()) - next->mean_weights_version;
     auto stats = trainer_->Step(next->batch);
     if (!stats.ok()) {
       result = stats.status();
@@ -331,9 +344,9 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
           (trainer_->updates() - logged_updates) / absl::ToDoubleSeconds(absl::Now() - logged_at);
       spdlog::info(
           "learner: {} updates ({:.1f}/s) loss {:.4f} mean Q {:.3f} grad norm {:.2f} replay {} "
-          "weights v{} waiting for data {:.0f}%",
+          "weights v{} data lag {:.1f} versions waiting for data {:.0f}%",
           trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
-          service_->version(),
+          service_->version(), data_lag,
           100 * absl::ToDoubleSeconds(waiting) / absl::ToDoubleSeconds(absl::Now() - started));
       WriteMetrics(service_->Status());
       logged_updates = trainer_->updates();

@@ -58,6 +58,8 @@ constexpr FieldInfo kFieldInfo[] = {
     {"hanabi_sad.LearnerStatus.replay_sample_rate", "",
      "Episodes per second sampled from the replay server.", false, ""},
     {"hanabi_sad.LearnerStatus.last_evaluation", "eval", "", false, ""},
+    {"hanabi_sad.LearnerStatus.data_lag_versions", "",
+     "Weights versions between the policy that played the latest batch and the newest.", false, ""},
     {"hanabi_sad.Evaluation.mean_score", "", "Mean score of the latest greedy evaluation.", false,
      ""},
     {"hanabi_sad.Evaluation.sem", "", "Standard error of the latest evaluation's mean score.",
