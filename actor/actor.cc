@@ -135,7 +135,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   const std::string actor_id = options.actor_id.empty() ? DefaultActorId() : options.actor_id;
   auto learner = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, max_message));
   // The first weights before acting: the learner publishes version 0 when it starts.
-  int64_t first_version = -1;
+  int64_t first_version = -1, first_updates = 0;
   while (!stop && first_version < 0) {
     auto pulled = PullWeights(*learner, -1, actor_id);
     if (!pulled.ok()) {
@@ -151,6 +151,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     }
     if (auto s = ImportWeights((*pulled)->tensors, *net); !s.ok()) return s;
     first_version = (*pulled)->version;
+    first_updates = (*pulled)->updates;
   }
   if (stop) return absl::OkStatus();
   InferenceBatcher batcher(*net, *device, threads, first_version);
@@ -181,6 +182,8 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     group_options.seat_sequences = seat_sequences;
     group_options.n_step = config.learner().n_step();
     group_options.gamma = config.learner().gamma();
+    group_options.epsilon_anneal_updates = ac.epsilon_anneal_updates();
+    group_options.learner_updates = first_updates;
     group_options.actor_id = absl::StrCat(actor_id, "/t", t);
     group_options.exploration_seed =
         static_cast<uint64_t>(seed) * 1000003u + static_cast<uint64_t>(first_slot + t * games);
@@ -199,6 +202,8 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   absl::Notification stop_weights;
   std::atomic<int64_t> learner_version{batcher.weights_version()};
   std::atomic<int64_t> fetched_version{batcher.weights_version()};
+  // The learner's update count behind the newest weights (for the epsilon anneal).
+  std::atomic<int64_t> learner_updates{first_updates};
   std::thread weights_thread([&] {
     const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
     absl::Time next_warning = absl::InfinitePast();
@@ -214,12 +219,13 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
       }
       next_warning = absl::InfinitePast();
       if (pulled->has_value()) {
-        const int64_t version = (*pulled)->version;
+        const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
         if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) {
           spdlog::error("{}", std::string(s.message()));
           continue;
         }
         fetched_version = version;
+        learner_updates = updates;
       }
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
@@ -261,6 +267,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
         hidden = reply->hidden;
         t0 = absl::Now();
         finished.clear();
+        group->SetLearnerUpdates(learner_updates);
         group->Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()),
                    reply->weights_version, &finished);
         counters.steps += group->num_games();

@@ -60,11 +60,11 @@ TEST(InferenceBatcherTest, SwapsWeightsBetweenPassesAndRefusesOnesThatDoNotFit) 
   R2d2Options bigger = SmallNet();
   bigger.hidden_size = 16;
   R2d2Net wrong = *CreateR2d2Net(bigger);
-  const absl::Status refused = batcher.SetWeights({7, ExportWeights(wrong)});
+  const absl::Status refused = batcher.SetWeights({7, 70, ExportWeights(wrong)});
   EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(refused.message().find("does not fit"), std::string::npos);
 
-  ASSERT_TRUE(batcher.SetWeights({3, ExportWeights(other)}).ok());
+  ASSERT_TRUE(batcher.SetWeights({3, 30, ExportWeights(other)}).ok());
   const torch::Tensor x = torch::rand({2, 6});
   auto reply = batcher.Infer({x, torch::ones({2, kActions}), batcher.InitialHidden(2)});
   ASSERT_TRUE(reply.ok());

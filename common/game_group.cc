@@ -21,15 +21,23 @@ float ApeXEpsilon(int i, int m, double base, double alpha) {
   return static_cast<float>(std::pow(base, 1.0 + alpha * i / (m - 1)));
 }
 
+float AnnealedEpsilon(float target, int64_t updates, int64_t anneal_updates) {
+  if (anneal_updates <= 0 || updates >= anneal_updates) return target;
+  const double left = 1.0 - static_cast<double>(std::max<int64_t>(updates, 0)) / anneal_updates;
+  return static_cast<float>(target + (1.0 - target) * left);
+}
+
 GameGroup::GameGroup(std::vector<std::unique_ptr<Environment>> games, GameGroupOptions options)
-    : games_(std::move(games)), options_(std::move(options)), rng_(options_.exploration_seed) {
+    : games_(std::move(games)),
+      options_(std::move(options)),
+      learner_updates_(options_.learner_updates),
+      rng_(options_.exploration_seed) {
   players_ = games_.front()->NumPlayers();
   obs_size_ = games_.front()->ObservationSize();
   num_actions_ = games_.front()->NumActions();
   slots_.resize(games_.size());
   for (int g = 0; g < num_games(); ++g) {
     Slot& slot = slots_[g];
-    slot.epsilon = g < static_cast<int>(options_.epsilons.size()) ? options_.epsilons[g] : 0.0f;
     if (options_.record) slot.recorder = std::make_unique<EpisodeRecorder>(games_[g].get());
     if (options_.max_episodes > 0 && started_ >= options_.max_episodes) {
       slot.active = false;
@@ -43,6 +51,8 @@ GameGroup::GameGroup(std::vector<std::unique_ptr<Environment>> games, GameGroupO
 
 void GameGroup::StartEpisode(int g) {
   Slot& slot = slots_[g];
+  const float target = g < static_cast<int>(options_.epsilons.size()) ? options_.epsilons[g] : 0.0f;
+  slot.epsilon = AnnealedEpsilon(target, learner_updates_, options_.epsilon_anneal_updates);
   games_[g]->Reset();
   if (slot.recorder) slot.recorder->Begin();
   slot.q_taken.clear();

@@ -31,6 +31,11 @@ namespace hanabi {
 struct GameGroupOptions {
   // Exploration rate of each game (every player of a game uses the same); empty: greedy.
   std::vector<float> epsilons;
+  // When > 0, an episode started after the learner's u-th update uses
+  // AnnealedEpsilon(epsilons[g], u, epsilon_anneal_updates): u is learner_updates until
+  // SetLearnerUpdates says otherwise.
+  int64_t epsilon_anneal_updates = 0;
+  int64_t learner_updates = 0;
   // Record whole episodes in wire form (the actor); off for evaluation.
   bool record = false;
   // IQL's unit of data: each finished game yields one seat sequence per seat (SeatSequence),
@@ -83,6 +88,10 @@ class GameGroup {
   // that finished to `finished` (their episodes stamped with `weights_version`).
   void Act(absl::Span<const float> q, int64_t weights_version, std::vector<FinishedGame>* finished);
 
+  // The learner's update count behind the weights in use: sets the annealed epsilon of the
+  // episodes started from now on.
+  void SetLearnerUpdates(int64_t updates) { learner_updates_ = updates; }
+
  private:
   struct Slot {
     bool active = true;
@@ -108,6 +117,7 @@ class GameGroup {
   int num_actions_ = 0;
   int active_ = 0;
   int64_t started_ = 0;
+  int64_t learner_updates_ = 0;
   uint64_t sequence_ = 0;
   std::mt19937_64 rng_;
 };
@@ -119,6 +129,10 @@ int GreedyLegalAction(absl::Span<const float> q, uint64_t legal);
 // Ape-X exploration (the paper): slot i of m uses base^(1 + alpha * i / (m - 1)); with one
 // slot, base itself.
 float ApeXEpsilon(int i, int m, double base, double alpha);
+
+// A linear anneal from 1 at update 0 to `target` at update `anneal_updates` (and after);
+// `anneal_updates` 0: `target` throughout.
+float AnnealedEpsilon(float target, int64_t updates, int64_t anneal_updates);
 
 }  // namespace hanabi
 

@@ -128,6 +128,33 @@ TEST(GameGroupTest, TeammatesSeeTheGreedyActionWhileTheExploringOneIsExecuted) {
   EXPECT_GT(differing, 10);
 }
 
+TEST(GameGroupTest, AnnealedEpsilonFallsLinearlyFromOneToTheTarget) {
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.05f, 0, 0), 0.05f) << "no anneal";
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.05f, 0, 100), 1.0f);
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.05f, 50, 100), 0.525f);
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.05f, 100, 100), 0.05f);
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.05f, 5000, 100), 0.05f);
+  EXPECT_FLOAT_EQ(AnnealedEpsilon(0.0f, 25, 100), 0.75f);
+}
+
+TEST(GameGroupTest, AnEpisodeExploresWithTheEpsilonOfTheUpdateItStartedAt) {
+  GameGroupOptions options;
+  options.epsilons = {0.1f};
+  options.epsilon_anneal_updates = 1000;
+  options.learner_updates = 500;  // a resumed run: the first episode is half-way already
+  GameGroup group(MatrixGames(1, 1), options);
+  const std::vector<float> q = Prefer(group, 2);
+  std::vector<FinishedGame> finished;
+  group.Act(q, 0, &finished);
+  group.SetLearnerUpdates(2000);  // mid-episode: this episode keeps its epsilon
+  group.Act(q, 0, &finished);
+  group.Act(q, 0, &finished);
+  group.Act(q, 0, &finished);
+  ASSERT_EQ(finished.size(), 2u);
+  EXPECT_FLOAT_EQ(finished[0].epsilon, 0.55f);
+  EXPECT_FLOAT_EQ(finished[1].epsilon, 0.1f) << "started after update 2000, past the anneal";
+}
+
 TEST(GameGroupTest, InitialPriorityIsTheLearnersFormulaOnTheActorsQValues) {
   GameGroupOptions options;
   options.record = true;

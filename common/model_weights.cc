@@ -64,11 +64,12 @@ absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2
   return absl::OkStatus();
 }
 
-std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version,
+std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version, int64_t updates,
                                                    std::vector<hanabi_sad::NamedTensor> weights,
                                                    int64_t max_chunk_bytes) {
   std::vector<hanabi_sad::WeightsChunk> chunks(1);
   chunks[0].set_version(version);
+  chunks[0].set_updates(updates);
   chunks[0].set_num_tensors(static_cast<int32_t>(weights.size()));
   int64_t bytes = 0;
   for (hanabi_sad::NamedTensor& w : weights) {
@@ -88,6 +89,7 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
   if (chunks.empty()) return absl::InvalidArgumentError("no weight chunks");
   VersionedWeights out;
   out.version = chunks[0].version();
+  out.updates = chunks[0].updates();
   for (const auto& chunk : chunks) {
     for (const auto& t : chunk.tensors()) out.tensors.push_back(t);
   }

@@ -25,13 +25,15 @@ std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net);
 absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net);
 
 // Splits versioned weights into chunks of at most about `max_chunk_bytes` (a tensor larger than
-// that gets a chunk of its own). The first chunk carries the version and tensor count.
-std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version,
+// that gets a chunk of its own). The first chunk carries the version, the learner's update
+// count and the tensor count.
+std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version, int64_t updates,
                                                    std::vector<hanabi_sad::NamedTensor> weights,
                                                    int64_t max_chunk_bytes);
 
 struct VersionedWeights {
   int64_t version = -1;
+  int64_t updates = 0;  // the learner's update count when it published them
   std::vector<hanabi_sad::NamedTensor> tensors;
 };
 

@@ -25,7 +25,7 @@ TEST(ModelWeightsTest, ChunkedRoundTripGivesIdenticalOutputs) {
   const torch::Tensor legal = torch::ones({3, 2, Options().num_actions});
   EXPECT_FALSE(torch::allclose(a->Forward(obs, a->InitialHidden(2), legal).q,
                                b->Forward(obs, b->InitialHidden(2), legal).q));
-  auto chunks = ChunkWeights(7, ExportWeights(a), /*max_chunk_bytes=*/2048);
+  auto chunks = ChunkWeights(7, 70, ExportWeights(a), /*max_chunk_bytes=*/2048);
   EXPECT_GT(chunks.size(), 2u);
   for (size_t i = 1; i < chunks.size(); ++i) {
     int64_t bytes = 0;
@@ -35,6 +35,7 @@ TEST(ModelWeightsTest, ChunkedRoundTripGivesIdenticalOutputs) {
   auto weights = AssembleWeights(chunks);
   ASSERT_TRUE(weights.ok()) << weights.status();
   EXPECT_EQ(weights->version, 7);
+  EXPECT_EQ(weights->updates, 70);
   ASSERT_TRUE(ImportWeights(weights->tensors, b).ok());
   EXPECT_TRUE(torch::equal(a->Forward(obs, a->InitialHidden(2), legal).q,
                            b->Forward(obs, b->InitialHidden(2), legal).q));
@@ -52,7 +53,7 @@ TEST(ModelWeightsTest, WeightsOfAnotherArchitectureOrGameAreRefused) {
   R2d2Net with_aux = *CreateR2d2Net(aux);
   EXPECT_THAT(ImportWeights(weights, with_aux).message(), HasSubstr("tensors, this network has"));
 
-  auto chunks = ChunkWeights(1, weights, 1 << 20);
+  auto chunks = ChunkWeights(1, 10, weights, 1 << 20);
   chunks[0].set_num_tensors(chunks[0].num_tensors() + 1);
   EXPECT_THAT(AssembleWeights(chunks).status().message(), HasSubstr("arrived"));
 }

@@ -185,6 +185,9 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
     return FieldError("actor.base_epsilon", "must be in [0, 1]");
   }
   if (!(actor.epsilon_alpha() >= 0)) return FieldError("actor.epsilon_alpha", "must be >= 0");
+  if (actor.epsilon_anneal_updates() < 0) {
+    return FieldError("actor.epsilon_anneal_updates", "must be >= 0");
+  }
   if (actor.send_queue_episodes() < 1) {
     return FieldError("actor.send_queue_episodes", "must be at least 1");
   }

@@ -97,7 +97,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
       spdlog::info("resumed from {} at update {}", dir, learner->trainer_->updates());
     }
   }
-  learner->service_->Publish(learner->trainer_->online());
+  learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
   const hanabi_sad::LearnerConfig& l = config.learner();
   if (!l.run_dir().empty()) {
     auto metrics = MetricsWriter::Create(l.run_dir());
@@ -326,11 +326,12 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       status.set_waiting_for_data(absl::ToDoubleSeconds(waiting) / elapsed);
       status.set_replay_insert_rate(insert_rate);
       status.set_replay_sample_rate(sample_rate);
+      status.set_data_lag_versions(data_lag);
       service_->UpdateStatus(status);
     }
     updates.Push({next->batch.keys, stats->priorities});
     if (trainer_->updates() % config_.learner().publish_interval() == 0) {
-      service_->Publish(trainer_->online());
+      service_->Publish(trainer_->online(), trainer_->updates());
     }
     if (evaluator_ != nullptr && trainer_->updates() % config_.learner().eval_interval() == 0) {
       evaluator_->Submit(trainer_->online(), trainer_->updates());

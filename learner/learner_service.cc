@@ -7,12 +7,12 @@ namespace hanabi::learner {
 LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes)
     : config_(config), max_chunk_bytes_(max_chunk_bytes) {}
 
-int64_t LearnerServiceImpl::Publish(R2d2Net& net) {
+int64_t LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
   std::vector<hanabi_sad::NamedTensor> weights = ExportWeights(net);
   absl::MutexLock lock(&mu_);
   ++version_;
-  chunks_ =
-      std::make_shared<const Chunks>(ChunkWeights(version_, std::move(weights), max_chunk_bytes_));
+  chunks_ = std::make_shared<const Chunks>(
+      ChunkWeights(version_, updates, std::move(weights), max_chunk_bytes_));
   return version_;
 }
 

@@ -23,9 +23,10 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // Weights go out in chunks of about `max_chunk_bytes`.
   LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes);
 
-  // Makes the network's current weights the newest version (versions start at 0, +1 each call).
-  // The export happens here, on the caller's thread; serving then only shares the chunks.
-  int64_t Publish(R2d2Net& net);
+  // Makes the network's current weights, after `updates` updates, the newest version (versions
+  // start at 0, +1 each call). The export happens here, on the caller's thread; serving then
+  // only shares the chunks.
+  int64_t Publish(R2d2Net& net, int64_t updates);
   int64_t version() const;
 
   // The actors that asked for weights, with when they last did.

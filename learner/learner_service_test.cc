@@ -58,7 +58,7 @@ class LearnerServiceTest : public ::testing::Test {
 
 TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) {
   EXPECT_TRUE(Fetch(-1).empty()) << "nothing published yet";
-  EXPECT_EQ(service_->Publish(net_), 0);
+  EXPECT_EQ(service_->Publish(net_, 0), 0);
   auto chunks = Fetch(-1);
   ASSERT_GT(chunks.size(), 1u);
   auto weights = AssembleWeights(chunks);
@@ -72,8 +72,9 @@ TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) 
   EXPECT_TRUE(torch::equal(actor->Forward(obs, actor->InitialHidden(3), legal).q,
                            net_->Forward(obs, net_->InitialHidden(3), legal).q));
   EXPECT_TRUE(Fetch(0).empty()) << "already current";
-  EXPECT_EQ(service_->Publish(net_), 1);
+  EXPECT_EQ(service_->Publish(net_, 10), 1);
   EXPECT_EQ(AssembleWeights(Fetch(0))->version, 1);
+  EXPECT_EQ(AssembleWeights(Fetch(0))->updates, 10);
 }
 
 TEST_F(LearnerServiceTest, RemembersWhichActorsAskedAndServesTheConfig) {
@@ -95,7 +96,7 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   update.set_loss(0.5);
   update.set_replay_size(1000);
   service_->UpdateStatus(update);
-  service_->Publish(net_);
+  service_->Publish(net_, 0);
   Fetch(-1, "actor-3");
   grpc::ClientContext context;
   hanabi_sad::GetStatusResponse response;
