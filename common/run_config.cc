@@ -246,12 +246,20 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("learner.method", "must be set");
   }
   if (game.kind() == GameConfig::HANABI) {
-    const bool sad = learner.method() == hanabi_sad::LearnerConfig::SAD ||
-                     learner.method() == hanabi_sad::LearnerConfig::SAD_AUX;
-    if (sad != (game.observation() == GameConfig::SAD)) {
+    // IQL takes either: with SAD it is independent learners with the greedy-action input (the
+    // reference's IQL + SAD); VDN with the greedy-action input is the SAD method.
+    const auto method = learner.method();
+    const bool sad_observation = game.observation() == GameConfig::SAD;
+    if ((method == hanabi_sad::LearnerConfig::SAD ||
+         method == hanabi_sad::LearnerConfig::SAD_AUX) &&
+        !sad_observation) {
       return FieldError("game.observation",
-                        sad ? "must be SAD for the SAD methods (they need the greedy-action input)"
-                            : "must not be SAD for IQL and VDN (use BELIEF or CANONICAL)");
+                        "must be SAD for the SAD methods (they need the greedy-action input)");
+    }
+    if (method == hanabi_sad::LearnerConfig::VDN && sad_observation) {
+      return FieldError("game.observation",
+                        "must not be SAD for VDN (use BELIEF or CANONICAL; VDN with the "
+                        "greedy-action input is the method SAD)");
     }
   }
   if (learner.method() == hanabi_sad::LearnerConfig::SAD_AUX && game.kind() != GameConfig::HANABI) {
@@ -261,6 +269,12 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {
     return FieldError("learner.batch_size", "must not exceed replay.capacity");
+  }
+  if (learner.td_loss() == hanabi_sad::LearnerConfig::TD_LOSS_UNSPECIFIED) {
+    return FieldError("learner.td_loss", "must be set (HUBER or SQUARED)");
+  }
+  if (learner.optimizer() == hanabi_sad::LearnerConfig::OPTIMIZER_UNSPECIFIED) {
+    return FieldError("learner.optimizer", "must be set (ADAM or SGD)");
   }
   if (!(learner.learning_rate() > 0)) return FieldError("learner.learning_rate", "must be > 0");
   if (!(learner.adam_eps() > 0)) return FieldError("learner.adam_eps", "must be > 0");

@@ -80,7 +80,10 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"learner.device=tpu", "'learner.device'"},
       {"learner.learning_rate=0", "'learner.learning_rate'"},
       {"game.observation=BELIEF", "'game.observation' must be SAD for the SAD methods"},
-      {"learner.method=IQL", "'game.observation' must not be SAD"},
+      {"learner.method=VDN", "'game.observation' must not be SAD for VDN"},
+      {"learner.optimizer=OPTIMIZER_UNSPECIFIED", "'learner.optimizer'"},
+      {"learner.td_loss=TD_LOSS_UNSPECIFIED", "'learner.td_loss'"},
+      {"actor.epsilon_anneal_updates=-1", "'actor.epsilon_anneal_updates'"},
       {"model.hidden_size=0", "'model.hidden_size'"},
   };
   for (const auto& [assignment, field] : cases) {
@@ -88,6 +91,9 @@ TEST(RunConfigTest, ValidationNamesTheField) {
     EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument) << assignment;
     EXPECT_THAT(config.status().message(), HasSubstr(field)) << assignment;
   }
+  // IQL takes the greedy-action input or not (the reference's IQL + SAD).
+  EXPECT_TRUE(ResolveRunConfig("", {"learner.method=IQL"}).ok());
+  EXPECT_TRUE(ResolveRunConfig("", {"learner.method=IQL", "game.observation=BELIEF"}).ok());
   hanabi_sad::RunConfig matrix;
   matrix.mutable_game()->set_kind(hanabi_sad::GameConfig::MATRIX);
   matrix.mutable_game()->set_players(3);

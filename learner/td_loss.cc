@@ -95,10 +95,13 @@ absl::StatusOr<LossResult> ComputeLoss(const EpisodeBatch& b, const LossOptions&
         r.n_step_reward + r.bootstrap * GammaPowN(options.gamma, options.n_step) * shifted;
   }
   const torch::Tensor delta = (r.td_target - q_taken.sum(2)) * mask;  // [T, B]
-  const torch::Tensor huber = torch::nn::functional::smooth_l1_loss(
-      delta, torch::zeros_like(delta),
-      torch::nn::functional::SmoothL1LossFuncOptions().reduction(torch::kNone));
-  const torch::Tensor rl_loss = huber.sum(0);  // [B]
+  const torch::Tensor step_loss =
+      options.squared_error
+          ? 0.5 * delta.square()
+          : torch::nn::functional::smooth_l1_loss(
+                delta, torch::zeros_like(delta),
+                torch::nn::functional::SmoothL1LossFuncOptions().reduction(torch::kNone));
+  const torch::Tensor rl_loss = step_loss.sum(0);  // [B]
   torch::Tensor loss_per_sequence = rl_loss;
   r.td_loss = (rl_loss * b.weights).mean();
   r.aux_loss = torch::zeros({}, b.q_online.options());
@@ -114,7 +117,7 @@ absl::StatusOr<LossResult> ComputeLoss(const EpisodeBatch& b, const LossOptions&
 
   r.q_taken = q_taken.detach();
   r.td_errors = delta.detach();
-  r.huber = huber.detach();
+  r.step_loss = step_loss.detach();
   r.rl_loss = rl_loss.detach();
   r.loss_per_sequence = loss_per_sequence.detach();
   // rela aggregatePriority over each sequence's valid steps of |td_err|.

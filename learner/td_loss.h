@@ -27,6 +27,8 @@ struct LossOptions {
   // Weight of the auxiliary loss, the reference's pred_weight: 0 for no auxiliary task (IQL,
   // VDN, SAD), 0.25 for SAD + aux.
   double aux_weight = 0;
+  // Each step's loss: false the reference's smooth L1 (Huber), true d^2 / 2.
+  bool squared_error = false;
 };
 
 // B sequences padded to T steps; P seats (1 for IQL); A actions. Padding steps (t >= length)
@@ -56,7 +58,7 @@ struct LossResult {
   torch::Tensor bootstrap;          // [T, B] 1 where step t + n is in the sequence (bootstrap)
   torch::Tensor td_target;          // [T, B] (td_target)
   torch::Tensor td_errors;          // [T, B], zero on padding (td_err)
-  torch::Tensor huber;              // [T, B] (rl_loss_step)
+  torch::Tensor step_loss;          // [T, B] Huber or d^2 / 2 (rl_loss_step)
   torch::Tensor rl_loss;            // [B] (rl_loss)
   torch::Tensor aux_step;           // [T, B] (aux_xent_step), undefined without aux
   torch::Tensor aux_per_sequence;   // [B] (aux_loss), undefined without aux

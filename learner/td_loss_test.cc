@@ -51,6 +51,16 @@ TEST(TdLossTest, NStepReturnsStopAtTheTerminalStep) {
   EXPECT_NEAR(r->priorities[0], 0.9 * 2 + 0.1 * (1 + 1 + 2) / 3.0, 1e-6);
 }
 
+TEST(TdLossTest, SquaredErrorGrowsWithTheErrorWhereHuberIsLinear) {
+  LossOptions squared = Options();
+  squared.squared_error = true;
+  auto r = ComputeLoss(Zeros(), squared);
+  ASSERT_TRUE(r.ok()) << r.status();
+  // The same errors 1, 1, 2 as above: 0.5 + 0.5 + 2 where Huber gives 0.5 + 0.5 + 1.5.
+  EXPECT_NEAR(r->td_loss.item<float>(), 3.0, 1e-6);
+  EXPECT_NEAR(r->step_loss[2][0].item<float>(), 2.0, 1e-6);
+}
+
 TEST(TdLossTest, ThreeStepReturnWithDoubleDqnBootstrap) {
   EpisodeBatch b = Zeros();
   b.lengths[0] = 4;  // step 3 exists, so G0 bootstraps from V(3)

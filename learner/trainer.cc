@@ -11,7 +11,19 @@ LossOptions LossOptionsFor(const hanabi_sad::LearnerConfig& learner) {
   options.gamma = learner.gamma();
   options.aux_weight =
       learner.method() == hanabi_sad::LearnerConfig::SAD_AUX ? learner.aux_weight() : 0.0;
+  options.squared_error = learner.td_loss() == hanabi_sad::LearnerConfig::SQUARED;
   return options;
+}
+
+std::unique_ptr<torch::optim::Optimizer> MakeOptimizer(std::vector<torch::Tensor> parameters,
+                                                       const hanabi_sad::LearnerConfig& learner) {
+  if (learner.optimizer() == hanabi_sad::LearnerConfig::SGD) {
+    return std::make_unique<torch::optim::SGD>(std::move(parameters),
+                                               torch::optim::SGDOptions(learner.learning_rate()));
+  }
+  return std::make_unique<torch::optim::Adam>(
+      std::move(parameters),
+      torch::optim::AdamOptions(learner.learning_rate()).eps(learner.adam_eps()));
 }
 
 Trainer::Trainer(const hanabi_sad::RunConfig& config, const R2d2Options& options,
@@ -24,8 +36,7 @@ Trainer::Trainer(const hanabi_sad::RunConfig& config, const R2d2Options& options
   target_->eval();
   for (auto& p : target_->parameters()) p.set_requires_grad(false);
   SyncTarget();
-  optimizer_ = std::make_unique<torch::optim::Adam>(
-      online_->parameters(), torch::optim::AdamOptions(l.learning_rate()).eps(l.adam_eps()));
+  optimizer_ = MakeOptimizer(online_->parameters(), l);
 }
 
 absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const hanabi_sad::RunConfig& config) {
@@ -55,7 +66,9 @@ std::string Trainer::Fingerprint(const hanabi_sad::RunConfig& config) {
                                         o->aux_slots);
   }
   return absl::StrCat("game {", GameIdentity(config.game()), "} network {", network, "} method ",
-                      hanabi_sad::LearnerConfig::Method_Name(config.learner().method()));
+                      hanabi_sad::LearnerConfig::Method_Name(config.learner().method()),
+                      " optimizer ",
+                      hanabi_sad::LearnerConfig::Optimizer_Name(config.learner().optimizer()));
 }
 
 absl::Status Trainer::Save(const std::string& path, const std::string& fingerprint) {
@@ -100,9 +113,7 @@ absl::Status Trainer::Load(const std::string& path, const std::string& fingerpri
   R2d2Net online(net_options_), target(net_options_);
   online->to(device_);
   target->to(device_);
-  auto optimizer = std::make_unique<torch::optim::Adam>(
-      online->parameters(), torch::optim::AdamOptions(config_.learner().learning_rate())
-                                .eps(config_.learner().adam_eps()));
+  auto optimizer = MakeOptimizer(online->parameters(), config_.learner());
   try {
     torch::serialize::InputArchive a, b, c;
     archive.read("online", a);

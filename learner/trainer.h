@@ -1,6 +1,6 @@
-// One learner's networks and optimiser: the online and target R2D2 networks, Adam, gradient
-// clipping and the periodic target sync, applied to training batches with the configured
-// method's loss. Used by one thread; Step and the accessors must not run concurrently.
+// One learner's networks and optimizer: the online and target R2D2 networks, Adam or SGD,
+// gradient clipping and the periodic target sync, applied to training batches with the
+// configured method's loss. Used by one thread; Step and the accessors must not run concurrently.
 #ifndef HANABI_SAD_LEARNER_TRAINER_H_
 #define HANABI_SAD_LEARNER_TRAINER_H_
 
@@ -63,7 +63,8 @@ class Trainer {
   // unchanged on error.
   absl::Status Save(const std::string& path, const std::string& fingerprint);
   absl::Status Load(const std::string& path, const std::string& fingerprint);
-  // Game, model and method: what a checkpoint must match.
+  // Game, model, method and optimizer: what a checkpoint must match (an optimizer's state does
+  // not load into another kind).
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);
   const LossOptions& loss_options() const { return loss_options_; }
   R2d2Net& online() { return online_; }
@@ -81,7 +82,7 @@ class Trainer {
   LossOptions loss_options_;
   R2d2Net online_;
   R2d2Net target_;
-  std::unique_ptr<torch::optim::Adam> optimizer_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
   int64_t updates_ = 0;
 };
 

@@ -144,6 +144,26 @@ TEST(TrainerTest, TheTargetNetworkFollowsEverySyncInterval) {
   }
 }
 
+TEST(TrainerTest, SgdMovesEachParameterByTheLearningRateTimesItsGradient) {
+  const auto config = SmallHanabi({"learner.optimizer=SGD", "learner.learning_rate=0.1",
+                                   "learner.td_loss=SQUARED", "learner.max_grad_norm=1e9"});
+  auto trainer = Trainer::Create(config);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  auto env = *CreateEnvironment(config.game(), 4);
+  Recorded r = Record(env.get(), 4);
+  auto batch = *MakeTrainingBatch(*env, *ShapeOf(config.game()), r.pointers, r.keys,
+                                  r.probabilities, 4, 0.6);
+  std::vector<torch::Tensor> before;
+  for (const auto& p : (*trainer)->online()->parameters()) before.push_back(p.detach().clone());
+  ASSERT_TRUE((*trainer)->Step(batch).ok());
+  const auto after = (*trainer)->online()->parameters();
+  for (size_t i = 0; i < after.size(); ++i) {
+    EXPECT_TRUE(torch::allclose(after[i], before[i] - 0.1 * after[i].grad(), 1e-5, 1e-6)) << i;
+  }
+  EXPECT_THAT(Trainer::Fingerprint(config), HasSubstr("optimizer SGD"))
+      << "an Adam checkpoint does not resume an SGD run";
+}
+
 TEST(TrainerTest, AnUnavailableDeviceIsAClearError) {
   if (torch::cuda::is_available()) GTEST_SKIP() << "this build has CUDA";
   auto trainer = Trainer::Create(SmallHanabi({"learner.device=cuda"}));

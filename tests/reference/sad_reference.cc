@@ -258,7 +258,7 @@ absl::Status CheckLearnerStep(const Json& golden, const Case& k, R2d2Net& online
            {"td_target", r.td_target},
            {"td_err", r.td_errors},
            {"priority_step", r.td_errors.abs()},
-           {"rl_loss_step", r.huber},
+           {"rl_loss_step", r.step_loss},
            {"rl_loss", r.rl_loss},
            {"loss_per_seq", r.loss_per_sequence},
            {"loss", r.loss},
