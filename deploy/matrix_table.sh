@@ -9,7 +9,9 @@
 #   deploy/matrix_table.sh --min_sad_mean 9.9   (exit 1 when the SAD mean is lower: the slow test)
 #
 # Configs: deploy/configs/matrix_sad.textproto and matrix_iql.textproto (learner.seed and
-# actor.seed are the seed; --set k=v,... overrides more fields of both). Builds first (deploy/setup.sh) unless SKIP_SETUP=1.
+# actor.seed are the seed; --set k=v,... overrides more fields of both). Builds first
+# (deploy/setup.sh) unless SKIP_SETUP=1; KEEP_WORK=1 keeps the directory with every process's
+# log (its path goes to stderr).
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${BUILD_DIR:-$repo/build}
@@ -46,12 +48,15 @@ done
 
 work=$(mktemp -d)
 pids=()
-cleanup() {
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+cleanup() {  # the newest first: the actor flushes its episodes while the replay server is up
+  local i
+  for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
+    kill -TERM "${pids[i]}" 2>/dev/null || true
+    wait "${pids[i]}" 2>/dev/null || true
+  done
   pids=()
 }
-trap 'cleanup; rm -rf "$work"' EXIT
+trap 'cleanup; [[ -n ${KEEP_WORK:-} ]] && echo "work: $work" >&2 || rm -rf "$work"' EXIT
 trap 'exit 130' INT TERM
 
 # One seed of one method: prints the greedy mean score over 1,000 deals.
