@@ -19,6 +19,7 @@
 #include "grpcpp/grpcpp.h"
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
+#include "spdlog/fmt/fmt.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
@@ -311,10 +312,23 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
                                             (sending - last_sending));
     const int64_t passes = batch.passes - last_batch.passes;
     const EpisodeSender::Stats sent = sender.stats();
+    // The replay's ratio and its rate limiter's waits (an insert held back pauses acting).
+    std::string replay_line;
+    {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+      hanabi_sad::GetStatsResponse stats;
+      if (replay->GetStats(&context, {}, &stats).ok()) {
+        replay_line = fmt::format(
+            ", replay {:.2f} samples/insert, limiter waits: inserts {:.1f} s samples {:.1f} s",
+            stats.stats().samples_per_insert(), stats.stats().insert_wait_s(),
+            stats.stats().sample_wait_s());
+      }
+    }
     spdlog::info(
         "actor: {:.0f} steps/s, {:.1f} episodes/s, mean score {:.2f}, forward batch {:.0f}, "
         "weights v{} (lag {}), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
-        "queued {} acknowledged {}{}",
+        "queued {} acknowledged {}{}{}",
         (steps - last_steps) / dt, (episodes - last_episodes) / dt,
         episodes > last_episodes
             ? static_cast<double>(score - last_score) / (episodes - last_episodes)
@@ -325,7 +339,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
         busy > 0 ? 100 * (engine - last_engine) / busy : 0.0,
         busy > 0 ? 100 * (inference - last_inference) / busy : 0.0,
         busy > 0 ? 100 * (sending - last_sending) / busy : 0.0, sent.queued, sent.acknowledged,
-        sent.connected ? "" : " (replay server unreachable)");
+        replay_line, sent.connected ? "" : " (replay server unreachable)");
     last = absl::Now();
     last_steps = steps;
     last_episodes = episodes;

@@ -227,8 +227,8 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (replay.min_size_to_sample() < 1 || replay.min_size_to_sample() > replay.capacity()) {
     return FieldError("replay.min_size_to_sample", "must be in [1, replay.capacity]");
   }
-  if (!(replay.max_samples_per_insert() >= 0)) {
-    return FieldError("replay.max_samples_per_insert", "must be >= 0 (0: no cap)");
+  if (!(replay.samples_per_insert() >= 0)) {
+    return FieldError("replay.samples_per_insert", "must be >= 0 (0: no rate limiter)");
   }
   if (replay.checkpoint_interval_s() < 1) {
     return FieldError("replay.checkpoint_interval_s", "must be at least 1");
@@ -269,6 +269,13 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {
     return FieldError("learner.batch_size", "must not exceed replay.capacity");
+  }
+  if (replay.samples_per_insert() > 0 && !(replay.samples_per_insert_tolerance() >=
+                                           learner.batch_size() + replay.samples_per_insert())) {
+    return FieldError("replay.samples_per_insert_tolerance",
+                      absl::StrCat("must be at least learner.batch_size + samples_per_insert (",
+                                   learner.batch_size() + replay.samples_per_insert(),
+                                   "), or a batch and the next insert could wait for each other"));
   }
   if (learner.td_loss() == hanabi_sad::LearnerConfig::TD_LOSS_UNSPECIFIED) {
     return FieldError("learner.td_loss", "must be set (HUBER or SQUARED)");

@@ -83,6 +83,7 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"learner.method=VDN", "'game.observation' must not be SAD for VDN"},
       {"learner.optimizer=OPTIMIZER_UNSPECIFIED", "'learner.optimizer'"},
       {"learner.td_loss=TD_LOSS_UNSPECIFIED", "'learner.td_loss'"},
+      {"replay.samples_per_insert=-1", "'replay.samples_per_insert'"},
       {"actor.epsilon_anneal_updates=-1", "'actor.epsilon_anneal_updates'"},
       {"model.hidden_size=0", "'model.hidden_size'"},
   };
@@ -91,6 +92,12 @@ TEST(RunConfigTest, ValidationNamesTheField) {
     EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument) << assignment;
     EXPECT_THAT(config.status().message(), HasSubstr(field)) << assignment;
   }
+  EXPECT_THAT(
+      ResolveRunConfig("",
+                       {"replay.samples_per_insert=4", "replay.samples_per_insert_tolerance=10"})
+          .status()
+          .message(),
+      HasSubstr("'replay.samples_per_insert_tolerance' must be at least learner.batch_size"));
   // IQL takes the greedy-action input or not (the reference's IQL + SAD).
   EXPECT_TRUE(ResolveRunConfig("", {"learner.method=IQL"}).ok());
   EXPECT_TRUE(ResolveRunConfig("", {"learner.method=IQL", "game.observation=BELIEF"}).ok());

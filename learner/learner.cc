@@ -218,7 +218,8 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   std::thread sampler([&] { stream.Run(stub.get(), config_.learner().batch_size(), &batches); });
   // The updater thread also polls the replay's rates for the status, every few seconds, so the
   // training thread never waits on that call.
-  std::atomic<double> insert_rate{0}, sample_rate{0};
+  std::atomic<double> insert_rate{0}, sample_rate{0}, samples_per_insert{0}, insert_wait{0},
+      sample_wait{0};
   std::thread updater([&] {
     absl::Time next_replay_stats = absl::Now();
     while (auto u = updates.Pop()) {
@@ -239,6 +240,9 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
         if (stub->GetStats(&stats_context, {}, &stats).ok()) {
           insert_rate = stats.stats().insert_rate();
           sample_rate = stats.stats().sample_rate();
+          samples_per_insert = stats.stats().samples_per_insert();
+          insert_wait = stats.stats().insert_wait_s();
+          sample_wait = stats.stats().sample_wait_s();
         }
         next_replay_stats = absl::Now() + absl::Seconds(5);
       }
@@ -327,6 +331,9 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       status.set_replay_insert_rate(insert_rate);
       status.set_replay_sample_rate(sample_rate);
       status.set_data_lag_versions(data_lag);
+      status.set_replay_samples_per_insert(samples_per_insert);
+      status.set_replay_insert_wait_s(insert_wait);
+      status.set_replay_sample_wait_s(sample_wait);
       service_->UpdateStatus(status);
     }
     updates.Push({next->batch.keys, stats->priorities});

@@ -1,7 +1,7 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
-  SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc replay_buffer.cc
-          importance_weights.cc
+  SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc rate_limiter.cc
+          replay_buffer.cc importance_weights.cc
           replay_service.cc
   DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time
@@ -14,7 +14,7 @@ add_project_test(priority_sum_tree_test
 
 add_project_test(replay_buffer_test
   SOURCES replay_buffer_test.cc episode_validator_test.cc stored_episode_test.cc
-          importance_weights_test.cc
+          importance_weights_test.cc rate_limiter_test.cc
   DEPS hanabi_replay
   LABELS unit)
 

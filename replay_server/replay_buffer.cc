@@ -38,6 +38,8 @@ bool Take(absl::string_view* in, T* value) {
 
 ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
     : options_(options),
+      limiter_({options.samples_per_insert, options.samples_per_insert_tolerance,
+                options.min_size_to_sample}),
       tree_(static_cast<int>(options.capacity)),
       slots_(options.capacity),
       rng_(options.seed) {}
@@ -70,28 +72,44 @@ void ReplayBuffer::StoreLocked(uint64_t key, double priority,
   (void)tree_.Set(slot, Weight(priority));  // a valid slot and a finite weight >= 0
 }
 
-InsertOutcome ReplayBuffer::Insert(std::shared_ptr<const StoredEpisode> episode) {
+absl::StatusOr<InsertOutcome> ReplayBuffer::Insert(std::shared_ptr<const StoredEpisode> episode,
+                                                   absl::Duration timeout) {
   const std::string identity = IdentityOf(episode->rest);
   absl::MutexLock lock(&mu_);
+  if (closed_) return absl::CancelledError("the replay server is shutting down");
   if (auto it = index_.find(identity); it != index_.end()) {
     ++duplicates_;
-    return {it->second, true};
+    return InsertOutcome{it->second, true};
+  }
+  if (!limiter_.CanInsert(inserted_, sampled_, size_)) {
+    auto admitted = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return closed_ || limiter_.CanInsert(inserted_, sampled_, size_);
+    };
+    const absl::Time wait_start = absl::Now();
+    const bool ok = mu_.AwaitWithTimeout(absl::Condition(&admitted), timeout);
+    insert_wait_ += absl::Now() - wait_start;
+    if (!ok) {
+      return absl::DeadlineExceededError(absl::StrCat(
+          "the rate limiter holds inserts back: ", sampled_, " sampled for ", inserted_,
+          " inserted, target ", options_.samples_per_insert, " samples per insert"));
+    }
+    if (closed_) return absl::CancelledError("the replay server is shutting down");
+    // Another stream may have stored the same episode while this one waited.
+    if (auto it = index_.find(identity); it != index_.end()) {
+      ++duplicates_;
+      return InsertOutcome{it->second, true};
+    }
   }
   const uint64_t key = next_key_++;
   const double priority = episode->rest.initial_priority();
   StoreLocked(key, priority, std::move(episode));
   ++inserted_;
-  return {key, false};
+  return InsertOutcome{key, false};
 }
 
 bool ReplayBuffer::ReadyLocked(int batch) const {
   if (closed_) return true;
-  if (size_ < options_.min_size_to_sample || tree_.Total() <= 0) return false;
-  if (options_.max_samples_per_insert > 0 &&
-      static_cast<double>(sampled_ + batch) > options_.max_samples_per_insert * inserted_) {
-    return false;
-  }
-  return true;
+  return tree_.Total() > 0 && limiter_.CanSample(inserted_, sampled_, size_, batch);
 }
 
 absl::StatusOr<std::vector<SampledEpisode>> ReplayBuffer::Sample(int batch, absl::Duration timeout,
@@ -102,11 +120,15 @@ absl::StatusOr<std::vector<SampledEpisode>> ReplayBuffer::Sample(int batch, absl
   {
     absl::MutexLock lock(&mu_);
     auto ready = [this, batch]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return ReadyLocked(batch); };
-    if (!mu_.AwaitWithTimeout(absl::Condition(&ready), timeout)) {
-      return absl::DeadlineExceededError(absl::StrCat(
-          "replay holds ", size_, " episodes; sampling waits for ", options_.min_size_to_sample,
-          options_.max_samples_per_insert > 0 ? " (or for inserts under the samples-per-insert cap)"
-                                              : ""));
+    if (!ReadyLocked(batch)) {
+      const absl::Time wait_start = absl::Now();
+      const bool ok = mu_.AwaitWithTimeout(absl::Condition(&ready), timeout);
+      sample_wait_ += absl::Now() - wait_start;
+      if (!ok) {
+        return absl::DeadlineExceededError(absl::StrCat(
+            "replay holds ", size_, " episodes; sampling waits for ", options_.min_size_to_sample,
+            limiter_.enabled() ? " and for inserts (the rate limiter)" : ""));
+      }
     }
     if (closed_) return absl::CancelledError("the replay server is shutting down");
     const double total = tree_.Total();
@@ -192,6 +214,8 @@ hanabi_sad::ReplayStats ReplayBuffer::Stats() const {
   stats.set_bytes_held(bytes_held_);
   stats.set_samples_per_insert(inserted_ > 0 ? static_cast<double>(sampled_) / inserted_ : 0.0);
   stats.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+  stats.set_insert_wait_s(absl::ToDoubleSeconds(insert_wait_));
+  stats.set_sample_wait_s(absl::ToDoubleSeconds(sample_wait_));
   return stats;
 }
 

@@ -25,6 +25,7 @@
 #include "proto/episode.pb.h"
 #include "proto/replay_service.pb.h"
 #include "replay_server/priority_sum_tree.h"
+#include "replay_server/rate_limiter.h"
 #include "replay_server/stored_episode.h"
 
 namespace hanabi::replay {
@@ -33,7 +34,9 @@ struct ReplayBufferOptions {
   int64_t capacity = 1 << 17;
   double alpha = 0.9;
   int64_t min_size_to_sample = 10000;
-  double max_samples_per_insert = 0;  // 0: no cap
+  // The rate limiter (rate_limiter.h): 0 off.
+  double samples_per_insert = 0;
+  double samples_per_insert_tolerance = 1024;
   uint64_t seed = 1;
 };
 
@@ -52,12 +55,15 @@ class ReplayBuffer {
  public:
   explicit ReplayBuffer(const ReplayBufferOptions& options);
 
-  // Stores a validated episode with its initial priority, evicting the oldest when full.
-  InsertOutcome Insert(std::shared_ptr<const StoredEpisode> episode);
+  // Stores a validated episode with its initial priority, evicting the oldest when full. A new
+  // episode first waits while the rate limiter holds inserts back (a resend of a stored one
+  // does not): DEADLINE_EXCEEDED once `timeout` has passed, CANCELLED once Close() was called.
+  absl::StatusOr<InsertOutcome> Insert(std::shared_ptr<const StoredEpisode> episode,
+                                       absl::Duration timeout = absl::InfiniteDuration());
 
-  // Draws `batch` episodes. Waits while fewer than min_size_to_sample are stored or the
-  // samples-per-insert cap is reached: DEADLINE_EXCEEDED once `timeout` has passed,
-  // CANCELLED once Close() was called. `replay_size` receives the size the draw saw.
+  // Draws `batch` episodes. Waits while fewer than min_size_to_sample are stored or the rate
+  // limiter holds sampling back: DEADLINE_EXCEEDED once `timeout` has passed, CANCELLED once
+  // Close() was called. `replay_size` receives the size the draw saw.
   absl::StatusOr<std::vector<SampledEpisode>> Sample(int batch, absl::Duration timeout,
                                                      int64_t* replay_size);
 
@@ -74,7 +80,7 @@ class ReplayBuffer {
   hanabi_sad::ReplayStats Stats() const;
   int64_t size() const;
 
-  // Wakes every waiting Sample with CANCELLED; later Samples fail at once.
+  // Wakes every waiting Insert and Sample with CANCELLED; later ones fail at once.
   void Close();
 
   // Writes every stored episode, key and priority to `path` atomically (a temporary file,
@@ -99,6 +105,7 @@ class ReplayBuffer {
   bool ReadyLocked(int batch) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const ReplayBufferOptions options_;
+  const RateLimiter limiter_;
   const absl::Time start_ = absl::Now();
   mutable absl::Mutex mu_;
   PrioritySumTree tree_ ABSL_GUARDED_BY(mu_);
@@ -116,6 +123,8 @@ class ReplayBuffer {
   int64_t priority_updates_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t ignored_updates_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t bytes_held_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Duration insert_wait_ ABSL_GUARDED_BY(mu_);  // on the rate limiter
+  absl::Duration sample_wait_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> rejected_ ABSL_GUARDED_BY(mu_);
   // Rates are measured against the last snapshot older than kRateWindow.
   mutable absl::Time rate_time_ ABSL_GUARDED_BY(mu_) = start_;

@@ -47,10 +47,10 @@ ReplayBufferOptions Options(int64_t capacity, int64_t min_size = 1) {
 TEST(ReplayBufferTest, InsertGivesIncreasingKeysAndStoresResendsOnce) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(8));
-  EXPECT_EQ(buffer.Insert(source.Make("a", 0, 1)).key, 0u);
-  EXPECT_EQ(buffer.Insert(source.Make("a", 1, 1)).key, 1u);
-  EXPECT_EQ(buffer.Insert(source.Make("b", 0, 1)).key, 2u);
-  const InsertOutcome again = buffer.Insert(source.Make("a", 1, 1));
+  EXPECT_EQ(buffer.Insert(source.Make("a", 0, 1))->key, 0u);
+  EXPECT_EQ(buffer.Insert(source.Make("a", 1, 1))->key, 1u);
+  EXPECT_EQ(buffer.Insert(source.Make("b", 0, 1))->key, 2u);
+  const InsertOutcome again = *buffer.Insert(source.Make("a", 1, 1));
   EXPECT_TRUE(again.duplicate);
   EXPECT_EQ(again.key, 1u);
   EXPECT_EQ(buffer.size(), 3);
@@ -63,7 +63,7 @@ TEST(ReplayBufferTest, InsertGivesIncreasingKeysAndStoresResendsOnce) {
 TEST(ReplayBufferTest, EvictsTheOldestFirst) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(4));
-  for (uint64_t i = 0; i < 6; ++i) buffer.Insert(source.Make("a", i, 1));
+  for (uint64_t i = 0; i < 6; ++i) ASSERT_TRUE(buffer.Insert(source.Make("a", i, 1)).ok());
   EXPECT_EQ(buffer.size(), 4);
   EXPECT_EQ(buffer.Stats().evicted(), 2);
   // Keys 0 and 1 are gone: their updates are ignored; 2..5 remain.
@@ -73,7 +73,7 @@ TEST(ReplayBufferTest, EvictsTheOldestFirst) {
   EXPECT_EQ(ignored, 2);
   EXPECT_EQ(buffer.Stats().ignored_priority_updates(), 2);
   // An evicted episode's identity may be stored again (as a new episode).
-  EXPECT_FALSE(buffer.Insert(source.Make("a", 0, 1)).duplicate);
+  EXPECT_FALSE(buffer.Insert(source.Make("a", 0, 1))->duplicate);
   int64_t size = 0;
   auto sample = buffer.Sample(64, absl::Seconds(1), &size);
   ASSERT_TRUE(sample.ok());
@@ -84,7 +84,7 @@ TEST(ReplayBufferTest, ProbabilitiesArePriorityToTheAlphaOverTheTotal) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(8));
   const double priorities[] = {1.0, 2.0, 4.0, 0.5};
-  for (int i = 0; i < 4; ++i) buffer.Insert(source.Make("a", i, priorities[i]));
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(buffer.Insert(source.Make("a", i, priorities[i])).ok());
   double total = 0;
   for (double p : priorities) total += std::pow(p, 0.9);
   std::map<uint64_t, int> counts;
@@ -109,8 +109,8 @@ TEST(ReplayBufferTest, ProbabilitiesArePriorityToTheAlphaOverTheTotal) {
 TEST(ReplayBufferTest, UpdatedPrioritiesChangeTheProbabilities) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(8));
-  buffer.Insert(source.Make("a", 0, 1));
-  buffer.Insert(source.Make("a", 1, 1));
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 0, 1)).ok());
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 1, 1)).ok());
   ASSERT_TRUE(buffer.UpdatePriorities({1}, {3.0}, nullptr, nullptr).ok());
   auto sample = buffer.Sample(2, absl::Seconds(1), nullptr);
   ASSERT_TRUE(sample.ok());
@@ -129,7 +129,7 @@ TEST(ReplayBufferTest, UpdatedPrioritiesChangeTheProbabilities) {
 TEST(ReplayBufferTest, SamplingWaitsForTheMinimumSizeAndCloseWakesIt) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(16, /*min_size=*/3));
-  buffer.Insert(source.Make("a", 0, 1));
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 0, 1)).ok());
   EXPECT_EQ(buffer.Sample(1, absl::Milliseconds(10), nullptr).status().code(),
             absl::StatusCode::kDeadlineExceeded);
   std::thread closer([&] {
@@ -144,25 +144,54 @@ TEST(ReplayBufferTest, SamplingWaitsForTheMinimumSizeAndCloseWakesIt) {
 TEST(ReplayBufferTest, SamplingResumesWhenEnoughEpisodesArrive) {
   EpisodeSource source;
   ReplayBuffer buffer(Options(16, /*min_size=*/2));
-  buffer.Insert(source.Make("a", 0, 1));
-  std::thread inserter([&] { buffer.Insert(source.Make("a", 1, 1)); });
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 0, 1)).ok());
+  std::thread inserter([&] { ASSERT_TRUE(buffer.Insert(source.Make("a", 1, 1)).ok()); });
   auto sample = buffer.Sample(4, absl::Seconds(30), nullptr);
   inserter.join();
   ASSERT_TRUE(sample.ok()) << sample.status();
   EXPECT_EQ(sample->size(), 4u);
 }
 
-TEST(ReplayBufferTest, SamplesPerInsertCapHoldsSamplingBack) {
+TEST(ReplayBufferTest, TheRateLimiterHoldsEachSideBackAndCloseWakesBoth) {
   EpisodeSource source;
-  ReplayBufferOptions o = Options(16);
-  o.max_samples_per_insert = 2;
+  ReplayBufferOptions o = Options(16, /*min_size=*/1);
+  o.samples_per_insert = 2;
+  o.samples_per_insert_tolerance = 3;  // band for 2 * inserted - sampled: [-1, 5]
   ReplayBuffer buffer(o);
-  buffer.Insert(source.Make("a", 0, 1));
-  ASSERT_TRUE(buffer.Sample(2, absl::Seconds(1), nullptr).ok());
-  EXPECT_EQ(buffer.Sample(1, absl::Milliseconds(10), nullptr).status().code(),
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 0, 1)).ok());
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 1, 1)).ok());  // 4
+  // A third insert would make it 6: it waits.
+  EXPECT_EQ(buffer.Insert(source.Make("a", 2, 1), absl::Milliseconds(20)).status().code(),
             absl::StatusCode::kDeadlineExceeded);
-  buffer.Insert(source.Make("a", 1, 1));
-  EXPECT_TRUE(buffer.Sample(2, absl::Seconds(1), nullptr).ok());
+  EXPECT_TRUE(buffer.Insert(source.Make("a", 1, 1), absl::Milliseconds(20))->duplicate)
+      << "a resend of a stored episode is answered at once";
+  // Sampling 3 (4 - 3 = 1) lets the waiting insert through.
+  std::thread inserter(
+      [&] { EXPECT_TRUE(buffer.Insert(source.Make("a", 2, 1), absl::Seconds(30)).ok()); });
+  ASSERT_TRUE(buffer.Sample(3, absl::Seconds(30), nullptr).ok());
+  inserter.join();                                                // now 2 * 3 - 3 = 3
+  ASSERT_TRUE(buffer.Sample(3, absl::Seconds(1), nullptr).ok());  // 0
+  EXPECT_EQ(buffer.Sample(2, absl::Milliseconds(20), nullptr).status().code(),
+            absl::StatusCode::kDeadlineExceeded)
+      << "2 more samples would leave -2, below the band";
+  const hanabi_sad::ReplayStats stats = buffer.Stats();
+  EXPECT_GT(stats.insert_wait_s(), 0.0);
+  EXPECT_GT(stats.sample_wait_s(), 0.0);
+  EXPECT_DOUBLE_EQ(stats.samples_per_insert(), 2.0);
+  // Close wakes a waiting sampler and a waiting inserter alike.
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 3, 1)).ok());  // 2
+  ASSERT_TRUE(buffer.Insert(source.Make("a", 4, 1)).ok());  // 4
+  std::thread sampler([&] {
+    EXPECT_EQ(buffer.Sample(6, absl::Seconds(30), nullptr).status().code(),
+              absl::StatusCode::kCancelled);
+  });
+  std::thread blocked([&] {
+    EXPECT_EQ(buffer.Insert(source.Make("a", 5, 1), absl::Seconds(30)).status().code(),
+              absl::StatusCode::kCancelled);
+  });
+  buffer.Close();
+  sampler.join();
+  blocked.join();
 }
 
 TEST(ReplayBufferTest, RejectionsAreCountedByReason) {
@@ -180,7 +209,8 @@ class CheckpointTest : public ::testing::Test {
   void SetUp() override {
     path_ = ::testing::TempDir() + "/replay_" +
             ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".ckpt";
-    for (uint64_t i = 0; i < 7; ++i) buffer_.Insert(source_.Make("a", i, 0.5f + i));
+    for (uint64_t i = 0; i < 7; ++i)
+      ASSERT_TRUE(buffer_.Insert(source_.Make("a", i, 0.5f + i)).ok());
     ASSERT_TRUE(buffer_.UpdatePriorities({6}, {9.0}, nullptr, nullptr).ok());
     ASSERT_TRUE(buffer_.WriteCheckpoint(path_, "game-A").ok());
   }
@@ -202,8 +232,8 @@ TEST_F(CheckpointTest, RoundTripRestoresEpisodesKeysAndPriorities) {
   ASSERT_TRUE(restored.RestoreCheckpoint(path_, "game-A").ok());
   EXPECT_EQ(restored.size(), 5);
   // Keys continue where they stopped, and resends of stored episodes are still recognised.
-  EXPECT_TRUE(restored.Insert(source_.Make("a", 6, 1)).duplicate);
-  EXPECT_EQ(restored.Insert(source_.Make("a", 7, 1)).key, 7u);
+  EXPECT_TRUE(restored.Insert(source_.Make("a", 6, 1))->duplicate);
+  EXPECT_EQ(restored.Insert(source_.Make("a", 7, 1))->key, 7u);
   auto original = buffer_.Sample(200, absl::Seconds(1), nullptr);
   ASSERT_TRUE(original.ok());
   std::map<uint64_t, std::pair<double, std::string>> before;

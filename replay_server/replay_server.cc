@@ -21,7 +21,8 @@ ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape&
   options.capacity = config.replay().capacity();
   options.alpha = config.replay().alpha();
   options.min_size_to_sample = config.replay().min_size_to_sample();
-  options.max_samples_per_insert = config.replay().max_samples_per_insert();
+  options.samples_per_insert = config.replay().samples_per_insert();
+  options.samples_per_insert_tolerance = config.replay().samples_per_insert_tolerance();
   buffer_ = std::make_unique<ReplayBuffer>(options);
   service_ = std::make_unique<ReplayServiceImpl>(config, shape, buffer_.get());
 }
@@ -101,10 +102,11 @@ void ReplayServer::BackgroundLoop() {
         rejected.push_back(absl::StrCat(reason, "=", count));
       spdlog::info(
           "replay: size {}/{} inserted {} sampled {} evicted {} duplicates {} rejected [{}] "
-          "insert {:.1f}/s sample {:.1f}/s held {:.1f} MB samples/insert {:.2f}",
+          "insert {:.1f}/s sample {:.1f}/s held {:.1f} MB samples/insert {:.2f} waited on the "
+          "limiter: inserts {:.1f} s samples {:.1f} s",
           s.size(), s.capacity(), s.inserted(), s.sampled(), s.evicted(), s.duplicates(),
           absl::StrJoin(rejected, " "), s.insert_rate(), s.sample_rate(), s.bytes_held() / 1e6,
-          s.samples_per_insert());
+          s.samples_per_insert(), s.insert_wait_s(), s.sample_wait_s());
       next_stats = now + stats_every;
     }
     if (now >= next_checkpoint) {

@@ -17,7 +17,7 @@ grpc::Status ToGrpc(const absl::Status& s) {
 const grpc::Status kShuttingDown(grpc::StatusCode::CANCELLED, "the replay server is shutting down");
 
 // How long one wait for a sampleable buffer lasts before the stream checks for cancellation.
-constexpr absl::Duration kSampleWaitSlice = absl::Milliseconds(200);
+constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 
 }  // namespace
 
@@ -64,9 +64,22 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
         result->set_error(std::string(s.message()));
         continue;
       }
-      const InsertOutcome outcome = buffer_->Insert(StoredEpisode::Compact(std::move(episode)));
-      result->set_key(outcome.key);
-      result->set_duplicate(outcome.duplicate);
+      // The rate limiter may hold the insert (and so this stream's acknowledgement) back;
+      // wait in slices so a cancelled client or a shutdown is seen.
+      auto stored = StoredEpisode::Compact(std::move(episode));
+      absl::StatusOr<InsertOutcome> outcome;
+      do {
+        outcome = buffer_->Insert(stored, kWaitSlice);
+      } while (outcome.status().code() == absl::StatusCode::kDeadlineExceeded && !shutting_down_ &&
+               !context->IsCancelled());
+      if (!outcome.ok()) {
+        if (context->IsCancelled()) {
+          return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+        }
+        return kShuttingDown;
+      }
+      result->set_key(outcome->key);
+      result->set_duplicate(outcome->duplicate);
     }
     if (!stream->Write(response)) break;  // the client went away
   }
@@ -95,7 +108,7 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
     if (context->IsCancelled())
       return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
     int64_t size = 0;
-    auto batch = buffer_->Sample(request->batch_size(), kSampleWaitSlice, &size);
+    auto batch = buffer_->Sample(request->batch_size(), kWaitSlice, &size);
     if (batch.status().code() == absl::StatusCode::kDeadlineExceeded) continue;
     if (batch.status().code() == absl::StatusCode::kCancelled) return kShuttingDown;
     if (!batch.ok()) return ToGrpc(batch.status());

@@ -1,5 +1,6 @@
 // ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <random>
 #include <set>
@@ -261,6 +262,65 @@ TEST_F(ReplayServiceTest, SixtyFourOpenInsertStreamsWhileTheLearnerSamples) {
   }
   sampler.join();
   EXPECT_EQ(Stats().size(), kStreams + 4);
+}
+
+// Polls the stats until `done` holds (at most 30 s).
+bool Eventually(const std::function<bool()>& done) {
+  for (int i = 0; i < 3000 && !done(); ++i) absl::SleepFor(absl::Milliseconds(10));
+  return done();
+}
+
+TEST_F(ReplayServiceTest, TheRateLimiterHoldsInsertsAndSamplesBackAndReleasesThem) {
+  // Band for 2 * inserted - sampled: 2 * 4 +/- 4 = [4, 12] after a warm-up of 4.
+  Start({"replay.samples_per_insert=2", "replay.samples_per_insert_tolerance=4",
+         "learner.batch_size=2"});
+  std::vector<hanabi_sad::Episode> episodes;
+  for (uint64_t i = 0; i < 7; ++i) episodes.push_back(Make("a", i));
+  // Inserts: the 7th would make 14 > 12, so the stream's acknowledgement is held back...
+  grpc::ClientContext insert_context;
+  insert_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  auto inserts = stub_->InsertEpisodes(&insert_context);
+  InsertEpisodesRequest request;
+  for (const auto& e : episodes) *request.add_episodes() = e;
+  ASSERT_TRUE(inserts->Write(request));
+  ASSERT_TRUE(Eventually([&] {
+    const auto s = Stats();
+    return s.inserted() == 6 && s.insert_wait_s() > 0;
+  }));
+  // ... until a sample of 2 makes room (7 * 2 - 2 = 12).
+  hanabi_sad::SampleEpisodesRequest sample;
+  sample.set_batch_size(2);
+  sample.set_max_batches(1);
+  {
+    grpc::ClientContext context;
+    auto reader = stub_->SampleEpisodes(&context, sample);
+    hanabi_sad::SampleEpisodesResponse batch;
+    ASSERT_TRUE(reader->Read(&batch));
+    EXPECT_TRUE(reader->Finish().ok());
+  }
+  InsertEpisodesResponse response;
+  ASSERT_TRUE(inserts->Read(&response));
+  EXPECT_EQ(response.results_size(), 7);
+  EXPECT_EQ(Stats().inserted(), 7);
+
+  // Samples: from 14 - 2 = 12 four more batches of 2 reach 4; a fifth waits for an insert.
+  grpc::ClientContext sample_context;
+  sample_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  sample.set_max_batches(5);
+  auto reader = stub_->SampleEpisodes(&sample_context, sample);
+  hanabi_sad::SampleEpisodesResponse batch;
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(reader->Read(&batch)) << i;
+  ASSERT_TRUE(Eventually([&] { return Stats().sample_wait_s() > 0; }));
+  EXPECT_EQ(Stats().sampled(), 10);
+  request.Clear();
+  *request.add_episodes() = Make("a", 7);  // 16 - 10 = 6: the fifth batch may go
+  ASSERT_TRUE(inserts->Write(request));
+  ASSERT_TRUE(inserts->Read(&response));
+  ASSERT_TRUE(reader->Read(&batch));
+  EXPECT_TRUE(reader->Finish().ok());
+  inserts->WritesDone();
+  EXPECT_TRUE(inserts->Finish().ok());
+  EXPECT_DOUBLE_EQ(Stats().samples_per_insert(), 12.0 / 8);
 }
 
 TEST_F(ReplayServiceTest, ShutdownEndsOpenStreamsWithCancelled) {

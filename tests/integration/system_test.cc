@@ -163,7 +163,7 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const std::string config = kConfigs + "sad_2p_cpu.textproto";
   const std::string set =
       "game.preset=Hanabi-Very-Small,model.hidden_size=64,replay.capacity=262144,"
-      "replay.min_size_to_sample=256,replay.max_samples_per_insert=0,replay.stats_log_interval_s=2,"
+      "replay.min_size_to_sample=256,replay.samples_per_insert=0,replay.stats_log_interval_s=2,"
       "learner.batch_size=32,learner.learning_rate=1e-3,learner.target_sync_interval=100,"
       "learner.eval_interval=100,learner.eval_games=300,learner.log_interval_s=5,actor.log_"
       "interval_s=2";
