@@ -16,7 +16,8 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 const grpc::Status kShuttingDown(grpc::StatusCode::CANCELLED, "the replay server is shutting down");
 
-// How long one wait for a sampleable buffer lasts before the stream checks for cancellation.
+// How long one wait on the buffer (for a sampleable buffer, or for the rate limiter to admit an
+// insert) lasts before the stream checks for cancellation and shutdown.
 constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 
 }  // namespace
