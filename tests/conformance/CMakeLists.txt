@@ -15,7 +15,8 @@ add_project_test(trace_replayer_test
 target_compile_definitions(trace_replayer_test PRIVATE
   HANABI_TRACES_DIR="${HANABI_SHARED_DIR}/conformance/traces")
 
-# Every shared trace, through the real tool. It fails when the directory holds no traces.
+# Every shared trace, through the real tool (a process of its own: integration; about 2 s
+# here). It fails when the directory holds no traces.
 add_test(NAME hanabi_conformance_all_traces
          COMMAND hanabi_conformance "${HANABI_SHARED_DIR}/conformance/traces")
-set_tests_properties(hanabi_conformance_all_traces PROPERTIES LABELS unit TIMEOUT 120)
+set_tests_properties(hanabi_conformance_all_traces PROPERTIES LABELS integration TIMEOUT 30)

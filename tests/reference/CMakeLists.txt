@@ -16,7 +16,8 @@ add_project_test(sad_reference_test
 target_compile_definitions(sad_reference_test PRIVATE
   HANABI_REFERENCE_DIR="${HANABI_SHARED_DIR}/reference/sad_learner")
 
-# Every shared golden file, through the real tool.
+# Every shared golden file, through the real tool (a process of its own: integration; about
+# 2 s here).
 add_test(NAME sad_reference_check_all
          COMMAND sad_reference_check "${HANABI_SHARED_DIR}/reference/sad_learner")
-set_tests_properties(sad_reference_check_all PROPERTIES LABELS unit TIMEOUT 60)
+set_tests_properties(sad_reference_check_all PROPERTIES LABELS integration TIMEOUT 30)
