@@ -137,8 +137,11 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   auto learner = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, max_message));
   // The first weights before acting: the learner publishes version 0 when it starts.
   int64_t first_version = -1, first_updates = 0;
+  hanabi_sad::GetWeightsRequest weights_request;
+  weights_request.set_actor_id(actor_id);
+  weights_request.set_have_version(-1);
   while (!stop && first_version < 0) {
-    auto pulled = PullWeights(*learner, -1, actor_id);
+    auto pulled = PullWeights(*learner, weights_request);
     if (!pulled.ok()) {
       if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
       spdlog::info("waiting for weights from the learner ({})",
@@ -208,8 +211,18 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   std::thread weights_thread([&] {
     const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
     absl::Time next_warning = absl::InfinitePast();
+    absl::Time last_poll = absl::Now();
+    int64_t last_poll_steps = counters.steps;
     while (!stop_weights.WaitForNotificationWithTimeout(poll)) {
-      auto pulled = PullWeights(*learner, fetched_version, actor_id);
+      // The steps since the previous poll go with the request (the learner's status).
+      const absl::Time now = absl::Now();
+      const int64_t steps = counters.steps;
+      weights_request.set_have_version(fetched_version);
+      weights_request.set_steps_per_s(static_cast<double>(steps - last_poll_steps) /
+                                      std::max(1e-3, absl::ToDoubleSeconds(now - last_poll)));
+      last_poll = now;
+      last_poll_steps = steps;
+      auto pulled = PullWeights(*learner, weights_request);
       if (!pulled.ok()) {
         if (absl::Now() >= next_warning) {  // acting goes on with the weights it has
           spdlog::warn("no new weights from the learner at {}: {}", options.learner_address,

@@ -101,14 +101,10 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
   return out;
 }
 
-absl::StatusOr<std::optional<VersionedWeights>> PullWeights(hanabi_sad::LearnerService::Stub& stub,
-                                                            int64_t have_version,
-                                                            const std::string& actor_id) {
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-  hanabi_sad::GetWeightsRequest request;
-  request.set_have_version(have_version);
-  request.set_actor_id(actor_id);
   auto reader = stub.GetWeights(&context, request);
   std::vector<hanabi_sad::WeightsChunk> chunks;
   hanabi_sad::WeightsChunk chunk;

@@ -41,12 +41,11 @@ struct VersionedWeights {
 // chunk does not match what arrived.
 absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
 
-// Asks a learner (LearnerService.GetWeights) for weights newer than `have_version`:
+// Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`:
 // nullopt when there is nothing newer. UNAVAILABLE when the learner cannot be reached (with
 // gRPC's message), INVALID_ARGUMENT for a broken chunk stream.
-absl::StatusOr<std::optional<VersionedWeights>> PullWeights(hanabi_sad::LearnerService::Stub& stub,
-                                                            int64_t have_version,
-                                                            const std::string& actor_id);
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);
 
 }  // namespace hanabi
 

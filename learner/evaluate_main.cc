@@ -76,7 +76,10 @@ absl::StatusOr<Agents> FromLearner(const std::string& address) {
   auto options = hanabi::NetOptionsFor(agents.config);
   if (!options.ok()) return options.status();
   hanabi::R2d2Net net(*options);
-  auto weights = hanabi::PullWeights(*stub, -1, "evaluate");
+  hanabi_sad::GetWeightsRequest request;
+  request.set_have_version(-1);
+  request.set_actor_id("evaluate");
+  auto weights = hanabi::PullWeights(*stub, request);
   if (!weights.ok()) return weights.status();
   if (!weights->has_value()) return absl::UnavailableError("the learner has no weights yet");
   if (auto s = hanabi::ImportWeights((*weights)->tensors, net); !s.ok()) return s;

@@ -3,6 +3,13 @@
 #include "common/model_weights.h"
 
 namespace hanabi::learner {
+namespace {
+
+// An actor counts towards the run's steps/s while its last weights request is this recent
+// (actors ask every actor.weights_poll_s, 1 s by default).
+constexpr absl::Duration kActiveActor = absl::Seconds(30);
+
+}  // namespace
 
 LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes)
     : config_(config), max_chunk_bytes_(max_chunk_bytes) {}
@@ -21,18 +28,15 @@ int64_t LearnerServiceImpl::version() const {
   return version_;
 }
 
-std::map<std::string, absl::Time> LearnerServiceImpl::ActorsSeen() const {
-  absl::MutexLock lock(&mu_);
-  return actors_;
-}
-
 grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
                                             const hanabi_sad::GetWeightsRequest* request,
                                             grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) {
   std::shared_ptr<const Chunks> chunks;
   {
     absl::MutexLock lock(&mu_);
-    if (!request->actor_id().empty()) actors_[request->actor_id()] = absl::Now();
+    if (!request->actor_id().empty()) {
+      actors_[request->actor_id()] = {absl::Now(), request->steps_per_s()};
+    }
     if (chunks_ == nullptr || request->have_version() >= version_) return grpc::Status::OK;
     chunks = chunks_;  // shared: writing happens outside the lock
   }
@@ -69,11 +73,15 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
   status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
   if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
   status.clear_actors();
-  for (const auto& [id, seen] : actors_) {
+  double steps_per_s = 0;
+  for (const auto& [id, actor] : actors_) {
     hanabi_sad::ActorSeen* a = status.add_actors();
     a->set_actor_id(id);
-    a->set_seconds_ago(absl::ToDoubleSeconds(now - seen));
+    a->set_seconds_ago(absl::ToDoubleSeconds(now - actor.seen));
+    a->set_steps_per_s(actor.steps_per_s);
+    if (now - actor.seen <= kActiveActor) steps_per_s += actor.steps_per_s;
   }
+  status.set_actor_steps_per_s(steps_per_s);
   return status;
 }
 

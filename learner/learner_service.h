@@ -29,11 +29,9 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   int64_t Publish(R2d2Net& net, int64_t updates);
   int64_t version() const;
 
-  // The actors that asked for weights, with when they last did.
-  std::map<std::string, absl::Time> ActorsSeen() const;
-
-  // The training loop's latest figures; GetStatus adds the weights version, uptime and the
-  // actors seen.
+  // The training loop's latest figures; GetStatus adds the weights version, uptime, the actors
+  // that asked for weights (with when they last did and the steps/s they reported) and their
+  // summed steps/s.
   void UpdateStatus(const hanabi_sad::LearnerStatus& status);
   // The latest finished evaluation, kept across UpdateStatus calls.
   void SetEvaluation(const hanabi_sad::Evaluation& evaluation);
@@ -49,12 +47,16 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
 
  private:
   using Chunks = std::vector<hanabi_sad::WeightsChunk>;
+  struct ActorRecord {
+    absl::Time seen;
+    double steps_per_s = 0;
+  };
   const hanabi_sad::RunConfig config_;
   const int64_t max_chunk_bytes_;
   mutable absl::Mutex mu_;
   int64_t version_ ABSL_GUARDED_BY(mu_) = -1;
   std::shared_ptr<const Chunks> chunks_ ABSL_GUARDED_BY(mu_);
-  std::map<std::string, absl::Time> actors_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(mu_);
   hanabi_sad::LearnerStatus status_ ABSL_GUARDED_BY(mu_);
   std::optional<hanabi_sad::Evaluation> evaluation_ ABSL_GUARDED_BY(mu_);
   const absl::Time start_ = absl::Now();

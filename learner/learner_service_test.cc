@@ -34,11 +34,13 @@ class LearnerServiceTest : public ::testing::Test {
   }
   void TearDown() override { server_->Shutdown(); }
 
-  std::vector<hanabi_sad::WeightsChunk> Fetch(int64_t have, const std::string& actor = "a0") {
+  std::vector<hanabi_sad::WeightsChunk> Fetch(int64_t have, const std::string& actor = "a0",
+                                              double steps_per_s = 0) {
     grpc::ClientContext context;
     hanabi_sad::GetWeightsRequest request;
     request.set_have_version(have);
     request.set_actor_id(actor);
+    request.set_steps_per_s(steps_per_s);
     auto reader = stub_->GetWeights(&context, request);
     std::vector<hanabi_sad::WeightsChunk> chunks;
     hanabi_sad::WeightsChunk chunk;
@@ -80,9 +82,10 @@ TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) 
 TEST_F(LearnerServiceTest, RemembersWhichActorsAskedAndServesTheConfig) {
   Fetch(-1, "actor-7");
   Fetch(-1, "actor-9");
-  const auto seen = service_->ActorsSeen();
-  EXPECT_EQ(seen.size(), 2u);
-  EXPECT_TRUE(seen.count("actor-7"));
+  const hanabi_sad::LearnerStatus seen = service_->Status();
+  ASSERT_EQ(seen.actors_size(), 2);
+  EXPECT_EQ(seen.actors(0).actor_id(), "actor-7");
+  EXPECT_EQ(seen.actors(1).actor_id(), "actor-9");
   grpc::ClientContext context;
   hanabi_sad::GetConfigResponse response;
   ASSERT_TRUE(stub_->GetConfig(&context, {}, &response).ok());
@@ -97,7 +100,9 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   update.set_replay_size(1000);
   service_->UpdateStatus(update);
   service_->Publish(net_, 0);
-  Fetch(-1, "actor-3");
+  Fetch(-1, "actor-3", 1500);
+  Fetch(0, "actor-4", 500);
+  Fetch(0, "actor-3", 2000);  // the newest figure counts
   grpc::ClientContext context;
   hanabi_sad::GetStatusResponse response;
   ASSERT_TRUE(stub_->GetStatus(&context, {}, &response).ok());
@@ -107,9 +112,11 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   EXPECT_EQ(s.replay_size(), 1000);
   EXPECT_EQ(s.weights_version(), 0);
   EXPECT_GT(s.uptime_s(), 0.0);
-  ASSERT_EQ(s.actors_size(), 1);
+  ASSERT_EQ(s.actors_size(), 2);
   EXPECT_EQ(s.actors(0).actor_id(), "actor-3");
   EXPECT_GE(s.actors(0).seconds_ago(), 0.0);
+  EXPECT_DOUBLE_EQ(s.actors(0).steps_per_s(), 2000);
+  EXPECT_DOUBLE_EQ(s.actor_steps_per_s(), 2500);
 }
 
 }  // namespace

@@ -53,6 +53,11 @@ constexpr FieldInfo kFieldInfo[] = {
     {"hanabi_sad.LearnerStatus.actors", "actor", "", false, ""},
     {"hanabi_sad.ActorSeen.seconds_ago", "last_seen_seconds",
      "Seconds since the actor last asked for weights.", false, ""},
+    {"hanabi_sad.ActorSeen.steps_per_s", "steps_per_s",
+     "Environment steps per second the actor last reported.", false, ""},
+    // Not hanabi_learner_actor_steps_per_s: that is each actor's figure (ActorSeen).
+    {"hanabi_sad.LearnerStatus.actor_steps_per_s", "actors_steps_per_s",
+     "Environment steps per second of the actors seen in the last 30 seconds.", false, ""},
     {"hanabi_sad.LearnerStatus.replay_insert_rate", "",
      "Episodes per second inserted into the replay server.", false, ""},
     {"hanabi_sad.LearnerStatus.replay_sample_rate", "",
