@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
@@ -52,14 +53,41 @@ absl::Status CheckNames(const std::vector<std::pair<std::string, double>>& scala
   return absl::OkStatus();
 }
 
+// The records an existing metrics.jsonl holds, and whether its last line lacks its newline.
+struct Existing {
+  std::vector<std::string> records;
+  bool torn_end = false;
+};
+
+Existing ReadExisting(const std::string& path) {
+  Existing existing;
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  int64_t skipped = 0;
+  while (std::getline(in, line)) {
+    existing.torn_end = in.eof();  // getline hit the end before a newline
+    const nlohmann::json record = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+    if (record.is_object() && record.contains("time") && record.contains("step")) {
+      existing.records.push_back(line);
+    } else {
+      ++skipped;
+    }
+  }
+  if (skipped > 0) {
+    spdlog::warn("metrics: skipped {} line(s) of {} that are not metrics records", skipped, path);
+  }
+  return existing;
+}
+
 }  // namespace
 
 MetricsWriter::MetricsWriter(std::string jsonl_path, File jsonl, std::string event_path,
-                             File events)
+                             File events, std::vector<std::string> history)
     : jsonl_path_(std::move(jsonl_path)),
       event_path_(std::move(event_path)),
       jsonl_(std::move(jsonl)),
-      events_(std::move(events)) {}
+      events_(std::move(events)),
+      history_(std::move(history)) {}
 
 absl::StatusOr<std::unique_ptr<MetricsWriter>> MetricsWriter::Create(const std::string& run_dir) {
   if (run_dir.empty()) return absl::InvalidArgumentError("metrics run dir is empty");
@@ -69,10 +97,15 @@ absl::StatusOr<std::unique_ptr<MetricsWriter>> MetricsWriter::Create(const std::
 
   const std::filesystem::path dir(run_dir);
   const std::string jsonl_path = (dir / "metrics.jsonl").string();
+  Existing existing = ReadExisting(jsonl_path);
   File jsonl(std::fopen(jsonl_path.c_str(), "ab"));
   if (jsonl == nullptr) {
     return absl::InternalError(
         absl::StrCat("cannot open ", jsonl_path, ": ", std::strerror(errno)));
+  }
+  // A line torn by a crash gets its newline, so the next record starts a line of its own.
+  if (existing.torn_end) {
+    if (absl::Status s = Append(jsonl.get(), jsonl_path, "\n"); !s.ok()) return s;
   }
 
   // A new event file per writer: "x" opens only a file that does not exist yet, so a second
@@ -99,8 +132,8 @@ absl::StatusOr<std::unique_ptr<MetricsWriter>> MetricsWriter::Create(const std::
     return s;
   }
   spdlog::info("metrics to {} and {}", jsonl_path, event_path);
-  return std::unique_ptr<MetricsWriter>(
-      new MetricsWriter(jsonl_path, std::move(jsonl), event_path, std::move(events)));
+  return std::unique_ptr<MetricsWriter>(new MetricsWriter(
+      jsonl_path, std::move(jsonl), event_path, std::move(events), std::move(existing.records)));
 }
 
 absl::Status MetricsWriter::Write(int64_t step,
@@ -123,15 +156,28 @@ absl::Status MetricsWriter::Write(int64_t step,
   }
   std::string text;
   try {
-    text = line.dump() + "\n";
+    text = line.dump();
   } catch (const nlohmann::json::exception& e) {  // a name that is not UTF-8
     return absl::InvalidArgumentError(absl::StrCat("metrics at step ", step, ": ", e.what()));
   }
   const std::string record = TfRecord(event.SerializeAsString());
 
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = Append(jsonl_.get(), jsonl_path_, text); !s.ok()) return s;
+  if (absl::Status s = Append(jsonl_.get(), jsonl_path_, text + "\n"); !s.ok()) return s;
+  history_.push_back(std::move(text));
   return Append(events_.get(), event_path_, record);
+}
+
+std::string MetricsWriter::HistoryJson(int64_t from) const {
+  absl::MutexLock lock(&mu_);
+  const int64_t size = static_cast<int64_t>(history_.size());
+  std::string json = absl::StrCat("{\"from\": ", from, ", \"next\": ", size, ", \"records\": [");
+  for (int64_t i = from; i < size; ++i) {
+    if (i > from) json += ",\n";
+    json += history_[i];
+  }
+  json += "]}\n";
+  return json;
 }
 
 }  // namespace hanabi::learner

@@ -5,7 +5,9 @@
 //     tensorboard.Event, proto/tensorboard_event.proto), so `tensorboard --logdir RUN_DIR` plots
 //     them; every Create starts a new one (".1", ".2", ... added if that name is taken).
 // Each Write is flushed to the OS before it returns, so a crash of the process loses nothing
-// written. Thread-safe.
+// written. The writer also keeps every metrics.jsonl record in memory, those of earlier runs in
+// the same run dir included, for the dashboard's history (about 60 KB per hour at the default
+// intervals). Thread-safe.
 #ifndef HANABI_SAD_LEARNER_METRICS_WRITER_H_
 #define HANABI_SAD_LEARNER_METRICS_WRITER_H_
 
@@ -25,9 +27,11 @@ namespace hanabi::learner {
 
 class MetricsWriter {
  public:
-  // Creates `run_dir` (and its parents) when missing, opens metrics.jsonl for appending and
-  // starts a new event file. Errors: INVALID_ARGUMENT for an empty run_dir; INTERNAL, naming the
-  // path, when the directory or a file cannot be created.
+  // Creates `run_dir` (and its parents) when missing, reads the records metrics.jsonl already
+  // holds (a line that is not a JSON object with "time" and "step", such as one torn by a crash,
+  // is skipped with a warning), opens it for appending (after a newline when a torn line ends
+  // it) and starts a new event file. Errors: INVALID_ARGUMENT for an empty run_dir; INTERNAL,
+  // naming the path, when the directory or a file cannot be created.
   static absl::StatusOr<std::unique_ptr<MetricsWriter>> Create(const std::string& run_dir);
 
   MetricsWriter(const MetricsWriter&) = delete;
@@ -39,6 +43,11 @@ class MetricsWriter {
   // one named "time" or "step"; INTERNAL, naming the file, when writing fails.
   absl::Status Write(int64_t step, const std::vector<std::pair<std::string, double>>& scalars);
 
+  // The records from index `from` on (0: the first of the file), as JSON:
+  //   {"from": from, "next": index after the last, "records": [metrics.jsonl objects]}
+  // A `from` past the end gives no records (and "next" the count).
+  std::string HistoryJson(int64_t from) const;
+
   const std::string& jsonl_path() const { return jsonl_path_; }
   const std::string& event_path() const { return event_path_; }
 
@@ -48,13 +57,16 @@ class MetricsWriter {
   };
   using File = std::unique_ptr<std::FILE, FileCloser>;
 
-  MetricsWriter(std::string jsonl_path, File jsonl, std::string event_path, File events);
+  MetricsWriter(std::string jsonl_path, File jsonl, std::string event_path, File events,
+                std::vector<std::string> history);
 
   const std::string jsonl_path_;
   const std::string event_path_;
-  absl::Mutex mu_;
+  mutable absl::Mutex mu_;
   File jsonl_ ABSL_GUARDED_BY(mu_);
   File events_ ABSL_GUARDED_BY(mu_);
+  // Every record, each a JSON object's text as in metrics.jsonl (without the newline).
+  std::vector<std::string> history_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace hanabi::learner

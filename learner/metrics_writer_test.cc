@@ -178,6 +178,53 @@ TEST_F(MetricsWriterTest, ReopeningAppendsToTheJsonLinesAndStartsANewEventFile) 
   }
 }
 
+TEST_F(MetricsWriterTest, HistoryHoldsEveryRecordOfTheRunDirFromAnIndexOn) {
+  {
+    auto first = MetricsWriter::Create(dir_);
+    ASSERT_TRUE(first.ok()) << first.status();
+    ASSERT_TRUE((*first)->Write(1, {{"loss", 1.0}}).ok());
+    ASSERT_TRUE((*first)->Write(2, {{"eval/mean_score", 3.5}}).ok());
+  }
+  auto writer = MetricsWriter::Create(dir_);  // a resumed run
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  ASSERT_TRUE((*writer)->Write(3, {{"loss", 0.5}}).ok());
+
+  const nlohmann::json all = nlohmann::json::parse((*writer)->HistoryJson(0));
+  EXPECT_EQ(all["from"], 0);
+  EXPECT_EQ(all["next"], 3);
+  ASSERT_EQ(all["records"].size(), 3u);
+  const std::vector<nlohmann::json> lines = ReadJsonLines((*writer)->jsonl_path());
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(all["records"][i], lines[i]) << i;
+  EXPECT_EQ(all["records"][1]["eval/mean_score"], 3.5);
+
+  const nlohmann::json rest = nlohmann::json::parse((*writer)->HistoryJson(2));
+  EXPECT_EQ(rest["next"], 3);
+  ASSERT_EQ(rest["records"].size(), 1u);
+  EXPECT_EQ(rest["records"][0]["step"], 3);
+  const nlohmann::json none = nlohmann::json::parse((*writer)->HistoryJson(7));
+  EXPECT_EQ(none["next"], 3);
+  EXPECT_TRUE(none["records"].empty());
+}
+
+TEST_F(MetricsWriterTest, SkipsLinesThatAreNotRecordsAndEndsATornLine) {
+  fs::create_directories(dir_);
+  // A good record, junk, an object without a step, and a record torn by a crash mid-write.
+  std::ofstream(dir_ + "/metrics.jsonl") << "{\"time\": 1, \"step\": 5, \"loss\": 2}\n"
+                                         << "not json\n{\"time\": 2}\n{\"time\": 3, \"st";
+  auto writer = MetricsWriter::Create(dir_);
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  ASSERT_TRUE((*writer)->Write(6, {{"loss", 1.0}}).ok());
+  const nlohmann::json history = nlohmann::json::parse((*writer)->HistoryJson(0));
+  ASSERT_EQ(history["records"].size(), 2u);
+  EXPECT_EQ(history["records"][0]["step"], 5);
+  EXPECT_EQ(history["records"][1]["step"], 6);
+  // The new record starts its own line: the file's last line parses.
+  const std::string text = ReadFile((*writer)->jsonl_path());
+  const std::vector<absl::string_view> file_lines = absl::StrSplit(text, '\n', absl::SkipEmpty());
+  ASSERT_EQ(file_lines.size(), 5u);
+  EXPECT_EQ(nlohmann::json::parse(file_lines.back())["step"], 6);
+}
+
 TEST_F(MetricsWriterTest, WritesNaNAsNullInJson) {
   auto writer = MetricsWriter::Create(dir_);
   ASSERT_TRUE(writer.ok()) << writer.status();
