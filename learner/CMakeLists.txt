@@ -1,7 +1,7 @@
 # The learner's status for monitoring (JSON and Prometheus text, served over HTTP) and its metrics
 # files (JSON lines and a TensorBoard event file). No LibTorch.
 add_project_library(hanabi_learner_status
-  SOURCES status_format.cc status_http.cc tfrecord.cc metrics_writer.cc
+  SOURCES status_format.cc status_http.cc dashboard_page.cc tfrecord.cc metrics_writer.cc
   DEPS hanabi_proto absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
        absl::strings absl::synchronization absl::time spdlog::spdlog nlohmann_json::nlohmann_json)
 # Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).

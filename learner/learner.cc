@@ -1,5 +1,7 @@
 #include "learner/learner.h"
 
+#include <functional>
+#include <optional>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -119,10 +121,15 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
   }
   if (!l.http_address().empty()) {
     LearnerServiceImpl* service = learner->service_.get();
-    auto http = StatusHttpServer::Create(l.http_address(), [service] { return service->Status(); });
+    std::function<std::string(int64_t)> history;
+    if (MetricsWriter* metrics = learner->metrics_.get(); metrics != nullptr) {
+      history = [metrics](int64_t from) { return metrics->HistoryJson(from); };
+    }
+    auto http = StatusHttpServer::Create(
+        l.http_address(), [service] { return service->Status(); }, std::move(history));
     if (!http.ok()) return http.status();
     learner->http_ = *std::move(http);
-    spdlog::info("status at http://{}:{}/status and /metrics",
+    spdlog::info("dashboard at http://{}:{}/ (and /status, /metrics)",
                  l.http_address().substr(0, l.http_address().rfind(':')), learner->http_->port());
   }
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
@@ -161,6 +168,9 @@ void Learner::WriteMetrics(const hanabi_sad::LearnerStatus& status) {
                          {"replay/size", static_cast<double>(status.replay_size())},
                          {"replay/insert_rate", status.replay_insert_rate()},
                          {"replay/sample_rate", status.replay_sample_rate()},
+                         {"replay/samples_per_insert", status.replay_samples_per_insert()},
+                         {"actors/steps_per_s", status.actor_steps_per_s()},
+                         {"train/data_lag_versions", status.data_lag_versions()},
                          {"weights/version", static_cast<double>(status.weights_version())}});
   if (!s.ok()) spdlog::warn("metrics: {}", std::string(s.message()));
 }
@@ -295,6 +305,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   const absl::Time started = absl::Now();
   const int64_t updates_at_start = trainer_->updates();
   absl::Duration waiting;
+  std::optional<double> recent_rate;  // updates/s over the latest log interval
   while (!stop && result.ok() &&
          (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
     const absl::Time wait_start = absl::Now();
@@ -317,9 +328,11 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       hanabi_sad::LearnerStatus status;
       const double elapsed = absl::ToDoubleSeconds(absl::Now() - started);
       const int64_t done = trainer_->updates() - updates_at_start;
+      // The rate over the latest log interval; since the start before the first.
+      const double rate = recent_rate.value_or(done / elapsed);
       status.set_updates(trainer_->updates());
-      status.set_updates_per_s(done / elapsed);
-      status.set_samples_per_s(done * config_.learner().batch_size() / elapsed);
+      status.set_updates_per_s(rate);
+      status.set_samples_per_s(rate * config_.learner().batch_size());
       status.set_loss(last.loss);
       status.set_mean_q(last.mean_q);
       status.set_grad_norm(last.grad_norm);
@@ -356,7 +369,11 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
           trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
           service_->version(), data_lag,
           100 * absl::ToDoubleSeconds(waiting) / absl::ToDoubleSeconds(absl::Now() - started));
-      WriteMetrics(service_->Status());
+      recent_rate = rate;
+      hanabi_sad::LearnerStatus status = service_->Status();
+      status.set_updates_per_s(rate);
+      status.set_samples_per_s(rate * config_.learner().batch_size());
+      WriteMetrics(status);
       logged_updates = trainer_->updates();
       logged_at = absl::Now();
       next_log = absl::Now() + log_every;

@@ -33,7 +33,8 @@ class Learner {
   ~Learner();
 
   int port() const { return port_; }
-  // The HTTP status port (GET /status, GET /metrics); 0 when learner.http_address is empty.
+  // The HTTP port (the dashboard, /status, /metrics, /history); 0 when learner.http_address is
+  // empty.
   int http_port() const { return http_ == nullptr ? 0 : http_->port(); }
   const Trainer& trainer() const { return *trainer_; }
 

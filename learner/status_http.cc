@@ -2,6 +2,9 @@
 
 #include <sys/socket.h>
 
+#include <fstream>
+#include <optional>
+#include <sstream>
 #include <thread>
 #include <utility>
 
@@ -14,6 +17,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "httplib.h"
+#include "learner/dashboard_page.h"
 #include "learner/status_format.h"
 #include "spdlog/spdlog.h"
 
@@ -25,6 +29,35 @@ constexpr int kWorkers = 2;
 // Bound how long a slow or idle client holds a worker, and so how long the destructor waits.
 constexpr time_t kIoTimeoutSeconds = 2;
 constexpr time_t kKeepAliveSeconds = 1;
+
+constexpr char kEndpoints[] =
+    "the learner serves GET / (dashboard), /status (JSON), /metrics (Prometheus text) and "
+    "/history (JSON)";
+
+// The file's bytes; nullopt when it cannot be read.
+std::optional<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  if (in.bad()) return std::nullopt;
+  return bytes.str();
+}
+
+// Serves one file of the charting library, or 404 naming the package that provides it.
+void ServeDygraphs(const std::string& name, const char* content_type, httplib::Response& response) {
+  const std::string path = absl::StrCat(kDygraphsDir, "/", name);
+  if (std::optional<std::string> bytes = ReadFile(path)) {
+    response.set_content(*std::move(bytes), content_type);
+    // The library changes only with the Debian package; a reloaded dashboard need not refetch.
+    response.set_header("Cache-Control", "max-age=3600");
+    return;
+  }
+  response.status = 404;
+  response.set_content(absl::StrCat("cannot read ", path,
+                                    ": install Debian's libjs-dygraphs (deploy/setup.sh does)\n"),
+                       "text/plain");
+}
 
 struct HostPort {
   std::string host;
@@ -56,7 +89,8 @@ absl::StatusOr<HostPort> ParseAddress(const std::string& address) {
 
 class StatusHttpServer::Serving {
  public:
-  explicit Serving(std::function<hanabi_sad::LearnerStatus()> status);
+  Serving(std::function<hanabi_sad::LearnerStatus()> status,
+          std::function<std::string(int64_t)> history);
   ~Serving();
 
   // Binds; false when it cannot. Then Start() serves on a new thread.
@@ -68,6 +102,7 @@ class StatusHttpServer::Serving {
   void Serve();  // the listening thread's body
 
   const std::function<hanabi_sad::LearnerStatus()> status_;
+  const std::function<std::string(int64_t)> history_;
   httplib::Server server_;
   int port_ = 0;
   absl::Mutex mu_;
@@ -75,8 +110,34 @@ class StatusHttpServer::Serving {
   std::thread thread_;
 };
 
-StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> status)
-    : status_(std::move(status)) {
+StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> status,
+                                   std::function<std::string(int64_t)> history)
+    : status_(std::move(status)), history_(std::move(history)) {
+  server_.Get("/", [](const httplib::Request&, httplib::Response& response) {
+    response.set_content(std::string(DashboardPage()), "text/html; charset=utf-8");
+  });
+  server_.Get("/history", [this](const httplib::Request& request, httplib::Response& response) {
+    if (!history_) {
+      response.status = 404;
+      response.set_content("no history: the learner was started without learner.run_dir\n",
+                           "text/plain");
+      return;
+    }
+    int64_t from = 0;
+    if (request.has_param("from") &&
+        (!absl::SimpleAtoi(request.get_param_value("from"), &from) || from < 0)) {
+      response.status = 400;
+      response.set_content("from must be a record index (a number >= 0)\n", "text/plain");
+      return;
+    }
+    response.set_content(history_(from), "application/json");
+  });
+  server_.Get("/dygraph.min.js", [](const httplib::Request&, httplib::Response& response) {
+    ServeDygraphs("dygraph.min.js", "text/javascript", response);
+  });
+  server_.Get("/dygraph.min.css", [](const httplib::Request&, httplib::Response& response) {
+    ServeDygraphs("dygraph.min.css", "text/css", response);
+  });
   server_.Get("/status", [this](const httplib::Request&, httplib::Response& response) {
     response.set_content(StatusJson(status_()), "application/json");
   });
@@ -84,10 +145,8 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
     response.set_content(PrometheusText(status_()), "text/plain; version=0.0.4");
   });
   server_.set_error_handler([](const httplib::Request&, httplib::Response& response) {
-    if (response.status != 404) return;
-    response.set_content(
-        "not found; the learner serves GET /status (JSON) and GET /metrics (Prometheus text)\n",
-        "text/plain");
+    if (response.status != 404 || !response.body.empty()) return;
+    response.set_content(absl::StrCat("not found; ", kEndpoints, "\n"), "text/plain");
   });
   // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
   // silently take half the requests; SO_REUSEADDR only allows a quick restart.
@@ -146,17 +205,18 @@ StatusHttpServer::~StatusHttpServer() = default;
 int StatusHttpServer::port() const { return serving_->port(); }
 
 absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
-    const std::string& address, std::function<hanabi_sad::LearnerStatus()> status) {
+    const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
+    std::function<std::string(int64_t from)> history) {
   absl::StatusOr<HostPort> parsed = ParseAddress(address);
   if (!parsed.ok()) return parsed.status();
-  auto serving = std::make_unique<Serving>(std::move(status));
+  auto serving = std::make_unique<Serving>(std::move(status), std::move(history));
   if (!serving->Bind(*parsed)) {
     return absl::UnavailableError(absl::StrCat("cannot bind the status HTTP server to ", address,
                                                " (in use, or not this machine's?)"));
   }
   serving->Start();
-  spdlog::info("status HTTP server listening on {}:{} (GET /status, GET /metrics)", parsed->host,
-               serving->port());
+  spdlog::info("status HTTP server listening on {}:{} (GET /, /status, /metrics, /history)",
+               parsed->host, serving->port());
   return std::unique_ptr<StatusHttpServer>(new StatusHttpServer(std::move(serving)));
 }
 

@@ -1,11 +1,18 @@
 // The learner's status over HTTP, for people, scripts and a Prometheus scrape:
-//   GET /status   application/json, StatusJson (learner/status_format.h)
-//   GET /metrics  text/plain; version=0.0.4, PrometheusText
+//   GET /                 the dashboard (learner/dashboard_page.h): live charts drawn from
+//                         /history and /status with dygraphs
+//   GET /status           application/json, StatusJson (learner/status_format.h)
+//   GET /metrics          text/plain; version=0.0.4, PrometheusText
+//   GET /history?from=N   application/json, the run's metrics from record N on
+//                         (MetricsWriter::HistoryJson); 404 when the learner keeps none
+//   GET /dygraph.min.js, /dygraph.min.css   the charting library, read from Debian's
+//                         libjs-dygraphs (kDygraphsDir); 404 naming the package when missing
 // and 404 for anything else. The listening thread and a small pool of cpp-httplib workers are
 // owned by the object; the destructor stops and joins them.
 #ifndef HANABI_SAD_LEARNER_STATUS_HTTP_H_
 #define HANABI_SAD_LEARNER_STATUS_HTTP_H_
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -15,16 +22,22 @@
 
 namespace hanabi::learner {
 
+// Where Debian's libjs-dygraphs installs the charting library (deploy/setup.sh installs it).
+inline constexpr char kDygraphsDir[] = "/usr/share/javascript/dygraphs";
+
 class StatusHttpServer {
  public:
   // Binds `address`, "host:port" ("[::1]:port" for IPv6; port 0 picks a free one), and starts
   // serving. `status` is called on a worker thread for each request, from several at once, so it
   // must be thread-safe (LearnerServiceImpl::Status() is), and what it refers to must outlive
   // the server.
+  // `history` (same rules) gives /history's body for a first record index; an empty function
+  // means no history (the learner has no run_dir).
   // Errors: INVALID_ARGUMENT when `address` is not host:port with a port in 0..65535;
   // UNAVAILABLE, naming the address, when it cannot be bound (in use, no such host).
   static absl::StatusOr<std::unique_ptr<StatusHttpServer>> Create(
-      const std::string& address, std::function<hanabi_sad::LearnerStatus()> status);
+      const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
+      std::function<std::string(int64_t from)> history);
 
   // Stops accepting, waits for the requests in flight (at most about a second for an idle
   // keep-alive connection) and joins the threads.

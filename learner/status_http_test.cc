@@ -1,14 +1,18 @@
 // StatusHttpServer on 127.0.0.1 with a port picked at run time, queried with httplib's client.
 #include "learner/status_http.h"
 
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "httplib.h"
+#include "learner/dashboard_page.h"
 #include "learner/status_format.h"
 #include "nlohmann/json.hpp"
 
@@ -23,7 +27,9 @@ class StatusHttpServerTest : public ::testing::Test {
     status_.set_updates(7);
     status_.set_loss(0.25);
     status_.add_actors()->set_actor_id("a0");
-    auto server = StatusHttpServer::Create("127.0.0.1:0", [this] { return status_; });
+    auto server = StatusHttpServer::Create(
+        "127.0.0.1:0", [this] { return status_; },
+        [](int64_t from) { return absl::StrCat("{\"from\": ", from, "}"); });
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = *std::move(server);
     ASSERT_GT(server_->port(), 0);
@@ -63,8 +69,67 @@ TEST_F(StatusHttpServerTest, ServesTheMetricsAsPrometheusText) {
   EXPECT_THAT(result->body, HasSubstr("\nhanabi_learner_updates 7\n"));
 }
 
+TEST_F(StatusHttpServerTest, ServesTheDashboardAtTheRoot) {
+  httplib::Result result = Get("/");
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->status, 200);
+  EXPECT_EQ(result->get_header_value("Content-Type"), "text/html; charset=utf-8");
+  EXPECT_EQ(result->body, DashboardPage());
+  EXPECT_THAT(result->body, HasSubstr("<script src=\"/dygraph.min.js\"></script>"));
+  EXPECT_THAT(result->body, HasSubstr("fetch(\"/history?from=\""));
+}
+
+TEST_F(StatusHttpServerTest, ServesTheHistoryFromTheIndexAsked) {
+  httplib::Result all = Get("/history");
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->status, 200);
+  EXPECT_EQ(all->get_header_value("Content-Type"), "application/json");
+  EXPECT_EQ(all->body, "{\"from\": 0}");
+  httplib::Result rest = Get("/history?from=12");
+  ASSERT_TRUE(rest);
+  EXPECT_EQ(rest->body, "{\"from\": 12}");
+  for (const char* bad : {"/history?from=-1", "/history?from=x", "/history?from="}) {
+    httplib::Result result = Get(bad);
+    ASSERT_TRUE(result);
+    EXPECT_EQ(result->status, 400) << bad;
+    EXPECT_THAT(result->body, HasSubstr("record index")) << bad;
+  }
+}
+
+TEST(StatusHttpServerHistoryTest, AnswersHistoryWith404WithoutARunDir) {
+  auto server = StatusHttpServer::Create(
+      "127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); }, nullptr);
+  ASSERT_TRUE(server.ok()) << server.status();
+  httplib::Client client("127.0.0.1", (*server)->port());
+  httplib::Result result = client.Get("/history");
+  ASSERT_TRUE(result) << httplib::to_string(result.error());
+  EXPECT_EQ(result->status, 404);
+  EXPECT_THAT(result->body, HasSubstr("learner.run_dir"));
+}
+
+TEST_F(StatusHttpServerTest, ServesTheChartingLibraryFromDebiansPackage) {
+  for (const auto& [name, type] :
+       {std::pair<std::string, std::string>{"dygraph.min.js", "text/javascript"},
+        {"dygraph.min.css", "text/css"}}) {
+    httplib::Result result = Get("/" + name);
+    ASSERT_TRUE(result);
+    const std::string path = absl::StrCat(kDygraphsDir, "/", name);
+    std::ifstream in(path, std::ios::binary);
+    if (in) {  // deploy/setup.sh installs libjs-dygraphs
+      std::ostringstream bytes;
+      bytes << in.rdbuf();
+      EXPECT_EQ(result->status, 200) << name;
+      EXPECT_EQ(result->get_header_value("Content-Type"), type) << name;
+      EXPECT_EQ(result->body, bytes.str()) << name;
+    } else {
+      EXPECT_EQ(result->status, 404) << name;
+      EXPECT_THAT(result->body, HasSubstr("libjs-dygraphs")) << name;
+    }
+  }
+}
+
 TEST_F(StatusHttpServerTest, AnswersOtherPathsWith404NamingTheEndpoints) {
-  for (const char* path : {"/", "/status/x", "/metricsz", "/favicon.ico"}) {
+  for (const char* path : {"/index.html", "/status/x", "/metricsz", "/favicon.ico"}) {
     httplib::Result result = Get(path);
     ASSERT_TRUE(result);
     EXPECT_EQ(result->status, 404) << path;
@@ -75,7 +140,8 @@ TEST_F(StatusHttpServerTest, AnswersOtherPathsWith404NamingTheEndpoints) {
 
 TEST_F(StatusHttpServerTest, RefusesAPortInUseNamingTheAddress) {
   const std::string address = absl::StrCat("127.0.0.1:", server_->port());
-  auto second = StatusHttpServer::Create(address, [] { return hanabi_sad::LearnerStatus(); });
+  auto second = StatusHttpServer::Create(
+      address, [] { return hanabi_sad::LearnerStatus(); }, nullptr);
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable) << second.status();
   EXPECT_THAT(second.status().message(), HasSubstr(address));
@@ -85,7 +151,8 @@ TEST(StatusHttpServerAddressTest, RefusesAnAddressThatIsNotHostPort) {
   for (const char* address :
        {"", "127.0.0.1", "127.0.0.1:", ":8080", "127.0.0.1:http", "127.0.0.1:65536", "127.0.0.1:-1",
         "127.0.0.1: 80", "::1:80", "[::1]", "[]:80"}) {
-    auto server = StatusHttpServer::Create(address, [] { return hanabi_sad::LearnerStatus(); });
+    auto server = StatusHttpServer::Create(
+        address, [] { return hanabi_sad::LearnerStatus(); }, nullptr);
     ASSERT_FALSE(server.ok()) << address;
     EXPECT_EQ(server.status().code(), absl::StatusCode::kInvalidArgument)
         << address << ": " << server.status();
@@ -95,7 +162,8 @@ TEST(StatusHttpServerAddressTest, RefusesAnAddressThatIsNotHostPort) {
 TEST(StatusHttpServerAddressTest, RefusesAnAddressNotOfThisMachine) {
   // 192.0.2.0/24 is reserved for documentation (RFC 5737): numeric, so no name lookup, and no
   // machine's own address.
-  auto server = StatusHttpServer::Create("192.0.2.1:0", [] { return hanabi_sad::LearnerStatus(); });
+  auto server = StatusHttpServer::Create(
+      "192.0.2.1:0", [] { return hanabi_sad::LearnerStatus(); }, nullptr);
   ASSERT_FALSE(server.ok());
   EXPECT_EQ(server.status().code(), absl::StatusCode::kUnavailable) << server.status();
   EXPECT_THAT(server.status().message(), HasSubstr("192.0.2.1:0"));
@@ -104,14 +172,15 @@ TEST(StatusHttpServerAddressTest, RefusesAnAddressNotOfThisMachine) {
 TEST(StatusHttpServerLifeTest, StopsWhenDestroyedRightAfterCreate) {
   // The destructor must not wait forever when the accept loop has not started yet.
   for (int i = 0; i < 20; ++i) {
-    auto server =
-        StatusHttpServer::Create("127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); });
+    auto server = StatusHttpServer::Create(
+        "127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); }, nullptr);
     ASSERT_TRUE(server.ok()) << server.status();
   }
 }
 
 TEST(StatusHttpServerLifeTest, StopsWithAKeepAliveConnectionStillOpen) {
-  auto server = StatusHttpServer::Create("127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); });
+  auto server = StatusHttpServer::Create(
+      "127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); }, nullptr);
   ASSERT_TRUE(server.ok()) << server.status();
   httplib::Client client("127.0.0.1", (*server)->port());
   client.set_keep_alive(true);
