@@ -3,8 +3,9 @@
 # a replay_server, a learner and one or more actors. Builds first (deploy/setup.sh). Logs,
 # metrics (metrics.jsonl, TensorBoard event files), checkpoints and the replay's checkpoint go
 # under the run directory; starting again with the same run directory resumes. Prints the
-# status URL and a progress line; Ctrl-C stops every process cleanly (actors send what they
-# hold, the learner and the replay server write their checkpoints).
+# dashboard's URL (live charts, served by the learner) and a progress line; Ctrl-C stops every
+# process cleanly (actors send what they hold, the learner and the replay server write their
+# checkpoints). deploy/plot.sh RUN_DIR draws the curves of a run into a PNG.
 #
 #   deploy/local.sh [--config FILE] [--paper] [--run_dir DIR] [--actors N] [--set k=v,...]
 #
@@ -16,6 +17,8 @@
 #   --set k=v,...   overrides of the config for the learner and replay server (the actors
 #                   get the learner's config)
 #   -h, --help      print this and exit
+#
+# Environment: SKIP_SETUP=1 skips deploy/setup.sh; BUILD_DIR (default build/) as for setup.sh.
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${BUILD_DIR:-$repo/build}
@@ -45,7 +48,7 @@ done
 [[ $actors =~ ^[1-9][0-9]*$ ]] || { echo "local.sh: --actors must be a positive number" >&2; exit 2; }
 run_dir=${run_dir:-$repo/runs/$(basename "$config" .textproto)}
 
-"$repo/deploy/setup.sh"
+[[ ${SKIP_SETUP:-0} == 1 ]] || "$repo/deploy/setup.sh"
 
 mkdir -p "$run_dir/logs"
 run_dir=$(cd "$run_dir" && pwd)
@@ -88,8 +91,8 @@ for ((i = 0; i < actors; i++)); do
 done
 
 echo "local.sh: training $(basename "$config") in $run_dir"
-echo "local.sh: status  http://127.0.0.1:$http_port/status   metrics http://127.0.0.1:$http_port/metrics"
-echo "local.sh: curves  tensorboard --logdir $run_dir"
+echo "local.sh: dashboard http://127.0.0.1:$http_port/   (status /status, Prometheus /metrics)"
+echo "local.sh: curves  deploy/plot.sh $run_dir   (a PNG; or tensorboard --logdir $run_dir)"
 echo "local.sh: logs    $run_dir/logs/   (Ctrl-C stops)"
 while true; do
   sleep 30 &

@@ -19,6 +19,9 @@ build_type=${BUILD_TYPE:-Release}
 # Everything comes from Debian 12's archive. libopenblas0-pthread matters: without it Debian's
 # LibTorch falls back to the reference BLAS and the paper's LSTM runs about ten times slower.
 # docker-compose (v1.29) is for the test that checks deploy/docker/docker-compose.yml.
+# libjs-dygraphs is the dashboard's charting library (the learner serves it from
+# /usr/share/javascript/dygraphs); gnuplot-nox, jq and fonts-dejavu-core are deploy/plot.sh's;
+# chromium is the browser of the dashboard's test.
 packages=(
   g++ make cmake ninja-build ccache pkg-config
   libabsl-dev
@@ -29,6 +32,7 @@ packages=(
   nlohmann-json3-dev zlib1g-dev
   libcpp-httplib-dev
   docker-compose
+  libjs-dygraphs gnuplot-nox jq fonts-dejavu-core chromium
 )
 
 missing=()

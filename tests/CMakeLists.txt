@@ -35,6 +35,12 @@ add_test(NAME deploy_files_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_files_test.sh" "${PROJECT_SOURCE_DIR}")
 set_tests_properties(deploy_files_test PROPERTIES LABELS unit TIMEOUT 120 SKIP_RETURN_CODE 77)
 
+# The dashboard in headless Chromium and deploy/plot.sh, on a small run of deploy/local.sh.
+add_test(NAME dashboard_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/dashboard_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(dashboard_test PROPERTIES LABELS integration TIMEOUT 300)
+
 add_project_test(system_test
   SOURCES integration/system_test.cc
   DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib

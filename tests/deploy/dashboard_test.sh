@@ -1,0 +1,128 @@
+#!/usr/bin/env bash
+# The dashboard in a real browser, and the picture of a run: starts deploy/local.sh on a small
+# game (Hanabi-Very-Small, a 32-unit network, evaluations every 20 updates) with the built
+# binaries, reads the dashboard's URL from its output, waits until the learner's /history holds
+# evaluations, training figures and actor steps, then loads the page in headless Chromium and
+# checks the DOM: every chart has drawn (data-drawn="true") from points (data-points > 0) and
+# the page shows no error. Then deploy/plot.sh turns the run directory into a PNG and an SVG,
+# and SIGTERM stops local.sh cleanly (SIGINT, Ctrl-C's signal, is ignored by a background job
+# of a script, so the test cannot send it; local.sh traps both alike).
+#
+#   tests/deploy/dashboard_test.sh REPO BUILD_DIR [SCREENSHOT.png]
+#
+# SCREENSHOT.png, when given, keeps Chromium's screenshot of the page (the README's picture).
+# Needs chromium (deploy/setup.sh installs it).
+set -euo pipefail
+repo=${1:?usage: dashboard_test.sh REPO BUILD_DIR [SCREENSHOT.png]}
+build_dir=${2:?usage: dashboard_test.sh REPO BUILD_DIR [SCREENSHOT.png]}
+screenshot=${3:-}
+browser=$(command -v chromium || command -v chromium-browser || true)
+[[ -n $browser ]] || { echo "FAIL: no chromium on PATH (deploy/setup.sh installs it)" >&2; exit 1; }
+
+tmp=$(mktemp -d)
+local_pid=
+cleanup() {
+  if [[ -n $local_pid ]] && kill -0 "$local_pid" 2>/dev/null; then
+    kill -TERM "$local_pid" 2>/dev/null || true
+    wait "$local_pid" 2>/dev/null || true
+  fi
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+fail() {
+  echo "FAIL: $*" >&2
+  for log in "$tmp"/run/logs/*.log "$tmp/local.out"; do
+    [[ -f $log ]] && { echo "--- $log (tail)" >&2; tail -5 "$log" >&2; }
+  done
+  exit 1
+}
+
+# GET PATH from the learner's HTTP port with bash's /dev/tcp (no curl on a minimal machine):
+# prints the body.
+http_get() {
+  local port=$1 path=$2 response
+  exec 3<>"/dev/tcp/127.0.0.1/$port" || return 1
+  printf 'GET %s HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n' "$path" >&3
+  response=$(cat <&3)
+  exec 3<&-
+  printf '%s' "${response#*$'\r\n\r\n'}"
+}
+
+small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=2000"
+small+=",replay.min_size_to_sample=100,learner.batch_size=16,learner.eval_interval=20"
+small+=",learner.eval_games=20,learner.log_interval_s=1,learner.checkpoint_interval=100"
+small+=",actor.games_per_thread=16,actor.log_interval_s=2"
+SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$tmp/run" --set "$small" \
+  >"$tmp/local.out" 2>&1 &
+local_pid=$!
+
+url=
+for _ in $(seq 1 600); do
+  url=$(sed -n 's|^local.sh: dashboard \(http://127\.0\.0\.1:[0-9]*/\).*|\1|p' "$tmp/local.out")
+  [[ -n $url ]] && break
+  kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited before printing the dashboard URL"
+  sleep 0.1
+done
+[[ -n $url ]] || fail "local.sh printed no dashboard URL within 60 s"
+port=${url##*:}
+port=${port%/}
+echo "dashboard at $url"
+
+# The history must hold what every chart draws before the browser looks.
+needed=(eval/mean_score train/loss train/updates_per_s actors/steps_per_s replay/size
+        replay/samples_per_insert)
+ready=0
+for _ in $(seq 1 240); do
+  history=$(http_get "$port" /history || true)
+  ready=1
+  for key in "${needed[@]}"; do
+    [[ $history == *"\"$key\":"* ]] || { ready=0; break; }
+  done
+  # actor steps are reported from the actor's second weights poll on; wait for a non-zero one.
+  [[ $history =~ \"actors/steps_per_s\":[1-9] ]] || ready=0
+  ((ready)) && break
+  kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited while training"
+  sleep 0.5
+done
+((ready)) || fail "the learner's /history lacks some of ${needed[*]} after 120 s"
+
+# Chromium as root needs --no-sandbox; virtual time lets the page's fetches and drawing run
+# before the DOM is dumped.
+chromium_flags=(--headless=new --no-sandbox --disable-gpu --disable-dev-shm-usage
+                --no-first-run --user-data-dir="$tmp/profile" --virtual-time-budget=15000
+                --window-size=1400,1000)
+timeout 120 "$browser" "${chromium_flags[@]}" --dump-dom "$url" >"$tmp/dom.html" 2>"$tmp/chromium.err" ||
+  fail "chromium --dump-dom failed: $(tail -3 "$tmp/chromium.err")"
+for name in score loss updates steps replay spi; do
+  element=$(grep -o "<div[^>]*id=\"chart-$name\"[^>]*>" "$tmp/dom.html" || true)
+  [[ -n $element ]] || fail "the page has no chart-$name"
+  [[ $element == *'data-drawn="true"'* ]] || fail "chart-$name did not draw: $element"
+  points=$(sed -n 's/.*data-points="\([0-9]*\)".*/\1/p' <<<"$element")
+  ((points > 0)) || fail "chart-$name holds no points: $element"
+  echo "chart-$name: $points points"
+done
+grep -q '<canvas' "$tmp/dom.html" || fail "no canvas in the page: dygraphs drew nothing"
+error=$(sed -n 's|.*<div id="error">\([^<]*\)</div>.*|\1|p' "$tmp/dom.html")
+[[ -z $error ]] || fail "the page shows an error: $error"
+grep -q 'score: ' "$tmp/dom.html" || fail "the summary shows no evaluation score"
+if [[ -n $screenshot ]]; then
+  timeout 120 "$browser" "${chromium_flags[@]}" --screenshot="$screenshot" "$url" \
+    2>>"$tmp/chromium.err" || fail "chromium --screenshot failed"
+  echo "screenshot in $screenshot"
+fi
+
+# The picture of the run.
+"$repo/deploy/plot.sh" "$tmp/run" --out "$tmp/curves.png" || fail "deploy/plot.sh failed"
+[[ $(head -c 8 "$tmp/curves.png" | od -An -tx1 | tr -d ' \n') == 89504e470d0a1a0a ]] ||
+  fail "deploy/plot.sh wrote no PNG"
+"$repo/deploy/plot.sh" "$tmp/run" --x updates --out "$tmp/curves.svg" || fail "plot.sh --x updates failed"
+grep -q '<svg' "$tmp/curves.svg" || fail "deploy/plot.sh wrote no SVG"
+
+# local.sh stops every service and exits 0.
+kill -TERM "$local_pid"
+rc=0
+wait "$local_pid" || rc=$?
+local_pid=
+((rc == 0)) || fail "local.sh exited $rc on SIGTERM"
+grep -q "local.sh: stopped" "$tmp/local.out" || fail "local.sh did not say it stopped"
+echo "PASS"
