@@ -10,8 +10,8 @@
 #   --config FILE          run config (default: deploy/configs/sad_2p.textproto)
 #   --listen HOST:PORT     gRPC address actors fetch weights from (learner.listen_address,
 #                          default 127.0.0.1:7200); 0.0.0.0:7200 accepts other machines
-#   --http HOST:PORT       HTTP /status and /metrics (learner.http_address, default
-#                          127.0.0.1:7280)
+#   --http HOST:PORT       HTTP: the dashboard at /, /status, /metrics and /history
+#                          (learner.http_address, default 127.0.0.1:7280)
 #   --replay HOST:PORT     the replay server (learner.replay_address; default: the config's
 #                          replay.listen_address)
 #   --run_dir DIR          metrics and TensorBoard files (learner.run_dir); checkpoints go to

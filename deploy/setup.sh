@@ -7,6 +7,7 @@
 #   BUILD_TYPE=Debug deploy/setup.sh # another CMake build type
 #   BUILD_DIR=/path deploy/setup.sh  # another build directory (default: build/)
 #   SKIP_BUILD=1 deploy/setup.sh     # install the packages only (deploy/docker/Dockerfile)
+#   SKIP_TEST_PACKAGES=1 deploy/setup.sh  # without the packages only tests use (the image)
 #
 # Extra CMake arguments can be passed in CMAKE_ARGS, e.g. a CUDA LibTorch:
 #   CMAKE_ARGS="-DCMAKE_PREFIX_PATH=$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')"
@@ -18,10 +19,8 @@ build_type=${BUILD_TYPE:-Release}
 
 # Everything comes from Debian 12's archive. libopenblas0-pthread matters: without it Debian's
 # LibTorch falls back to the reference BLAS and the paper's LSTM runs about ten times slower.
-# docker-compose (v1.29) is for the test that checks deploy/docker/docker-compose.yml.
 # libjs-dygraphs is the dashboard's charting library (the learner serves it from
-# /usr/share/javascript/dygraphs); gnuplot-nox, jq and fonts-dejavu-core are deploy/plot.sh's;
-# chromium is the browser of the dashboard's test.
+# /usr/share/javascript/dygraphs); gnuplot-nox, jq and fonts-dejavu-core are deploy/plot.sh's.
 packages=(
   g++ make cmake ninja-build ccache pkg-config
   libabsl-dev
@@ -31,9 +30,13 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev zlib1g-dev
   libcpp-httplib-dev
-  docker-compose
-  libjs-dygraphs gnuplot-nox jq fonts-dejavu-core chromium
+  libjs-dygraphs gnuplot-nox jq fonts-dejavu-core
 )
+# Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml and
+# chromium loads the dashboard.
+if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
+  packages+=(docker-compose chromium)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -12,7 +12,7 @@ WORKDIR /opt/hanabi-sad
 
 # The packages first, in their own layer, so a source change only rebuilds the code.
 COPY deploy/setup.sh deploy/setup.sh
-RUN SKIP_BUILD=1 deploy/setup.sh && rm -rf /var/lib/apt/lists/*
+RUN SKIP_BUILD=1 SKIP_TEST_PACKAGES=1 deploy/setup.sh && rm -rf /var/lib/apt/lists/*
 
 COPY . .
 # ccache has nothing to reuse in a one-off build; keep its cache out of the image.
@@ -26,6 +26,6 @@ RUN useradd --system --no-create-home --shell /usr/sbin/nologin hanabi \
 USER hanabi
 ENV SKIP_SETUP=1
 
-# Replay server, learner gRPC, learner HTTP (/status, /metrics).
+# Replay server, learner gRPC, learner HTTP (the dashboard at /, /status, /metrics).
 EXPOSE 7100 7200 7280
 CMD ["deploy/run_replay_server.sh", "--help"]

@@ -3,7 +3,8 @@
 #
 #   docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
 #   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
-#   curl localhost:7280/status                    # the learner's HTTP endpoints
+#   curl localhost:7280/status                    # the learner's HTTP endpoints; the
+#                                                 # dashboard: http://localhost:7280/
 #   docker-compose -f deploy/docker/docker-compose.yml up -d --scale actor=8   # more actors
 #   docker-compose -f deploy/docker/docker-compose.yml stop   # SIGTERM: final checkpoints
 #
