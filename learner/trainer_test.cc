@@ -67,13 +67,22 @@ TEST(TrainingBatchTest, UnpacksEpisodesIntoPaddedTensors) {
   for (int64_t i = 0; i < shape.observation_size; ++i) {
     ASSERT_EQ(got[i].item<float>(), expected[i]) << i;
   }
+  int padded = 0;
   for (int b = 0; b < 3; ++b) {
     const int64_t len = r.episodes[b].num_steps();
     EXPECT_EQ(batch->lengths[b].item<int64_t>(), len);
     if (len < t_max) {
+      ++padded;
       EXPECT_EQ(batch->rewards[len][b].item<float>(), 0.0f) << "padding";
+      // The tensors start uninitialized: the padding must be written as zeros.
+      const auto after = torch::indexing::Slice(len, torch::indexing::None);
+      EXPECT_EQ(batch->obs.index({after, b}).abs().sum().item<float>(), 0.0f) << "padding";
+      EXPECT_EQ(batch->legal.index({after, b}).abs().sum().item<float>(), 0.0f) << "padding";
     }
+    // Every step of the episode has at least one legal action.
+    EXPECT_GT(batch->legal.index({torch::indexing::Slice(0, len), b}).sum().item<float>(), 0.0f);
   }
+  EXPECT_GT(padded, 0) << "the recorded episodes should differ in length";
   // Importance weights: (N P)^-0.6 normalised by the largest (the smallest probability).
   EXPECT_FLOAT_EQ(batch->weights[2].item<float>(), 1.0f);
   EXPECT_NEAR(batch->weights[0].item<float>(), std::pow((1 / 2.0) / (1 / 4.0), -0.6), 1e-6);

@@ -35,8 +35,10 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
   const int64_t P = shape.seats_per_sequence, O = shape.observation_size, A = shape.num_actions;
   const int64_t W = shape.packed_words, H = shape.aux_slots;
   TrainingBatch batch;
-  batch.obs = torch::zeros({t_max, B, P, O});
-  batch.legal = torch::zeros({t_max, B, P, A});
+  // The two large tensors are written whole below (every step of an episode, zeros after its
+  // end), so they start uninitialized: zeroing them first was a quarter of the unpacking time.
+  batch.obs = torch::empty({t_max, B, P, O});
+  batch.legal = torch::empty({t_max, B, P, A});
   batch.actions = torch::zeros({t_max, B, P}, torch::kInt64);
   batch.rewards = torch::zeros({t_max, B});
   batch.lengths = torch::zeros({B}, torch::kInt64);
@@ -70,6 +72,11 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
         actions[row] = acts[in];
         for (int64_t h = 0; h < H; ++h) aux[row * H + h] = aux_in[in * H + h];
       }
+    }
+    for (int64_t t = T; t < t_max; ++t) {  // padding after the episode's end
+      const int64_t row = (t * B + b) * P;
+      std::fill(obs + row * O, obs + (row + P) * O, 0.0f);
+      std::fill(legal + row * A, legal + (row + P) * A, 0.0f);
     }
   }
   return batch;
