@@ -1,5 +1,7 @@
 #include "learner/learner.h"
 
+#include <time.h>
+
 #include <functional>
 #include <optional>
 #include <thread>
@@ -15,6 +17,13 @@
 
 namespace hanabi::learner {
 namespace {
+
+// CPU seconds used so far by the calling thread (CLOCK_THREAD_CPUTIME_ID) or the process.
+double CpuSeconds(clockid_t clock) {
+  timespec t{};
+  clock_gettime(clock, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 constexpr int64_t kWeightsChunkBytes = 4 << 20;
 
@@ -225,7 +234,12 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   BlockingQueue<hanabi_sad::SampleEpisodesResponse> batches(4);
   BlockingQueue<PriorityUpdate> updates(16);
   SampleStream stream;
-  std::thread sampler([&] { stream.Run(stub.get(), config_.learner().batch_size(), &batches); });
+  // Each pipeline thread's CPU time, set as it ends (read after the joins).
+  double sampler_cpu = 0, unpacker_cpu = 0, updater_cpu = 0;
+  std::thread sampler([&] {
+    stream.Run(stub.get(), config_.learner().batch_size(), &batches);
+    sampler_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+  });
   // The updater thread also polls the replay's rates for the status, every few seconds, so the
   // training thread never waits on that call.
   std::atomic<double> insert_rate{0}, sample_rate{0}, samples_per_insert{0}, insert_wait{0},
@@ -257,6 +271,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
         next_replay_stats = absl::Now() + absl::Seconds(5);
       }
     }
+    updater_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
   });
 
   // Unpacking into float tensors runs ahead of the training step on its own thread.
@@ -291,6 +306,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       if (!prepared.Push({*std::move(batch), response->replay_size(), mean_version})) break;
     }
     prepared.Close();
+    unpacker_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
   });
 
   absl::Status result = absl::OkStatus();
@@ -303,6 +319,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   double data_lag = 0;
   const int64_t max_updates = config_.learner().max_updates();
   const absl::Time started = absl::Now();
+  const double cpu_at_start = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
   const int64_t updates_at_start = trainer_->updates();
   absl::Duration waiting;
   std::optional<double> recent_rate;  // updates/s over the latest log interval
@@ -382,6 +399,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   timing_.total_s = absl::ToDoubleSeconds(absl::Now() - started);
   timing_.waiting_for_data_s = absl::ToDoubleSeconds(waiting);
   timing_.updates = trainer_->updates() - updates_at_start;
+  timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - cpu_at_start;
   stream.Cancel();
   batches.Close();
   prepared.Close();
@@ -389,6 +407,9 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   batcher.join();
   updates.Close();
   updater.join();
+  timing_.sampler_cpu_s = sampler_cpu;
+  timing_.unpacker_cpu_s = unpacker_cpu;
+  timing_.updater_cpu_s = updater_cpu;
   if (result.ok()) result = Checkpoint();  // nothing learned is lost on shutdown
   spdlog::info("learner stopped after {} updates", trainer_->updates());
   return result;

@@ -43,6 +43,14 @@ class Learner {
     double total_s = 0;
     double waiting_for_data_s = 0;  // blocked on the sampled-batch queue
     int64_t updates = 0;
+    // CPU seconds: the whole process during the training loop, and each pipeline thread over
+    // its life (the sampler receives and parses batches, the unpacker makes tensors of them,
+    // the updater sends priorities). The rest is the training step's (LibTorch's threads),
+    // gRPC's own threads' and the evaluator's.
+    double process_cpu_s = 0;
+    double sampler_cpu_s = 0;
+    double unpacker_cpu_s = 0;
+    double updater_cpu_s = 0;
   };
   Timing timing() const { return timing_; }
   LearnerServiceImpl& service() { return *service_; }

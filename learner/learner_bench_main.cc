@@ -1,8 +1,13 @@
 // learner_bench: learner updates/s against a real replay_server on loopback, next to the same
-// training step on a preloaded batch (the compute ceiling), and the share of the training
-// thread's time spent waiting for data. Prints JSON.
+// training step on a preloaded batch (the compute ceiling), the share of the training
+// thread's time spent waiting for data, and where the CPU goes: per update, the process's CPU
+// time and that of each pipeline thread (sampler, unpacker, updater). Ceiling and pipeline
+// phases alternate (--rounds). Prints JSON: each round's figures on stderr as they come, the
+// means on stdout.
 #include <signal.h>
+#include <time.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +20,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
 #include "common/episode_recorder.h"
 #include "common/run_config.h"
@@ -31,17 +37,93 @@ ABSL_FLAG(std::string, server, "",
 ABSL_FLAG(int, paper_updates, 4, "Updates measured with the paper's network.");
 ABSL_FLAG(int, small_updates, 100, "Updates measured with the small CPU profile.");
 ABSL_FLAG(int, episodes, 1024, "Episodes inserted before training.");
+ABSL_FLAG(int, rounds, 2, "Ceiling-then-pipeline rounds per profile.");
 
 namespace {
 
-struct Result {
-  double pipeline_updates_per_s = 0;
+double ProcessCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// One ceiling phase and one pipeline phase.
+struct Round {
   double ceiling_updates_per_s = 0;
+  double ceiling_cpu_ms = 0;  // process CPU per update
+  double pipeline_updates_per_s = 0;
   double waiting_fraction = 0;
+  hanabi::learner::Learner::Timing timing;
 };
 
-absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std::string>& profile,
-                               int updates, int episodes) {
+std::string RoundJson(const Round& r) {
+  const double n = static_cast<double>(std::max<int64_t>(1, r.timing.updates));
+  return absl::StrFormat(
+      "{\"ceiling_updates_per_s\": %.3f, \"updates_per_s\": %.3f, \"waiting_for_data\": %.3f, "
+      "\"cpu_ms_per_update\": {\"ceiling_process\": %.1f, \"process\": %.1f, \"sampler\": %.1f, "
+      "\"unpacker\": %.1f, \"updater\": %.1f}}",
+      r.ceiling_updates_per_s, r.pipeline_updates_per_s, r.waiting_fraction, r.ceiling_cpu_ms,
+      1e3 * r.timing.process_cpu_s / n, 1e3 * r.timing.sampler_cpu_s / n,
+      1e3 * r.timing.unpacker_cpu_s / n, 1e3 * r.timing.updater_cpu_s / n);
+}
+
+// The ceiling: the training step alone, `updates` times on one preloaded batch.
+absl::Status MeasureCeiling(const hanabi_sad::RunConfig& config,
+                            hanabi_sad::ReplayService::Stub& stub, int updates, Round* round) {
+  grpc::ClientContext context;
+  hanabi_sad::SampleEpisodesRequest request;
+  request.set_batch_size(config.learner().batch_size());
+  request.set_max_batches(1);
+  auto reader = stub.SampleEpisodes(&context, request);
+  hanabi_sad::SampleEpisodesResponse response;
+  reader->Read(&response);
+  hanabi_sad::SampleEpisodesResponse rest;
+  while (reader->Read(&rest)) {
+  }
+  (void)reader->Finish();
+  std::vector<const hanabi_sad::Episode*> episodes;
+  std::vector<uint64_t> keys;
+  std::vector<double> probabilities;
+  for (const auto& s : response.episodes()) {
+    episodes.push_back(&s.episode());
+    keys.push_back(s.key());
+    probabilities.push_back(s.probability());
+  }
+  auto game_env = *hanabi::CreateEnvironment(config.game(), 1);
+  auto batch =
+      hanabi::learner::MakeTrainingBatch(*game_env, *hanabi::SequenceShapeOf(config), episodes,
+                                         keys, probabilities, response.replay_size(), 0.6);
+  if (!batch.ok()) return batch.status();
+  auto trainer = hanabi::learner::Trainer::Create(config);
+  if (!trainer.ok()) return trainer.status();
+  (void)(*trainer)->Step(*batch);  // warm-up
+  const absl::Time start = absl::Now();
+  const double cpu = ProcessCpuSeconds();
+  for (int i = 0; i < updates; ++i) {
+    if (auto s = (*trainer)->Step(*batch); !s.ok()) return s.status();
+  }
+  round->ceiling_cpu_ms = 1e3 * (ProcessCpuSeconds() - cpu) / updates;
+  round->ceiling_updates_per_s = updates / absl::ToDoubleSeconds(absl::Now() - start);
+  return absl::OkStatus();
+}
+
+// The learner as it runs: sampling from the replay server, unpacking, training, priorities.
+absl::Status MeasurePipeline(const hanabi_sad::RunConfig& config, Round* round) {
+  auto learner = hanabi::learner::Learner::Create(config);
+  if (!learner.ok()) return learner.status();
+  std::atomic<bool> stop{false};
+  if (auto s = (*learner)->Run(stop); !s.ok()) return s;
+  round->timing = (*learner)->timing();
+  round->pipeline_updates_per_s = round->timing.updates / round->timing.total_s;
+  round->waiting_fraction = round->timing.waiting_for_data_s / round->timing.total_s;
+  return absl::OkStatus();
+}
+
+// Ceiling and pipeline phases alternate, `rounds` times, so a machine whose speed drifts
+// during the run does not favour one side.
+absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
+                                           const std::vector<std::string>& profile, int updates,
+                                           int episodes, int rounds) {
   const std::string dir = (std::filesystem::temp_directory_path() / "learner_bench").string();
   std::filesystem::create_directories(dir);
   const std::string port_file = dir + "/replay.port";
@@ -81,49 +163,11 @@ absl::StatusOr<Result> Measure(const std::string& server, const std::vector<std:
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
   if (auto s = hanabi::testing::InsertAll(*stub, pool); !s.ok()) return s;
 
-  Result result;
-  {
-    auto learner = hanabi::learner::Learner::Create(*config);
-    if (!learner.ok()) return learner.status();
-    std::atomic<bool> stop{false};
-    if (auto s = (*learner)->Run(stop); !s.ok()) return s;
-    const auto timing = (*learner)->timing();
-    result.pipeline_updates_per_s = timing.updates / timing.total_s;
-    result.waiting_fraction = timing.waiting_for_data_s / timing.total_s;
-  }
-  // The ceiling: the same step on one preloaded batch.
-  {
-    grpc::ClientContext context;
-    hanabi_sad::SampleEpisodesRequest request;
-    request.set_batch_size(config->learner().batch_size());
-    request.set_max_batches(1);
-    auto reader = stub->SampleEpisodes(&context, request);
-    hanabi_sad::SampleEpisodesResponse response;
-    reader->Read(&response);
-    while (reader->Read(&response)) {
-    }
-    (void)reader->Finish();
-    std::vector<const hanabi_sad::Episode*> episodes_ptr;
-    std::vector<uint64_t> keys;
-    std::vector<double> probabilities;
-    for (const auto& s : response.episodes()) {
-      episodes_ptr.push_back(&s.episode());
-      keys.push_back(s.key());
-      probabilities.push_back(s.probability());
-    }
-    auto game_env = *hanabi::CreateEnvironment(config->game(), 1);
-    auto batch = hanabi::learner::MakeTrainingBatch(*game_env, *hanabi::SequenceShapeOf(*config),
-                                                    episodes_ptr, keys, probabilities,
-                                                    response.replay_size(), 0.6);
-    if (!batch.ok()) return batch.status();
-    auto trainer = hanabi::learner::Trainer::Create(*config);
-    if (!trainer.ok()) return trainer.status();
-    (void)(*trainer)->Step(*batch);  // warm-up
-    const absl::Time start = absl::Now();
-    for (int i = 0; i < updates; ++i) {
-      if (auto s = (*trainer)->Step(*batch); !s.ok()) return s.status();
-    }
-    result.ceiling_updates_per_s = updates / absl::ToDoubleSeconds(absl::Now() - start);
+  std::vector<Round> result(rounds);
+  for (Round& round : result) {
+    if (auto s = MeasureCeiling(*config, *stub, updates, &round); !s.ok()) return s;
+    if (auto s = MeasurePipeline(*config, &round); !s.ok()) return s;
+    std::fprintf(stderr, "%s\n", RoundJson(round).c_str());
   }
   child->Signal(SIGTERM);
   (void)child->Wait(absl::Seconds(30));
@@ -147,21 +191,46 @@ int main(int argc, char** argv) {
   const std::vector<std::pair<std::string, std::vector<std::string>>> profiles = {
       {"paper_network_batch_64", {}},
       {"small_profile_batch_64", {"model.hidden_size=128", "model.lstm_layers=1"}}};
+  const int rounds = absl::GetFlag(FLAGS_rounds);
+  if (rounds < 1) {
+    std::fprintf(stderr, "learner_bench: --rounds must be at least 1\n");
+    return 2;
+  }
   std::printf("{\n");
   for (size_t i = 0; i < profiles.size(); ++i) {
     const int updates =
         i == 0 ? absl::GetFlag(FLAGS_paper_updates) : absl::GetFlag(FLAGS_small_updates);
-    auto r = Measure(server, profiles[i].second, updates, absl::GetFlag(FLAGS_episodes));
+    auto r = Measure(server, profiles[i].second, updates, absl::GetFlag(FLAGS_episodes), rounds);
     if (!r.ok()) {
       std::fprintf(stderr, "learner_bench: %s\n", std::string(r.status().message()).c_str());
       return 1;
     }
+    double ceiling = 0, pipeline = 0, waiting = 0, process = 0, sampler = 0, unpacker = 0,
+           updater = 0, ceiling_cpu = 0, n = 0;
+    std::string round_list;
+    for (const Round& round : *r) {
+      ceiling += round.ceiling_updates_per_s;
+      pipeline += round.pipeline_updates_per_s;
+      waiting += round.waiting_fraction;
+      ceiling_cpu += round.ceiling_cpu_ms;
+      process += round.timing.process_cpu_s;
+      sampler += round.timing.sampler_cpu_s;
+      unpacker += round.timing.unpacker_cpu_s;
+      updater += round.timing.updater_cpu_s;
+      n += static_cast<double>(round.timing.updates);
+      absl::StrAppend(&round_list, round_list.empty() ? "" : ", ", RoundJson(round));
+    }
+    // The pipeline's threads' CPU as a share of the process's: on a machine with no idle core
+    // this is about what they take from the training step.
     std::printf(
         "  \"%s\": {\"updates_per_s\": %.3f, \"ceiling_updates_per_s\": %.3f, "
-        "\"pipeline_cost\": %.3f, \"waiting_for_data\": %.3f}%s\n",
-        profiles[i].first.c_str(), r->pipeline_updates_per_s, r->ceiling_updates_per_s,
-        1.0 - r->pipeline_updates_per_s / r->ceiling_updates_per_s, r->waiting_fraction,
-        i + 1 < profiles.size() ? "," : "");
+        "\"pipeline_cost\": %.3f, \"waiting_for_data\": %.3f, \"cpu_ms_per_update\": "
+        "{\"ceiling_process\": %.1f, \"process\": %.1f, \"sampler\": %.1f, \"unpacker\": %.1f, "
+        "\"updater\": %.1f}, \"pipeline_threads_cpu_share\": %.3f, \"rounds\": [%s]}%s\n",
+        profiles[i].first.c_str(), pipeline / rounds, ceiling / rounds, 1.0 - pipeline / ceiling,
+        waiting / rounds, ceiling_cpu / rounds, 1e3 * process / n, 1e3 * sampler / n,
+        1e3 * unpacker / n, 1e3 * updater / n, (sampler + unpacker + updater) / process,
+        round_list.c_str(), i + 1 < profiles.size() ? "," : "");
   }
   std::printf("}\n");
   return 0;
