@@ -1,14 +1,24 @@
 // actor_bench: environment steps/s of the actor's acting loop (threads x games in lockstep,
-// every step one batched forward pass for all threads on the shared device) against the same
-// forward passes alone (the inference ceiling: one thread running passes of all threads' rows
-// back to back). Prints JSON. Episodes are recorded as the actor records them, then dropped.
+// every step one batched forward pass for all threads on the shared device) and how busy that
+// loop keeps the inference device. Prints JSON.
+//
+// The headline is device_busy_share: during the acting phases, the time the batcher's one
+// thread spent inside forward passes over the wall time (at most 1 by construction; 1 means
+// inference never waited for the games). Beside it, the ceiling: the same passes (every
+// thread's rows) back to back on one thread. Ceiling and acting phases alternate (ceiling,
+// actor, ceiling, actor, ...), so a machine that speeds up or slows down during the run shows
+// in the phases' figures rather than skewing one side; each phase's figures are printed.
+// Episodes are recorded as the actor records them, then dropped.
 #include <atomic>
 #include <cstdio>
+#include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "actor/inference_batcher.h"
@@ -18,45 +28,46 @@
 
 ABSL_FLAG(int, threads, 2, "Acting threads.");
 ABSL_FLAG(int, games_per_thread, 80, "Games per thread.");
-ABSL_FLAG(double, seconds, 20, "Measuring time per phase.");
+ABSL_FLAG(double, seconds, 10, "Measuring time per phase.");
+ABSL_FLAG(int, rounds, 2, "Ceiling-then-actor rounds.");
 ABSL_FLAG(std::string, set, "",
           "Comma-separated run config overrides (default: the paper's "
           "2-player SAD network).");
 
-int main(int argc, char** argv) {
-  absl::ParseCommandLine(argc, argv);
-  std::vector<std::string> overrides;
-  if (!absl::GetFlag(FLAGS_set).empty()) overrides = absl::StrSplit(absl::GetFlag(FLAGS_set), ',');
-  auto config = hanabi::ResolveRunConfig("", overrides);
-  if (!config.ok()) {
-    std::fprintf(stderr, "%s\n", std::string(config.status().message()).c_str());
-    return 2;
-  }
-  const int threads = absl::GetFlag(FLAGS_threads), games = absl::GetFlag(FLAGS_games_per_thread);
-  const absl::Duration measure = absl::Seconds(absl::GetFlag(FLAGS_seconds));
-  const auto options = *hanabi::NetOptionsFor(*config);
-  hanabi::R2d2Net net(options);
-  const int players = hanabi::ShapeOf(config->game())->num_players;
+namespace {
+
+struct Phase {
+  std::string kind;  // "ceiling" or "actor"
+  double steps_per_s = 0;
+  double episodes_per_s = 0;      // actor phases
+  double device_busy_share = 0;   // actor phases
+  double mean_forward_batch = 0;  // actor phases: rows per pass
+};
+
+// The forward passes alone: every thread's rows, back to back, carrying the state.
+Phase Ceiling(hanabi::R2d2Net& net, const hanabi::R2d2Options& options, int threads, int games,
+              int players, absl::Duration measure) {
+  torch::NoGradGuard no_grad;
   const int rows = threads * games * players;
-
-  // The ceiling: passes over every thread's rows, back to back, carrying the state.
-  double ceiling_steps = 0;
-  {
-    torch::NoGradGuard no_grad;
-    const torch::Tensor obs = torch::rand({1, rows, options.observation_size}).round();
-    const torch::Tensor legal = torch::ones({1, rows, options.num_actions});
-    hanabi::R2d2Hidden hidden = net->InitialHidden(rows);
-    net->Forward(obs, hidden, legal);  // warm-up
-    int64_t passes = 0;
-    const absl::Time start = absl::Now();
-    while (absl::Now() - start < measure) {
-      hidden = net->Forward(obs, hidden, legal).hidden;
-      ++passes;
-    }
-    ceiling_steps = passes * threads * games / absl::ToDoubleSeconds(absl::Now() - start);
+  const torch::Tensor obs = torch::rand({1, rows, options.observation_size}).round();
+  const torch::Tensor legal = torch::ones({1, rows, options.num_actions});
+  hanabi::R2d2Hidden hidden = net->InitialHidden(rows);
+  net->Forward(obs, hidden, legal);  // warm-up
+  int64_t passes = 0;
+  const absl::Time start = absl::Now();
+  while (absl::Now() - start < measure) {
+    hidden = net->Forward(obs, hidden, legal).hidden;
+    ++passes;
   }
+  Phase phase;
+  phase.kind = "ceiling";
+  phase.steps_per_s = passes * threads * games / absl::ToDoubleSeconds(absl::Now() - start);
+  return phase;
+}
 
-  // The acting loop, as the actor runs it.
+// The acting loop, as the actor runs it, after a 2-second warm-up.
+Phase Acting(hanabi::R2d2Net& net, const hanabi_sad::RunConfig& config, int threads, int games,
+             int players, absl::Duration measure, int round) {
   hanabi::actor::InferenceBatcher batcher(net, torch::kCPU, threads);
   std::atomic<bool> stop{false};
   std::atomic<int64_t> steps{0}, episodes{0};
@@ -72,7 +83,9 @@ int main(int argc, char** argv) {
       }
       std::vector<std::unique_ptr<hanabi::Environment>> envs;
       for (int g = 0; g < games; ++g) {
-        envs.push_back(*hanabi::CreateEnvironment(config->game(), 1 + t * games + g));
+        // Each round deals other games, so the phases do not replay the same deals.
+        envs.push_back(
+            *hanabi::CreateEnvironment(config.game(), 1 + round * threads * games + t * games + g));
       }
       hanabi::GameGroup group(std::move(envs), group_options);
       torch::Tensor obs = torch::empty({group.rows(), group.observation_size()});
@@ -101,20 +114,77 @@ int main(int argc, char** argv) {
   const auto stats0 = batcher.stats();
   const absl::Time start = absl::Now();
   absl::SleepFor(measure);
-  const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
-  const double actor_steps = (steps - steps0) / elapsed;
-  const double actor_episodes = (episodes - episodes0) / elapsed;
   const auto stats1 = batcher.stats();
+  const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
+  Phase phase;
+  phase.kind = "actor";
+  phase.steps_per_s = (steps - steps0) / elapsed;
+  phase.episodes_per_s = (episodes - episodes0) / elapsed;
+  phase.device_busy_share = (stats1.pass_ns - stats0.pass_ns) / 1e9 / elapsed;
+  phase.mean_forward_batch = static_cast<double>(stats1.rows - stats0.rows) /
+                             std::max<int64_t>(1, stats1.passes - stats0.passes);
   stop = true;
   batcher.Close();
   for (auto& w : workers) w.join();
-  const double mean_batch = static_cast<double>(stats1.rows - stats0.rows) /
-                            std::max<int64_t>(1, stats1.passes - stats0.passes);
+  return phase;
+}
+
+std::string PhaseJson(const Phase& p) {
+  if (p.kind == "ceiling") {
+    return absl::StrFormat("{\"phase\": \"ceiling\", \"steps_per_s\": %.0f}", p.steps_per_s);
+  }
+  return absl::StrFormat(
+      "{\"phase\": \"actor\", \"steps_per_s\": %.0f, \"episodes_per_s\": %.1f, "
+      "\"device_busy_share\": %.3f, \"mean_forward_batch\": %.1f}",
+      p.steps_per_s, p.episodes_per_s, p.device_busy_share, p.mean_forward_batch);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  std::vector<std::string> overrides;
+  if (!absl::GetFlag(FLAGS_set).empty()) overrides = absl::StrSplit(absl::GetFlag(FLAGS_set), ',');
+  auto config = hanabi::ResolveRunConfig("", overrides);
+  if (!config.ok()) {
+    std::fprintf(stderr, "%s\n", std::string(config.status().message()).c_str());
+    return 2;
+  }
+  const int threads = absl::GetFlag(FLAGS_threads), games = absl::GetFlag(FLAGS_games_per_thread);
+  const int rounds = absl::GetFlag(FLAGS_rounds);
+  if (threads < 1 || games < 1 || rounds < 1 || absl::GetFlag(FLAGS_seconds) <= 0) {
+    std::fprintf(stderr, "--threads, --games_per_thread, --rounds and --seconds must be > 0\n");
+    return 2;
+  }
+  const absl::Duration measure = absl::Seconds(absl::GetFlag(FLAGS_seconds));
+  const auto options = *hanabi::NetOptionsFor(*config);
+  hanabi::R2d2Net net(options);
+  const int players = hanabi::ShapeOf(config->game())->num_players;
+
+  std::vector<Phase> phases;
+  double ceiling_sum = 0, actor_sum = 0, episodes_sum = 0, busy_sum = 0, batch_sum = 0;
+  for (int round = 0; round < rounds; ++round) {
+    phases.push_back(Ceiling(net, options, threads, games, players, measure));
+    ceiling_sum += phases.back().steps_per_s;
+    std::fprintf(stderr, "%s\n", PhaseJson(phases.back()).c_str());
+    phases.push_back(Acting(net, *config, threads, games, players, measure, round));
+    actor_sum += phases.back().steps_per_s;
+    episodes_sum += phases.back().episodes_per_s;
+    busy_sum += phases.back().device_busy_share;
+    batch_sum += phases.back().mean_forward_batch;
+    std::fprintf(stderr, "%s\n", PhaseJson(phases.back()).c_str());
+  }
+  std::string phase_list;
+  for (const Phase& p : phases) {
+    absl::StrAppend(&phase_list, phase_list.empty() ? "" : ", ", PhaseJson(p));
+  }
   std::printf(
-      "{\"threads\": %d, \"games_per_thread\": %d, \"parameters\": %lld, \"actor_steps_per_s\": "
-      "%.0f, \"actor_episodes_per_s\": %.1f, \"ceiling_steps_per_s\": %.0f, \"ratio\": %.3f, "
-      "\"mean_forward_batch\": %.1f}\n",
-      threads, games, static_cast<long long>(options.NumParameters()), actor_steps, actor_episodes,
-      ceiling_steps, actor_steps / ceiling_steps, mean_batch);
+      "{\"threads\": %d, \"games_per_thread\": %d, \"parameters\": %lld, \"rounds\": %d, "
+      "\"device_busy_share\": %.3f, \"actor_steps_per_s\": %.0f, \"actor_episodes_per_s\": %.1f, "
+      "\"ceiling_steps_per_s\": %.0f, \"actor_steps_per_ceiling_step\": %.3f, "
+      "\"mean_forward_batch\": %.1f, \"phases\": [%s]}\n",
+      threads, games, static_cast<long long>(options.NumParameters()), rounds, busy_sum / rounds,
+      actor_sum / rounds, episodes_sum / rounds, ceiling_sum / rounds, actor_sum / ceiling_sum,
+      batch_sum / rounds, phase_list.c_str());
   return 0;
 }

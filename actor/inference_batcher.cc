@@ -3,6 +3,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
@@ -126,12 +127,14 @@ void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
     absl::MutexLock lock(&mu_);
     version = version_;
   }
+  const absl::Time start = absl::Now();
   try {
     torch::NoGradGuard no_grad;
     const torch::Tensor x = torch::cat(obs, 0).to(device_).unsqueeze(0);       // [1, N, O]
     const torch::Tensor mask = torch::cat(legal, 0).to(device_).unsqueeze(0);  // [1, N, A]
     R2d2Output out = net_->Forward(x, {torch::cat(h, 1), torch::cat(c, 1)}, mask);
     const torch::Tensor q = out.q.squeeze(0).to(torch::kCPU).contiguous();
+    const int64_t pass_ns = absl::ToInt64Nanoseconds(absl::Now() - start);
     int64_t offset = 0;
     for (size_t i = 0; i < batch.size(); ++i) {
       InferenceReply reply;
@@ -144,6 +147,7 @@ void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
     }
     absl::MutexLock lock(&mu_);
     ++stats_.passes;
+    stats_.pass_ns += pass_ns;
     stats_.rows += offset;
     stats_.requests += static_cast<int64_t>(batch.size());
   } catch (const c10::Error& e) {

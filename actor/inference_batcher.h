@@ -63,6 +63,10 @@ class InferenceBatcher {
     int64_t passes = 0;
     int64_t rows = 0;      // rows over all passes: rows / passes is the mean batch
     int64_t requests = 0;  // requests over all passes
+    // Time inside passes (inputs to the device, the forward pass, Q back to the CPU, which
+    // waits for the device): one thread runs the passes one at a time, so its change over a
+    // wall-clock interval divided by the interval, the device's busy share, is at most 1.
+    int64_t pass_ns = 0;
   };
   Stats stats() const;
 
