@@ -42,8 +42,9 @@ for tool in gnuplot jq; do
 done
 out=${out:-$run_dir/curves.png}
 title=${title:-$(basename "$(cd "$run_dir" && pwd)")}
-terminal="pngcairo size 1500,1000 font 'DejaVu Sans,11'"
-[[ $out == *.svg ]] && terminal="svg size 1500,1000 font 'DejaVu Sans,11' background '#ffffff'"
+# noenhanced: a title's underscores (a run directory's name) are not subscripts.
+terminal="pngcairo noenhanced size 1500,1000 font 'DejaVu Sans,11'"
+[[ $out == *.svg ]] && terminal="svg noenhanced size 1500,1000 font 'DejaVu Sans,11' background '#ffffff'"
 
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
@@ -71,6 +72,8 @@ xlabel=$([[ $xaxis == minutes ]] && echo "minutes" || echo "updates")
 panel() {
   local key=$1 panel_title=$2 color=$3
   echo "set title '$panel_title'"
+  # Every figure but the loss is read from zero, so a flat line shows as flat.
+  if [[ $key == train_loss ]]; then echo "set autoscale y"; else echo "set yrange [0:*]"; fi
   if [[ ! -s $tmp/$key ]]; then
     echo "set label 1 'not recorded in this run' at graph 0.5, 0.5 center"
     echo "plot [0:1] [0:1] 2 notitle"
