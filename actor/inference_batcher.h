@@ -37,9 +37,10 @@ struct InferenceReply {
 
 class InferenceBatcher {
  public:
-  // `net` (holding weights version `weights_version`, -1 for none) lives on `device` and is
-  // used by the batcher thread only. `clients` threads will call Infer; a pass starts once all
-  // of them are waiting or `max_wait` after the first.
+  // `net` (holding weights version `weights_version`, -1 for none) lives on `device`; only the
+  // batcher thread runs it and changes its weights (InitialHidden, on any thread, reads only its
+  // shape). `clients` threads will call Infer; a pass starts once all of them are waiting or
+  // `max_wait` after the first.
   InferenceBatcher(R2d2Net net, torch::Device device, int clients, int64_t weights_version = -1,
                    absl::Duration max_wait = absl::Milliseconds(2));
   ~InferenceBatcher();  // Close()s and joins

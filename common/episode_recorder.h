@@ -55,8 +55,8 @@ hanabi_sad::Episode RecordRandomEpisode(Environment* env, std::mt19937_64* rng,
                                         const std::string& actor_id, uint64_t sequence);
 
 // Plays one Hanabi episode that runs about as long as a trained agent's (about 60 moves for 2
-// players): play a card known to be playable, else mostly hint, else discard. For benchmarks
-// that need realistic episode lengths.
+// players): play a card that is playable (it looks at the true card, which no player could),
+// else mostly hint, else discard. For benchmarks that need realistic episode lengths.
 hanabi_sad::Episode RecordLongEpisode(HanabiEnv* env, std::mt19937_64* rng,
                                       const std::string& actor_id, uint64_t sequence);
 

@@ -67,8 +67,10 @@ services:
     # its checkpoint.
     stop_grace_period: 2m
 
-  # Scalable: no container_name and no host ports, so `--scale actor=N` starts N of them, each
-  # taking the next free actor slot from the learner.
+  # Scalable: no container_name and no host ports, so `--scale actor=N` starts N of them. They
+  # do not know each other: each spreads the whole Ape-X schedule over its own games
+  # (--num_actors 1, the default) and --actor_index auto adds a random seed, so no two play the
+  # same deals. One schedule over all actors needs slots leased by the learner (not yet).
   actor:
     <<: *hanabi
     command:
