@@ -50,9 +50,9 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 # One data file per metric: "x value [sem]"; lines that are not records (a torn last line) are
 # skipped, as the learner skips them.
-jq -R -r --arg x "$xaxis" '
+jq -R -c '
   fromjson? | select(type == "object" and has("time") and has("step"))' "$metrics" |
-  jq -s -r --arg x "$xaxis" --arg dir "$tmp" '
+  jq -s -r --arg x "$xaxis" '
     (.[0].time) as $t0 |
     .[] | . as $r | (if $x == "minutes" then (($r.time - $t0) / 60) else $r.step end) as $xv |
     ["eval/mean_score", "train/loss", "train/updates_per_s", "actors/steps_per_s",
