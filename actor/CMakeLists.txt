@@ -2,7 +2,7 @@
 # episodes streamed to the replay server, weights pulled from the learner.
 add_project_library(hanabi_actor
   SOURCES inference_batcher.cc episode_sender.cc actor.cc
-  DEPS hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto torch
+  DEPS hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto hanabi_grpc_security torch
        absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
 
 add_project_executable(actor

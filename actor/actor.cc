@@ -3,7 +3,7 @@
 #include <unistd.h>
 
 #include <memory>
-#include <random>
+#include <optional>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -25,14 +25,8 @@
 namespace hanabi::actor {
 namespace {
 
-std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_message_bytes) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(max_message_bytes);
-  args.SetMaxSendMessageSize(max_message_bytes);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-}
-
-// Calls `get` until it succeeds or `stop`, logging every 10 s that it waits for `what`.
+// Calls `get` until it succeeds or `stop`, logging every 10 s that it waits for `what`. A
+// refused token ends the wait with that status: retrying cannot mend it.
 template <typename Get>
 grpc::Status WaitFor(const std::string& what, const std::atomic<bool>& stop, Get get) {
   absl::Time next_note = absl::Now();
@@ -40,7 +34,7 @@ grpc::Status WaitFor(const std::string& what, const std::atomic<bool>& stop, Get
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
     const grpc::Status status = get(context);
-    if (status.ok()) return status;
+    if (status.ok() || IsPermanentRefusal(status)) return status;
     if (absl::Now() >= next_note) {
       spdlog::info("waiting for {} ({})", what, status.error_message());
       next_note = absl::Now() + absl::Seconds(10);
@@ -48,6 +42,50 @@ grpc::Status WaitFor(const std::string& what, const std::atomic<bool>& stop, Get
     absl::SleepFor(absl::Milliseconds(500));
   }
   return grpc::Status(grpc::StatusCode::CANCELLED, "stopped");
+}
+
+absl::Status Refused(const std::string& what, const grpc::Status& status) {
+  return absl::FailedPreconditionError(
+      absl::StrCat(what, " refuses this actor: ", status.error_message()));
+}
+
+// A leased exploration slot.
+struct Slot {
+  int index = 0;
+  int of = 1;
+  absl::Duration lease;
+};
+
+// Leases a slot from the learner (renewing `want` when set), waiting while every slot is leased
+// or the learner is unreachable. CANCELLED when stopped; FAILED_PRECONDITION when refused.
+absl::StatusOr<Slot> LeaseSlot(hanabi_sad::LearnerService::Stub& learner,
+                               const std::string& actor_id, std::optional<int> want,
+                               const std::atomic<bool>& stop) {
+  hanabi_sad::RegisterActorRequest request;
+  request.set_actor_id(actor_id);
+  if (want) request.set_want_index(*want);
+  absl::Time next_note = absl::Now();
+  while (!stop) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    hanabi_sad::RegisterActorResponse response;
+    const grpc::Status status = learner.RegisterActor(&context, request, &response);
+    if (status.ok()) {
+      return Slot{response.actor_index(), response.num_actors(),
+                  absl::Seconds(response.lease_s())};
+    }
+    if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
+        IsPermanentRefusal(status)) {
+      return Refused("the learner", status);
+    }
+    if (want) return absl::UnavailableError(status.error_message());  // a renewal retries later
+    if (absl::Now() >= next_note) {
+      spdlog::info("waiting for an actor slot from the learner ({})", status.error_message());
+      next_note = absl::Now() + absl::Seconds(10);
+    }
+    absl::SleepFor(absl::Seconds(1));
+  }
+  return absl::CancelledError("stopped");
 }
 
 std::string DefaultActorId() {
@@ -76,8 +114,8 @@ absl::Status ActorOptions::Validate() const {
   if (replay_address.empty()) return absl::InvalidArgumentError("--replay must be HOST:PORT");
   if (num_actors < 1) return absl::InvalidArgumentError("--num_actors must be at least 1");
   if (actor_index < -1 || actor_index >= num_actors) {
-    return absl::InvalidArgumentError(absl::StrCat("--actor_index is ", actor_index,
-                                                   "; it must be in [0, --num_actors) or auto"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--actor_index is ", actor_index, "; it must be in [0, --num_actors) or lease"));
   }
   return absl::OkStatus();
 }
@@ -85,11 +123,15 @@ absl::Status ActorOptions::Validate() const {
 absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
                                                      const std::atomic<bool>& stop) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  auto stub = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, 64 << 20));
+  auto channel = OpenChannel(options.learner_address, options.security, Role::kActor, 64 << 20);
+  if (!channel.ok()) return channel.status();
+  auto stub = hanabi_sad::LearnerService::NewStub(*channel);
   hanabi_sad::GetConfigResponse response;
-  const grpc::Status status =
-      WaitFor(absl::StrCat("the learner at ", options.learner_address), stop,
-              [&](grpc::ClientContext& c) { return stub->GetConfig(&c, {}, &response); });
+  const std::string learner = absl::StrCat("the learner at ", options.learner_address);
+  const grpc::Status status = WaitFor(learner, stop, [&](grpc::ClientContext& c) {
+    return stub->GetConfig(&c, {}, &response);
+  });
+  if (IsPermanentRefusal(status)) return Refused(learner, status);
   if (!status.ok()) return absl::CancelledError("stopped while waiting for the learner");
   hanabi_sad::RunConfig config = response.config();
   hanabi_sad::ActorConfig& actor = *config.mutable_actor();
@@ -110,13 +152,17 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   const int max_message = config.replay().max_message_bytes();
 
   // The replay server must serve the learner's game.
-  auto replay = hanabi_sad::ReplayService::NewStub(Channel(options.replay_address, max_message));
+  auto replay_channel =
+      OpenChannel(options.replay_address, options.security, Role::kActor, max_message);
+  if (!replay_channel.ok()) return replay_channel.status();
+  auto replay = hanabi_sad::ReplayService::NewStub(*replay_channel);
   hanabi_sad::GetConfigResponse replay_config;
-  if (!WaitFor(absl::StrCat("the replay server at ", options.replay_address), stop,
-               [&](grpc::ClientContext& c) { return replay->GetConfig(&c, {}, &replay_config); })
-           .ok()) {
-    return absl::OkStatus();  // stopped while waiting
-  }
+  const std::string replay_name = absl::StrCat("the replay server at ", options.replay_address);
+  const grpc::Status replay_status = WaitFor(replay_name, stop, [&](grpc::ClientContext& c) {
+    return replay->GetConfig(&c, {}, &replay_config);
+  });
+  if (IsPermanentRefusal(replay_status)) return Refused(replay_name, replay_status);
+  if (!replay_status.ok()) return absl::OkStatus();  // stopped while waiting
   if (!SameGame(replay_config.config().game(), config.game())) {
     return absl::FailedPreconditionError(
         absl::StrCat("the replay server at ", options.replay_address, " serves another game (",
@@ -134,9 +180,27 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   const int games = ac.games_per_thread();
 
   const std::string actor_id = options.actor_id.empty() ? DefaultActorId() : options.actor_id;
-  auto learner = hanabi_sad::LearnerService::NewStub(Channel(options.learner_address, max_message));
-  // The first weights before acting: the learner publishes version 0 when it starts.
+  auto learner_channel =
+      OpenChannel(options.learner_address, options.security, Role::kActor, max_message);
+  if (!learner_channel.ok()) return learner_channel.status();
+  auto learner = hanabi_sad::LearnerService::NewStub(*learner_channel);
+  auto sender_credentials = options.security.ChannelCredentials(Role::kActor);
+  if (!sender_credentials.ok()) return sender_credentials.status();
+
+  // The exploration slot: leased from the learner, or given by hand.
+  Slot slot{options.actor_index, options.num_actors, absl::InfiniteDuration()};
+  if (options.actor_index < 0) {
+    auto leased = LeaseSlot(*learner, actor_id, std::nullopt, stop);
+    if (absl::IsCancelled(leased.status())) return absl::OkStatus();
+    if (!leased.ok()) return leased.status();
+    slot = *leased;
+    spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot.index,
+                 slot.of, absl::FormatDuration(slot.lease / 4));
+  }
+
+  // The first weights before acting: the learner publishes when it starts.
   int64_t first_version = -1, first_updates = 0;
+  uint64_t first_incarnation = 0;
   hanabi_sad::GetWeightsRequest weights_request;
   weights_request.set_actor_id(actor_id);
   weights_request.set_have_version(-1);
@@ -156,25 +220,17 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     if (auto s = ImportWeights((*pulled)->tensors, *net); !s.ok()) return s;
     first_version = (*pulled)->version;
     first_updates = (*pulled)->updates;
+    first_incarnation = (*pulled)->incarnation;
   }
   if (stop) return absl::OkStatus();
   InferenceBatcher batcher(*net, *device, threads, first_version);
 
   // Exploration slots: this process's games are a contiguous block of the run's list.
   const int slots_here = threads * games;
-  const int all_slots = options.num_actors * slots_here;
-  int index = options.actor_index;
-  // Deals and exploration draws follow from the seed and the slot, so a run is repeatable;
-  // processes placed at random also mix in a random value, or two that land on the same place
-  // would play the same games.
-  uint32_t seed = static_cast<uint32_t>(ac.seed());
-  if (index < 0) {
-    std::random_device random;
-    index = static_cast<int>(random() % options.num_actors);
-    seed += random();
-    spdlog::info("actor index auto: took place {} of {}", index, options.num_actors);
-  }
-  const int first_slot = index * slots_here;
+  const int all_slots = slot.of * slots_here;
+  // Deals and exploration draws follow from the seed and the slot, so a run is repeatable.
+  const uint32_t seed = static_cast<uint32_t>(ac.seed());
+  const int first_slot = slot.index * slots_here;
   const bool seat_sequences = config.learner().method() == hanabi_sad::LearnerConfig::IQL;
 
   Counters counters;
@@ -202,22 +258,42 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     }
     groups.push_back(std::make_shared<GameGroup>(std::move(envs), std::move(group_options)));
   }
-  // Weights: a background thread asks for newer ones and hands them to the batcher.
+  // Weights: a background thread asks for newer ones and hands them to the batcher, and
+  // renews the slot's lease.
   absl::Notification stop_weights;
   std::atomic<int64_t> learner_version{batcher.weights_version()};
   std::atomic<int64_t> fetched_version{batcher.weights_version()};
   // The learner's update count behind the newest weights (for the epsilon anneal).
   std::atomic<int64_t> learner_updates{first_updates};
+  // Set when the lease could not be renewed because another actor holds the slot now.
+  absl::Mutex lease_mu;
+  absl::Status lease_lost;  // guarded by lease_mu
+  std::atomic<bool> lost{false};
   std::thread weights_thread([&] {
     const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
     absl::Time next_warning = absl::InfinitePast();
     absl::Time last_poll = absl::Now();
+    absl::Time next_renewal = absl::Now() + slot.lease / 4;
     int64_t last_poll_steps = counters.steps;
+    uint64_t incarnation = first_incarnation;
     while (!stop_weights.WaitForNotificationWithTimeout(poll)) {
+      if (absl::Now() >= next_renewal) {
+        auto renewed = LeaseSlot(*learner, actor_id, slot.index, stop);
+        if (renewed.ok() || absl::IsUnavailable(renewed.status())) {
+          // Unreachable: try again at the next poll; the learner keeps the slot for lease_s.
+          next_renewal = renewed.ok() ? absl::Now() + slot.lease / 4 : absl::Now();
+        } else if (!absl::IsCancelled(renewed.status())) {
+          absl::MutexLock lock(&lease_mu);
+          lease_lost = renewed.status();
+          lost = true;
+          return;
+        }
+      }
       // The steps since the previous poll go with the request (the learner's status).
       const absl::Time now = absl::Now();
       const int64_t steps = counters.steps;
       weights_request.set_have_version(fetched_version);
+      weights_request.set_have_incarnation(incarnation);
       weights_request.set_steps_per_s(static_cast<double>(steps - last_poll_steps) /
                                       std::max(1e-3, absl::ToDoubleSeconds(now - last_poll)));
       last_poll = now;
@@ -234,12 +310,17 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
       next_warning = absl::InfinitePast();
       if (pulled->has_value()) {
         const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
+        const uint64_t from = (*pulled)->incarnation;
         if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) {
           spdlog::error("{}", std::string(s.message()));
           continue;
         }
+        if (from != incarnation) {
+          spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
+        }
         fetched_version = version;
         learner_updates = updates;
+        incarnation = from;
       }
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
@@ -252,6 +333,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
 
   EpisodeSenderOptions sender_options;
   sender_options.replay_address = options.replay_address;
+  sender_options.credentials = *sender_credentials;
   sender_options.queue_episodes = ac.send_queue_episodes();
   sender_options.max_message_bytes = max_message;
   EpisodeSender sender(sender_options);
@@ -313,7 +395,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   int64_t last_steps = 0, last_episodes = 0, last_score = 0, last_engine = 0, last_inference = 0,
           last_sending = 0;
   InferenceBatcher::Stats last_batch;
-  while (!stop) {
+  while (!stop && !lost) {
     absl::SleepFor(absl::Milliseconds(200));
     if (absl::Now() - last < log_every) continue;
     const double dt = absl::ToDoubleSeconds(absl::Now() - last);
@@ -340,7 +422,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     }
     spdlog::info(
         "actor: {:.0f} steps/s, {:.1f} episodes/s, mean score {:.2f}, forward batch {:.0f}, "
-        "weights v{} (lag {}), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
+        "weights v{} ({} updates behind), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
         "queued {} acknowledged {}{}{}",
         (steps - last_steps) / dt, (episodes - last_episodes) / dt,
         episodes > last_episodes
@@ -372,7 +454,8 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   weights_thread.join();
   const EpisodeSender::Stats sent = sender.stats();
   spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sent.acknowledged, unsent);
-  return absl::OkStatus();
+  absl::MutexLock lock(&lease_mu);
+  return lease_lost;
 }
 
 }  // namespace hanabi::actor

@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "proto/run_config.pb.h"
 
 namespace hanabi::actor {
@@ -23,11 +24,14 @@ struct ActorOptions {
   int threads = -1;
   int games_per_thread = -1;
   std::string device;
-  // This process's place in the whole run's list of exploration slots: actor_index of
-  // num_actors. actor_index -1: a random place (containers scaled with compose cannot know
-  // theirs; in expectation the rates are the same).
-  int actor_index = 0;
+  // This process's place in the whole run's list of exploration slots (the Ape-X schedule):
+  // actor_index of num_actors. actor_index -1: a slot leased from the learner
+  // (LearnerService.RegisterActor, of the config's actor.num_actors), renewed while acting;
+  // num_actors is then unused.
+  int actor_index = -1;
   int num_actors = 1;
+  // TLS and the actor's token for both services.
+  Security security;
   std::string actor_id;  // empty: host:pid
   // How long shutdown may spend sending queued episodes.
   absl::Duration flush_deadline = absl::Seconds(10);
@@ -37,13 +41,15 @@ struct ActorOptions {
 };
 
 // The learner's run config (waiting, and saying so, while the learner is unreachable, until
-// `stop`), with the options' overrides applied and validated. CANCELLED when stopped.
+// `stop`), with the options' overrides applied and validated. CANCELLED when stopped;
+// FAILED_PRECONDITION when the learner refuses the actor's token.
 absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
                                                      const std::atomic<bool>& stop);
 
 // Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
-// returns OK. FAILED_PRECONDITION when the replay server serves another game than the learner
-// or the learner's weights do not fit; INVALID_ARGUMENT for bad options.
+// returns OK. FAILED_PRECONDITION when the replay server serves another game than the learner,
+// the learner's weights do not fit, a service refuses the actor's token, or its leased slot was
+// given to another actor (its lease expired); INVALID_ARGUMENT for bad options.
 absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& config,
                       const std::atomic<bool>& stop);
 

@@ -9,6 +9,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "actor/actor.h"
+#include "common/security_flags.h"
 #include "spdlog/spdlog.h"
 
 ABSL_FLAG(std::string, learner, "", "The learner's gRPC address, HOST:PORT (required).");
@@ -18,10 +19,11 @@ ABSL_FLAG(int, games_per_thread, -1,
           "Games each thread steps in lockstep (default: actor.games_per_thread, 80).");
 ABSL_FLAG(std::string, device, "",
           "Inference device: cpu, cuda or cuda:N (default: actor.device).");
-ABSL_FLAG(std::string, actor_index, "0",
-          "This process's place among --num_actors for the exploration rates, or 'auto' for a "
-          "random place (containers that cannot know theirs).");
-ABSL_FLAG(int, num_actors, 1, "Actor processes in the whole run.");
+ABSL_FLAG(std::string, actor_index, "lease",
+          "This process's place among --num_actors for the Ape-X exploration rates, or 'lease' "
+          "to lease a free one of the run's actor.num_actors slots from the learner.");
+ABSL_FLAG(int, num_actors, 1,
+          "Actor processes in the whole run, with a numeric --actor_index (unused with lease).");
 ABSL_FLAG(std::string, actor_id, "", "Name in the learner's status (default: host:pid:time).");
 
 namespace {
@@ -34,9 +36,10 @@ int main(int argc, char** argv) {
       "Plays the run's games with the learner's newest weights (epsilon-greedy, Ape-X rates) and "
       "streams whole episodes to the replay server.\n"
       "  actor --learner HOST:PORT --replay HOST:PORT [--threads N] [--games_per_thread K]\n"
-      "        [--device cpu|cuda] [--actor_index I|auto --num_actors M]\n"
-      "The run config comes from the learner. Waits for both services while they are "
-      "unreachable; on SIGTERM or SIGINT sends what is queued and exits 0.");
+      "        [--device cpu|cuda] [--actor_index lease|I --num_actors M] [--secrets DIR]\n"
+      "The run config comes from the learner, and so does the exploration slot (a lease on one "
+      "of actor.num_actors) unless --actor_index names one. Waits for both services while they "
+      "are unreachable; on SIGTERM or SIGINT sends what is queued and exits 0.");
   absl::ParseCommandLine(argc, argv);
   hanabi::actor::ActorOptions options;
   options.learner_address = absl::GetFlag(FLAGS_learner);
@@ -47,12 +50,18 @@ int main(int argc, char** argv) {
   options.num_actors = absl::GetFlag(FLAGS_num_actors);
   options.actor_id = absl::GetFlag(FLAGS_actor_id);
   const std::string index = absl::GetFlag(FLAGS_actor_index);
-  if (index == "auto") {
+  if (index == "lease") {
     options.actor_index = -1;
   } else if (!absl::SimpleAtoi(index, &options.actor_index) || options.actor_index < 0) {
-    spdlog::error("--actor_index is '{}'; it must be a number >= 0 or auto", index);
+    spdlog::error("--actor_index is '{}'; it must be a number >= 0 or lease", index);
     return 2;
   }
+  auto security = hanabi::SecurityFromFlags();
+  if (!security.ok()) {
+    spdlog::error("{}", std::string(security.status().message()));
+    return 2;
+  }
+  options.security = *std::move(security);
   if (auto s = options.Validate(); !s.ok()) {
     spdlog::error("{}", std::string(s.message()));
     return 2;

@@ -50,8 +50,10 @@ void EpisodeSender::Loop() {
   grpc::ChannelArguments args;
   args.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
   args.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
-  auto stub = hanabi_sad::ReplayService::NewStub(
-      grpc::CreateCustomChannel(options_.replay_address, grpc::InsecureChannelCredentials(), args));
+  auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
+      options_.replay_address,
+      options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials(),
+      args));
   absl::Duration backoff = options_.min_backoff;
   bool first = true;
   while (true) {

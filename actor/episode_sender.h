@@ -22,6 +22,8 @@ namespace hanabi::actor {
 
 struct EpisodeSenderOptions {
   std::string replay_address;
+  // TLS and the actor's token (common/grpc_security.h); null: plain.
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
   int queue_episodes = 4096;
   // Episodes per InsertEpisodes request at most (and about 4 MB).
   int max_batch_episodes = 256;

@@ -100,3 +100,16 @@ add_project_test(game_group_test
   SOURCES game_group_test.cc evaluation_test.cc
   DEPS hanabi_evaluation hanabi_model_weights
   LABELS unit)
+
+# TLS and bearer tokens for every gRPC service and client, from one secrets directory
+# (deploy/make_certs.sh), and the --secrets / --insecure flags of the executables.
+add_project_library(hanabi_grpc_security
+  SOURCES grpc_security.cc security_flags.cc
+  DEPS gRPC::grpc++ absl::status absl::statusor absl::strings absl::flags)
+
+# Integration: it runs deploy/make_certs.sh (openssl) for its certificates.
+add_project_test(grpc_security_test
+  SOURCES grpc_security_test.cc
+  DEPS hanabi_grpc_security hanabi_proto GTest::gmock
+  LABELS integration)
+target_compile_definitions(grpc_security_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

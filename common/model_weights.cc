@@ -90,6 +90,7 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
   VersionedWeights out;
   out.version = chunks[0].version();
   out.updates = chunks[0].updates();
+  out.incarnation = chunks[0].incarnation();
   for (const auto& chunk : chunks) {
     for (const auto& t : chunk.tensors()) out.tensors.push_back(t);
   }

@@ -35,14 +35,15 @@ struct VersionedWeights {
   int64_t version = -1;
   int64_t updates = 0;  // the learner's update count when it published them
   std::vector<hanabi_sad::NamedTensor> tensors;
+  uint64_t incarnation = 0;  // the publishing learner process's random id
 };
 
 // Joins the chunks of one GetWeights stream. INVALID_ARGUMENT when the count in the first
 // chunk does not match what arrived.
 absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
 
-// Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`:
-// nullopt when there is nothing newer. UNAVAILABLE when the learner cannot be reached (with
+// Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
+// (or any, from a learner of another incarnation): nullopt when there is nothing newer. UNAVAILABLE when the learner cannot be reached (with
 // gRPC's message), INVALID_ARGUMENT for a broken chunk stream.
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
     hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);

@@ -193,6 +193,10 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
   }
   if (!(actor.weights_poll_s() > 0)) return FieldError("actor.weights_poll_s", "must be > 0");
   if (actor.log_interval_s() < 1) return FieldError("actor.log_interval_s", "must be >= 1");
+  if (actor.num_actors() < 1 || actor.num_actors() > 100000) {
+    return FieldError("actor.num_actors", "must be in [1, 100000]");
+  }
+  if (!(actor.lease_s() >= 1)) return FieldError("actor.lease_s", "must be at least 1");
   return absl::OkStatus();
 }
 
@@ -240,6 +244,10 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("replay.max_message_bytes", "must be at least 1 MiB");
   }
   if (replay.listen_address().empty()) return FieldError("replay.listen_address", "must be set");
+  if (replay.max_sample_batch() < 1) {
+    return FieldError("replay.max_sample_batch", "must be at least 1");
+  }
+  if (replay.max_streams() < 2) return FieldError("replay.max_streams", "must be at least 2");
 
   const hanabi_sad::LearnerConfig& learner = config.learner();
   if (learner.method() == hanabi_sad::LearnerConfig::METHOD_UNSPECIFIED) {
@@ -269,6 +277,9 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {
     return FieldError("learner.batch_size", "must not exceed replay.capacity");
+  }
+  if (learner.batch_size() > replay.max_sample_batch()) {
+    return FieldError("learner.batch_size", "must not exceed replay.max_sample_batch");
   }
   if (replay.samples_per_insert() > 0 && !(replay.samples_per_insert_tolerance() >=
                                            learner.batch_size() + replay.samples_per_insert())) {

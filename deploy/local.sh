@@ -68,7 +68,8 @@ stop() {
 trap stop INT TERM
 
 
-common_set="replay.checkpoint_path=$run_dir/replay.ckpt"
+# The actors lease their exploration slots (of actor.num_actors) from the learner.
+common_set="replay.checkpoint_path=$run_dir/replay.ckpt,actor.num_actors=$actors"
 [[ -n $overrides ]] && common_set="$common_set,$overrides"
 
 "$build_dir/replay_server/replay_server" --config "$config" --listen 127.0.0.1:0 \
@@ -86,7 +87,7 @@ http_port=$(wait_port "$run_dir/http.port" "${pids[1]}" "$run_dir/logs") || stop
 
 for ((i = 0; i < actors; i++)); do
   "$build_dir/actor/actor" --learner "127.0.0.1:$learner_port" --replay "127.0.0.1:$replay_port" \
-    --actor_index "$i" --num_actors "$actors" >"$run_dir/logs/actor-$i.log" 2>&1 &
+    >"$run_dir/logs/actor-$i.log" 2>&1 &
   pids+=($!)
 done
 

@@ -8,9 +8,11 @@
 #
 #   --learner HOST:PORT  the learner's gRPC address (its learner.listen_address)
 #   --replay HOST:PORT   the replay server's address (its replay.listen_address)
+#   --secrets DIR        ca.pem and actor.token (deploy/make_certs.sh): TLS to both services
 #   ARGS                 passed on to the actor: --threads N, --games_per_thread K,
-#                        --device cpu|cuda, --actor_index I|auto, --num_actors M,
-#                        --actor_id NAME (build/actor/actor --help lists them all)
+#                        --device cpu|cuda, --actor_index I --num_actors M (default: a
+#                        slot leased from the learner), --actor_id NAME
+#                        (build/actor/actor --help lists them all)
 #   -h, --help           print this and exit
 #
 # Environment: SKIP_SETUP=1 skips deploy/setup.sh; BUILD_DIR (default build/) as for setup.sh.

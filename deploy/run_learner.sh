@@ -9,7 +9,11 @@
 #
 #   --config FILE          run config (default: deploy/configs/sad_2p.textproto)
 #   --listen HOST:PORT     gRPC address actors fetch weights from (learner.listen_address,
-#                          default 127.0.0.1:7200); 0.0.0.0:7200 accepts other machines
+#                          default 127.0.0.1:7200); 0.0.0.0:7200 accepts other machines,
+#                          and then needs --secrets DIR (or --insecure)
+#   --secrets DIR          TLS and tokens (deploy/make_certs.sh): served on gRPC and HTTPS,
+#                          and the learner's token for the replay server
+#   --insecure             allow non-loopback addresses without them (a network you trust)
 #   --http HOST:PORT       HTTP: the dashboard at /, /status, /metrics and /history
 #                          (learner.http_address, default 127.0.0.1:7280)
 #   --replay HOST:PORT     the replay server (learner.replay_address; default: the config's

@@ -8,7 +8,10 @@
 #
 #   --config FILE       run config (default: deploy/configs/sad_2p.textproto)
 #   --listen HOST:PORT  address to serve on (default: the config's replay.listen_address,
-#                       127.0.0.1:7100); 0.0.0.0:7100 accepts actors from other machines
+#                       127.0.0.1:7100); 0.0.0.0:7100 accepts actors from other machines,
+#                       and then needs --secrets DIR (or --insecure)
+#   --secrets DIR       TLS certificate and tokens (deploy/make_certs.sh); checked on every call
+#   --insecure          allow a non-loopback address without them (a network you trust)
 #   --checkpoint PATH   checkpoint file (default: the config's replay.checkpoint_path; a
 #                       relative path is relative to the current directory)
 #   ARGS                passed on to replay_server, e.g. --set replay.capacity=131072 or

@@ -20,7 +20,8 @@ build_type=${BUILD_TYPE:-Release}
 # Everything comes from Debian 12's archive. libopenblas0-pthread matters: without it Debian's
 # LibTorch falls back to the reference BLAS and the paper's LSTM runs about ten times slower.
 # libjs-dygraphs is the dashboard's charting library (the learner serves it from
-# /usr/share/javascript/dygraphs); gnuplot-nox, jq and fonts-dejavu-core are deploy/plot.sh's.
+# /usr/share/javascript/dygraphs); gnuplot-nox, jq and fonts-dejavu-core are deploy/plot.sh's;
+# openssl is deploy/make_certs.sh's.
 packages=(
   g++ make cmake ninja-build ccache pkg-config
   libabsl-dev
@@ -31,11 +32,15 @@ packages=(
   nlohmann-json3-dev zlib1g-dev
   libcpp-httplib-dev
   libjs-dygraphs gnuplot-nox jq fonts-dejavu-core
+  openssl
 )
-# Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml and
-# chromium loads the dashboard.
+# Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml,
+# chromium loads the dashboard, iproute2 makes the multi-host test's network namespaces and
+# kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl already installed
+# does).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium)
+  packages+=(docker-compose chromium iproute2)
+  command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 
 missing=()

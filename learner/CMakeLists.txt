@@ -12,6 +12,7 @@ add_project_library(hanabi_learner
   SOURCES td_loss.cc training_batch.cc trainer.cc checkpoints.cc learner_service.cc learner.cc
           periodic_evaluator.cc
   DEPS hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay hanabi_learner_status
+       hanabi_grpc_security
        hanabi_priority
        torch
        absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
@@ -28,7 +29,7 @@ add_project_test(trainer_test
 
 add_project_test(learner_service_test
   SOURCES learner_service_test.cc
-  DEPS hanabi_learner
+  DEPS hanabi_learner GTest::gmock
   LABELS unit)
 
 add_project_executable(learner

@@ -121,18 +121,23 @@ function summary(s) {
   }
 }
 
+// A learner started with --secrets wants a token; the page takes it from its address's fragment
+// (http...:7280/#token=T), which browsers never send to the server or put in its logs.
+const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token");
+const AUTH = TOKEN ? {headers: {"Authorization": "Bearer " + TOKEN}} : {};
+
 async function poll() {
   try {
     if (typeof Dygraph === "undefined") {
       throw new Error("the charting library /dygraph.min.js did not load " +
                       "(the learner's machine needs Debian's libjs-dygraphs: deploy/setup.sh)");
     }
-    const history = await fetch("/history?from=" + next);
+    const history = await fetch("/history?from=" + next, AUTH);
     if (!history.ok) throw new Error("/history: " + await history.text());
     const h = await history.json();
     records = records.concat(h.records);
     next = h.next;
-    const status = await fetch("/status");
+    const status = await fetch("/status", AUTH);
     if (!status.ok) throw new Error("/status: " + await status.text());
     summary(await status.json());
     draw();

@@ -83,16 +83,28 @@ class SampleStream {
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunConfig& config) {
+absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunConfig& config,
+                                                         Security security) {
   auto trainer = Trainer::Create(config);
   if (!trainer.ok()) return trainer.status();
-  std::unique_ptr<Learner> learner(new Learner(config));
+  std::unique_ptr<Learner> learner(new Learner(config, std::move(security)));
   learner->trainer_ = *std::move(trainer);
-  learner->service_ = std::make_unique<LearnerServiceImpl>(config, kWeightsChunkBytes);
+  auto credentials = learner->security_.ServerCredentials(
+      "learner.listen_address", config.learner().listen_address(),
+      {Role::kActor, Role::kLearner, Role::kViewer});
+  if (!credentials.ok()) return credentials.status();
+  if (!config.learner().http_address().empty()) {
+    if (auto s = learner->security_.CheckListen("learner.http_address",
+                                                config.learner().http_address());
+        !s.ok()) {
+      return s;
+    }
+  }
+  learner->service_ =
+      std::make_unique<LearnerServiceImpl>(config, kWeightsChunkBytes, &learner->security_);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.learner().listen_address(), grpc::InsecureServerCredentials(),
-                           &learner->port_);
+  builder.AddListeningPort(config.learner().listen_address(), *credentials, &learner->port_);
   builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
   builder.RegisterService(learner->service_.get());
   learner->server_ = builder.BuildAndStart();
@@ -134,12 +146,24 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     if (MetricsWriter* metrics = learner->metrics_.get(); metrics != nullptr) {
       history = [metrics](int64_t from) { return metrics->HistoryJson(from); };
     }
+    HttpSecurity http_security;
+    const Security& security = learner->security_;
+    if (security.enabled()) {
+      http_security.cert_file = security.File("server.pem");
+      http_security.key_file = security.File("server.key");
+      http_security.authorize = [&security](const std::string& authorization) {
+        return security.AuthorizeHeader(authorization);
+      };
+    }
     auto http = StatusHttpServer::Create(
-        l.http_address(), [service] { return service->Status(); }, std::move(history));
+        l.http_address(), [service] { return service->Status(); }, std::move(history),
+        std::move(http_security));
     if (!http.ok()) return http.status();
     learner->http_ = *std::move(http);
-    spdlog::info("dashboard at http://{}:{}/ (and /status, /metrics)",
-                 l.http_address().substr(0, l.http_address().rfind(':')), learner->http_->port());
+    spdlog::info("dashboard at {}://{}:{}/{} (and /status, /metrics)",
+                 security.enabled() ? "https" : "http",
+                 l.http_address().substr(0, l.http_address().rfind(':')), learner->http_->port(),
+                 security.enabled() ? "#token=VIEWER_TOKEN" : "");
   }
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
                learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
@@ -198,8 +222,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   // learner's own queue still holds a few batches ahead.
   args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
   args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 * 1024);
-  auto stub = hanabi_sad::ReplayService::NewStub(
-      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+  auto credentials = security_.ChannelCredentials(Role::kLearner);
+  if (!credentials.ok()) return credentials.status();
+  auto stub =
+      hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(address, *credentials, args));
 
   // Wait for the replay server and check its game.
   absl::Time next_note = absl::Now();
@@ -217,6 +243,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       }
       spdlog::info("connected to the replay server at {}", address);
       break;
+    }
+    if (IsPermanentRefusal(status)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "the replay server at ", address, " refuses this learner: ", status.error_message()));
     }
     if (absl::Now() >= next_note) {
       spdlog::info("waiting for the replay server at {} ({})", address, status.error_message());
@@ -334,7 +364,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       continue;
     }
     replay_size = next->replay_size;
-    data_lag = static_cast<double>(service_->version()) - next->mean_weights_version;
+    // Versions are update counts: the lag in versions is the lag in updates over the publish
+    // interval.
+    data_lag = (static_cast<double>(service_->version()) - next->mean_weights_version) /
+               config_.learner().publish_interval();
     auto stats = trainer_->Step(next->batch);
     if (!stats.ok()) {
       result = stats.status();

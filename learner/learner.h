@@ -11,8 +11,10 @@
 
 #include <atomic>
 #include <memory>
+#include <utility>
 
 #include "absl/status/statusor.h"
+#include "common/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/learner_service.h"
 #include "learner/metrics_writer.h"
@@ -27,9 +29,11 @@ class Learner {
  public:
   // Builds the trainer, resumes from the newest checkpoint in learner.checkpoint_dir (a
   // checkpoint of another game or network is an error), and starts serving on
-  // learner.listen_address (port 0 picks one; see port()). Errors as Trainer::Create;
-  // UNAVAILABLE when the address cannot be bound.
-  static absl::StatusOr<std::unique_ptr<Learner>> Create(const hanabi_sad::RunConfig& config);
+  // learner.listen_address (port 0 picks one; see port()) with `security`'s TLS and tokens
+  // (the same for HTTP). Errors as Trainer::Create; UNAVAILABLE when the address cannot be
+  // bound; FAILED_PRECONDITION / NOT_FOUND as Security::ServerCredentials.
+  static absl::StatusOr<std::unique_ptr<Learner>> Create(const hanabi_sad::RunConfig& config,
+                                                         Security security = Security());
   ~Learner();
 
   int port() const { return port_; }
@@ -62,13 +66,15 @@ class Learner {
   absl::Status Run(const std::atomic<bool>& stop);
 
  private:
-  explicit Learner(const hanabi_sad::RunConfig& config) : config_(config) {}
+  Learner(const hanabi_sad::RunConfig& config, Security security)
+      : config_(config), security_(std::move(security)) {}
   // Writes a checkpoint when learner.checkpoint_dir is set.
   absl::Status Checkpoint();
   // The scalars of `status` into the run directory's metrics, when there is one.
   void WriteMetrics(const hanabi_sad::LearnerStatus& status);
 
   const hanabi_sad::RunConfig config_;
+  Security security_;
   std::unique_ptr<Trainer> trainer_;
   std::unique_ptr<LearnerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;

@@ -11,6 +11,7 @@
 #include "absl/flags/usage.h"
 #include "common/port_file.h"
 #include "common/run_config.h"
+#include "common/security_flags.h"
 #include "learner/learner.h"
 #include "spdlog/spdlog.h"
 
@@ -31,7 +32,9 @@ void OnSignal(int) { g_stop = true; }
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Trains IQL / VDN / SAD / SAD+aux from the replay server's prioritized batches and serves "
-      "the weights to actors (LearnerService).\n  learner --config FILE [--set field=value,...]\n"
+      "the weights to actors (LearnerService).\n  learner --config FILE [--set field=value,...] "
+      "[--secrets DIR | --insecure]\n"
+      "Off loopback it needs --secrets (TLS and tokens) or --insecure.\n"
       "Serves GET /status (JSON) and GET /metrics (Prometheus) on learner.http_address, writes\n"
       "metrics.jsonl and TensorBoard event files to learner.run_dir, checkpoints to\n"
       "learner.checkpoint_dir (and resumes from them). Waits for the replay server while it is\n"
@@ -42,9 +45,14 @@ int main(int argc, char** argv) {
     spdlog::error("{}", std::string(config.status().message()));
     return 2;
   }
+  auto security = hanabi::SecurityFromFlags();
+  if (!security.ok()) {
+    spdlog::error("{}", std::string(security.status().message()));
+    return 2;
+  }
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
-  auto learner = hanabi::learner::Learner::Create(*config);
+  auto learner = hanabi::learner::Learner::Create(*config, *std::move(security));
   if (!learner.ok()) {
     spdlog::error("cannot start: {}", std::string(learner.status().message()));
     return 1;

@@ -1,5 +1,8 @@
 #include "learner/learner_service.h"
 
+#include <random>
+
+#include "absl/strings/str_cat.h"
 #include "common/model_weights.h"
 
 namespace hanabi::learner {
@@ -9,18 +12,42 @@ namespace {
 // (actors ask every actor.weights_poll_s, 1 s by default).
 constexpr absl::Duration kActiveActor = absl::Seconds(30);
 
+uint64_t NewIncarnation() {
+  std::random_device random;
+  uint64_t id = 0;
+  while (id == 0) id = (static_cast<uint64_t>(random()) << 32) ^ random();  // 0 means none
+  return id;
+}
+
+grpc::Status CheckActorId(const std::string& actor_id, bool required) {
+  if (required && actor_id.empty()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "actor_id must be set");
+  }
+  if (actor_id.size() > LearnerServiceImpl::kMaxActorId) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("actor_id has ", actor_id.size(), " bytes; at most ",
+                                     LearnerServiceImpl::kMaxActorId, " are accepted"));
+  }
+  return grpc::Status::OK;
+}
+
 }  // namespace
 
-LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes)
-    : config_(config), max_chunk_bytes_(max_chunk_bytes) {}
+LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes,
+                                       const Security* security)
+    : config_(config),
+      max_chunk_bytes_(max_chunk_bytes),
+      security_(security),
+      incarnation_(NewIncarnation()) {}
 
-int64_t LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
+void LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
   std::vector<hanabi_sad::NamedTensor> weights = ExportWeights(net);
+  std::vector<hanabi_sad::WeightsChunk> chunks =
+      ChunkWeights(updates, updates, std::move(weights), max_chunk_bytes_);
+  chunks[0].set_incarnation(incarnation_);
   absl::MutexLock lock(&mu_);
-  ++version_;
-  chunks_ = std::make_shared<const Chunks>(
-      ChunkWeights(version_, updates, std::move(weights), max_chunk_bytes_));
-  return version_;
+  version_ = updates;
+  chunks_ = std::make_shared<const Chunks>(std::move(chunks));
 }
 
 int64_t LearnerServiceImpl::version() const {
@@ -31,13 +58,20 @@ int64_t LearnerServiceImpl::version() const {
 grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
                                             const hanabi_sad::GetWeightsRequest* request,
                                             grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) {
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner}); !s.ok()) return s;
+  if (auto s = CheckActorId(request->actor_id(), false); !s.ok()) return s;
+  const bool same_learner = request->have_incarnation() == incarnation_;
   std::shared_ptr<const Chunks> chunks;
   {
     absl::MutexLock lock(&mu_);
     if (!request->actor_id().empty()) {
-      actors_[request->actor_id()] = {absl::Now(), request->steps_per_s()};
+      ActorRecord& record = Seen(request->actor_id(), absl::Now());
+      record.steps_per_s = request->steps_per_s();
+      record.weights_version = same_learner ? request->have_version() : -1;
     }
-    if (chunks_ == nullptr || request->have_version() >= version_) return grpc::Status::OK;
+    if (chunks_ == nullptr || (same_learner && request->have_version() >= version_)) {
+      return grpc::Status::OK;
+    }
     chunks = chunks_;  // shared: writing happens outside the lock
   }
   for (const hanabi_sad::WeightsChunk& chunk : *chunks) {
@@ -48,9 +82,84 @@ grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext*,
+LearnerServiceImpl::ActorRecord& LearnerServiceImpl::Seen(const std::string& actor_id,
+                                                          absl::Time now) {
+  auto it = actors_.find(actor_id);
+  if (it == actors_.end() && actors_.size() >= kMaxActors) {
+    // Full: forget the stale records, or else the oldest one.
+    for (auto a = actors_.begin(); a != actors_.end();) {
+      a = now - a->second.seen > kForgetActor ? actors_.erase(a) : std::next(a);
+    }
+    if (actors_.size() >= kMaxActors) {
+      auto oldest = actors_.begin();
+      for (auto a = actors_.begin(); a != actors_.end(); ++a) {
+        if (a->second.seen < oldest->second.seen) oldest = a;
+      }
+      actors_.erase(oldest);
+    }
+  }
+  ActorRecord& record = actors_[actor_id];
+  record.seen = now;
+  return record;
+}
+
+void LearnerServiceImpl::ExpireLeases(absl::Time now) {
+  for (auto it = leases_.begin(); it != leases_.end();) {
+    it = it->second.expires < now ? leases_.erase(it) : std::next(it);
+  }
+}
+
+grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
+                                               const hanabi_sad::RegisterActorRequest* request,
+                                               hanabi_sad::RegisterActorResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kActor}); !s.ok()) return s;
+  if (auto s = CheckActorId(request->actor_id(), true); !s.ok()) return s;
+  const int slots = config_.actor().num_actors();
+  const absl::Duration lease = absl::Seconds(config_.actor().lease_s());
+  const absl::Time now = absl::Now();
+  absl::MutexLock lock(&mu_);
+  ExpireLeases(now);
+  int index = -1;
+  for (const auto& [slot, held] : leases_) {
+    if (held.actor_id == request->actor_id()) index = slot;  // a renewal
+  }
+  if (index < 0 && request->has_want_index()) {
+    const int want = request->want_index();
+    if (want < 0 || want >= slots) {
+      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                          absl::StrCat("slot ", want, " is not one of the run's ", slots,
+                                       " actor slots (actor.num_actors)"));
+    }
+    if (leases_.count(want) > 0) {
+      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                          absl::StrCat("slot ", want, " is leased to ", leases_[want].actor_id,
+                                       " (this actor's lease expired)"));
+    }
+    index = want;
+  }
+  for (int slot = 0; index < 0 && slot < slots; ++slot) {
+    if (!leases_.count(slot) > 0) index = slot;
+  }
+  if (index < 0) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("all ", slots,
+                                     " actor slots are leased (raise actor.num_actors to run "
+                                     "more actors)"));
+  }
+  leases_[index] = {request->actor_id(), now + lease};
+  response->set_actor_index(index);
+  response->set_num_actors(slots);
+  response->set_lease_s(config_.actor().lease_s());
+  return grpc::Status::OK;
+}
+
+grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext* context,
                                            const hanabi_sad::GetConfigRequest*,
                                            hanabi_sad::GetConfigResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
+      !s.ok()) {
+    return s;
+  }
   *response->mutable_config() = config_;
   return grpc::Status::OK;
 }
@@ -70,24 +179,37 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
   absl::MutexLock lock(&mu_);
   hanabi_sad::LearnerStatus status = status_;
   status.set_weights_version(version_);
+  status.set_incarnation(absl::StrCat(absl::Hex(incarnation_)));
   status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
   if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
   status.clear_actors();
+  std::map<std::string, int> slots;
+  for (const auto& [slot, lease] : leases_) {
+    if (lease.expires >= now) slots[lease.actor_id] = slot;
+  }
   double steps_per_s = 0;
   for (const auto& [id, actor] : actors_) {
+    if (now - actor.seen > kForgetActor) continue;
     hanabi_sad::ActorSeen* a = status.add_actors();
     a->set_actor_id(id);
     a->set_seconds_ago(absl::ToDoubleSeconds(now - actor.seen));
     a->set_steps_per_s(actor.steps_per_s);
+    a->set_weights_version(actor.weights_version);
+    const auto slot = slots.find(id);
+    a->set_actor_index(slot == slots.end() ? -1 : slot->second);
     if (now - actor.seen <= kActiveActor) steps_per_s += actor.steps_per_s;
   }
   status.set_actor_steps_per_s(steps_per_s);
   return status;
 }
 
-grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext*,
+grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext* context,
                                            const hanabi_sad::GetStatusRequest*,
                                            hanabi_sad::GetStatusResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
+      !s.ok()) {
+    return s;
+  }
   *response->mutable_status() = Status();
   return grpc::Status::OK;
 }

@@ -1,6 +1,7 @@
 // The learner's gRPC service (proto/learner_service.proto): the newest published weights for
-// the actors, in chunks, and the run config. Publish() is called by the training loop (every
-// 10 updates by default); the RPCs run on gRPC's threads. Thread-safe.
+// the actors, in chunks, the run config, the status, and leases on the run's actor slots.
+// Publish() is called by the training loop (every 10 updates by default); the RPCs run on
+// gRPC's threads, each checking the caller's token (common/grpc_security.h). Thread-safe.
 #ifndef HANABI_SAD_LEARNER_LEARNER_SERVICE_H_
 #define HANABI_SAD_LEARNER_LEARNER_SERVICE_H_
 
@@ -13,6 +14,7 @@
 
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/r2d2_net.h"
 #include "proto/learner_service.grpc.pb.h"
 
@@ -20,14 +22,19 @@ namespace hanabi::learner {
 
 class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
  public:
-  // Weights go out in chunks of about `max_chunk_bytes`.
-  LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes);
+  // Weights go out in chunks of about `max_chunk_bytes`. `security` (which must outlive the
+  // service) checks every call's token.
+  LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes,
+                     const Security* security);
 
-  // Makes the network's current weights, after `updates` updates, the newest version (versions
-  // start at 0, +1 each call). The export happens here, on the caller's thread; serving then
-  // only shares the chunks.
-  int64_t Publish(R2d2Net& net, int64_t updates);
+  // Makes the network's current weights, after `updates` updates, the newest: their version is
+  // `updates`, so versions go on rising when a learner resumes from its newest checkpoint, and
+  // the incarnation (random, new in every process) tells actors that a learner restarted. The
+  // export happens here, on the caller's thread; serving then only shares the chunks.
+  void Publish(R2d2Net& net, int64_t updates);
+  // The newest version; -1 before the first Publish.
   int64_t version() const;
+  uint64_t incarnation() const { return incarnation_; }
 
   // The training loop's latest figures; GetStatus adds the weights version, uptime, the actors
   // that asked for weights (with when they last did and the steps/s they reported) and their
@@ -44,19 +51,42 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
                          hanabi_sad::GetConfigResponse* response) override;
   grpc::Status GetStatus(grpc::ServerContext* context, const hanabi_sad::GetStatusRequest* request,
                          hanabi_sad::GetStatusResponse* response) override;
+  grpc::Status RegisterActor(grpc::ServerContext* context,
+                             const hanabi_sad::RegisterActorRequest* request,
+                             hanabi_sad::RegisterActorResponse* response) override;
+
+  // An actor's record (the status's list) is forgotten after this long without a request, and
+  // at most this many are kept (the oldest goes first), so no client grows the map unbounded.
+  static constexpr absl::Duration kForgetActor = absl::Minutes(10);
+  static constexpr size_t kMaxActors = 10000;
+  // Longest actor_id accepted.
+  static constexpr size_t kMaxActorId = 256;
 
  private:
   using Chunks = std::vector<hanabi_sad::WeightsChunk>;
   struct ActorRecord {
     absl::Time seen;
     double steps_per_s = 0;
+    int64_t weights_version = -1;
   };
+  struct Lease {
+    std::string actor_id;
+    absl::Time expires;
+  };
+  // Records that `actor_id` called now, forgetting stale records.
+  ActorRecord& Seen(const std::string& actor_id, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void ExpireLeases(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
   const hanabi_sad::RunConfig config_;
   const int64_t max_chunk_bytes_;
+  const Security* const security_;
+  const uint64_t incarnation_;
   mutable absl::Mutex mu_;
   int64_t version_ ABSL_GUARDED_BY(mu_) = -1;
   std::shared_ptr<const Chunks> chunks_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(mu_);
+  // Slot index -> its lease; a slot without an entry is free.
+  std::map<int, Lease> leases_ ABSL_GUARDED_BY(mu_);
   hanabi_sad::LearnerStatus status_ ABSL_GUARDED_BY(mu_);
   std::optional<hanabi_sad::Evaluation> evaluation_ ABSL_GUARDED_BY(mu_);
   const absl::Time start_ = absl::Now();

@@ -1,11 +1,14 @@
-// LearnerService against an in-process gRPC server on 127.0.0.1 (a port picked at run time).
+// LearnerService against an in-process gRPC server, over an in-process channel.
 #include "learner/learner_service.h"
 
 #include <memory>
+#include <optional>
 
+#include "absl/strings/str_cat.h"
 #include "common/model_weights.h"
 #include "common/run_config.h"
 #include "grpcpp/grpcpp.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace hanabi::learner {
@@ -15,7 +18,8 @@ class LearnerServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
     config_ = *ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16",
-                                     "replay.capacity=100", "replay.min_size_to_sample=1"});
+                                     "replay.capacity=100", "replay.min_size_to_sample=1",
+                                     "actor.num_actors=2", "actor.lease_s=1"});
     R2d2Options o;
     o.observation_size = ShapeOf(config_.game())->observation_size;
     o.num_actions = ShapeOf(config_.game())->num_actions;
@@ -23,22 +27,21 @@ class LearnerServiceTest : public ::testing::Test {
     options_ = o;
     torch::manual_seed(1);
     net_ = *CreateR2d2Net(o);
-    service_ = std::make_unique<LearnerServiceImpl>(config_, /*max_chunk_bytes=*/4096);
+    service_ = std::make_unique<LearnerServiceImpl>(config_, /*max_chunk_bytes=*/4096, &security_);
     grpc::ServerBuilder builder;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
-    ASSERT_NE(port_, 0);
-    stub_ = hanabi_sad::LearnerService::NewStub(
-        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port_), grpc::InsecureChannelCredentials()));
+    stub_ = hanabi_sad::LearnerService::NewStub(server_->InProcessChannel({}));
   }
   void TearDown() override { server_->Shutdown(); }
 
+  // `incarnation` 0: the service's own.
   std::vector<hanabi_sad::WeightsChunk> Fetch(int64_t have, const std::string& actor = "a0",
-                                              double steps_per_s = 0) {
+                                              double steps_per_s = 0, uint64_t incarnation = 0) {
     grpc::ClientContext context;
     hanabi_sad::GetWeightsRequest request;
     request.set_have_version(have);
+    request.set_have_incarnation(incarnation != 0 ? incarnation : service_->incarnation());
     request.set_actor_id(actor);
     request.set_steps_per_s(steps_per_s);
     auto reader = stub_->GetWeights(&context, request);
@@ -54,18 +57,36 @@ class LearnerServiceTest : public ::testing::Test {
   R2d2Net net_{nullptr};
   std::unique_ptr<LearnerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
+  grpc::Status Register(const std::string& actor, std::optional<int> want, int* index) {
+    grpc::ClientContext context;
+    hanabi_sad::RegisterActorRequest request;
+    request.set_actor_id(actor);
+    if (want) request.set_want_index(*want);
+    hanabi_sad::RegisterActorResponse response;
+    const grpc::Status status = stub_->RegisterActor(&context, request, &response);
+    if (status.ok()) {
+      EXPECT_EQ(response.num_actors(), 2);
+      EXPECT_DOUBLE_EQ(response.lease_s(), 1);
+      *index = response.actor_index();
+    }
+    return status;
+  }
+
+  Security security_;
   std::unique_ptr<hanabi_sad::LearnerService::Stub> stub_;
-  int port_ = 0;
 };
 
 TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) {
   EXPECT_TRUE(Fetch(-1).empty()) << "nothing published yet";
-  EXPECT_EQ(service_->Publish(net_, 0), 0);
+  EXPECT_EQ(service_->version(), -1);
+  service_->Publish(net_, 0);
+  EXPECT_EQ(service_->version(), 0);
   auto chunks = Fetch(-1);
   ASSERT_GT(chunks.size(), 1u);
   auto weights = AssembleWeights(chunks);
   ASSERT_TRUE(weights.ok());
   EXPECT_EQ(weights->version, 0);
+  EXPECT_EQ(weights->incarnation, service_->incarnation());
   torch::manual_seed(2);
   R2d2Net actor = *CreateR2d2Net(options_);
   ASSERT_TRUE(ImportWeights(weights->tensors, actor).ok());
@@ -74,9 +95,90 @@ TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) 
   EXPECT_TRUE(torch::equal(actor->Forward(obs, actor->InitialHidden(3), legal).q,
                            net_->Forward(obs, net_->InitialHidden(3), legal).q));
   EXPECT_TRUE(Fetch(0).empty()) << "already current";
-  EXPECT_EQ(service_->Publish(net_, 10), 1);
-  EXPECT_EQ(AssembleWeights(Fetch(0))->version, 1);
+  // The version is the update count.
+  service_->Publish(net_, 10);
+  EXPECT_EQ(AssembleWeights(Fetch(0))->version, 10);
   EXPECT_EQ(AssembleWeights(Fetch(0))->updates, 10);
+  EXPECT_TRUE(Fetch(10).empty());
+}
+
+TEST_F(LearnerServiceTest, WeightsOfAnEarlierLearnerAreReplacedWhateverTheirVersion) {
+  // A learner resumed from an older checkpoint (after a crash) publishes a lower version than
+  // the actor holds; its weights are the run's now, and the actor gets them.
+  service_->Publish(net_, 5000);
+  const uint64_t earlier = service_->incarnation() + 1;
+  auto chunks = Fetch(/*have=*/5300, "a0", 0, earlier);
+  ASSERT_FALSE(chunks.empty());
+  EXPECT_EQ(AssembleWeights(chunks)->version, 5000);
+  // Until then the status says the actor holds weights of no version of this learner.
+  ASSERT_EQ(service_->Status().actors_size(), 1);
+  EXPECT_EQ(service_->Status().actors(0).weights_version(), -1);
+  EXPECT_TRUE(Fetch(5000).empty());
+  EXPECT_EQ(service_->Status().actors(0).weights_version(), 5000);
+  EXPECT_FALSE(service_->Status().incarnation().empty());
+  // Two services (two learner processes) never share an incarnation.
+  LearnerServiceImpl other(config_, 4096, &security_);
+  EXPECT_NE(other.incarnation(), service_->incarnation());
+}
+
+TEST_F(LearnerServiceTest, LeasesDistinctSlotsRenewsThemAndFreesExpiredOnes) {
+  int a = -1, b = -1, c = -1;
+  ASSERT_TRUE(Register("actor-a", std::nullopt, &a).ok());
+  ASSERT_TRUE(Register("actor-b", std::nullopt, &b).ok());
+  EXPECT_EQ(a, 0);
+  EXPECT_EQ(b, 1);
+  grpc::Status full = Register("actor-c", std::nullopt, &c);
+  EXPECT_EQ(full.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(full.error_message(), ::testing::HasSubstr("actor.num_actors"));
+  // Asking again renews the same slot.
+  int again = -1;
+  ASSERT_TRUE(Register("actor-a", 0, &again).ok());
+  EXPECT_EQ(again, 0);
+  EXPECT_EQ(Register("", std::nullopt, &c).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  // Renewing only a: b's lease (1 s) runs out and its slot goes to c.
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  grpc::Status got;
+  while (absl::Now() < deadline) {
+    ASSERT_TRUE(Register("actor-a", 0, &again).ok());
+    got = Register("actor-c", std::nullopt, &c);
+    if (got.ok()) break;
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  ASSERT_TRUE(got.ok()) << got.error_message();
+  EXPECT_EQ(c, 1);
+  // b, back late, cannot take its old slot from c.
+  const grpc::Status lost = Register("actor-b", 1, &b);
+  EXPECT_EQ(lost.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(lost.error_message(), ::testing::HasSubstr("leased to actor-c"));
+  EXPECT_EQ(Register("actor-d", 7, &c).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+}
+
+TEST_F(LearnerServiceTest, AfterARestartActorsRenewIntoTheirOldSlots) {
+  // A new learner process has no leases; an actor renewing slot 1 gets slot 1, not the lowest.
+  int index = -1;
+  ASSERT_TRUE(Register("actor-b", 1, &index).ok());
+  EXPECT_EQ(index, 1);
+  ASSERT_TRUE(Register("actor-a", std::nullopt, &index).ok());
+  EXPECT_EQ(index, 0);
+}
+
+TEST_F(LearnerServiceTest, KeepsABoundedListOfActors) {
+  service_->Publish(net_, 0);
+  for (size_t i = 0; i <= LearnerServiceImpl::kMaxActors; ++i) {
+    Fetch(0, absl::StrCat("actor-", i));
+  }
+  const hanabi_sad::LearnerStatus s = service_->Status();
+  EXPECT_EQ(s.actors_size(), static_cast<int>(LearnerServiceImpl::kMaxActors));
+  // The oldest was forgotten for the newest.
+  EXPECT_EQ(s.actors(0).actor_id(), "actor-1");
+  grpc::ClientContext context;
+  hanabi_sad::GetWeightsRequest request;
+  request.set_actor_id(std::string(LearnerServiceImpl::kMaxActorId + 1, 'x'));
+  auto reader = stub_->GetWeights(&context, request);
+  hanabi_sad::WeightsChunk chunk;
+  while (reader->Read(&chunk)) {
+  }
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 TEST_F(LearnerServiceTest, RemembersWhichActorsAskedAndServesTheConfig) {

@@ -90,8 +90,11 @@ absl::StatusOr<HostPort> ParseAddress(const std::string& address) {
 class StatusHttpServer::Serving {
  public:
   Serving(std::function<hanabi_sad::LearnerStatus()> status,
-          std::function<std::string(int64_t)> history);
+          std::function<std::string(int64_t)> history, HttpSecurity security);
   ~Serving();
+
+  // False when the TLS certificate or key did not load.
+  bool valid() const { return server_->is_valid(); }
 
   // Binds; false when it cannot. Then Start() serves on a new thread.
   bool Bind(const HostPort& address);
@@ -103,7 +106,8 @@ class StatusHttpServer::Serving {
 
   const std::function<hanabi_sad::LearnerStatus()> status_;
   const std::function<std::string(int64_t)> history_;
-  httplib::Server server_;
+  const HttpSecurity security_;
+  std::unique_ptr<httplib::Server> server_;  // an httplib::SSLServer with TLS
   int port_ = 0;
   absl::Mutex mu_;
   bool serve_returned_ ABSL_GUARDED_BY(mu_) = false;
@@ -111,12 +115,36 @@ class StatusHttpServer::Serving {
 };
 
 StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> status,
-                                   std::function<std::string(int64_t)> history)
-    : status_(std::move(status)), history_(std::move(history)) {
-  server_.Get("/", [](const httplib::Request&, httplib::Response& response) {
+                                   std::function<std::string(int64_t)> history,
+                                   HttpSecurity security)
+    : status_(std::move(status)), history_(std::move(history)), security_(std::move(security)) {
+  if (!security_.cert_file.empty()) {
+    server_ = std::make_unique<httplib::SSLServer>(security_.cert_file.c_str(),
+                                                   security_.key_file.c_str());
+  } else {
+    server_ = std::make_unique<httplib::Server>();
+  }
+  server_->set_pre_routing_handler([this](const httplib::Request& request,
+                                          httplib::Response& response) {
+    if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
+        request.path == "/dygraph.min.css") {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    if (security_.authorize(request.get_header_value("Authorization"))) {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    response.status = 401;
+    response.set_header("WWW-Authenticate", "Bearer");
+    response.set_content(
+        "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
+        "/#token=TOKEN)\n",
+        "text/plain");
+    return httplib::Server::HandlerResponse::Handled;
+  });
+  server_->Get("/", [](const httplib::Request&, httplib::Response& response) {
     response.set_content(std::string(DashboardPage()), "text/html; charset=utf-8");
   });
-  server_.Get("/history", [this](const httplib::Request& request, httplib::Response& response) {
+  server_->Get("/history", [this](const httplib::Request& request, httplib::Response& response) {
     if (!history_) {
       response.status = 404;
       response.set_content("no history: the learner was started without learner.run_dir\n",
@@ -132,41 +160,41 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
     }
     response.set_content(history_(from), "application/json");
   });
-  server_.Get("/dygraph.min.js", [](const httplib::Request&, httplib::Response& response) {
+  server_->Get("/dygraph.min.js", [](const httplib::Request&, httplib::Response& response) {
     ServeDygraphs("dygraph.min.js", "text/javascript", response);
   });
-  server_.Get("/dygraph.min.css", [](const httplib::Request&, httplib::Response& response) {
+  server_->Get("/dygraph.min.css", [](const httplib::Request&, httplib::Response& response) {
     ServeDygraphs("dygraph.min.css", "text/css", response);
   });
-  server_.Get("/status", [this](const httplib::Request&, httplib::Response& response) {
+  server_->Get("/status", [this](const httplib::Request&, httplib::Response& response) {
     response.set_content(StatusJson(status_()), "application/json");
   });
-  server_.Get("/metrics", [this](const httplib::Request&, httplib::Response& response) {
+  server_->Get("/metrics", [this](const httplib::Request&, httplib::Response& response) {
     response.set_content(PrometheusText(status_()), "text/plain; version=0.0.4");
   });
-  server_.set_error_handler([](const httplib::Request&, httplib::Response& response) {
+  server_->set_error_handler([](const httplib::Request&, httplib::Response& response) {
     if (response.status != 404 || !response.body.empty()) return;
     response.set_content(absl::StrCat("not found; ", kEndpoints, "\n"), "text/plain");
   });
   // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
   // silently take half the requests; SO_REUSEADDR only allows a quick restart.
-  server_.set_socket_options([](int socket) {
+  server_->set_socket_options([](int socket) {
     int yes = 1;
     setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
   });
-  server_.new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
-  server_.set_read_timeout(kIoTimeoutSeconds);
-  server_.set_write_timeout(kIoTimeoutSeconds);
-  server_.set_keep_alive_timeout(kKeepAliveSeconds);
+  server_->new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
+  server_->set_read_timeout(kIoTimeoutSeconds);
+  server_->set_write_timeout(kIoTimeoutSeconds);
+  server_->set_keep_alive_timeout(kKeepAliveSeconds);
 }
 
 bool StatusHttpServer::Serving::Bind(const HostPort& address) {
   if (address.port == 0) {
-    port_ = server_.bind_to_any_port(address.host);
+    port_ = server_->bind_to_any_port(address.host);
     return port_ > 0;
   }
   port_ = address.port;
-  return server_.bind_to_port(address.host, address.port);
+  return server_->bind_to_port(address.host, address.port);
 }
 
 void StatusHttpServer::Serving::Start() {
@@ -174,7 +202,7 @@ void StatusHttpServer::Serving::Start() {
 }
 
 void StatusHttpServer::Serving::Serve() {
-  if (!server_.listen_after_bind()) {
+  if (!server_->listen_after_bind()) {
     spdlog::error("status HTTP server on port {}: accept failed; no longer serving", port_);
   }
   absl::MutexLock lock(&mu_);
@@ -188,10 +216,10 @@ StatusHttpServer::Serving::~Serving() {
     // say when it starts, hence the short waits; a second stop() could close the socket twice,
     // so there is exactly one, unless the loop has already ended on its own.
     absl::MutexLock lock(&mu_);
-    while (!serve_returned_ && !server_.is_running()) {
+    while (!serve_returned_ && !server_->is_running()) {
       mu_.AwaitWithTimeout(absl::Condition(&serve_returned_), absl::Milliseconds(1));
     }
-    if (!serve_returned_) server_.stop();
+    if (!serve_returned_) server_->stop();
   }
   thread_.join();
   spdlog::info("status HTTP server on port {} stopped", port_);
@@ -206,17 +234,23 @@ int StatusHttpServer::port() const { return serving_->port(); }
 
 absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
     const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
-    std::function<std::string(int64_t from)> history) {
+    std::function<std::string(int64_t from)> history, HttpSecurity security) {
   absl::StatusOr<HostPort> parsed = ParseAddress(address);
   if (!parsed.ok()) return parsed.status();
-  auto serving = std::make_unique<Serving>(std::move(status), std::move(history));
+  const bool tls = !security.cert_file.empty();
+  auto serving =
+      std::make_unique<Serving>(std::move(status), std::move(history), std::move(security));
+  if (!serving->valid()) {
+    return absl::InvalidArgumentError(
+        "the status HTTP server cannot load its TLS certificate and key");
+  }
   if (!serving->Bind(*parsed)) {
     return absl::UnavailableError(absl::StrCat("cannot bind the status HTTP server to ", address,
                                                " (in use, or not this machine's?)"));
   }
   serving->Start();
-  spdlog::info("status HTTP server listening on {}:{} (GET /, /status, /metrics, /history)",
-               parsed->host, serving->port());
+  spdlog::info("status HTTP server listening on {}:{} ({}GET /, /status, /metrics, /history)",
+               parsed->host, serving->port(), tls ? "HTTPS, " : "");
   return std::unique_ptr<StatusHttpServer>(new StatusHttpServer(std::move(serving)));
 }
 

@@ -7,7 +7,9 @@
 //                         (MetricsWriter::HistoryJson); 404 when the learner keeps none
 //   GET /dygraph.min.js, /dygraph.min.css   the charting library, read from Debian's
 //                         libjs-dygraphs (kDygraphsDir); 404 naming the package when missing
-// and 404 for anything else. The listening thread and a small pool of cpp-httplib workers are
+// and 404 for anything else. With HttpSecurity it serves HTTPS, and /status, /metrics and
+// /history answer 401 without an accepted "Authorization: Bearer TOKEN" header (the page and
+// the charting library hold no data and stay open). The listening thread and a small pool of cpp-httplib workers are
 // owned by the object; the destructor stops and joins them.
 #ifndef HANABI_SAD_LEARNER_STATUS_HTTP_H_
 #define HANABI_SAD_LEARNER_STATUS_HTTP_H_
@@ -25,6 +27,14 @@ namespace hanabi::learner {
 // Where Debian's libjs-dygraphs installs the charting library (deploy/setup.sh installs it).
 inline constexpr char kDygraphsDir[] = "/usr/share/javascript/dygraphs";
 
+struct HttpSecurity {
+  // Both set: HTTPS with these PEM files.
+  std::string cert_file;
+  std::string key_file;
+  // Set: whether an Authorization header's value may read the data (thread-safe).
+  std::function<bool(const std::string& authorization)> authorize;
+};
+
 class StatusHttpServer {
  public:
   // Binds `address`, "host:port" ("[::1]:port" for IPv6; port 0 picks a free one), and starts
@@ -35,9 +45,10 @@ class StatusHttpServer {
   // means no history (the learner has no run_dir).
   // Errors: INVALID_ARGUMENT when `address` is not host:port with a port in 0..65535;
   // UNAVAILABLE, naming the address, when it cannot be bound (in use, no such host).
+  // INVALID_ARGUMENT also when the certificate or key of `security` cannot be loaded.
   static absl::StatusOr<std::unique_ptr<StatusHttpServer>> Create(
       const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
-      std::function<std::string(int64_t from)> history);
+      std::function<std::string(int64_t from)> history, HttpSecurity security = {});
 
   // Stops accepting, waits for the requests in flight (at most about a second for an idle
   // keep-alive connection) and joins the threads.

@@ -3,7 +3,7 @@ add_project_library(hanabi_replay
   SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc rate_limiter.cc
           replay_buffer.cc importance_weights.cc
           replay_service.cc
-  DEPS hanabi_run_config hanabi_proto absl::synchronization absl::flat_hash_map
+  DEPS hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time
        ZLIB::ZLIB)
 

@@ -15,8 +15,9 @@ std::string ReplayServer::Fingerprint(const hanabi_sad::RunConfig& config) {
                       shape.ok() ? shape->seats_per_sequence : 0, " seats");
 }
 
-ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape)
-    : config_(config) {
+ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape,
+                           Security security)
+    : config_(config), security_(std::move(security)) {
   ReplayBufferOptions options;
   options.capacity = config.replay().capacity();
   options.alpha = config.replay().alpha();
@@ -24,15 +25,19 @@ ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape&
   options.samples_per_insert = config.replay().samples_per_insert();
   options.samples_per_insert_tolerance = config.replay().samples_per_insert_tolerance();
   buffer_ = std::make_unique<ReplayBuffer>(options);
-  service_ = std::make_unique<ReplayServiceImpl>(config, shape, buffer_.get());
+  service_ = std::make_unique<ReplayServiceImpl>(config, shape, buffer_.get(), &security_);
 }
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
-    const hanabi_sad::RunConfig& config) {
+    const hanabi_sad::RunConfig& config, Security security) {
   if (auto s = ValidateRunConfig(config); !s.ok()) return s;
   auto shape = SequenceShapeOf(config);
   if (!shape.ok()) return shape.status();
-  std::unique_ptr<ReplayServer> server(new ReplayServer(config, *shape));
+  std::unique_ptr<ReplayServer> server(new ReplayServer(config, *shape, std::move(security)));
+  auto credentials = server->security_.ServerCredentials(
+      "replay.listen_address", config.replay().listen_address(),
+      {Role::kActor, Role::kLearner, Role::kViewer});
+  if (!credentials.ok()) return credentials.status();
 
   const std::string& path = config.replay().checkpoint_path();
   if (!path.empty()) {
@@ -48,8 +53,7 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.replay().listen_address(), grpc::InsecureServerCredentials(),
-                           &server->port_);
+  builder.AddListeningPort(config.replay().listen_address(), *credentials, &server->port_);
   builder.SetMaxReceiveMessageSize(config.replay().max_message_bytes());
   builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
   builder.RegisterService(server->service_.get());
@@ -58,8 +62,8 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
     return absl::UnavailableError(
         absl::StrCat("cannot listen on ", config.replay().listen_address()));
   }
-  spdlog::info("replay server listening on port {} (capacity {}, alpha {}, min size {})",
-               server->port_, config.replay().capacity(), config.replay().alpha(),
+  spdlog::info("replay server listening on port {} ({}; capacity {}, alpha {}, min size {})",
+               server->port_, server->security_.enabled() ? "TLS and tokens" : "no TLS", config.replay().capacity(), config.replay().alpha(),
                config.replay().min_size_to_sample());
   server->background_ = std::thread([s = server.get()] { s->BackgroundLoop(); });
   return server;

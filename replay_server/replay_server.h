@@ -7,9 +7,11 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "common/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/run_config.pb.h"
 #include "replay_server/replay_buffer.h"
@@ -22,8 +24,10 @@ class ReplayServer {
   // Validates the config, restores replay.checkpoint_path when it exists, and starts serving
   // on replay.listen_address (port 0 picks a free port; see port()). A corrupt or mismatched
   // checkpoint is an error and nothing is started (DATA_LOSS / FAILED_PRECONDITION); so is an
-  // address that cannot be bound (UNAVAILABLE).
-  static absl::StatusOr<std::unique_ptr<ReplayServer>> Create(const hanabi_sad::RunConfig& config);
+  // address that cannot be bound (UNAVAILABLE), and one refused by `security` (TLS and tokens;
+  // FAILED_PRECONDITION / NOT_FOUND as Security::ServerCredentials).
+  static absl::StatusOr<std::unique_ptr<ReplayServer>> Create(const hanabi_sad::RunConfig& config,
+                                                              Security security = Security());
 
   ~ReplayServer();
 
@@ -38,11 +42,12 @@ class ReplayServer {
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);
 
  private:
-  ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape);
+  ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape, Security security);
   void BackgroundLoop();
   absl::Status Checkpoint();
 
   const hanabi_sad::RunConfig config_;
+  Security security_;
   std::unique_ptr<ReplayBuffer> buffer_;
   std::unique_ptr<ReplayServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/port_file.h"
 #include "common/run_config.h"
+#include "common/security_flags.h"
 #include "replay_server/replay_server.h"
 #include "spdlog/spdlog.h"
 
@@ -31,7 +32,8 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Serves the prioritized replay of whole episodes over gRPC (ReplayService): actors insert, "
       "the learner samples and updates priorities.\n  replay_server --config FILE [--set "
-      "field=value,...] [--listen HOST:PORT]\nStops cleanly, with a final checkpoint, on SIGTERM "
+      "field=value,...] [--listen HOST:PORT] [--secrets DIR | --insecure]\nOff loopback it needs "
+      "--secrets (TLS and tokens) or --insecure. Stops cleanly, with a final checkpoint, on SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
   std::vector<std::string> overrides = absl::GetFlag(FLAGS_set);
@@ -43,9 +45,14 @@ int main(int argc, char** argv) {
     spdlog::error("{}", std::string(config.status().message()));
     return 2;
   }
+  auto security = hanabi::SecurityFromFlags();
+  if (!security.ok()) {
+    spdlog::error("{}", std::string(security.status().message()));
+    return 2;
+  }
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
-  auto server = hanabi::replay::ReplayServer::Create(*config);
+  auto server = hanabi::replay::ReplayServer::Create(*config, *std::move(security));
   if (!server.ok()) {
     spdlog::error("cannot start: {}", std::string(server.status().message()));
     return 1;

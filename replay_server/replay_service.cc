@@ -23,8 +23,8 @@ constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 }  // namespace
 
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
-                                     ReplayBuffer* buffer)
-    : config_(config), shape_(shape), buffer_(buffer) {}
+                                     ReplayBuffer* buffer, const Security* security)
+    : config_(config), shape_(shape), buffer_(buffer), security_(security) {}
 
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
@@ -32,11 +32,16 @@ void ReplayServiceImpl::BeginShutdown() {
   for (grpc::ServerContext* context : streams_) context->TryCancel();
 }
 
-bool ReplayServiceImpl::Track(grpc::ServerContext* context) {
+grpc::Status ReplayServiceImpl::Track(grpc::ServerContext* context) {
   absl::MutexLock lock(&streams_mu_);
-  if (shutting_down_) return false;
+  if (shutting_down_) return kShuttingDown;
+  if (static_cast<int64_t>(streams_.size()) >= config_.replay().max_streams()) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("the replay server has its ", config_.replay().max_streams(),
+                                     " streams open (replay.max_streams); try again later"));
+  }
   streams_.insert(context);
-  return true;
+  return grpc::Status::OK;
 }
 
 void ReplayServiceImpl::Untrack(grpc::ServerContext* context) {
@@ -48,7 +53,8 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
         stream) {
-  if (!Track(context)) return kShuttingDown;
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner}); !s.ok()) return s;
+  if (auto s = Track(context); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
   hanabi_sad::InsertEpisodesRequest request;
   hanabi_sad::InsertEpisodesResponse response;
@@ -92,6 +98,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
 grpc::Status ReplayServiceImpl::SampleEpisodes(
     grpc::ServerContext* context, const hanabi_sad::SampleEpisodesRequest* request,
     grpc::ServerWriter<hanabi_sad::SampleEpisodesResponse>* writer) {
+  if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
   if (request->batch_size() < 1) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "batch_size must be at least 1");
   }
@@ -100,7 +107,13 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
                         absl::StrCat("batch_size ", request->batch_size(),
                                      " exceeds the replay capacity ", config_.replay().capacity()));
   }
-  if (!Track(context)) return kShuttingDown;
+  if (request->batch_size() > config_.replay().max_sample_batch()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("batch_size ", request->batch_size(), " exceeds ",
+                                     config_.replay().max_sample_batch(),
+                                     " (replay.max_sample_batch)"));
+  }
+  if (auto s = Track(context); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
   int64_t sent = 0;
   hanabi_sad::SampleEpisodesResponse response;
@@ -116,11 +129,22 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
     // The episodes are shared and immutable: copying them happens outside the buffer's lock.
     response.Clear();
     response.set_replay_size(size);
+    // Bounded by bytes as it is built: a batch over the message limit would only fail in gRPC
+    // after being built whole.
+    size_t bytes = 0;
     for (const SampledEpisode& s : *batch) {
       hanabi_sad::SampledEpisode* out = response.add_episodes();
       out->set_key(s.key);
       out->set_probability(s.probability);
       s.episode->Expand(out->mutable_episode());
+      bytes += out->ByteSizeLong() + 8;  // with the field's tag and length
+      if (bytes > static_cast<size_t>(config_.replay().max_message_bytes())) {
+        return grpc::Status(
+            grpc::StatusCode::RESOURCE_EXHAUSTED,
+            absl::StrCat("a batch of ", request->batch_size(), " episodes is over ",
+                         config_.replay().max_message_bytes(),
+                         " bytes (replay.max_message_bytes); ask for smaller batches"));
+      }
     }
     if (!writer->Write(response)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
     ++sent;
@@ -128,10 +152,19 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
   return grpc::Status::OK;
 }
 
-grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext*,
+grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext* context,
                                                  const hanabi_sad::UpdatePrioritiesRequest* request,
                                                  hanabi_sad::UpdatePrioritiesResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
   if (shutting_down_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "shutting down");
+  for (int i = 0; i < request->priorities_size(); ++i) {
+    if (request->priorities(i) > kMaxPriority) {  // NaN and < 0: the buffer refuses them
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          absl::StrCat("priority ", request->priorities(i), " of key ",
+                                       i < request->keys_size() ? request->keys(i) : 0,
+                                       " exceeds ", kMaxPriority, "; nothing was updated"));
+    }
+  }
   int64_t updated = 0;
   int64_t ignored = 0;
   const absl::Status s =
@@ -142,14 +175,24 @@ grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext*, const hanabi_sad::GetStatsRequest*,
+grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext* context,
+                                         const hanabi_sad::GetStatsRequest*,
                                          hanabi_sad::GetStatsResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
+      !s.ok()) {
+    return s;
+  }
   *response->mutable_stats() = buffer_->Stats();
   return grpc::Status::OK;
 }
 
-grpc::Status ReplayServiceImpl::GetConfig(grpc::ServerContext*, const hanabi_sad::GetConfigRequest*,
+grpc::Status ReplayServiceImpl::GetConfig(grpc::ServerContext* context,
+                                          const hanabi_sad::GetConfigRequest*,
                                           hanabi_sad::GetConfigResponse* response) {
+  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
+      !s.ok()) {
+    return s;
+  }
   *response->mutable_config() = config_;
   return grpc::Status::OK;
 }

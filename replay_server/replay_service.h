@@ -1,6 +1,12 @@
 // The gRPC ReplayService (proto/replay_service.proto) over a ReplayBuffer: validates incoming
 // episodes against the run's game, streams sampled batches, applies priority updates.
 // Thread-safe: gRPC calls it from its own threads.
+//
+// Who may do what (tokens, common/grpc_security.h): actors and the learner insert; only the
+// learner samples and updates priorities; anyone with a token reads stats and the config.
+// Limits against a hostile or broken client: batches of at most replay.max_sample_batch
+// episodes and replay.max_message_bytes; at most replay.max_streams open streams
+// (RESOURCE_EXHAUSTED beyond); priorities finite and within [0, kMaxPriority].
 #ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
 
@@ -8,6 +14,7 @@
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/synchronization/mutex.h"
+#include "common/grpc_security.h"
 #include "common/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "replay_server/replay_buffer.h"
@@ -16,9 +23,14 @@ namespace hanabi::replay {
 
 class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
  public:
-  // `buffer` must outlive the service.
+  // `buffer` and `security` must outlive the service.
   ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
-                    ReplayBuffer* buffer);
+                    ReplayBuffer* buffer, const Security* security);
+
+  // The largest priority accepted. The reference's priorities are 0.9 max + 0.1 mean |TD| of
+  // returns bounded by the game's score (25 for Hanabi-Full), so a priority near this is a
+  // broken or hostile client, and one would take over the sampling.
+  static constexpr double kMaxPriority = 1e4;
 
   grpc::Status InsertEpisodes(
       grpc::ServerContext* context,
@@ -40,13 +52,15 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   void BeginShutdown();
 
  private:
-  // Registers a streaming call so BeginShutdown can cancel it; false when already shutting down.
-  bool Track(grpc::ServerContext* context);
+  // Registers a streaming call so BeginShutdown can cancel it: CANCELLED when shutting down,
+  // RESOURCE_EXHAUSTED when replay.max_streams are open.
+  grpc::Status Track(grpc::ServerContext* context);
   void Untrack(grpc::ServerContext* context);
 
   const hanabi_sad::RunConfig config_;
   const GameShape shape_;
   ReplayBuffer* buffer_;
+  const Security* const security_;
   std::atomic<bool> shutting_down_{false};
   absl::Mutex streams_mu_;
   absl::flat_hash_set<grpc::ServerContext*> streams_ ABSL_GUARDED_BY(streams_mu_);

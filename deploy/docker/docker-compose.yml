@@ -1,11 +1,12 @@
 # A whole hanabi-sad run in containers: the replay server, the learner and any number of
 # actors, from one image (deploy/docker/Dockerfile). From the repository root:
 #
-#   docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
+#   deploy/make_certs.sh deploy/docker/secrets    # once: TLS certificates and tokens
+#   HANABI_ACTORS=4 docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
 #   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
-#   curl localhost:7280/status                    # the learner's HTTP endpoints; the
-#                                                 # dashboard: http://localhost:7280/
-#   docker-compose -f deploy/docker/docker-compose.yml up -d --scale actor=8   # more actors
+#   curl --cacert deploy/docker/secrets/ca.pem \
+#     -H "Authorization: Bearer $(cat deploy/docker/secrets/viewer.token)" \
+#     https://localhost:7280/status               # the dashboard: https://localhost:7280/#token=...
 #   docker-compose -f deploy/docker/docker-compose.yml stop   # SIGTERM: final checkpoints
 #
 # (`docker compose` (v2) reads the same file.) Settings, from the environment or an .env file
@@ -15,17 +16,26 @@
 #   HANABI_REPLAY_SET   extra --set overrides for the replay server, e.g. replay.capacity=131072
 #   HANABI_LEARNER_SET  extra --set overrides for the learner, e.g. learner.max_updates=100000
 #   HANABI_HTTP_PORT    host port of the learner's HTTP endpoints (default 7280)
+#   HANABI_HTTP_BIND    host address it is published on (default 127.0.0.1: this machine only)
+#   HANABI_ACTORS       the run's actor slots (actor.num_actors, default 1): give it the
+#                       --scale count, and the actors lease the slots of one Ape-X schedule
+#   HANABI_SECRETS      the secrets directory (default ./secrets beside this file, made by
+#                       deploy/make_certs.sh); mounted read-only at /secrets in every service,
+#                       which then serve TLS and check tokens on every call
 #
 # State lives in named volumes: replay-data (the replay checkpoint) and learner-data (run dir
 # with metrics and TensorBoard files, and the learner's checkpoints); `up` again resumes from
 # them, `down -v` deletes them. The gRPC ports stay inside the compose network; to add actors
-# on other machines (deploy/run_actor.sh), publish 7100 and 7200 as well.
+# on other machines (deploy/run_actor.sh --secrets DIR, with ca.pem and actor.token), publish
+# 7100 and 7200 as well: TLS and the tokens guard them.
 
 x-hanabi: &hanabi
   build:
     context: ../..
     dockerfile: deploy/docker/Dockerfile
   image: hanabi-sad:latest
+  volumes:
+    - ${HANABI_SECRETS:-./secrets}:/secrets:ro
   # A small init as PID 1 forwards SIGTERM to the service and reaps what it leaves.
   init: true
 
@@ -37,8 +47,10 @@ services:
       - --config=${HANABI_CONFIG:-deploy/configs/sad_2p.textproto}
       - --listen=0.0.0.0:7100
       - --checkpoint=/data/replay/replay.ckpt
+      - --secrets=/secrets
       - --set=${HANABI_REPLAY_SET:-}
     volumes:
+      - ${HANABI_SECRETS:-./secrets}:/secrets:ro
       - replay-data:/data/replay
     restart: unless-stopped
     # The final checkpoint writes and fsyncs every stored episode (up to 2^17: over a gigabyte).
@@ -54,11 +66,14 @@ services:
       - --replay=replay:7100
       - --run_dir=/data/learner/run
       - --checkpoint_dir=/data/learner/checkpoints
+      - --secrets=/secrets
+      - --set=actor.num_actors=${HANABI_ACTORS:-1}
       - --set=${HANABI_LEARNER_SET:-}
     volumes:
+      - ${HANABI_SECRETS:-./secrets}:/secrets:ro
       - learner-data:/data/learner
     ports:
-      - "${HANABI_HTTP_PORT:-7280}:7280"
+      - "${HANABI_HTTP_BIND:-127.0.0.1}:${HANABI_HTTP_PORT:-7280}:7280"
     depends_on:
       - replay
     # Exit 0 is a finished run (learner.max_updates); restart only after a failure.
@@ -67,17 +82,17 @@ services:
     # its checkpoint.
     stop_grace_period: 2m
 
-  # Scalable: no container_name and no host ports, so `--scale actor=N` starts N of them. They
-  # do not know each other: each spreads the whole Ape-X schedule over its own games
-  # (--num_actors 1, the default) and --actor_index auto adds a random seed, so no two play the
-  # same deals. One schedule over all actors needs slots leased by the learner (not yet).
+  # Scalable: no container_name and no host ports, so `--scale actor=N` starts N of them. Each
+  # leases one of the learner's HANABI_ACTORS slots (renewed while it runs; a stopped actor's
+  # slot frees after actor.lease_s), so together they play one Ape-X schedule. Actors beyond
+  # HANABI_ACTORS wait for a free slot, saying so in their log.
   actor:
     <<: *hanabi
     command:
       - deploy/run_actor.sh
       - --learner=learner:7200
       - --replay=replay:7100
-      - --actor_index=auto
+      - --secrets=/secrets
     depends_on:
       - learner
       - replay

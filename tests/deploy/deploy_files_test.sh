@@ -76,17 +76,27 @@ actor=$(service_block actor)
 [[ -n $actor ]] || fail "no actor service in the resolved file"
 [[ $actor != *container_name* ]] || fail "actor has a container_name: it cannot be scaled"
 [[ $actor != *"ports:"* ]] || fail "actor publishes host ports: it cannot be scaled"
-for want in --learner=learner:7200 --replay=replay:7100 --actor_index=auto; do
+for want in --learner=learner:7200 --replay=replay:7100 --secrets=/secrets; do
   [[ $actor == *"$want"* ]] || fail "actor command lacks $want"
 done
+[[ $actor != *--actor_index* ]] || fail "actor command names an --actor_index: scaled ones lease"
+[[ $actor == *"/secrets"*"read_only: true"* || $actor == *"/secrets:ro"* ]] ||
+  fail "actor does not mount the secrets read-only"
 for service in replay learner; do
   block=$(service_block "$service")
   [[ $block == *"--config=deploy/configs/sad_2p.textproto"* ]] ||
     fail "$service: default config is not deploy/configs/sad_2p.textproto"
   [[ $block == *stop_grace_period* ]] || fail "$service: no stop_grace_period for its checkpoint"
   [[ $block == *"restart:"* ]] || fail "$service: no restart policy"
+  [[ $block == *--secrets=/secrets* ]] || fail "$service: no --secrets (it listens on 0.0.0.0)"
 done
-[[ $(service_block learner) == *"published: 7280"* ]] || fail "learner HTTP 7280 not published"
+learner=$(service_block learner)
+# docker-compose 1.29 prints the short form, HOST_IP:PUBLISHED:TARGET/tcp.
+[[ $learner == *"- 127.0.0.1:7280:7280"* ]] ||
+  fail "learner HTTP 7280 is not published on 127.0.0.1 only (by default)"
+[[ $learner == *"actor.num_actors=1"* ]] || fail "learner does not set actor.num_actors"
+env -i PATH="$PATH" HOME="$tmp" HANABI_ACTORS=4 docker-compose -f "$compose" config 2>/dev/null |
+  grep -q -- --set=actor.num_actors=4 || fail "HANABI_ACTORS does not set actor.num_actors"
 # The config file comes from HANABI_CONFIG when set.
 env -i PATH="$PATH" HOME="$tmp" HANABI_CONFIG=deploy/configs/vdn_2p.textproto \
   docker-compose -f "$compose" config 2>/dev/null | grep -q -- --config=deploy/configs/vdn_2p.textproto ||

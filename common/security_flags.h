@@ -1,0 +1,15 @@
+// The --secrets and --insecure flags every service and client shares (common/grpc_security.h).
+#ifndef HANABI_SAD_COMMON_SECURITY_FLAGS_H_
+#define HANABI_SAD_COMMON_SECURITY_FLAGS_H_
+
+#include "absl/status/statusor.h"
+#include "common/grpc_security.h"
+
+namespace hanabi {
+
+// The Security the flags describe; NOT_FOUND when --secrets names no directory.
+absl::StatusOr<Security> SecurityFromFlags();
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_SECURITY_FLAGS_H_
