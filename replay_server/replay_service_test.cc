@@ -1,5 +1,7 @@
 // ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
 #include <atomic>
+#include <cmath>
+#include <limits>
 #include <functional>
 #include <memory>
 #include <random>
@@ -9,6 +11,7 @@
 
 #include "absl/synchronization/barrier.h"
 #include "common/episode_recorder.h"
+#include "common/hanabi_env.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -170,6 +173,106 @@ TEST_F(ReplayServiceTest, PriorityUpdatesIgnoreEvictedKeysAndRejectBadInput) {
   const grpc::Status bad = stub_->UpdatePriorities(&bad_context, request, &response);
   EXPECT_EQ(bad.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(bad.error_message(), HasSubstr("4 keys but 3 priorities"));
+}
+
+// Reads a sample stream to its end and returns its status.
+grpc::Status SampleStatus(hanabi_sad::ReplayService::Stub& stub, int batch_size) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+  hanabi_sad::SampleEpisodesRequest request;
+  request.set_batch_size(batch_size);
+  request.set_max_batches(1);
+  auto reader = stub.SampleEpisodes(&context, request);
+  hanabi_sad::SampleEpisodesResponse response;
+  while (reader->Read(&response)) {
+  }
+  return reader->Finish();
+}
+
+TEST_F(ReplayServiceTest, BatchesAboveTheCapAreRefusedBeforeAnythingIsBuilt) {
+  Start({"replay.max_sample_batch=8", "learner.batch_size=4"});
+  std::vector<hanabi_sad::Episode> batch;
+  for (uint64_t i = 0; i < 10; ++i) batch.push_back(Make("a", i));
+  Insert({batch});
+  EXPECT_TRUE(SampleStatus(*stub_, 8).ok());
+  const grpc::Status refused = SampleStatus(*stub_, 9);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_sample_batch"));
+  EXPECT_EQ(Stats().sampled(), 8) << "the refused batch drew nothing";
+}
+
+TEST_F(ReplayServiceTest, ABatchOverTheMessageLimitIsRefusedWhileBeingBuilt) {
+  // Hanabi-Full episodes of about 60 moves are about 20 KB: 64 of them pass 1 MiB.
+  Start({"game.preset=Hanabi-Full", "replay.max_message_bytes=1048576",
+         "replay.max_sample_batch=128"});
+  HanabiEnvOptions options;  // the default game's: Hanabi-Full, 2 players, SAD observations
+  options.params.players = 2;
+  options.params.seed = 3;
+  auto env = *HanabiEnv::Create(options);
+  std::vector<hanabi_sad::Episode> batch;
+  for (uint64_t i = 0; i < 64; ++i) batch.push_back(RecordLongEpisode(env.get(), &rng_, "a", i));
+  Insert({std::vector<hanabi_sad::Episode>(batch.begin(), batch.begin() + 32),
+          std::vector<hanabi_sad::Episode>(batch.begin() + 32, batch.end())});
+  EXPECT_TRUE(SampleStatus(*stub_, 4).ok());
+  const grpc::Status refused = SampleStatus(*stub_, 128);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_message_bytes"));
+}
+
+TEST_F(ReplayServiceTest, StreamsBeyondTheLimitAreRefusedAndTheirPlaceFreesOnClose) {
+  Start({"replay.max_streams=2"});
+  Insert({{Make("a", 0), Make("a", 1), Make("a", 2), Make("a", 3)}});  // enough to sample
+  // Two open insert streams, each with one exchange done so the server holds them.
+  grpc::ClientContext c1, c2, c3;
+  auto s1 = stub_->InsertEpisodes(&c1);
+  auto s2 = stub_->InsertEpisodes(&c2);
+  hanabi_sad::InsertEpisodesResponse response;
+  for (auto* stream : {s1.get(), s2.get()}) {
+    InsertEpisodesRequest request;
+    *request.add_episodes() = Make("held", stream == s1.get() ? 0 : 1);
+    ASSERT_TRUE(stream->Write(request));
+    ASSERT_TRUE(stream->Read(&response));
+  }
+  auto s3 = stub_->InsertEpisodes(&c3);
+  EXPECT_FALSE(s3->Read(&response));
+  const grpc::Status refused = s3->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_streams"));
+  EXPECT_EQ(SampleStatus(*stub_, 1).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  // Closing one makes room again (the server untracks it when its handler returns).
+  s1->WritesDone();
+  ASSERT_TRUE(s1->Finish().ok());
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  grpc::Status again;
+  do {
+    again = SampleStatus(*stub_, 1);
+  } while (again.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED && absl::Now() < deadline);
+  EXPECT_TRUE(again.ok()) << again.error_message();
+  s2->WritesDone();
+  EXPECT_TRUE(s2->Finish().ok());
+}
+
+TEST_F(ReplayServiceTest, PrioritiesAboveTheBoundAreRefusedAndNothingChanges) {
+  Insert({{Make("a", 0), Make("a", 1)}});
+  grpc::ClientContext context;
+  hanabi_sad::UpdatePrioritiesRequest request;
+  request.add_keys(0);
+  request.add_keys(1);
+  request.add_priorities(0.5);
+  request.add_priorities(ReplayServiceImpl::kMaxPriority * 10);
+  hanabi_sad::UpdatePrioritiesResponse response;
+  const grpc::Status refused = stub_->UpdatePriorities(&context, request, &response);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.error_message(), HasSubstr("exceeds"));
+  EXPECT_EQ(Stats().priority_updates(), 0);
+  for (double bad : {std::nan(""), -1.0, std::numeric_limits<double>::infinity()}) {
+    grpc::ClientContext c;
+    request.set_priorities(1, bad);
+    EXPECT_EQ(stub_->UpdatePriorities(&c, request, &response).error_code(),
+              grpc::StatusCode::INVALID_ARGUMENT)
+        << bad;
+  }
+  EXPECT_EQ(Stats().priority_updates(), 0);
 }
 
 TEST_F(ReplayServiceTest, ManyConcurrentWritersAllLand) {
