@@ -8,6 +8,8 @@
 //      answer, the evaluation runs and rises above the untrained score; meanwhile the replay
 //      server is stopped and restarted and the actor resumes by itself without losing an
 //      acknowledged episode.
+//   3. The learner restarted from its checkpoint, after SIGTERM and after SIGKILL: the actor
+//      acts with the resumed learner's weights (older ones after SIGKILL) within seconds.
 // Every process is stopped by the fixture, also when a test fails.
 #include <signal.h>
 
@@ -77,12 +79,13 @@ class SystemTest : public ::testing::Test {
     replay_.emplace(*std::move(child));
     replay_port_ = Port("replay.port");
   }
-  void StartLearner(const std::string& config, const std::string& set) {
+  // The learner on 127.0.0.1:`port` (0: any).
+  void StartLearner(const std::string& config, const std::string& set, int port = 0) {
     auto child = ChildProcess::Start(
         {LEARNER_BINARY, "--config=" + config, "--port_file=" + dir_ + "/learner.port",
          "--http_port_file=" + dir_ + "/http.port",
          absl::StrCat(
-             "--set=", set, ",learner.listen_address=127.0.0.1:0,",
+             "--set=", set, ",learner.listen_address=127.0.0.1:", port, ",",
              "learner.http_address=127.0.0.1:0,learner.replay_address=127.0.0.1:", replay_port_,
              ",learner.run_dir=", dir_, "/run,learner.checkpoint_dir=", dir_, "/checkpoints")},
         dir_ + "/learner.log");
@@ -262,6 +265,91 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const std::string report = Log("evaluate.log");
   EXPECT_NE(report.find("40 games, seed 1: mean score"), std::string::npos) << report;
   EXPECT_NE(report.find("paper table row"), std::string::npos) << report;
+}
+
+// The learner restarts twice from its checkpoint and the actor must act with the resumed
+// learner's weights within seconds each time: after SIGTERM (a final checkpoint at the last
+// update), and after SIGKILL, when the newest checkpoint is older than the weights the actor
+// holds, so the resumed weights have a lower version than the actor's.
+TEST_F(SystemTest, ActorsTakeTheWeightsOfARestartedLearnerWithinSeconds) {
+  const std::string config = kConfigs + "sad_2p_cpu.textproto";
+  // No periodic checkpoints: the only ones are written at SIGTERM.
+  const std::string set =
+      "game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=4096,"
+      "replay.min_size_to_sample=64,learner.batch_size=16,learner.eval_interval=0,"
+      "learner.checkpoint_interval=1000000,learner.publish_interval=2,actor.weights_poll_s=0.5";
+  StartReplay(config, set, "127.0.0.1:0");
+  StartLearner(config, set);
+  StartActor("--games_per_thread=8");
+  const int learner_port = learner_port_;
+
+  // Waits until the actor holds weights of the current learner of at least version `min`.
+  auto actor_version = [&](int64_t min) {
+    const absl::Time deadline = absl::Now() + absl::Seconds(60);
+    hanabi_sad::LearnerStatus status;
+    while (absl::Now() < deadline) {
+      status = LearnerStatus();
+      if (status.actors_size() == 1 && status.actors(0).weights_version() >= min) break;
+      absl::SleepFor(absl::Milliseconds(100));
+    }
+    return status;
+  };
+  auto restart = [&](int signal) {
+    learner_->Signal(signal);
+    (void)learner_->Wait(absl::Seconds(60));
+    learner_.reset();
+    std::filesystem::remove(dir_ + "/learner.port");
+    std::filesystem::remove(dir_ + "/http.port");
+    // The same port: the actor knows only that address.
+    StartLearner(config, set, learner_port);
+    EXPECT_EQ(learner_port_, learner_port);
+  };
+  auto resumed_at = [&] {
+    const std::string log = Log("learner.log");
+    int64_t update = -1;
+    const std::regex pattern("resumed from .* at update (\\d+)");
+    for (std::sregex_iterator it(log.begin(), log.end(), pattern); it != std::sregex_iterator();
+         ++it) {
+      update = std::stoll((*it)[1]);
+    }
+    return update;
+  };
+
+  hanabi_sad::LearnerStatus first = actor_version(20);
+  ASSERT_GE(first.actors(0).weights_version(), 20) << Log("learner.log") << Log("actor.log");
+
+  // 1. SIGTERM: the learner checkpoints at its last update and resumes there.
+  restart(SIGTERM);
+  absl::Time restarted = absl::Now();
+  const int64_t checkpoint = resumed_at();
+  ASSERT_GE(checkpoint, 20) << Log("learner.log");
+  hanabi_sad::LearnerStatus second = actor_version(checkpoint);
+  const double after_sigterm = absl::ToDoubleSeconds(absl::Now() - restarted);
+  ASSERT_GE(second.actors(0).weights_version(), checkpoint) << Log("actor.log");
+  EXPECT_NE(second.incarnation(), first.incarnation());
+
+  // 2. The actor moves past the checkpoint; SIGKILL; the learner resumes from the older
+  // checkpoint, whose version is lower than the actor's.
+  const int64_t held = actor_version(checkpoint + 20).actors(0).weights_version();
+  ASSERT_GE(held, checkpoint + 20) << Log("actor.log");
+  restart(SIGKILL);
+  restarted = absl::Now();
+  ASSERT_EQ(resumed_at(), checkpoint) << Log("learner.log");
+  hanabi_sad::LearnerStatus third = actor_version(checkpoint);
+  const double after_sigkill = absl::ToDoubleSeconds(absl::Now() - restarted);
+  ASSERT_GE(third.actors(0).weights_version(), checkpoint)
+      << "the actor still acts with the killed learner's weights: " << Log("actor.log");
+  EXPECT_NE(third.incarnation(), second.incarnation());
+  EXPECT_LT(after_sigterm, 10);
+  EXPECT_LT(after_sigkill, 10);
+  EXPECT_NE(Log("actor.log").find("from a restarted learner"), std::string::npos);
+  std::printf(
+      "SIGTERM: resumed at update %lld, the actor acted with its weights %.1f s after the "
+      "restart; SIGKILL: the actor held v%lld, the learner resumed at v%lld, the actor acted "
+      "with v%lld %.1f s after the restart\n",
+      static_cast<long long>(checkpoint), after_sigterm, static_cast<long long>(held),
+      static_cast<long long>(checkpoint), static_cast<long long>(third.actors(0).weights_version()),
+      after_sigkill);
 }
 
 }  // namespace
