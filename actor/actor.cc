@@ -127,8 +127,13 @@ absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options
   if (!channel.ok()) return channel.status();
   auto stub = hanabi_sad::LearnerService::NewStub(*channel);
   hanabi_sad::GetConfigResponse response;
+  // A plain client cannot tell a TLS server from a dead one; the waiting line says so.
+  const std::string tls_hint =
+      options.security.enabled() || IsLoopbackAddress(options.learner_address)
+          ? ""
+          : "; if it serves TLS, this actor needs --secrets";
   const std::string learner = absl::StrCat("the learner at ", options.learner_address);
-  const grpc::Status status = WaitFor(learner, stop, [&](grpc::ClientContext& c) {
+  const grpc::Status status = WaitFor(learner + tls_hint, stop, [&](grpc::ClientContext& c) {
     return stub->GetConfig(&c, {}, &response);
   });
   if (IsPermanentRefusal(status)) return Refused(learner, status);

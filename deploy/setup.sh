@@ -35,11 +35,11 @@ packages=(
   openssl
 )
 # Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml,
-# chromium loads the dashboard, iproute2 makes the multi-host test's network namespaces and
-# kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl already installed
-# does).
+# chromium loads the dashboard, iproute2 and curl make and query the multi-host test's network
+# namespaces, and kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl
+# already installed does).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2)
+  packages+=(docker-compose chromium iproute2 curl)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 

@@ -46,7 +46,9 @@ constexpr FieldInfo kFieldInfo[] = {
     {"hanabi_sad.LearnerStatus.mean_priority", "", "Mean priority of the latest batch.", false, ""},
     {"hanabi_sad.LearnerStatus.replay_size", "", "Episodes held by the replay server.", false, ""},
     {"hanabi_sad.LearnerStatus.weights_version", "",
-     "Newest published weights version (-1 before the first).", false, ""},
+     "Newest published weights version: the update count it was published at (-1 before the "
+     "first).",
+     false, ""},
     {"hanabi_sad.LearnerStatus.waiting_for_data", "",
      "Share of the training thread's time spent waiting for data.", false, ""},
     {"hanabi_sad.LearnerStatus.uptime_s", "", "Seconds since the learner started.", false, ""},
@@ -55,6 +57,10 @@ constexpr FieldInfo kFieldInfo[] = {
      "Seconds since the actor last asked for weights.", false, ""},
     {"hanabi_sad.ActorSeen.steps_per_s", "steps_per_s",
      "Environment steps per second the actor last reported.", false, ""},
+    {"hanabi_sad.ActorSeen.weights_version", "weights_version",
+     "The weights version the actor holds (-1: none of this learner's).", false, ""},
+    {"hanabi_sad.ActorSeen.actor_index", "slot",
+     "The exploration slot the actor leases (-1: placed by hand).", false, ""},
     // Not hanabi_learner_actor_steps_per_s: that is each actor's figure (ActorSeen).
     {"hanabi_sad.LearnerStatus.actor_steps_per_s", "actors_steps_per_s",
      "Environment steps per second of the actors seen in the last 30 seconds.", false, ""},

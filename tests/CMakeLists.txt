@@ -41,6 +41,13 @@ add_test(NAME dashboard_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(dashboard_test PROPERTIES LABELS integration TIMEOUT 300)
 
+# Three hosts in network namespaces on 198.18.0.0/15, TLS and tokens (about 30 s); skipped (77)
+# without root or iproute2.
+add_test(NAME multi_host_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/multi_host_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(multi_host_test PROPERTIES LABELS integration TIMEOUT 300 SKIP_RETURN_CODE 77)
+
 add_project_test(system_test
   SOURCES integration/system_test.cc
   DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib

@@ -1,0 +1,163 @@
+#!/usr/bin/env bash
+# The run across three "hosts" on one machine: network namespaces made by this test, joined by
+# a bridge in a fourth, with addresses of the benchmarking range 198.18.0.0/15 and no route out.
+#   server  198.18.0.1   deploy/run_replay_server.sh and deploy/run_learner.sh
+#   actor1  198.18.0.2   deploy/run_actor.sh
+#   actor2  198.18.0.3   deploy/run_actor.sh
+# with TLS and tokens from deploy/make_certs.sh (the actors get only ca.pem and actor.token).
+# Checks: a server refuses a non-loopback address without --secrets; both actors lease
+# distinct slots, their episodes are acknowledged by the replay server, both pick up new
+# weights versions, and the learner's /status (over HTTPS, with the viewer token) lists both;
+# a plain client and a wrong token are refused. Every namespace (and with it every link) is
+# removed at the end, also on failure.
+#
+#   tests/deploy/multi_host_test.sh [REPO [BUILD_DIR]]
+#
+# Needs root and iproute2 (CI has both); exits 77 (ctest: skipped) saying why without them.
+set -euo pipefail
+repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
+build_dir=${2:-$repo/build}
+
+skip() { echo "SKIP: $*"; exit 77; }
+((EUID == 0)) || skip "needs root to make network namespaces"
+command -v ip >/dev/null || skip "needs iproute2 (ip)"
+command -v curl >/dev/null || skip "needs curl"
+command -v jq >/dev/null || skip "needs jq"
+for binary in replay_server/replay_server learner/learner actor/actor; do
+  [[ -x $build_dir/$binary ]] || { echo "FAIL: no $build_dir/$binary" >&2; exit 1; }
+done
+
+tag=hs$$
+net=$tag-net
+hosts=(server actor1 actor2)
+declare -A address=([server]=198.18.0.1 [actor1]=198.18.0.2 [actor2]=198.18.0.3)
+tmp=$(mktemp -d)
+pids=()
+cleanup() {
+  local rc=$?
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
+  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+  for h in "${hosts[@]}" net; do ip netns del "$tag-$h" 2>/dev/null || true; done
+  if ((rc != 0)); then
+    for log in "$tmp"/*.log; do
+      [[ -f $log ]] && { echo "--- $(basename "$log") (last lines)"; tail -n 15 "$log"; }
+    done
+  fi
+  rm -rf "$tmp"
+  exit "$rc"
+}
+trap cleanup EXIT
+trap 'exit 1' INT TERM
+fail() { echo "FAIL: $*" >&2; exit 1; }
+in_ns() { local h=$1; shift; ip netns exec "$tag-$h" "$@"; }
+
+# The network: a bridge in its own namespace, one veth pair per host.
+ip netns add "$net" || skip "cannot make network namespaces here (ip netns add failed)"
+ip -n "$net" link add br0 type bridge
+ip -n "$net" link set br0 up
+for i in "${!hosts[@]}"; do
+  h=${hosts[i]}
+  ip netns add "$tag-$h"
+  ip link add "$tag-v$i" netns "$tag-$h" type veth peer name "p$i" netns "$net"
+  ip -n "$net" link set "p$i" master br0 up
+  ip -n "$tag-$h" link set lo up
+  ip -n "$tag-$h" link set "$tag-v$i" name eth0
+  ip -n "$tag-$h" addr add "${address[$h]}/24" dev eth0
+  ip -n "$tag-$h" link set eth0 up
+done
+# No route out: each namespace knows only its /24.
+for h in "${hosts[@]}"; do
+  if in_ns "$h" ip route | grep -q default; then fail "$h has a default route"; fi
+done
+
+# Secrets: the servers get the whole directory, the actors only what an actor needs.
+"$repo/deploy/make_certs.sh" "$tmp/secrets" --host 198.18.0.1 >/dev/null
+mkdir "$tmp/actor-secrets"
+cp "$tmp/secrets/ca.pem" "$tmp/secrets/actor.token" "$tmp/actor-secrets/"
+
+server=198.18.0.1
+config=$repo/deploy/configs/sad_2p_cpu.textproto
+set="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=4096"
+set+=",replay.min_size_to_sample=64,replay.samples_per_insert=0,learner.batch_size=16"
+set+=",learner.eval_interval=0,learner.publish_interval=5,actor.num_actors=2"
+set+=",actor.log_interval_s=2,actor.games_per_thread=8,actor.threads=1"
+export SKIP_SETUP=1 BUILD_DIR=$build_dir
+
+# Off loopback, a service without --secrets (or --insecure) refuses to start.
+rc=0
+in_ns server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$server:7100" \
+  --set "$set" >"$tmp/refused.log" 2>&1 || rc=$?
+((rc != 0)) || fail "the replay server started on $server without --secrets"
+grep -q -- "--secrets" "$tmp/refused.log" || fail "the refusal does not say what to do"
+
+in_ns server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$server:7100" \
+  --secrets "$tmp/secrets" --set "$set" >"$tmp/replay.log" 2>&1 &
+pids+=($!)
+in_ns server "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7200" \
+  --http "$server:7280" --replay "$server:7100" --run_dir "$tmp/run" \
+  --secrets "$tmp/secrets" --set "$set" >"$tmp/learner.log" 2>&1 &
+pids+=($!)
+for h in actor1 actor2; do
+  in_ns "$h" "$repo/deploy/run_actor.sh" --learner "$server:7200" --replay "$server:7100" \
+    --secrets "$tmp/actor-secrets" --actor_id "$h" >"$tmp/$h.log" 2>&1 &
+  pids+=($!)
+done
+
+viewer=$(cat "$tmp/secrets/viewer.token")
+status() {
+  in_ns actor1 curl -sf --max-time 5 --cacert "$tmp/secrets/ca.pem" \
+    -H "Authorization: Bearer $viewer" "https://$server:7280/status"
+}
+# Both actors listed, in distinct leased slots, holding weights newer than the first (v0).
+ok=0
+for _ in $(seq 1 180); do
+  json=$(status 2>/dev/null || true)
+  if [[ -n $json ]] && jq -e '
+      [.actors[] | select((.weights_version | tonumber) > 0)] as $a
+      | ($a | length) == 2 and ([$a[].actor_index] | sort) == [0, 1]' <<<"$json" >/dev/null; then
+    ok=1
+    break
+  fi
+  for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null || fail "a service exited"; done
+  sleep 1
+done
+((ok)) || fail "the learner's /status does not list both actors with new weights: ${json:-none}"
+jq -c '[.actors[] | {actor_id, actor_index, weights_version}]' <<<"$json"
+
+# Both actors' episodes were acknowledged by the replay server.
+for h in actor1 actor2; do
+  acked=0
+  for _ in $(seq 1 60); do
+    acked=$(grep -o 'acknowledged [0-9]*' "$tmp/$h.log" | tail -1 | awk '{print $2}')
+    ((${acked:-0} > 0)) && break
+    sleep 1
+  done
+  ((${acked:-0} > 0)) || fail "no episode of $h was acknowledged"
+  grep -q "leased actor slot" "$tmp/$h.log" || fail "$h did not lease a slot"
+  echo "$h: ${acked} episodes acknowledged"
+done
+
+# Refusals: no token (401), a plain HTTP client, a plain gRPC actor, a wrong token.
+code=$(in_ns actor2 curl -s -o /dev/null -w '%{http_code}' --max-time 5 \
+  --cacert "$tmp/secrets/ca.pem" "https://$server:7280/status" || true)
+[[ $code == 401 ]] || fail "/status without a token answered $code, want 401"
+if in_ns actor2 curl -sf --max-time 5 "http://$server:7280/status" >/dev/null 2>&1; then
+  fail "/status answered plain HTTP"
+fi
+mkdir "$tmp/wrong"
+cp "$tmp/secrets/ca.pem" "$tmp/wrong/"
+printf 'not-the-actor-token-0123456789\n' >"$tmp/wrong/actor.token"
+rc=0
+in_ns actor2 timeout 60 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
+  --secrets "$tmp/wrong" >"$tmp/wrong-token.log" 2>&1 || rc=$?
+((rc != 0 && rc != 124)) || fail "an actor with a wrong token did not stop with an error (rc $rc)"
+grep -q "refuses this actor: wrong token" "$tmp/wrong-token.log" ||
+  fail "the wrong token's error is unclear: $(tail -n 3 "$tmp/wrong-token.log")"
+rc=0
+in_ns actor2 timeout 5 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
+  >"$tmp/plain.log" 2>&1 || rc=$?
+((rc == 124)) || fail "a plain actor did not keep waiting (rc $rc)"
+grep -q "needs --secrets" "$tmp/plain.log" ||
+  fail "a plain actor's waiting line does not name --secrets: $(tail -n 2 "$tmp/plain.log")"
+
+echo "multi-host: all checks passed"
