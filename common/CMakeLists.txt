@@ -113,3 +113,8 @@ add_project_test(grpc_security_test
   DEPS hanabi_grpc_security hanabi_proto GTest::gmock
   LABELS integration)
 target_compile_definitions(grpc_security_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# An exec health probe over TLS (Kubernetes' own gRPC probes cannot speak TLS).
+add_project_executable(health_probe
+  SOURCES health_probe_main.cc
+  DEPS hanabi_grpc_security absl::flags_parse absl::flags_usage)

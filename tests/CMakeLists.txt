@@ -48,6 +48,13 @@ add_test(NAME multi_host_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(multi_host_test PROPERTIES LABELS integration TIMEOUT 300 SKIP_RETURN_CODE 77)
 
+# deploy/k8s rendered with kubectl kustomize and its objects checked; skipped (77) without
+# kubectl or python3-yaml.
+add_test(NAME k8s_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/k8s_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(k8s_test PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77)
+
 add_project_test(system_test
   SOURCES integration/system_test.cc
   DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib

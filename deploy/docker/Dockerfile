@@ -19,8 +19,10 @@ COPY . .
 RUN CCACHE_DIR=/tmp/ccache deploy/setup.sh && rm -rf /tmp/ccache
 
 # The services run as an unprivileged user and write only under /data (named volumes in the
-# compose file take the ownership of these directories when first created).
-RUN useradd --system --no-create-home --shell /usr/sbin/nologin hanabi \
+# compose file take the ownership of these directories when first created). Its uid and gid
+# are fixed, 10001, so Kubernetes (fsGroup) and compose can give it the secrets to read.
+RUN groupadd --system --gid 10001 hanabi \
+    && useradd --system --uid 10001 --gid hanabi --no-create-home --shell /usr/sbin/nologin hanabi \
     && mkdir -p /data/replay /data/learner \
     && chown hanabi:hanabi /data/replay /data/learner
 USER hanabi

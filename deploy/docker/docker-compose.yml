@@ -1,7 +1,9 @@
 # A whole hanabi-sad run in containers: the replay server, the learner and any number of
 # actors, from one image (deploy/docker/Dockerfile). From the repository root:
 #
-#   deploy/make_certs.sh deploy/docker/secrets    # once: TLS certificates and tokens
+#   deploy/make_certs.sh deploy/docker/secrets    # once: TLS certificates and tokens, then
+#   chgrp -R 10001 deploy/docker/secrets && chmod g+r deploy/docker/secrets/*
+#                                                 # the image's user (gid 10001) reads them
 #   HANABI_ACTORS=4 docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
 #   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
 #   curl --cacert deploy/docker/secrets/ca.pem \
