@@ -1,9 +1,15 @@
 # The actor: games stepped in lockstep by threads, one batched forward pass for all of them,
 # episodes streamed to the replay server, weights pulled from the learner.
+# The episode stream to the replay server, torch-free (replay_bench measures it).
+add_project_library(hanabi_episode_sender
+  SOURCES episode_sender.cc
+  DEPS hanabi_proto absl::strings absl::synchronization absl::time spdlog::spdlog)
+
 add_project_library(hanabi_actor
-  SOURCES inference_batcher.cc episode_sender.cc actor.cc
-  DEPS hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto hanabi_grpc_security torch
-       absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
+  SOURCES inference_batcher.cc actor.cc
+  DEPS hanabi_episode_sender hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto
+       hanabi_grpc_security torch absl::status absl::statusor absl::strings absl::synchronization
+       absl::time spdlog::spdlog)
 
 add_project_executable(actor
   SOURCES actor_main.cc

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
 
 #include "spdlog/spdlog.h"
 
@@ -85,40 +88,104 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
     absl::MutexLock lock(&mu_);
     if (abandon_) return true;
     context_ = &context;
+    sent_ = 0;
+    in_flight_.clear();
+    broken_ = false;
   }
-  auto stream = stub.InsertEpisodes(&context);
-  bool done = false;
-  bool announced = false;
+  std::unique_ptr<Stream> stream = stub.InsertEpisodes(&context);
+  std::thread reader([&] { ReadAcknowledgements(*stream, context); });
+  WriteRequests(*stream, context);
+  reader.join();
+  const grpc::Status status = stream->Finish();
+  absl::MutexLock lock(&mu_);
+  context_ = nullptr;
+  // Everything written but unacknowledged goes again, from the first unacknowledged on.
+  stats_.resent += static_cast<int64_t>(sent_);
+  sent_ = 0;
+  in_flight_.clear();
+  const bool done = !broken_ && queue_.empty();
+  if (!done && !abandon_) {
+    spdlog::warn("insert stream to {} broke: {}", options_.replay_address,
+                 status.ok() ? "it ended with episodes unacknowledged" : status.error_message());
+  }
+  return done || abandon_;
+}
+
+void EpisodeSender::WriteRequests(Stream& stream, grpc::ClientContext& context) {
+  std::vector<const hanabi_sad::Episode*> batch;
   while (true) {
     hanabi_sad::InsertEpisodesRequest request;
+    batch.clear();
     {
       absl::MutexLock lock(&mu_);
       auto work = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
-        return abandon_ || !queue_.empty() || stopping_;
+        const bool unsent = sent_ < queue_.size();
+        return abandon_ || broken_ ||
+               (unsent && static_cast<int>(in_flight_.size()) < options_.window) ||
+               (stopping_ && !unsent);
       };
       mu_.Await(absl::Condition(&work));
-      if (abandon_ || (stopping_ && queue_.empty())) {
-        done = true;
-        break;
-      }
-      // The oldest unacknowledged episodes, resent as they are after a broken stream.
+      if (abandon_ || broken_) return;
+      if (stopping_ && sent_ == queue_.size()) break;  // all written: close our side
+      // The oldest unsent episodes, up to the batch and byte limits.
       int64_t bytes = 0;
-      const int n = std::min<int>(options_.max_batch_episodes, static_cast<int>(queue_.size()));
-      for (int i = 0; i < n; ++i) {
+      const size_t end = std::min(queue_.size(), sent_ + options_.max_batch_episodes);
+      for (size_t i = sent_; i < end; ++i) {
         bytes += queue_[i].ByteSizeLong();
-        if (i > 0 && bytes > options_.max_message_bytes / 2) break;
-        *request.add_episodes() = queue_[i];
+        if (i > sent_ && bytes > options_.max_message_bytes / 2) break;
+        batch.push_back(&queue_[i]);
       }
-      in_flight_ = request.episodes_size();
+      sent_ += batch.size();
+      in_flight_.push_back(static_cast<int>(batch.size()));
+      ++stats_.requests;
     }
-    hanabi_sad::InsertEpisodesResponse response;
-    if (!stream->Write(request) || !stream->Read(&response)) break;
+    // Copied outside the lock (Send and the reader go on meanwhile): a deque's elements stay
+    // where they are when others are pushed at the back or popped at the front, and these are
+    // popped only once acknowledged, after this request is written.
+    for (const hanabi_sad::Episode* e : batch) *request.add_episodes() = *e;
+    if (!stream.Write(request)) {
+      absl::MutexLock lock(&mu_);
+      broken_ = true;
+      context.TryCancel();  // wakes the reader
+      return;
+    }
+  }
+  stream.WritesDone();
+}
+
+void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& context) {
+  bool announced = false;
+  hanabi_sad::InsertEpisodesResponse response;
+  while (stream.Read(&response)) {
     if (!announced) {
-      spdlog::info("sending episodes to the replay server at {}", options_.replay_address);
+      spdlog::info("sending episodes to the replay server at {} ({} requests in flight at most)",
+                   options_.replay_address, options_.window);
       announced = true;
     }
     absl::MutexLock lock(&mu_);
     stats_.connected = true;
+    // One response per request, in order, one result per episode of it, in order.
+    std::string mismatch;
+    if (in_flight_.empty() || response.results_size() != in_flight_.front()) {
+      mismatch = absl::StrCat(response.results_size(), " results for a request of ",
+                              in_flight_.empty() ? 0 : in_flight_.front(), " episodes");
+    }
+    for (int i = 0; mismatch.empty() && i < response.results_size(); ++i) {
+      const hanabi_sad::InsertResult& result = response.results(i);
+      const hanabi_sad::Episode& oldest = queue_[i];
+      if (result.actor_id() != oldest.actor_id() || result.sequence() != oldest.sequence()) {
+        mismatch = absl::StrCat("result for ", result.actor_id(), "/", result.sequence(),
+                                " where ", oldest.actor_id(), "/", oldest.sequence(),
+                                " was expected");
+      }
+    }
+    if (!mismatch.empty()) {
+      spdlog::error("replay server at {} answered out of order ({}); reconnecting",
+                    options_.replay_address, mismatch);
+      broken_ = true;
+      context.TryCancel();
+      return;
+    }
     for (const auto& result : response.results()) {
       if (result.error_code() != 0) {
         ++stats_.rejected;
@@ -127,21 +194,17 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
       } else {
         ++stats_.acknowledged;
       }
+      queue_.pop_front();
+      --sent_;
     }
-    for (int i = 0; i < response.results_size() && !queue_.empty(); ++i) queue_.pop_front();
-    in_flight_ = 0;
+    in_flight_.pop_front();
     stats_.queued = static_cast<int64_t>(queue_.size());
   }
-  if (done) stream->WritesDone();
-  const grpc::Status status = stream->Finish();
   absl::MutexLock lock(&mu_);
-  context_ = nullptr;
-  if (in_flight_ > 0) stats_.resent += in_flight_;
-  in_flight_ = 0;
-  if (!done && !abandon_) {
-    spdlog::warn("insert stream to {} broke: {}", options_.replay_address, status.error_message());
+  if (sent_ > 0 || (!stopping_ && !abandon_)) {
+    broken_ = true;  // the stream ended before everything written was acknowledged
+    context.TryCancel();
   }
-  return done;
 }
 
 }  // namespace hanabi::actor

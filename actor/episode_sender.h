@@ -1,6 +1,10 @@
-// Streams an actor's finished episodes to the replay server over one InsertEpisodes stream.
-// Episodes wait in a bounded queue until the server acknowledges them; whatever was not
-// acknowledged when a stream broke is resent after reconnecting (the server stores a resent
+// Streams an actor's finished episodes to the replay server over one InsertEpisodes stream,
+// pipelined: up to `window` requests are in flight unacknowledged (a writer runs ahead of the
+// reader of acknowledgements), so over a network the rate is not one request per round trip.
+// Episodes wait in a bounded queue until the server acknowledges them; each acknowledgement is
+// matched to the oldest unacknowledged episode by (actor_id, sequence) (the server answers in
+// order; a mismatch breaks the stream). Whatever was not acknowledged when a stream broke is
+// resent, from the first unacknowledged on, after reconnecting (the server stores a resent
 // (actor_id, sequence) once). While the server is unreachable the sender backs off
 // (exponentially, capped), says so in the log, and Send() blocks once the queue is full, which
 // pauses acting until the server is back.
@@ -25,8 +29,10 @@ struct EpisodeSenderOptions {
   // TLS and the actor's token (common/grpc_security.h); null: plain.
   std::shared_ptr<grpc::ChannelCredentials> credentials;
   int queue_episodes = 4096;
-  // Episodes per InsertEpisodes request at most (and about 4 MB).
+  // Episodes per InsertEpisodes request at most (and half of max_message_bytes).
   int max_batch_episodes = 256;
+  // Requests in flight without an acknowledgement at most; 1 is stop-and-wait.
+  int window = 8;
   int64_t max_message_bytes = 64 << 20;
   absl::Duration min_backoff = absl::Milliseconds(100);
   absl::Duration max_backoff = absl::Seconds(5);
@@ -46,6 +52,7 @@ class EpisodeSender {
 
   struct Stats {
     int64_t acknowledged = 0;
+    int64_t requests = 0;  // InsertEpisodes requests written
     int64_t rejected = 0;  // refused by the server's validation (logged)
     int64_t resent = 0;    // sent again after a broken stream
     int64_t queued = 0;    // waiting for acknowledgement
@@ -55,15 +62,25 @@ class EpisodeSender {
   Stats stats() const;
 
  private:
+  using Stream = grpc::ClientReaderWriter<hanabi_sad::InsertEpisodesRequest,
+                                          hanabi_sad::InsertEpisodesResponse>;
   void Loop();
   // One stream's life: sends batches until it breaks or stopping is done. True if it ended
   // because there is nothing left to do.
   bool RunStream(hanabi_sad::ReplayService::Stub& stub);
+  // The stream's writer (on the calling thread) and its reader of acknowledgements; each ends
+  // the stream for the other (`broken_`, TryCancel) when it fails.
+  void WriteRequests(Stream& stream, grpc::ClientContext& context);
+  void ReadAcknowledgements(Stream& stream, grpc::ClientContext& context);
 
   const EpisodeSenderOptions options_;
   mutable absl::Mutex mu_;
   std::deque<hanabi_sad::Episode> queue_ ABSL_GUARDED_BY(mu_);  // front: oldest unacknowledged
-  int64_t in_flight_ ABSL_GUARDED_BY(mu_) = 0;  // the front episodes of the current request
+  // Of the current stream: queue_[0, sent_) were written and await acknowledgement, in
+  // requests of the sizes in in_flight_ (oldest first).
+  size_t sent_ ABSL_GUARDED_BY(mu_) = 0;
+  std::deque<int> in_flight_ ABSL_GUARDED_BY(mu_);
+  bool broken_ ABSL_GUARDED_BY(mu_) = false;  // the current stream failed
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed
   grpc::ClientContext* context_ ABSL_GUARDED_BY(mu_) = nullptr;

@@ -1,11 +1,14 @@
 #include "actor/episode_sender.h"
 
+#include <atomic>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "common/episode_recorder.h"
 #include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
 
@@ -96,6 +99,90 @@ TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
   EXPECT_EQ(sender.Stop(absl::Milliseconds(200)), 2);  // two could not be sent
   blocked.join();
   EXPECT_FALSE(accepted);
+}
+
+TEST_F(EpisodeSenderTest, KeepsAWindowOfRequestsInFlight) {
+  // The rate limiter holds inserts (and so acknowledgements) back once a few are in: the
+  // sender goes on writing until `window` requests are unacknowledged, and no further.
+  auto config = ResolveRunConfig(
+      "", {"game.preset=Hanabi-Very-Small", "replay.min_size_to_sample=1", "replay.capacity=1000",
+           "replay.listen_address=127.0.0.1:0", "replay.samples_per_insert=1",
+           "replay.samples_per_insert_tolerance=2", "learner.batch_size=1"});
+  ASSERT_TRUE(config.ok()) << config.status();
+  auto server = replay::ReplayServer::Create(*config);
+  ASSERT_TRUE(server.ok()) << server.status();
+  EpisodeSenderOptions options;
+  options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.max_batch_episodes = 1;
+  options.window = 4;
+  EpisodeSender sender(options);
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(sender.Send(Next()));
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  EpisodeSender::Stats stats = sender.stats();
+  while (stats.requests < stats.acknowledged + 4 && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(20));
+    stats = sender.stats();
+  }
+  EXPECT_EQ(stats.requests, stats.acknowledged + 4) << "4 requests in flight";
+  EXPECT_LT(stats.acknowledged, 20) << "the limiter held some back";
+  // Sampling releases the limiter; every episode arrives, each once.
+  std::atomic<bool> sampling{true};
+  std::thread sampler([&] {
+    while (sampling) (void)(*server)->buffer().Sample(1, absl::Milliseconds(50), nullptr);
+  });
+  EXPECT_EQ(sender.Stop(absl::Seconds(20)), 0);
+  sampling = false;
+  sampler.join();
+  EXPECT_EQ(sender.stats().acknowledged, 20);
+  EXPECT_EQ((*server)->buffer().size(), 20);
+  EXPECT_EQ(sender.stats().requests, 20);
+}
+
+// Answers each request with the results of the one before it (out of order) on the first
+// stream, correctly on the next ones.
+class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
+ public:
+  grpc::Status InsertEpisodes(grpc::ServerContext*,
+                              grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
+                                                       hanabi_sad::InsertEpisodesRequest>* stream)
+      override {
+    const bool misorder = streams_++ == 0;
+    hanabi_sad::InsertEpisodesRequest request;
+    while (stream->Read(&request)) {
+      hanabi_sad::InsertEpisodesResponse response;
+      for (const auto& e : request.episodes()) {
+        hanabi_sad::InsertResult* r = response.add_results();
+        r->set_actor_id(e.actor_id());
+        r->set_sequence(misorder ? e.sequence() + 1 : e.sequence());
+        if (!misorder) received_.push_back(e.sequence());
+      }
+      if (!stream->Write(response)) break;
+    }
+    return grpc::Status::OK;
+  }
+  std::atomic<int> streams_{0};
+  std::vector<uint64_t> received_;  // read after the sender stopped
+};
+
+TEST_F(EpisodeSenderTest, AcknowledgementsThatDoNotMatchBreakTheStreamAndEverythingIsResent) {
+  MisorderingReplay service;
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  auto server = builder.BuildAndStart();
+  ASSERT_NE(port, 0);
+  EpisodeSenderOptions options;
+  options.replay_address = absl::StrCat("127.0.0.1:", port);
+  options.min_backoff = absl::Milliseconds(10);
+  EpisodeSender sender(options);
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
+  EXPECT_EQ(sender.Stop(absl::Seconds(10)), 0);
+  server->Shutdown();
+  EXPECT_GE(service.streams_, 2);
+  EXPECT_EQ(sender.stats().acknowledged, 5);
+  EXPECT_GE(sender.stats().resent, 1);
+  EXPECT_EQ(service.received_, (std::vector<uint64_t>{0, 1, 2, 3, 4}));
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include "common/model_weights.h"
 #include "common/net_options.h"
 #include "common/run_config.h"
+#include "common/security_flags.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/checkpoints.h"
 #include "proto/learner_service.grpc.pb.h"
@@ -24,7 +25,9 @@
 ABSL_FLAG(std::vector<std::string>, checkpoint, {},
           "Learner checkpoint file or checkpoint directory (its newest); comma-separated, one "
           "per seat, for cross-play.");
-ABSL_FLAG(std::string, learner, "", "Evaluate a running learner's newest weights (HOST:PORT).");
+ABSL_FLAG(std::string, learner, "",
+          "Evaluate a running learner's newest weights (HOST:PORT; with --secrets DIR over TLS "
+          "with DIR/actor.token).");
 ABSL_FLAG(int, games, 1000, "Games to play.");
 ABSL_FLAG(int, seed, 1, "Dealing seed: parallel game g deals from seed + g.");
 ABSL_FLAG(int, parallel, 100, "Games stepped in lockstep.");
@@ -62,9 +65,13 @@ absl::StatusOr<Agents> FromCheckpoints(const std::vector<std::string>& paths) {
   return agents;
 }
 
+// Reads the weights as an actor does (with the actor token under --secrets).
 absl::StatusOr<Agents> FromLearner(const std::string& address) {
-  auto stub = hanabi_sad::LearnerService::NewStub(
-      grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  auto security = hanabi::SecurityFromFlags();
+  if (!security.ok()) return security.status();
+  auto channel = hanabi::OpenChannel(address, *security, hanabi::Role::kActor, 64 << 20);
+  if (!channel.ok()) return channel.status();
+  auto stub = hanabi_sad::LearnerService::NewStub(*channel);
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
   hanabi_sad::GetConfigResponse response;

@@ -57,9 +57,9 @@ constexpr FieldInfo kFieldInfo[] = {
      "Seconds since the actor last asked for weights.", false, ""},
     {"hanabi_sad.ActorSeen.steps_per_s", "steps_per_s",
      "Environment steps per second the actor last reported.", false, ""},
-    {"hanabi_sad.ActorSeen.weights_version", "weights_version",
+    {"hanabi_sad.ActorSeen.weights_version", "",
      "The weights version the actor holds (-1: none of this learner's).", false, ""},
-    {"hanabi_sad.ActorSeen.actor_index", "slot",
+    {"hanabi_sad.ActorSeen.actor_index", "",
      "The exploration slot the actor leases (-1: placed by hand).", false, ""},
     // Not hanabi_learner_actor_steps_per_s: that is each actor's figure (ActorSeen).
     {"hanabi_sad.LearnerStatus.actor_steps_per_s", "actors_steps_per_s",

@@ -33,6 +33,6 @@ add_project_test(replay_service_test
 
 add_project_executable(replay_bench
   SOURCES replay_bench_main.cc
-  DEPS hanabi_run_config hanabi_proto hanabi_test_support absl::flags absl::flags_parse
-       absl::flags_usage)
+  DEPS hanabi_run_config hanabi_proto hanabi_test_support hanabi_episode_sender absl::flags
+       absl::flags_parse absl::flags_usage)
 add_dependencies(replay_bench replay_server)

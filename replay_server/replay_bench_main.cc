@@ -1,13 +1,24 @@
 // replay_bench: drives a real replay_server over loopback and prints its figures as JSON.
 //
 // It starts the replay_server executable on 127.0.0.1 (a free port), inserts realistic
-// 2-player Hanabi episodes (a policy that plays known-playable cards, hints and discards, so
-// games run about as long as a trained agent's) from 1 and from 8 streams, fills the buffer to
-// its capacity to measure resident memory per stored episode, then samples batches over one
-// stream and times single-batch round trips.
+// 2-player Hanabi episodes (a policy that plays the playable card it sees, hints and discards,
+// so games run about as long as a trained agent's) through the actor's EpisodeSender from 1 and
+// from 8 streams, pipelined and stop-and-wait, directly and through a proxy that delays every
+// byte (a network with a round trip), fills the buffer to its capacity to measure resident
+// memory per stored episode, then samples batches over one stream and times single-batch round
+// trips.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cstdlib>
+#include <deque>
+#include <memory>
+#include <utility>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
@@ -23,11 +34,14 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "actor/episode_sender.h"
 #include "common/episode_recorder.h"
 #include "common/hanabi_env.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/replay_service.grpc.pb.h"
+#include "spdlog/spdlog.h"
 #include "tests/child_process.h"
 
 ABSL_FLAG(std::string, server, "", "replay_server executable (default: next to replay_bench)");
@@ -36,6 +50,11 @@ ABSL_FLAG(int, rate_episodes, 20000, "Episodes per insert-rate measurement.");
 ABSL_FLAG(int, batch_size, 64, "Episodes per sampled batch.");
 ABSL_FLAG(int, sample_batches, 400, "Batches read for the sampling rate.");
 ABSL_FLAG(int, latency_batches, 200, "Single-batch round trips timed for the latency.");
+ABSL_FLAG(int, window, 8, "The EpisodeSender's requests in flight (the actor's default).");
+ABSL_FLAG(int, request_episodes, 256,
+          "The EpisodeSender's episodes per request at most (the actor's default).");
+ABSL_FLAG(int, delay_ms, 25, "One-way delay of the proxy for the network figures.");
+ABSL_FLAG(int, delayed_episodes, 10000, "Episodes per insert-rate measurement via the proxy.");
 
 namespace {
 
@@ -55,40 +74,152 @@ int64_t ResidentBytes(pid_t pid) {
   return 0;
 }
 
-// Inserts `count` episodes from the pool over `streams` concurrent streams, pipelined:
-// each stream's writer runs ahead of its acknowledgement reader. Returns episodes/s.
-double InsertRate(hanabi_sad::ReplayService::Stub* stub, const std::vector<Episode>& pool,
-                  int streams, int64_t count, std::atomic<uint64_t>* next_sequence,
+// A TCP proxy on 127.0.0.1 that delivers every byte `delay` after it arrived, both ways: a
+// network with a round trip of twice `delay` and no bandwidth limit.
+class DelayProxy {
+ public:
+  DelayProxy(int target_port, absl::Duration delay) : target_port_(target_port), delay_(delay) {
+    listener_ = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t len = sizeof(addr);
+    if (bind(listener_, reinterpret_cast<sockaddr*>(&addr), len) != 0 || listen(listener_, 16) != 0 ||
+        getsockname(listener_, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+      std::perror("replay_bench: proxy");
+      std::exit(1);
+    }
+    port_ = ntohs(addr.sin_port);
+    threads_.emplace_back([this] { Accept(); });
+  }
+  ~DelayProxy() {
+    {
+      absl::MutexLock lock(&mu_);
+      closing_ = true;
+      for (int fd : sockets_) shutdown(fd, SHUT_RDWR);
+    }
+    shutdown(listener_, SHUT_RDWR);
+    close(listener_);
+    for (std::thread& t : threads_) t.join();
+    for (int fd : sockets_) close(fd);
+  }
+  int port() const { return port_; }
+
+ private:
+  struct Chunk {
+    absl::Time due;
+    std::string bytes;
+  };
+  struct Line {  // one direction of one connection
+    absl::Mutex mu;
+    std::deque<Chunk> chunks;
+    bool closed = false;
+  };
+
+  void Accept() {
+    while (true) {
+      const int client = accept(listener_, nullptr, nullptr);
+      if (client < 0) return;
+      const int server = socket(AF_INET, SOCK_STREAM, 0);
+      sockaddr_in addr{};
+      addr.sin_family = AF_INET;
+      addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+      addr.sin_port = htons(static_cast<uint16_t>(target_port_));
+      if (connect(server, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+        close(client);
+        close(server);
+        continue;
+      }
+      for (int fd : {client, server}) {
+        int one = 1;
+        setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+      }
+      absl::MutexLock lock(&mu_);
+      if (closing_) {
+        close(client);
+        close(server);
+        return;
+      }
+      sockets_.push_back(client);
+      sockets_.push_back(server);
+      for (auto [from, to] : {std::pair{client, server}, std::pair{server, client}}) {
+        auto line = std::make_shared<Line>();
+        threads_.emplace_back([this, from, line] { Read(from, *line); });
+        threads_.emplace_back([to, line] { Deliver(to, *line); });
+      }
+    }
+  }
+  void Read(int from, Line& line) {
+    char buffer[1 << 16];
+    while (true) {
+      const ssize_t n = read(from, buffer, sizeof(buffer));
+      absl::MutexLock lock(&line.mu);
+      if (n <= 0) {
+        line.closed = true;
+        return;
+      }
+      line.chunks.push_back({absl::Now() + delay_, std::string(buffer, n)});
+    }
+  }
+  static void Deliver(int to, Line& line) {
+    while (true) {
+      Chunk chunk;
+      {
+        absl::MutexLock lock(&line.mu);
+        auto ready = [&line]() { return line.closed || !line.chunks.empty(); };
+        line.mu.Await(absl::Condition(&ready));
+        if (line.chunks.empty()) {
+          shutdown(to, SHUT_WR);
+          return;
+        }
+        chunk = std::move(line.chunks.front());
+        line.chunks.pop_front();
+      }
+      absl::SleepFor(chunk.due - absl::Now());
+      for (size_t done = 0; done < chunk.bytes.size();) {
+        const ssize_t n =
+            send(to, chunk.bytes.data() + done, chunk.bytes.size() - done, MSG_NOSIGNAL);
+        if (n <= 0) return;
+        done += n;
+      }
+    }
+  }
+
+  const int target_port_;
+  const absl::Duration delay_;
+  int listener_ = -1;
+  int port_ = 0;
+  absl::Mutex mu_;
+  bool closing_ = false;
+  std::vector<int> sockets_;
+  std::vector<std::thread> threads_;  // Accept adds to it; joined after it has returned
+};
+
+// Inserts `count` episodes from the pool through `streams` EpisodeSenders (the actor's own,
+// with `window` requests in flight) to `address`; returns episodes/s, from the first Send to
+// the last acknowledgement.
+double InsertRate(const std::string& address, const std::vector<Episode>& pool, int streams,
+                  int window, int64_t count, std::atomic<uint64_t>* next_sequence,
                   std::atomic<int64_t>* rejected) {
-  constexpr int kPerRequest = 8;
   const absl::Time start = absl::Now();
   std::vector<std::thread> threads;
   for (int t = 0; t < streams; ++t) {
     threads.emplace_back([&, t] {
-      grpc::ClientContext context;
-      auto stream = stub->InsertEpisodes(&context);
       const int64_t mine = count / streams + (t < count % streams ? 1 : 0);
-      const int64_t requests = (mine + kPerRequest - 1) / kPerRequest;
-      std::thread reader([&] {
-        hanabi_sad::InsertEpisodesResponse response;
-        for (int64_t r = 0; r < requests && stream->Read(&response); ++r) {
-          for (const auto& result : response.results()) *rejected += result.error_code() != 0;
-        }
-      });
-      int64_t sent = 0;
-      for (int64_t r = 0; r < requests; ++r) {
-        hanabi_sad::InsertEpisodesRequest request;
-        for (int k = 0; k < kPerRequest && sent < mine; ++k, ++sent) {
-          const uint64_t seq = (*next_sequence)++;
-          Episode* e = request.add_episodes();
-          *e = pool[seq % pool.size()];
-          e->set_sequence(seq);
-        }
-        if (!stream->Write(request)) break;
+      hanabi::actor::EpisodeSenderOptions options;
+      options.replay_address = address;
+      options.queue_episodes = static_cast<int>(std::max<int64_t>(1, mine));
+      options.window = window;
+      options.max_batch_episodes = absl::GetFlag(FLAGS_request_episodes);
+      hanabi::actor::EpisodeSender sender(options);
+      for (int64_t i = 0; i < mine; ++i) {
+        const uint64_t seq = (*next_sequence)++;
+        Episode e = pool[seq % pool.size()];
+        e.set_sequence(seq);
+        if (!sender.Send(std::move(e))) break;
       }
-      stream->WritesDone();
-      reader.join();
-      (void)stream->Finish();
+      (void)sender.Stop(absl::Minutes(10));
+      *rejected += sender.stats().rejected;
     });
   }
   for (auto& t : threads) t.join();
@@ -99,9 +230,12 @@ double InsertRate(hanabi_sad::ReplayService::Stub* stub, const std::vector<Episo
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
-      "Measures a real replay_server over loopback and prints JSON: insert episodes/s from 1 and "
-      "8 streams, sampled batches/s and single-batch latency, resident bytes per stored episode.");
+      "Measures a real replay_server over loopback and prints JSON: insert episodes/s through the "
+      "actor's EpisodeSender from 1 and 8 streams, pipelined and stop-and-wait, also through a "
+      "proxy delaying each way by --delay_ms; sampled batches/s and single-batch latency; "
+      "resident bytes per stored episode.");
   absl::ParseCommandLine(argc, argv);
+  spdlog::set_level(spdlog::level::warn);  // the senders' connection lines
   std::string server_path = absl::GetFlag(FLAGS_server);
   if (server_path.empty()) {
     server_path = (std::filesystem::path(argv[0]).parent_path() / "replay_server").string();
@@ -148,10 +282,24 @@ int main(int argc, char** argv) {
   std::atomic<uint64_t> sequence{0};
   std::atomic<int64_t> rejected{0};
   const int rate_episodes = absl::GetFlag(FLAGS_rate_episodes);
-  const double insert_1 = InsertRate(stub.get(), pool, 1, rate_episodes, &sequence, &rejected);
-  const double insert_8 = InsertRate(stub.get(), pool, 8, rate_episodes, &sequence, &rejected);
+  const int window = absl::GetFlag(FLAGS_window);
+  const double insert_1 =
+      InsertRate(address, pool, 1, window, rate_episodes, &sequence, &rejected);
+  const double insert_1_stop_and_wait =
+      InsertRate(address, pool, 1, 1, rate_episodes, &sequence, &rejected);
+  const double insert_8 =
+      InsertRate(address, pool, 8, window, rate_episodes, &sequence, &rejected);
+  // Through a delaying proxy: a network with a round trip of 2 x --delay_ms.
+  double delayed = 0, delayed_stop_and_wait = 0;
+  {
+    DelayProxy proxy(*port, absl::Milliseconds(absl::GetFlag(FLAGS_delay_ms)));
+    const std::string via = absl::StrCat("127.0.0.1:", proxy.port());
+    const int64_t n = absl::GetFlag(FLAGS_delayed_episodes);
+    delayed = InsertRate(via, pool, 1, window, n, &sequence, &rejected);
+    delayed_stop_and_wait = InsertRate(via, pool, 1, 1, n, &sequence, &rejected);
+  }
   const int64_t remaining = capacity - static_cast<int64_t>(sequence.load());
-  if (remaining > 0) InsertRate(stub.get(), pool, 8, remaining, &sequence, &rejected);
+  if (remaining > 0) InsertRate(address, pool, 8, window, remaining, &sequence, &rejected);
   hanabi_sad::GetStatsResponse stats;
   {
     grpc::ClientContext context;
@@ -195,12 +343,17 @@ int main(int argc, char** argv) {
   const int64_t size = stats.stats().size();
   std::printf(
       "{\n  \"episode_mean_steps\": %.1f,\n  \"episode_mean_wire_bytes\": %.0f,\n"
-      "  \"insert_episodes_per_s_1_stream\": %.0f,\n  \"insert_episodes_per_s_8_streams\": %.0f,\n"
+      "  \"insert_episodes_per_s_1_stream\": %.0f,\n"
+      "  \"insert_episodes_per_s_1_stream_stop_and_wait\": %.0f,\n"
+      "  \"insert_episodes_per_s_8_streams\": %.0f,\n"
+      "  \"delay_ms_each_way\": %d,\n  \"insert_episodes_per_s_delayed\": %.0f,\n"
+      "  \"insert_episodes_per_s_delayed_stop_and_wait\": %.0f,\n  \"window\": %d,\n"
       "  \"sample_batches_per_s\": %.1f,\n  \"sample_batch_size\": %d,\n"
       "  \"sample_latency_ms_p50\": %.2f,\n  \"sample_latency_ms_p99\": %.2f,\n"
       "  \"stored_episodes\": %lld,\n  \"resident_bytes_per_stored_episode\": %.0f,\n"
       "  \"rejected_inserts\": %lld,\n  \"server_exit_code\": %d\n}\n",
-      steps / pool.size(), bytes / pool.size(), insert_1, insert_8, batches_per_s, batch,
+      steps / pool.size(), bytes / pool.size(), insert_1, insert_1_stop_and_wait, insert_8,
+      absl::GetFlag(FLAGS_delay_ms), delayed, delayed_stop_and_wait, window, batches_per_s, batch,
       latency_ms[latency_ms.size() / 2], latency_ms[latency_ms.size() * 99 / 100],
       static_cast<long long>(size),
       size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0,

@@ -154,7 +154,7 @@ in_ns actor2 timeout 60 "$build_dir/actor/actor" --learner "$server:7200" --repl
 grep -q "refuses this actor: wrong token" "$tmp/wrong-token.log" ||
   fail "the wrong token's error is unclear: $(tail -n 3 "$tmp/wrong-token.log")"
 rc=0
-in_ns actor2 timeout 5 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
+in_ns actor2 timeout 15 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
   >"$tmp/plain.log" 2>&1 || rc=$?
 ((rc == 124)) || fail "a plain actor did not keep waiting (rc $rc)"
 grep -q "needs --secrets" "$tmp/plain.log" ||
