@@ -212,6 +212,11 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   while (!stop && first_version < 0) {
     auto pulled = PullWeights(*learner, weights_request);
     if (!pulled.ok()) {
+      if (absl::IsUnauthenticated(pulled.status())) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "the learner at ", options.learner_address, " refuses this actor: ",
+            pulled.status().message()));
+      }
       if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
       spdlog::info("waiting for weights from the learner ({})",
                    std::string(pulled.status().message()));

@@ -111,6 +111,10 @@ absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
   hanabi_sad::WeightsChunk chunk;
   while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
   if (const grpc::Status s = reader->Finish(); !s.ok()) {
+    // A refused token stays itself (retrying cannot mend it); anything else is "retry later".
+    if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+      return absl::UnauthenticatedError(absl::StrCat("GetWeights: ", s.error_message()));
+    }
     return absl::UnavailableError(absl::StrCat("GetWeights: ", s.error_message()));
   }
   if (chunks.empty()) return std::nullopt;

@@ -43,8 +43,9 @@ struct VersionedWeights {
 absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
 
 // Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
-// (or any, from a learner of another incarnation): nullopt when there is nothing newer. UNAVAILABLE when the learner cannot be reached (with
-// gRPC's message), INVALID_ARGUMENT for a broken chunk stream.
+// (or any, from a learner of another incarnation): nullopt when there is nothing newer.
+// UNAUTHENTICATED when the learner refuses the caller's token; UNAVAILABLE for any other
+// failure (with gRPC's message); INVALID_ARGUMENT for a broken chunk stream.
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
     hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);
 

@@ -241,6 +241,16 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
                          GameIdentity(response.config().game()), "); this learner trains ",
                          GameIdentity(config_.game())));
       }
+      // Sampling and priorities take the learner's token, which GetConfig does not check: an
+      // empty priority update asks whether this one is it.
+      grpc::ClientContext probe;
+      probe.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+      hanabi_sad::UpdatePrioritiesResponse ignored;
+      const grpc::Status allowed = stub->UpdatePriorities(&probe, {}, &ignored);
+      if (IsPermanentRefusal(allowed)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "the replay server at ", address, " refuses this learner: ", allowed.error_message()));
+      }
       spdlog::info("connected to the replay server at {}", address);
       break;
     }

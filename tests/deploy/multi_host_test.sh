@@ -8,7 +8,8 @@
 # Checks: a server refuses a non-loopback address without --secrets; both actors lease
 # distinct slots, their episodes are acknowledged by the replay server, both pick up new
 # weights versions, and the learner's /status (over HTTPS, with the viewer token) lists both;
-# a plain client and a wrong token are refused. Every namespace (and with it every link) is
+# a plain client and a wrong token are refused, and a learner with the actor's token cannot
+# sample. Every namespace (and with it every link) is
 # removed at the end, also on failure.
 #
 #   tests/deploy/multi_host_test.sh [REPO [BUILD_DIR]]
@@ -159,5 +160,17 @@ in_ns actor2 timeout 15 "$build_dir/actor/actor" --learner "$server:7200" --repl
 ((rc == 124)) || fail "a plain actor did not keep waiting (rc $rc)"
 grep -q "needs --secrets" "$tmp/plain.log" ||
   fail "a plain actor's waiting line does not name --secrets: $(tail -n 2 "$tmp/plain.log")"
+
+# A learner holding another role's token as its own may not sample: it stops, saying so.
+mkdir "$tmp/not-learner"
+cp "$tmp/secrets/"* "$tmp/not-learner/"
+cp "$tmp/secrets/actor.token" "$tmp/not-learner/learner.token"
+rc=0
+in_ns server timeout 60 "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7201" \
+  --http "$server:7281" --replay "$server:7100" --secrets "$tmp/not-learner" --set "$set" \
+  >"$tmp/not-learner.log" 2>&1 || rc=$?
+((rc != 0 && rc != 124)) || fail "a learner with the actor's token did not stop (rc $rc)"
+grep -q "refuses this learner: wrong token: this call needs the learner token" \
+  "$tmp/not-learner.log" || fail "the learner's refusal is unclear: $(tail -n 2 "$tmp/not-learner.log")"
 
 echo "multi-host: all checks passed"
