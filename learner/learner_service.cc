@@ -109,6 +109,11 @@ void LearnerServiceImpl::ExpireLeases(absl::Time now) {
   }
 }
 
+void LearnerServiceImpl::HoldSlotsForRenewals() {
+  absl::MutexLock lock(&mu_);
+  renewals_only_until_ = absl::Now() + absl::Seconds(config_.actor().lease_s() / 2);
+}
+
 grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
                                                const hanabi_sad::RegisterActorRequest* request,
                                                hanabi_sad::RegisterActorResponse* response) {
@@ -137,8 +142,16 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
     }
     index = want;
   }
+  if (index < 0 && now < renewals_only_until_) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("the learner resumed a run; its slots wait for their actors' renewals for ",
+                     absl::FormatDuration(absl::Trunc(renewals_only_until_ - now,
+                                                      absl::Seconds(1))),
+                     " more"));
+  }
   for (int slot = 0; index < 0 && slot < slots; ++slot) {
-    if (!leases_.count(slot) > 0) index = slot;
+    if (leases_.count(slot) == 0) index = slot;
   }
   if (index < 0) {
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,

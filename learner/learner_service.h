@@ -40,6 +40,11 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // that asked for weights (with when they last did and the steps/s they reported) and their
   // summed steps/s.
   void UpdateStatus(const hanabi_sad::LearnerStatus& status);
+  // For a learner resumed from a checkpoint: for the first half of actor.lease_s only renewals
+  // get slots (RESOURCE_EXHAUSTED for new actors), so the run's actors, which renew every
+  // lease_s / 4, get their old slots back before a newcomer could take one of them.
+  void HoldSlotsForRenewals();
+
   // The latest finished evaluation, kept across UpdateStatus calls.
   void SetEvaluation(const hanabi_sad::Evaluation& evaluation);
   hanabi_sad::LearnerStatus Status() const;
@@ -87,6 +92,7 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(mu_);
   // Slot index -> its lease; a slot without an entry is free.
   std::map<int, Lease> leases_ ABSL_GUARDED_BY(mu_);
+  absl::Time renewals_only_until_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   hanabi_sad::LearnerStatus status_ ABSL_GUARDED_BY(mu_);
   std::optional<hanabi_sad::Evaluation> evaluation_ ABSL_GUARDED_BY(mu_);
   const absl::Time start_ = absl::Now();

@@ -162,6 +162,23 @@ TEST_F(LearnerServiceTest, AfterARestartActorsRenewIntoTheirOldSlots) {
   EXPECT_EQ(index, 0);
 }
 
+TEST_F(LearnerServiceTest, AResumedLearnerHoldsSlotsForRenewalsFirst) {
+  service_->HoldSlotsForRenewals();  // for lease_s / 2 = 0.5 s
+  int index = -1;
+  const grpc::Status held = Register("newcomer", std::nullopt, &index);
+  EXPECT_EQ(held.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(held.error_message(), ::testing::HasSubstr("renewals"));
+  ASSERT_TRUE(Register("actor-b", 0, &index).ok()) << "a renewal gets its slot at once";
+  EXPECT_EQ(index, 0);
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  grpc::Status later;
+  while (!(later = Register("newcomer", std::nullopt, &index)).ok() && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(50));
+  }
+  ASSERT_TRUE(later.ok()) << later.error_message();
+  EXPECT_EQ(index, 1);
+}
+
 TEST_F(LearnerServiceTest, KeepsABoundedListOfActors) {
   service_->Publish(net_, 0);
   for (size_t i = 0; i <= LearnerServiceImpl::kMaxActors; ++i) {

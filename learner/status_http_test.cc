@@ -107,6 +107,31 @@ TEST(StatusHttpServerHistoryTest, AnswersHistoryWith404WithoutARunDir) {
   EXPECT_THAT(result->body, HasSubstr("learner.run_dir"));
 }
 
+TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenThePageDoesNot) {
+  HttpSecurity security;
+  security.authorize = [](const std::string& header) { return header == "Bearer right"; };
+  auto server = StatusHttpServer::Create(
+      "127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); },
+      [](int64_t) { return std::string("{}"); }, security);
+  ASSERT_TRUE(server.ok()) << server.status();
+  httplib::Client client("127.0.0.1", (*server)->port());
+  for (const char* path : {"/status", "/metrics", "/history"}) {
+    auto refused = client.Get(path);
+    ASSERT_TRUE(refused) << path;
+    EXPECT_EQ(refused->status, 401) << path;
+    EXPECT_NE(refused->body.find("Authorization: Bearer"), std::string::npos) << path;
+    auto wrong = client.Get(path, {{"Authorization", "Bearer wrong"}});
+    EXPECT_EQ(wrong->status, 401) << path;
+    auto right = client.Get(path, {{"Authorization", "Bearer right"}});
+    EXPECT_EQ(right->status, 200) << path;
+  }
+  auto page = client.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200) << "the page holds no data";
+  // It sends the token it finds in its address's fragment.
+  EXPECT_THAT(page->body, HasSubstr("\"Authorization\": \"Bearer \" + TOKEN"));
+}
+
 TEST_F(StatusHttpServerTest, ServesTheChartingLibraryFromDebiansPackage) {
   for (const auto& [name, type] :
        {std::pair<std::string, std::string>{"dygraph.min.js", "text/javascript"},

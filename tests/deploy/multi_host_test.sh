@@ -14,7 +14,10 @@
 #
 #   tests/deploy/multi_host_test.sh [REPO [BUILD_DIR]]
 #
-# Needs root and iproute2 (CI has both); exits 77 (ctest: skipped) saying why without them.
+# Needs root, iproute2 and nsenter (CI has them); exits 77 (ctest: skipped) saying why without
+# them, or where network namespaces cannot be made. Everything enters a namespace with
+# `nsenter --net`: `ip netns exec` and `ip -n` also remount / and /sys, which fails in a chroot
+# (as in ../shared/tools/fresh-machine-check).
 set -euo pipefail
 repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
 build_dir=${2:-$repo/build}
@@ -22,6 +25,7 @@ build_dir=${2:-$repo/build}
 skip() { echo "SKIP: $*"; exit 77; }
 ((EUID == 0)) || skip "needs root to make network namespaces"
 command -v ip >/dev/null || skip "needs iproute2 (ip)"
+command -v nsenter >/dev/null || skip "needs nsenter (util-linux)"
 command -v curl >/dev/null || skip "needs curl"
 command -v jq >/dev/null || skip "needs jq"
 for binary in replay_server/replay_server learner/learner actor/actor; do
@@ -34,11 +38,17 @@ hosts=(server actor1 actor2)
 declare -A address=([server]=198.18.0.1 [actor1]=198.18.0.2 [actor2]=198.18.0.3)
 tmp=$(mktemp -d)
 pids=()
+# `ip netns add` makes /run/netns a mount point when it is not one; the test undoes that.
+run_netns_was_mounted=0
+mountpoint -q /run/netns 2>/dev/null && run_netns_was_mounted=1
 cleanup() {
   local rc=$?
   for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
   for h in "${hosts[@]}" net; do ip netns del "$tag-$h" 2>/dev/null || true; done
+  if ((!run_netns_was_mounted)) && [[ -z $(ip netns list 2>/dev/null) ]]; then
+    umount /run/netns 2>/dev/null || true
+  fi
   if ((rc != 0)); then
     for log in "$tmp"/*.log; do
       [[ -f $log ]] && { echo "--- $(basename "$log") (last lines)"; tail -n 15 "$log"; }
@@ -50,25 +60,33 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 1' INT TERM
 fail() { echo "FAIL: $*" >&2; exit 1; }
-in_ns() { local h=$1; shift; ip netns exec "$tag-$h" "$@"; }
+# netns_run NAMESPACE COMMAND...: runs it in that network namespace (only that one).
+netns_run() { local ns=$1; shift; nsenter --net="/run/netns/$ns" "$@"; }
+in_ns() { local h=$1; shift; netns_run "$tag-$h" "$@"; }
 
-# The network: a bridge in its own namespace, one veth pair per host.
-ip netns add "$net" || skip "cannot make network namespaces here (ip netns add failed)"
-ip -n "$net" link add br0 type bridge
-ip -n "$net" link set br0 up
-for i in "${!hosts[@]}"; do
-  h=${hosts[i]}
-  ip netns add "$tag-$h"
-  ip link add "$tag-v$i" netns "$tag-$h" type veth peer name "p$i" netns "$net"
-  ip -n "$net" link set "p$i" master br0 up
-  ip -n "$tag-$h" link set lo up
-  ip -n "$tag-$h" link set "$tag-v$i" name eth0
-  ip -n "$tag-$h" addr add "${address[$h]}/24" dev eth0
-  ip -n "$tag-$h" link set eth0 up
-done
+# The network: a bridge in its own namespace, one veth pair per host. A machine that cannot
+# build it (no namespaces, no veth or bridge support) skips the test, naming the step.
+network() {
+  ip netns add "$net" || return
+  nsenter --net="/run/netns/$net" true || return
+  netns_run "$net" ip link add br0 type bridge || return
+  netns_run "$net" ip link set br0 up || return
+  local i h
+  for i in "${!hosts[@]}"; do
+    h=${hosts[i]}
+    ip netns add "$tag-$h" || return
+    ip link add "$tag-v$i" netns "$tag-$h" type veth peer name "p$i" netns "$net" || return
+    netns_run "$net" ip link set "p$i" master br0 up || return
+    netns_run "$tag-$h" ip link set lo up || return
+    netns_run "$tag-$h" ip link set "$tag-v$i" name eth0 || return
+    netns_run "$tag-$h" ip addr add "${address[$h]}/24" dev eth0 || return
+    netns_run "$tag-$h" ip link set eth0 up || return
+  done
+}
+network 2>"$tmp/network.err" || skip "cannot build the test network here: $(tail -n 1 "$tmp/network.err")"
 # No route out: each namespace knows only its /24.
 for h in "${hosts[@]}"; do
-  if in_ns "$h" ip route | grep -q default; then fail "$h has a default route"; fi
+  if netns_run "$tag-$h" ip route | grep -q default; then fail "$h has a default route"; fi
 done
 
 # Secrets: the servers get the whole directory, the actors only what an actor needs.
