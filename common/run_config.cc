@@ -312,6 +312,9 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("learner.publish_interval", "must be at least 1");
   }
   if (learner.log_interval_s() < 1) return FieldError("learner.log_interval_s", "must be >= 1");
+  if (learner.checkpoint_interval_s() < 0) {
+    return FieldError("learner.checkpoint_interval_s", "must be >= 0 (0: no time limit)");
+  }
   if (learner.checkpoint_interval() < 1) {
     return FieldError("learner.checkpoint_interval", "must be at least 1");
   }

@@ -3,7 +3,9 @@
 # a replay_server, a learner and one or more actors. Builds first (deploy/setup.sh). Logs,
 # metrics (metrics.jsonl, TensorBoard event files), checkpoints and the replay's checkpoint go
 # under the run directory; starting again with the same run directory resumes. Prints the
-# dashboard's URL (live charts, served by the learner) and a progress line; Ctrl-C stops every
+# dashboard's URL (live charts, served by the learner) and a progress line; a service that dies
+# is restarted on its ports (back-off 1 s doubling to 30 s; five deaths within 10 minutes end
+# the run with a message) and its log is appended to, never truncated; Ctrl-C stops every
 # process cleanly (actors send what they hold, the learner and the replay server write their
 # checkpoints). deploy/plot.sh RUN_DIR draws the curves of a run into a PNG.
 #
@@ -52,58 +54,125 @@ run_dir=${run_dir:-$repo/runs/$(basename "$config" .textproto)}
 
 mkdir -p "$run_dir/logs"
 run_dir=$(cd "$run_dir" && pwd)
+logs=$run_dir/logs
 rm -f "$run_dir"/*.port
-pids=()
+
+# The services, by name: replay, learner, actor-0..N-1. Each is restarted when it dies, after
+# a back-off (1 s doubling to 30 s); one that dies 5 times within 10 minutes ends the run.
+# Logs are appended to, never truncated, with a line marking each start.
+declare -A pid=() restarts=() backoff=() due=() history=()
+names=(replay learner)
+for ((i = 0; i < actors; i++)); do names+=("actor-$i"); done
+replay_port=0 learner_port=0 http_port=0
+
 stop() {
+  local code=${1:-0}
   trap - INT TERM
   echo
   echo "local.sh: stopping (actors first, then the learner and the replay server checkpoint)"
-  for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
-    kill -TERM "${pids[i]}" 2>/dev/null || true
-    wait "${pids[i]}" 2>/dev/null || true
+  for ((j = ${#names[@]} - 1; j >= 0; j--)); do
+    local p=${pid[${names[j]}]:-}
+    [[ -n $p ]] || continue
+    kill -TERM "$p" 2>/dev/null || true
+    wait "$p" 2>/dev/null || true
   done
   echo "local.sh: stopped; run directory $run_dir (start again with --run_dir to resume)"
-  exit 0
+  exit "$code"
 }
 trap stop INT TERM
-
 
 # The actors lease their exploration slots (of actor.num_actors) from the learner.
 common_set="replay.checkpoint_path=$run_dir/replay.ckpt,actor.num_actors=$actors"
 [[ -n $overrides ]] && common_set="$common_set,$overrides"
 
-"$build_dir/replay_server/replay_server" --config "$config" --listen 127.0.0.1:0 \
-  --port_file "$run_dir/replay.port" --set "$common_set" >"$run_dir/logs/replay_server.log" 2>&1 &
-pids+=($!)
-replay_port=$(wait_port "$run_dir/replay.port" "${pids[0]}" "$run_dir/logs") || stop
+log_of() { [[ $1 == replay ]] && echo "$logs/replay_server.log" || echo "$logs/$1.log"; }
 
-"$build_dir/learner/learner" --config "$config" --port_file "$run_dir/learner.port" \
-  --http_port_file "$run_dir/http.port" \
-  --set "$common_set,learner.listen_address=127.0.0.1:0,learner.http_address=127.0.0.1:0,learner.replay_address=127.0.0.1:$replay_port,learner.run_dir=$run_dir,learner.checkpoint_dir=$run_dir/checkpoints" \
-  >"$run_dir/logs/learner.log" 2>&1 &
-pids+=($!)
-learner_port=$(wait_port "$run_dir/learner.port" "${pids[1]}" "$run_dir/logs") || stop
-http_port=$(wait_port "$run_dir/http.port" "${pids[1]}" "$run_dir/logs") || stop
+# Starts service $1 in the background, on the ports it had before when it is a restart.
+start() {
+  local name=$1 log
+  log=$(log_of "$name")
+  echo "==== local.sh: starting $name at $(date '+%F %T') ====" >>"$log"
+  case $name in
+    replay)
+      rm -f "$run_dir/replay.port"
+      "$build_dir/replay_server/replay_server" --config "$config" \
+        --listen "127.0.0.1:$replay_port" --port_file "$run_dir/replay.port" \
+        --set "$common_set" >>"$log" 2>&1 & ;;
+    learner)
+      rm -f "$run_dir/learner.port" "$run_dir/http.port"
+      "$build_dir/learner/learner" --config "$config" --port_file "$run_dir/learner.port" \
+        --http_port_file "$run_dir/http.port" \
+        --set "$common_set,learner.listen_address=127.0.0.1:$learner_port,learner.http_address=127.0.0.1:$http_port,learner.replay_address=127.0.0.1:$replay_port,learner.run_dir=$run_dir,learner.checkpoint_dir=$run_dir/checkpoints" \
+        >>"$log" 2>&1 & ;;
+    actor-*)
+      "$build_dir/actor/actor" --learner "127.0.0.1:$learner_port" \
+        --replay "127.0.0.1:$replay_port" >>"$log" 2>&1 & ;;
+  esac
+  pid[$name]=$!
+}
 
-for ((i = 0; i < actors; i++)); do
-  "$build_dir/actor/actor" --learner "127.0.0.1:$learner_port" --replay "127.0.0.1:$replay_port" \
-    >"$run_dir/logs/actor-$i.log" 2>&1 &
-  pids+=($!)
-done
+# A service that exited: restart it after its back-off, or end the run.
+exited() {
+  local name=$1 code=0 now
+  wait "${pid[$name]}" 2>/dev/null || code=$?
+  pid[$name]=
+  now=$(date +%s)
+  if [[ $name == learner && $code == 0 ]]; then
+    echo "local.sh: the learner finished (learner.max_updates)"
+    stop 0
+  fi
+  # The exits of the last 10 minutes.
+  local recent=()
+  for t in ${history[$name]:-} "$now"; do ((now - t < 600)) && recent+=("$t"); done
+  history[$name]="${recent[*]}"
+  if ((${#recent[@]} >= 5)); then
+    echo "local.sh: $name exited 5 times within 10 minutes (last exit code $code); giving up." \
+      "See $(log_of "$name")" >&2
+    stop 1
+  fi
+  local wait_s=$(( ${backoff[$name]:-0} * 2 ))
+  ((wait_s >= 1)) || wait_s=1
+  ((wait_s <= 30)) || wait_s=30
+  backoff[$name]=$wait_s
+  due[$name]=$((now + wait_s))
+  restarts[$name]=$(( ${restarts[$name]:-0} + 1 ))
+  echo "local.sh: $name exited with code $code; restarting it in ${backoff[$name]} s" \
+    "(restart ${restarts[$name]}; log $(log_of "$name"))" >&2
+}
+
+start replay
+replay_port=$(wait_port "$run_dir/replay.port" "${pid[replay]}" "$logs") || stop 1
+start learner
+learner_port=$(wait_port "$run_dir/learner.port" "${pid[learner]}" "$logs") || stop 1
+http_port=$(wait_port "$run_dir/http.port" "${pid[learner]}" "$logs") || stop 1
+for ((i = 0; i < actors; i++)); do start "actor-$i"; done
 
 echo "local.sh: training $(basename "$config") in $run_dir"
 echo "local.sh: dashboard http://127.0.0.1:$http_port/   (status /status, Prometheus /metrics)"
 echo "local.sh: curves  deploy/plot.sh $run_dir   (a PNG; or tensorboard --logdir $run_dir)"
-echo "local.sh: logs    $run_dir/logs/   (Ctrl-C stops)"
+echo "local.sh: logs    $logs/   (Ctrl-C stops; a service that dies is restarted)"
+next_progress=$(( $(date +%s) + 30 ))
 while true; do
-  sleep 30 &
+  sleep 1 &
   wait $! || true
-  for pid in "${pids[@]}"; do
-    kill -0 "$pid" 2>/dev/null || { echo "local.sh: a service exited; see $run_dir/logs" >&2; stop; }
+  now=$(date +%s)
+  for name in "${names[@]}"; do
+    if [[ -n ${pid[$name]:-} ]]; then
+      kill -0 "${pid[$name]}" 2>/dev/null || exited "$name"
+    elif ((now >= ${due[$name]:-0})); then
+      start "$name"
+    fi
   done
-  progress=$(grep -h "learner: " "$run_dir/logs/learner.log" | tail -1 | sed 's/.*learner: //' || true)
-  evaluation=$(grep -h "evaluation at update" "$run_dir/logs/learner.log" | tail -1 | sed 's/.*evaluation at/evaluation at/' || true)
-  replay=$(grep -h "replay" "$run_dir/logs/replay_server.log" | tail -1 | sed 's/^\[[^]]*\] \[[^]]*\] //' || true)
+  # A service that stayed up 10 minutes starts its back-off afresh.
+  for name in "${names[@]}"; do
+    last=${history[$name]:-}
+    [[ -n $last && -n ${pid[$name]:-} ]] && ((now - ${last##* } > 600)) && backoff[$name]=0
+  done
+  ((now >= next_progress)) || continue
+  next_progress=$((now + 30))
+  progress=$(grep -h "learner: " "$logs/learner.log" | tail -1 | sed 's/.*learner: //' || true)
+  evaluation=$(grep -h "evaluation at update" "$logs/learner.log" | tail -1 | sed 's/.*evaluation at/evaluation at/' || true)
+  replay=$(grep -h "replay" "$logs/replay_server.log" | tail -1 | sed 's/^\[[^]]*\] \[[^]]*\] //' || true)
   echo "$(date +%T) ${progress:-waiting for the replay to fill}"
   [[ -n $evaluation ]] && echo "         $evaluation"
   [[ -n $replay ]] && echo "         $replay"

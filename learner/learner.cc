@@ -118,6 +118,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     if (!restored.ok()) return restored.status();
     if (*restored) {
       spdlog::info("resumed from {} at update {}", dir, learner->trainer_->updates());
+      learner->service_->HoldSlotsForRenewals();
     }
   }
   learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
@@ -363,6 +364,11 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   const int64_t updates_at_start = trainer_->updates();
   absl::Duration waiting;
   std::optional<double> recent_rate;  // updates/s over the latest log interval
+  const absl::Duration checkpoint_every =
+      config_.learner().checkpoint_interval_s() > 0
+          ? absl::Seconds(config_.learner().checkpoint_interval_s())
+          : absl::InfiniteDuration();
+  absl::Time next_checkpoint = absl::Now() + checkpoint_every;
   while (!stop && result.ok() &&
          (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
     const absl::Time wait_start = absl::Now();
@@ -417,8 +423,10 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
       evaluator_->Submit(trainer_->online(), trainer_->updates());
     }
     if (!config_.learner().checkpoint_dir().empty() &&
-        trainer_->updates() % config_.learner().checkpoint_interval() == 0) {
+        (trainer_->updates() % config_.learner().checkpoint_interval() == 0 ||
+         absl::Now() >= next_checkpoint)) {
       result = Checkpoint();
+      next_checkpoint = absl::Now() + checkpoint_every;
     }
     if (absl::Now() >= next_log) {
       const double rate =

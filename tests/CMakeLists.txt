@@ -55,6 +55,12 @@ add_test(NAME k8s_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(k8s_test PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77)
 
+# deploy/local.sh restarts each service after SIGKILL and appends to its logs (about 30 s).
+add_test(NAME local_restart_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/local_restart_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(local_restart_test PROPERTIES LABELS integration TIMEOUT 300)
+
 add_project_test(system_test
   SOURCES integration/system_test.cc
   DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib

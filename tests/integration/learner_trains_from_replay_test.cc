@@ -51,13 +51,13 @@ class Services : public ::testing::Test {
     return ReadPort(dir_ + "/replay.port");
   }
 
-  void StartLearner(const std::string& game, int replay_port) {
+  void StartLearner(const std::string& game, int replay_port, const std::string& extra = "") {
     auto child = ChildProcess::Start(
         {LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
          absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
                       "learner.http_address=127.0.0.1:0,learner.eval_interval=0,",
                       "learner.checkpoint_dir=", dir_, "/checkpoints,",
-                      "learner.replay_address=127.0.0.1:", replay_port)},
+                      "learner.replay_address=127.0.0.1:", replay_port, extra)},
         dir_ + "/learner.log");
     EXPECT_TRUE(child.ok());
     learner_.emplace(*std::move(child));
@@ -117,7 +117,7 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
       absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
   int64_t version = -1;
   const absl::Time deadline = absl::Now() + absl::Seconds(90);
-  while (version < 5 && absl::Now() < deadline) {
+  while (version < 50 && absl::Now() < deadline) {  // versions are update counts
     grpc::ClientContext context;
     hanabi_sad::GetWeightsRequest request;
     request.set_have_version(version);
@@ -132,7 +132,7 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
     ASSERT_TRUE(reader->Finish().ok());
     absl::SleepFor(absl::Milliseconds(100));
   }
-  EXPECT_GE(version, 5) << "the learner published new weights as it trained\n"
+  EXPECT_GE(version, 50) << "the learner published new weights as it trained\n"
                         << Log("learner.log");
 
   // The learner's status reflects the training.
@@ -167,6 +167,43 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
   learner_->Signal(SIGTERM);
   EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
+}
+
+// learner.checkpoint_interval_s: a learner killed with SIGKILL (no final checkpoint) before it
+// reached checkpoint_interval updates still leaves checkpoints, one a second here.
+TEST_F(Services, ALearnerCheckpointsOnATimeIntervalToo) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  StartLearner(kGame, replay_port,
+               ",learner.checkpoint_interval=1000000,learner.checkpoint_interval_s=1");
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  InsertEpisodes(replay_port, 64);
+  const absl::Time deadline = absl::Now() + absl::Seconds(60);
+  int checkpoints = 0;
+  while (absl::Now() < deadline) {
+    const std::string log = Log("learner.log");
+    checkpoints = 0;
+    for (size_t at = log.find("checkpoint at update"); at != std::string::npos;
+         at = log.find("checkpoint at update", at + 1)) {
+      ++checkpoints;
+    }
+    if (checkpoints >= 2) break;
+    absl::SleepFor(absl::Milliseconds(200));
+  }
+  EXPECT_GE(checkpoints, 2) << Log("learner.log");
+  learner_->Signal(SIGKILL);
+  (void)learner_->Wait(absl::Seconds(10));
+  learner_.reset();
+  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/checkpoints"));
+  // The next learner resumes from one of them.
+  std::filesystem::remove(dir_ + "/learner.port");
+  StartLearner(kGame, replay_port);
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
 
 TEST_F(Services, ALearnerForAnotherGameRefusesTheReplayServer) {

@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# deploy/local.sh keeps a run going without a person: on a small game it kills the replay
+# server, the learner and the actor with SIGKILL, one after the other, and checks that
+# local.sh restarts each on its ports, that the learner resumes from its checkpoint and goes on
+# training, and that every log was appended to (two start marks), not truncated. Then SIGTERM
+# stops local.sh cleanly.
+#
+#   tests/deploy/local_restart_test.sh REPO BUILD_DIR
+set -euo pipefail
+repo=${1:?usage: local_restart_test.sh REPO BUILD_DIR}
+build_dir=${2:?usage: local_restart_test.sh REPO BUILD_DIR}
+command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >&2; exit 1; }
+tmp=$(mktemp -d)
+run=$tmp/run
+local_pid=
+cleanup() {
+  if [[ -n $local_pid ]] && kill -0 "$local_pid" 2>/dev/null; then
+    kill -TERM "$local_pid" 2>/dev/null || true
+    wait "$local_pid" 2>/dev/null || true
+  fi
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+fail() {
+  echo "FAIL: $*" >&2
+  for log in "$run"/logs/*.log "$tmp/local.out"; do
+    [[ -f $log ]] && { echo "--- $log (tail)" >&2; tail -8 "$log" >&2; }
+  done
+  exit 1
+}
+
+# The learner's /status with bash's /dev/tcp; prints the updates, or nothing.
+updates() {
+  local port response
+  port=$(cat "$run/http.port" 2>/dev/null) || return 0
+  exec 3<>"/dev/tcp/127.0.0.1/$port" 2>/dev/null || return 0
+  printf 'GET /status HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n' >&3
+  response=$(cat <&3)
+  exec 3<&-
+  jq -r '.updates // empty' <<<"${response#*$'\r\n\r\n'}" 2>/dev/null || true
+}
+# Waits until the learner's update count passes $1; prints it.
+wait_updates() {
+  local n
+  for _ in $(seq 1 600); do
+    n=$(updates)
+    if [[ -n $n ]] && ((n > $1)); then echo "$n"; return; fi
+    kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited"
+    sleep 0.2
+  done
+  fail "the learner did not pass $1 updates"
+}
+# The pid of the service whose command line holds $1.
+service_pid() { pgrep -f -- "$1" | head -1; }
+# Kills service $1 (found by $2) with SIGKILL and waits until local.sh has started a new one.
+kill_and_wait() {
+  local name=$1 pattern=$2 old new
+  old=$(service_pid "$pattern") || true
+  [[ -n $old ]] || fail "no $name process"
+  kill -KILL "$old"
+  for _ in $(seq 1 300); do
+    new=$(service_pid "$pattern" || true)
+    [[ -n $new && $new != "$old" ]] && break
+    sleep 0.1
+  done
+  [[ -n $new && $new != "$old" ]] || fail "local.sh did not restart $name"
+  grep -q "$name exited with code 137; restarting" "$tmp/local.out" ||
+    fail "local.sh did not say it restarts $name"
+}
+
+small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=2000"
+small+=",replay.min_size_to_sample=100,learner.batch_size=16,learner.eval_interval=0"
+small+=",learner.log_interval_s=1,learner.checkpoint_interval=20,actor.games_per_thread=16"
+SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" --set "$small" \
+  >"$tmp/local.out" 2>&1 &
+local_pid=$!
+for _ in $(seq 1 300); do [[ -s $run/http.port ]] && break; sleep 0.1; done
+http_port=$(cat "$run/http.port" 2>/dev/null) || fail "no HTTP port"
+
+n=$(wait_updates 30)
+kill_and_wait replay "replay_server --config .*--port_file $run/replay.port"
+n=$(wait_updates "$n")  # trains on from the restarted replay server
+kill_and_wait learner "learner --config .*--port_file $run/learner.port"
+after=$(wait_updates 0)
+[[ $(cat "$run/http.port") == "$http_port" ]] || fail "the learner came back on another HTTP port"
+grep -q "resumed from $run/checkpoints at update" "$run/logs/learner.log" ||
+  fail "the restarted learner did not resume from its checkpoint"
+wait_updates "$after" >/dev/null
+kill_and_wait actor-0 "actor/actor --learner 127.0.0.1:$(cat "$run/learner.port") "
+for log in replay_server learner actor-0; do
+  marks=$(grep -c "==== local.sh: starting" "$run/logs/$log.log")
+  ((marks == 2)) || fail "$log.log has $marks start marks, want 2 (appended, not truncated)"
+done
+sleep 2
+kill -TERM "$local_pid"
+rc=0
+wait "$local_pid" || rc=$?
+local_pid=
+((rc == 0)) || fail "local.sh exited $rc after SIGTERM"
+grep -q "local.sh: stopped" "$tmp/local.out" || fail "local.sh did not say it stopped"
+echo "local restart: all checks passed (the learner resumed, then trained on past $after updates)"
