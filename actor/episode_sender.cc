@@ -53,6 +53,7 @@ void EpisodeSender::Loop() {
   grpc::ChannelArguments args;
   args.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
   args.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);  // as OpenChannel (grpc_security.h)
   auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
       options_.replay_address,
       options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials(),

@@ -78,7 +78,8 @@ class Security {
 // waiting for a service stops on them with the error.
 bool IsPermanentRefusal(const grpc::Status& status);
 
-// A client channel to `address` with the run's message limit and `security`'s credentials.
+// A client channel to `address` with the run's message limit, `security`'s credentials, and
+// reconnect attempts at least every 5 s.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> OpenChannel(const std::string& address,
                                                            const Security& security, Role as,
                                                            int max_message_bytes);

@@ -244,6 +244,9 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("replay.max_message_bytes", "must be at least 1 MiB");
   }
   if (replay.listen_address().empty()) return FieldError("replay.listen_address", "must be set");
+  if (replay.wal_sync_interval_ms() < -1) {
+    return FieldError("replay.wal_sync_interval_ms", "must be >= -1 (-1: no write-ahead log)");
+  }
   if (replay.max_sample_batch() < 1) {
     return FieldError("replay.max_sample_batch", "must be at least 1");
   }

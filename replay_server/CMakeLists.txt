@@ -1,11 +1,16 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
   SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc rate_limiter.cc
-          replay_buffer.cc importance_weights.cc
+          replay_buffer.cc importance_weights.cc write_ahead_log.cc
           replay_service.cc
   DEPS hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
-       absl::flat_hash_set absl::cleanup absl::time
+       absl::flat_hash_set absl::cleanup absl::time spdlog::spdlog
        ZLIB::ZLIB)
+
+add_project_test(write_ahead_log_test
+  SOURCES write_ahead_log_test.cc
+  DEPS hanabi_replay
+  LABELS unit)
 
 add_project_test(priority_sum_tree_test
   SOURCES priority_sum_tree_test.cc

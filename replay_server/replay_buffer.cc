@@ -4,6 +4,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -278,6 +279,17 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
     return absl::InternalError(absl::StrCat("renaming ", tmp, " to ", path, ": ", strerror(errno)));
   }
   return absl::OkStatus();
+}
+
+bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
+                                 std::shared_ptr<const StoredEpisode> episode) {
+  absl::MutexLock lock(&mu_);
+  const Slot& slot = slots_[key % options_.capacity];
+  if (slot.episode != nullptr && slot.key >= key) return false;
+  if (index_.contains(IdentityOf(episode->rest))) return false;
+  StoreLocked(key, priority, std::move(episode));
+  next_key_ = std::max(next_key_, key + 1);
+  return true;
 }
 
 absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,

@@ -86,6 +86,11 @@ class ReplayBuffer {
   // Writes every stored episode, key and priority to `path` atomically (a temporary file,
   // fsync, rename), tagged with `fingerprint` (what the episodes must match to be restored).
   absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint) const;
+  // Stores an episode read back from the write-ahead log under its logged key and priority,
+  // unless its slot already holds that key or a newer one (the checkpoint had it, or it was
+  // evicted since). Not counted as an insert. True when stored.
+  bool RestoreLogged(uint64_t key, double priority, std::shared_ptr<const StoredEpisode> episode);
+
   // Loads a checkpoint into an empty buffer. NOT_FOUND if there is none; FAILED_PRECONDITION
   // when it was written for another fingerprint or capacity; DATA_LOSS when it is truncated
   // or corrupt. On error the buffer stays empty.

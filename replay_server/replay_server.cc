@@ -15,8 +15,7 @@ std::string ReplayServer::Fingerprint(const hanabi_sad::RunConfig& config) {
                       shape.ok() ? shape->seats_per_sequence : 0, " seats");
 }
 
-ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape,
-                           Security security)
+ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, Security security)
     : config_(config), security_(std::move(security)) {
   ReplayBufferOptions options;
   options.capacity = config.replay().capacity();
@@ -25,7 +24,6 @@ ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, const GameShape&
   options.samples_per_insert = config.replay().samples_per_insert();
   options.samples_per_insert_tolerance = config.replay().samples_per_insert_tolerance();
   buffer_ = std::make_unique<ReplayBuffer>(options);
-  service_ = std::make_unique<ReplayServiceImpl>(config, shape, buffer_.get(), &security_);
 }
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
@@ -33,7 +31,7 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   if (auto s = ValidateRunConfig(config); !s.ok()) return s;
   auto shape = SequenceShapeOf(config);
   if (!shape.ok()) return shape.status();
-  std::unique_ptr<ReplayServer> server(new ReplayServer(config, *shape, std::move(security)));
+  std::unique_ptr<ReplayServer> server(new ReplayServer(config, std::move(security)));
   auto credentials = server->security_.ServerCredentials(
       "replay.listen_address", config.replay().listen_address(),
       {Role::kActor, Role::kLearner, Role::kViewer});
@@ -50,6 +48,34 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
       return restored;
     }
   }
+  // The write-ahead log over the checkpoint: what was acknowledged after it.
+  if (!path.empty() && config.replay().wal_sync_interval_ms() >= 0) {
+    const std::string prefix = path + ".wal";
+    int64_t restored = 0;
+    auto read = WriteAheadLog::ReadAll(prefix, [&](WriteAheadLog::Record r) {
+      restored += server->buffer_->RestoreLogged(r.key, r.priority, std::move(r.episode));
+      return absl::OkStatus();
+    });
+    if (!read.ok()) return read.status();
+    if (read->torn_bytes > 0) {
+      spdlog::warn("write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a "
+                   "crash, never acknowledged)",
+                   prefix, read->torn_bytes);
+    }
+    auto wal = WriteAheadLog::Open(prefix,
+                                   absl::Milliseconds(config.replay().wal_sync_interval_ms()));
+    if (!wal.ok()) return wal.status();
+    server->wal_ = *std::move(wal);
+    if (read->segments > 0) {
+      spdlog::info("write-ahead log {}: {} records in {} segments, {} episodes restored over the "
+                   "checkpoint",
+                   prefix, read->records, read->segments, restored);
+      // Fold the log into a checkpoint, which trims it.
+      if (auto s = server->Checkpoint(); !s.ok()) return s;
+    }
+  }
+  server->service_ = std::make_unique<ReplayServiceImpl>(config, *shape, server->buffer_.get(),
+                                                         &server->security_, server->wal_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
@@ -81,7 +107,18 @@ absl::Status ReplayServer::Checkpoint() {
   std::error_code ec;
   if (!dir.empty()) std::filesystem::create_directories(dir, ec);
   const absl::Time start = absl::Now();
+  // A new log segment first: everything logged in the older ones is in the buffer by now, so
+  // in this checkpoint, and they can go once it is written.
+  int64_t segment = 0;
+  if (wal_ != nullptr) {
+    auto rotated = wal_->Rotate();
+    if (!rotated.ok()) return rotated.status();
+    segment = *rotated;
+  }
   if (auto s = buffer_->WriteCheckpoint(path, Fingerprint(config_)); !s.ok()) return s;
+  if (wal_ != nullptr) {
+    if (auto s = wal_->DeleteBefore(segment); !s.ok()) return s;
+  }
   spdlog::info("checkpoint: {} episodes to {} in {:.2f} s", buffer_->size(), path,
                absl::ToDoubleSeconds(absl::Now() - start));
   return absl::OkStatus();
@@ -92,9 +129,15 @@ void ReplayServer::BackgroundLoop() {
   const absl::Duration checkpoint_every = absl::Seconds(config_.replay().checkpoint_interval_s());
   absl::Time next_stats = absl::Now() + stats_every;
   absl::Time next_checkpoint = absl::Now() + checkpoint_every;
+  // With an fsync interval the log is also flushed when inserts stop.
+  const absl::Duration sync_every =
+      wal_ != nullptr && config_.replay().wal_sync_interval_ms() > 0
+          ? absl::Milliseconds(config_.replay().wal_sync_interval_ms())
+          : absl::InfiniteDuration();
+  absl::Time next_sync = absl::Now() + sync_every;
   absl::MutexLock lock(&mu_);
   while (true) {
-    const absl::Time wake = std::min(next_stats, next_checkpoint);
+    const absl::Time wake = std::min({next_stats, next_checkpoint, next_sync});
     mu_.AwaitWithDeadline(absl::Condition(&stopping_), wake);
     if (stopping_) return;
     mu_.Unlock();
@@ -113,6 +156,10 @@ void ReplayServer::BackgroundLoop() {
           s.samples_per_insert(), s.insert_wait_s(), s.sample_wait_s());
       next_stats = now + stats_every;
     }
+    if (now >= next_sync) {
+      if (auto st = wal_->Sync(); !st.ok()) spdlog::error("{}", std::string(st.message()));
+      next_sync = now + sync_every;
+    }
     if (now >= next_checkpoint) {
       if (auto st = Checkpoint(); !st.ok())
         spdlog::error("checkpoint failed: {}", std::string(st.message()));
@@ -125,6 +172,9 @@ void ReplayServer::BackgroundLoop() {
 absl::Status ReplayServer::Shutdown() {
   if (stopped_) return absl::OkStatus();
   stopped_ = true;
+  // A server that never started serving (Create failed: a corrupt checkpoint or log, an
+  // address in use) has nothing new, and must not overwrite what it could not read.
+  if (server_ == nullptr) return absl::OkStatus();
   spdlog::info("replay server stopping");
   service_->BeginShutdown();
   buffer_->Close();

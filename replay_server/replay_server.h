@@ -1,6 +1,7 @@
-// The replay server's life cycle: restore the checkpoint, serve ReplayService and the standard
-// gRPC health service, log a stats line and checkpoint periodically, and shut down cleanly
-// (stop accepting, cancel streams, final checkpoint).
+// The replay server's life cycle: restore the checkpoint and the write-ahead log over it (and
+// fold the log into a new checkpoint), serve ReplayService and the standard gRPC health
+// service, log a stats line and checkpoint periodically, and shut down cleanly (stop
+// accepting, cancel streams, final checkpoint).
 #ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_SERVER_H_
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVER_H_
 
@@ -16,6 +17,7 @@
 #include "proto/run_config.pb.h"
 #include "replay_server/replay_buffer.h"
 #include "replay_server/replay_service.h"
+#include "replay_server/write_ahead_log.h"
 
 namespace hanabi::replay {
 
@@ -23,7 +25,8 @@ class ReplayServer {
  public:
   // Validates the config, restores replay.checkpoint_path when it exists, and starts serving
   // on replay.listen_address (port 0 picks a free port; see port()). A corrupt or mismatched
-  // checkpoint is an error and nothing is started (DATA_LOSS / FAILED_PRECONDITION); so is an
+  // checkpoint or write-ahead log (a torn tail of the log is dropped, and logged) is an error
+  // and nothing is started (DATA_LOSS / FAILED_PRECONDITION); so is an
   // address that cannot be bound (UNAVAILABLE), and one refused by `security` (TLS and tokens;
   // FAILED_PRECONDITION / NOT_FOUND as Security::ServerCredentials).
   static absl::StatusOr<std::unique_ptr<ReplayServer>> Create(const hanabi_sad::RunConfig& config,
@@ -42,13 +45,14 @@ class ReplayServer {
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);
 
  private:
-  ReplayServer(const hanabi_sad::RunConfig& config, const GameShape& shape, Security security);
+  ReplayServer(const hanabi_sad::RunConfig& config, Security security);
   void BackgroundLoop();
   absl::Status Checkpoint();
 
   const hanabi_sad::RunConfig config_;
   Security security_;
   std::unique_ptr<ReplayBuffer> buffer_;
+  std::unique_ptr<WriteAheadLog> wal_;  // null without one
   std::unique_ptr<ReplayServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;

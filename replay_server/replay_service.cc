@@ -6,12 +6,19 @@
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "replay_server/episode_validator.h"
+#include "spdlog/spdlog.h"
 
 namespace hanabi::replay {
 namespace {
 
 grpc::Status ToGrpc(const absl::Status& s) {
   return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+// The stream ends unacknowledged: the actor resends after reconnecting.
+grpc::Status LogFailed(const absl::Status& s) {
+  spdlog::error("{}; ending an insert stream unacknowledged", std::string(s.message()));
+  return grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(s.message()));
 }
 
 const grpc::Status kShuttingDown(grpc::StatusCode::CANCELLED, "the replay server is shutting down");
@@ -23,8 +30,9 @@ constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 }  // namespace
 
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
-                                     ReplayBuffer* buffer, const Security* security)
-    : config_(config), shape_(shape), buffer_(buffer), security_(security) {}
+                                     ReplayBuffer* buffer, const Security* security,
+                                     WriteAheadLog* wal)
+    : config_(config), shape_(shape), buffer_(buffer), security_(security), wal_(wal) {}
 
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
@@ -85,8 +93,18 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
         }
         return kShuttingDown;
       }
+      if (wal_ != nullptr && !outcome->duplicate) {
+        if (absl::Status s = wal_->Append(outcome->key, stored->rest.initial_priority(), *stored);
+            !s.ok()) {
+          return LogFailed(s);
+        }
+      }
       result->set_key(outcome->key);
       result->set_duplicate(outcome->duplicate);
+    }
+    // Acknowledged only once logged (and flushed, per replay.wal_sync_interval_ms).
+    if (wal_ != nullptr) {
+      if (absl::Status s = wal_->Sync(); !s.ok()) return LogFailed(s);
     }
     if (!stream->Write(response)) break;  // the client went away
   }

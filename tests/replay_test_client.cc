@@ -5,7 +5,8 @@
 namespace hanabi::testing {
 
 absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
-                       const std::vector<hanabi_sad::Episode>& episodes) {
+                       const std::vector<hanabi_sad::Episode>& episodes,
+                       std::vector<hanabi_sad::InsertResult>* results) {
   grpc::ClientContext context;
   auto stream = stub.InsertEpisodes(&context);
   hanabi_sad::InsertEpisodesRequest request;
@@ -15,6 +16,7 @@ absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
     return absl::InternalError(
         absl::StrCat("insert stream broke: ", stream->Finish().error_message()));
   }
+  if (results != nullptr) results->assign(response.results().begin(), response.results().end());
   for (const auto& r : response.results()) {
     if (r.error_code() != 0) {
       return absl::InternalError(absl::StrCat("episode ", r.sequence(), " rejected: ", r.error()));

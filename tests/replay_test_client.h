@@ -9,10 +9,12 @@
 
 namespace hanabi::testing {
 
-// Sends `episodes` in one request and checks that every one was stored. INTERNAL naming the
-// first episode's error, or the stream's status, otherwise.
+// Sends `episodes` in one request and checks that every one was stored (its results go to
+// `results` when given). INTERNAL naming the first episode's error, or the stream's status,
+// otherwise.
 absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
-                       const std::vector<hanabi_sad::Episode>& episodes);
+                       const std::vector<hanabi_sad::Episode>& episodes,
+                       std::vector<hanabi_sad::InsertResult>* results = nullptr);
 
 }  // namespace hanabi::testing
 

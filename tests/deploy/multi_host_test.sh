@@ -147,7 +147,7 @@ jq -c '[.actors[] | {actor_id, actor_index, weights_version}]' <<<"$json"
 for h in actor1 actor2; do
   acked=0
   for _ in $(seq 1 60); do
-    acked=$(grep -o 'acknowledged [0-9]*' "$tmp/$h.log" | tail -1 | awk '{print $2}')
+    acked=$( (grep -o 'acknowledged [0-9]*' "$tmp/$h.log" || true) | tail -1 | awk '{print $2}')
     ((${acked:-0} > 0)) && break
     sleep 1
   done

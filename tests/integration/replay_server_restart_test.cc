@@ -44,6 +44,10 @@ class ReplayServerProcess {
     stub_ = hanabi_sad::ReplayService::NewStub(
         grpc::CreateChannel(absl::StrCat("127.0.0.1:", p), grpc::InsecureChannelCredentials()));
   }
+  void Kill() {
+    child_->Signal(SIGKILL);
+    (void)child_->Wait(absl::Seconds(30));
+  }
   int Stop() {
     child_->Signal(SIGTERM);
     auto code = child_->Wait(absl::Seconds(30));
@@ -126,6 +130,48 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
       EXPECT_NEAR(value.first, before.at(key).first, 1e-12) << key;
     }
   }
+  EXPECT_EQ(server.Stop(), 0);
+}
+
+// SIGKILL: no final checkpoint. Every acknowledged episode comes back from the write-ahead
+// log, with its key.
+TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
+  const std::string dir = ::testing::TempDir() + "/replay_sigkill";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  auto config = ResolveRunConfig("", {"game.preset=Hanabi-Small"});
+  ASSERT_TRUE(config.ok());
+  auto env = CreateEnvironment(config->game(), 3);
+  std::mt19937_64 rng(8);
+  ReplayServerProcess server(dir);
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  constexpr int kEpisodes = 60;
+  std::vector<hanabi_sad::Episode> episodes;
+  for (int i = 0; i < kEpisodes; ++i) {
+    episodes.push_back(RecordRandomEpisode(env->get(), &rng, "killed", i));
+  }
+  // No checkpoint before the kill (the interval is 10 minutes): the log alone holds them.
+  ASSERT_TRUE(testing::InsertAll(server.stub(), episodes).ok());
+  server.Kill();
+  EXPECT_FALSE(std::filesystem::exists(dir + "/replay.ckpt")) << "no checkpoint was written";
+
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatsResponse stats;
+    ASSERT_TRUE(server.stub().GetStats(&context, {}, &stats).ok());
+    EXPECT_EQ(stats.stats().size(), kEpisodes);
+  }
+  // Every one by its identity: a resend is a duplicate with its old key.
+  std::vector<hanabi_sad::InsertResult> results;
+  ASSERT_TRUE(testing::InsertAll(server.stub(), episodes, &results).ok());
+  ASSERT_EQ(results.size(), static_cast<size_t>(kEpisodes));
+  for (int i = 0; i < kEpisodes; ++i) {
+    EXPECT_TRUE(results[i].duplicate()) << i;
+    EXPECT_EQ(results[i].key(), static_cast<uint64_t>(i));
+  }
+  // The log was folded into a checkpoint at start.
+  EXPECT_TRUE(std::filesystem::exists(dir + "/replay.ckpt"));
   EXPECT_EQ(server.Stop(), 0);
 }
 
