@@ -2,6 +2,7 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <random>
@@ -273,6 +274,22 @@ TEST_F(ReplayServiceTest, PrioritiesAboveTheBoundAreRefusedAndNothingChanges) {
         << bad;
   }
   EXPECT_EQ(Stats().priority_updates(), 0);
+}
+
+TEST(ReplayServerCreateTest, ACorruptCheckpointIsRefusedAndLeftAsItWas) {
+  const std::string path = ::testing::TempDir() + "/corrupt_replay.ckpt";
+  const std::string junk = "HSADRPL\x01 this is no checkpoint";
+  std::ofstream(path, std::ios::binary) << junk;
+  auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "replay.capacity=128",
+                                      "replay.min_size_to_sample=1",
+                                      "replay.listen_address=127.0.0.1:0",
+                                      "replay.checkpoint_path=" + path});
+  ASSERT_TRUE(config.ok());
+  auto server = ReplayServer::Create(*config);
+  EXPECT_EQ(server.status().code(), absl::StatusCode::kDataLoss);
+  std::ifstream in(path, std::ios::binary);
+  const std::string after((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_EQ(after, junk) << "the refused checkpoint was overwritten";
 }
 
 TEST_F(ReplayServiceTest, ManyConcurrentWritersAllLand) {
