@@ -71,8 +71,7 @@ absl::StatusOr<Slot> LeaseSlot(hanabi_sad::LearnerService::Stub& learner,
     hanabi_sad::RegisterActorResponse response;
     const grpc::Status status = learner.RegisterActor(&context, request, &response);
     if (status.ok()) {
-      return Slot{response.actor_index(), response.num_actors(),
-                  absl::Seconds(response.lease_s())};
+      return Slot{response.actor_index(), response.num_actors(), absl::Seconds(response.lease_s())};
     }
     if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
         IsPermanentRefusal(status)) {
@@ -114,8 +113,8 @@ absl::Status ActorOptions::Validate() const {
   if (replay_address.empty()) return absl::InvalidArgumentError("--replay must be HOST:PORT");
   if (num_actors < 1) return absl::InvalidArgumentError("--num_actors must be at least 1");
   if (actor_index < -1 || actor_index >= num_actors) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--actor_index is ", actor_index, "; it must be in [0, --num_actors) or lease"));
+    return absl::InvalidArgumentError(absl::StrCat("--actor_index is ", actor_index,
+                                                   "; it must be in [0, --num_actors) or lease"));
   }
   return absl::OkStatus();
 }
@@ -213,9 +212,9 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
     auto pulled = PullWeights(*learner, weights_request);
     if (!pulled.ok()) {
       if (absl::IsUnauthenticated(pulled.status())) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "the learner at ", options.learner_address, " refuses this actor: ",
-            pulled.status().message()));
+        return absl::FailedPreconditionError(
+            absl::StrCat("the learner at ", options.learner_address,
+                         " refuses this actor: ", pulled.status().message()));
       }
       if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
       spdlog::info("waiting for weights from the learner ({})",

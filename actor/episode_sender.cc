@@ -5,7 +5,6 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
@@ -175,9 +174,8 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
       const hanabi_sad::InsertResult& result = response.results(i);
       const hanabi_sad::Episode& oldest = queue_[i];
       if (result.actor_id() != oldest.actor_id() || result.sequence() != oldest.sequence()) {
-        mismatch = absl::StrCat("result for ", result.actor_id(), "/", result.sequence(),
-                                " where ", oldest.actor_id(), "/", oldest.sequence(),
-                                " was expected");
+        mismatch = absl::StrCat("result for ", result.actor_id(), "/", result.sequence(), " where ",
+                                oldest.actor_id(), "/", oldest.sequence(), " was expected");
       }
     }
     if (!mismatch.empty()) {

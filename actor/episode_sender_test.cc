@@ -142,10 +142,10 @@ TEST_F(EpisodeSenderTest, KeepsAWindowOfRequestsInFlight) {
 // stream, correctly on the next ones.
 class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
  public:
-  grpc::Status InsertEpisodes(grpc::ServerContext*,
-                              grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
-                                                       hanabi_sad::InsertEpisodesRequest>* stream)
-      override {
+  grpc::Status InsertEpisodes(
+      grpc::ServerContext*,
+      grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
+                               hanabi_sad::InsertEpisodesRequest>* stream) override {
     const bool misorder = streams_++ == 0;
     hanabi_sad::InsertEpisodesRequest request;
     while (stream->Read(&request)) {

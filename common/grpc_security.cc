@@ -90,10 +90,9 @@ absl::StatusOr<std::string> Security::Token(Role role) const {
   auto text = Read(TokenFile(role));
   if (!text.ok()) return text.status();
   const std::string token(absl::StripAsciiWhitespace(*text));
-  if (token.size() < kMinTokenLength ||
-      token.find_first_of(" \t\r\n") != std::string::npos) {
-    return absl::InvalidArgumentError(absl::StrCat(File(TokenFile(role)), " must hold one token of ",
-                                                   kMinTokenLength,
+  if (token.size() < kMinTokenLength || token.find_first_of(" \t\r\n") != std::string::npos) {
+    return absl::InvalidArgumentError(absl::StrCat(File(TokenFile(role)),
+                                                   " must hold one token of ", kMinTokenLength,
                                                    " or more characters without spaces"));
   }
   return token;
@@ -101,10 +100,10 @@ absl::StatusOr<std::string> Security::Token(Role role) const {
 
 absl::Status Security::CheckListen(absl::string_view what, const std::string& address) const {
   if (enabled() || insecure_ || IsLoopbackAddress(address)) return absl::OkStatus();
-  return absl::FailedPreconditionError(absl::StrCat(
-      what, " is ", address,
-      ", which is not loopback, and there is no TLS and no token: give --secrets DIR "
-      "(deploy/make_certs.sh DIR makes one) or, on a network you trust, --insecure"));
+  return absl::FailedPreconditionError(
+      absl::StrCat(what, " is ", address,
+                   ", which is not loopback, and there is no TLS and no token: give --secrets DIR "
+                   "(deploy/make_certs.sh DIR makes one) or, on a network you trust, --insecure"));
 }
 
 absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Security::ServerCredentials(

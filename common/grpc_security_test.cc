@@ -182,12 +182,12 @@ TEST(SecurityTest, NamesWhatIsMissing) {
 }
 
 TEST(SecurityTest, KnowsLoopbackAddresses) {
-  for (const char* address : {"127.0.0.1:1", "127.1.2.3:80", "localhost:7100", "[::1]:7100",
-                              "unix:/tmp/socket"}) {
+  for (const char* address :
+       {"127.0.0.1:1", "127.1.2.3:80", "localhost:7100", "[::1]:7100", "unix:/tmp/socket"}) {
     EXPECT_TRUE(IsLoopbackAddress(address)) << address;
   }
-  for (const char* address : {"0.0.0.0:7100", "[::]:7100", "198.18.0.1:7100", "learner:7200",
-                              "10.0.0.1:1"}) {
+  for (const char* address :
+       {"0.0.0.0:7100", "[::]:7100", "198.18.0.1:7100", "learner:7200", "10.0.0.1:1"}) {
     EXPECT_FALSE(IsLoopbackAddress(address)) << address;
   }
 }

@@ -94,8 +94,8 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
       {Role::kActor, Role::kLearner, Role::kViewer});
   if (!credentials.ok()) return credentials.status();
   if (!config.learner().http_address().empty()) {
-    if (auto s = learner->security_.CheckListen("learner.http_address",
-                                                config.learner().http_address());
+    if (auto s =
+            learner->security_.CheckListen("learner.http_address", config.learner().http_address());
         !s.ok()) {
       return s;
     }

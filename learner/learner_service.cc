@@ -145,10 +145,10 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
   if (index < 0 && now < renewals_only_until_) {
     return grpc::Status(
         grpc::StatusCode::RESOURCE_EXHAUSTED,
-        absl::StrCat("the learner resumed a run; its slots wait for their actors' renewals for ",
-                     absl::FormatDuration(absl::Trunc(renewals_only_until_ - now,
-                                                      absl::Seconds(1))),
-                     " more"));
+        absl::StrCat(
+            "the learner resumed a run; its slots wait for their actors' renewals for ",
+            absl::FormatDuration(absl::Trunc(renewals_only_until_ - now, absl::Seconds(1))),
+            " more"));
   }
   for (int slot = 0; index < 0 && slot < slots; ++slot) {
     if (leases_.count(slot) == 0) index = slot;

@@ -7,8 +7,8 @@
 #include "absl/strings/str_cat.h"
 #include "common/model_weights.h"
 #include "common/run_config.h"
-#include "grpcpp/grpcpp.h"
 #include "gmock/gmock.h"
+#include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 
 namespace hanabi::learner {
@@ -17,9 +17,9 @@ namespace {
 class LearnerServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    config_ = *ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16",
-                                     "replay.capacity=100", "replay.min_size_to_sample=1",
-                                     "actor.num_actors=2", "actor.lease_s=1"});
+    config_ = *ResolveRunConfig(
+        "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "replay.capacity=100",
+             "replay.min_size_to_sample=1", "actor.num_actors=2", "actor.lease_s=1"});
     R2d2Options o;
     o.observation_size = ShapeOf(config_.game())->observation_size;
     o.num_actions = ShapeOf(config_.game())->num_actions;

@@ -124,23 +124,23 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
   } else {
     server_ = std::make_unique<httplib::Server>();
   }
-  server_->set_pre_routing_handler([this](const httplib::Request& request,
-                                          httplib::Response& response) {
-    if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
-        request.path == "/dygraph.min.css") {
-      return httplib::Server::HandlerResponse::Unhandled;
-    }
-    if (security_.authorize(request.get_header_value("Authorization"))) {
-      return httplib::Server::HandlerResponse::Unhandled;
-    }
-    response.status = 401;
-    response.set_header("WWW-Authenticate", "Bearer");
-    response.set_content(
-        "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
-        "/#token=TOKEN)\n",
-        "text/plain");
-    return httplib::Server::HandlerResponse::Handled;
-  });
+  server_->set_pre_routing_handler(
+      [this](const httplib::Request& request, httplib::Response& response) {
+        if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
+            request.path == "/dygraph.min.css") {
+          return httplib::Server::HandlerResponse::Unhandled;
+        }
+        if (security_.authorize(request.get_header_value("Authorization"))) {
+          return httplib::Server::HandlerResponse::Unhandled;
+        }
+        response.status = 401;
+        response.set_header("WWW-Authenticate", "Bearer");
+        response.set_content(
+            "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
+            "/#token=TOKEN)\n",
+            "text/plain");
+        return httplib::Server::HandlerResponse::Handled;
+      });
   server_->Get("/", [](const httplib::Request&, httplib::Response& response) {
     response.set_content(std::string(DashboardPage()), "text/html; charset=utf-8");
   });

@@ -9,8 +9,8 @@
 //                         libjs-dygraphs (kDygraphsDir); 404 naming the package when missing
 // and 404 for anything else. With HttpSecurity it serves HTTPS, and /status, /metrics and
 // /history answer 401 without an accepted "Authorization: Bearer TOKEN" header (the page and
-// the charting library hold no data and stay open). The listening thread and a small pool of cpp-httplib workers are
-// owned by the object; the destructor stops and joins them.
+// the charting library hold no data and stay open). The listening thread and a small pool of
+// cpp-httplib workers are owned by the object; the destructor stops and joins them.
 #ifndef HANABI_SAD_LEARNER_STATUS_HTTP_H_
 #define HANABI_SAD_LEARNER_STATUS_HTTP_H_
 

@@ -15,17 +15,17 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cstdlib>
-#include <deque>
-#include <memory>
-#include <utility>
 #include <atomic>
 #include <cstdio>
+#include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -84,7 +84,8 @@ class DelayProxy {
     addr.sin_family = AF_INET;
     addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     socklen_t len = sizeof(addr);
-    if (bind(listener_, reinterpret_cast<sockaddr*>(&addr), len) != 0 || listen(listener_, 16) != 0 ||
+    if (bind(listener_, reinterpret_cast<sockaddr*>(&addr), len) != 0 ||
+        listen(listener_, 16) != 0 ||
         getsockname(listener_, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
       std::perror("replay_bench: proxy");
       std::exit(1);
@@ -283,12 +284,10 @@ int main(int argc, char** argv) {
   std::atomic<int64_t> rejected{0};
   const int rate_episodes = absl::GetFlag(FLAGS_rate_episodes);
   const int window = absl::GetFlag(FLAGS_window);
-  const double insert_1 =
-      InsertRate(address, pool, 1, window, rate_episodes, &sequence, &rejected);
+  const double insert_1 = InsertRate(address, pool, 1, window, rate_episodes, &sequence, &rejected);
   const double insert_1_stop_and_wait =
       InsertRate(address, pool, 1, 1, rate_episodes, &sequence, &rejected);
-  const double insert_8 =
-      InsertRate(address, pool, 8, window, rate_episodes, &sequence, &rejected);
+  const double insert_8 = InsertRate(address, pool, 8, window, rate_episodes, &sequence, &rejected);
   // Through a delaying proxy: a network with a round trip of 2 x --delay_ms.
   double delayed = 0, delayed_stop_and_wait = 0;
   {

@@ -32,9 +32,9 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   auto shape = SequenceShapeOf(config);
   if (!shape.ok()) return shape.status();
   std::unique_ptr<ReplayServer> server(new ReplayServer(config, std::move(security)));
-  auto credentials = server->security_.ServerCredentials(
-      "replay.listen_address", config.replay().listen_address(),
-      {Role::kActor, Role::kLearner, Role::kViewer});
+  auto credentials =
+      server->security_.ServerCredentials("replay.listen_address", config.replay().listen_address(),
+                                          {Role::kActor, Role::kLearner, Role::kViewer});
   if (!credentials.ok()) return credentials.status();
 
   const std::string& path = config.replay().checkpoint_path();
@@ -58,18 +58,20 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
     });
     if (!read.ok()) return read.status();
     if (read->torn_bytes > 0) {
-      spdlog::warn("write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a "
-                   "crash, never acknowledged)",
-                   prefix, read->torn_bytes);
+      spdlog::warn(
+          "write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a "
+          "crash, never acknowledged)",
+          prefix, read->torn_bytes);
     }
-    auto wal = WriteAheadLog::Open(prefix,
-                                   absl::Milliseconds(config.replay().wal_sync_interval_ms()));
+    auto wal =
+        WriteAheadLog::Open(prefix, absl::Milliseconds(config.replay().wal_sync_interval_ms()));
     if (!wal.ok()) return wal.status();
     server->wal_ = *std::move(wal);
     if (read->segments > 0) {
-      spdlog::info("write-ahead log {}: {} records in {} segments, {} episodes restored over the "
-                   "checkpoint",
-                   prefix, read->records, read->segments, restored);
+      spdlog::info(
+          "write-ahead log {}: {} records in {} segments, {} episodes restored over the "
+          "checkpoint",
+          prefix, read->records, read->segments, restored);
       // Fold the log into a checkpoint, which trims it.
       if (auto s = server->Checkpoint(); !s.ok()) return s;
     }
@@ -89,7 +91,8 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
         absl::StrCat("cannot listen on ", config.replay().listen_address()));
   }
   spdlog::info("replay server listening on port {} ({}; capacity {}, alpha {}, min size {})",
-               server->port_, server->security_.enabled() ? "TLS and tokens" : "no TLS", config.replay().capacity(), config.replay().alpha(),
+               server->port_, server->security_.enabled() ? "TLS and tokens" : "no TLS",
+               config.replay().capacity(), config.replay().alpha(),
                config.replay().min_size_to_sample());
   server->background_ = std::thread([s = server.get()] { s->BackgroundLoop(); });
   return server;

@@ -33,7 +33,8 @@ int main(int argc, char** argv) {
       "Serves the prioritized replay of whole episodes over gRPC (ReplayService): actors insert, "
       "the learner samples and updates priorities.\n  replay_server --config FILE [--set "
       "field=value,...] [--listen HOST:PORT] [--secrets DIR | --insecure]\nOff loopback it needs "
-      "--secrets (TLS and tokens) or --insecure. Stops cleanly, with a final checkpoint, on SIGTERM "
+      "--secrets (TLS and tokens) or --insecure. Stops cleanly, with a final checkpoint, on "
+      "SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
   std::vector<std::string> overrides = absl::GetFlag(FLAGS_set);

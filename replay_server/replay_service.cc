@@ -126,10 +126,10 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
                                      " exceeds the replay capacity ", config_.replay().capacity()));
   }
   if (request->batch_size() > config_.replay().max_sample_batch()) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        absl::StrCat("batch_size ", request->batch_size(), " exceeds ",
-                                     config_.replay().max_sample_batch(),
-                                     " (replay.max_sample_batch)"));
+    return grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        absl::StrCat("batch_size ", request->batch_size(), " exceeds ",
+                     config_.replay().max_sample_batch(), " (replay.max_sample_batch)"));
   }
   if (auto s = Track(context); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
@@ -179,8 +179,8 @@ grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext* context,
     if (request->priorities(i) > kMaxPriority) {  // NaN and < 0: the buffer refuses them
       return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                           absl::StrCat("priority ", request->priorities(i), " of key ",
-                                       i < request->keys_size() ? request->keys(i) : 0,
-                                       " exceeds ", kMaxPriority, "; nothing was updated"));
+                                       i < request->keys_size() ? request->keys(i) : 0, " exceeds ",
+                                       kMaxPriority, "; nothing was updated"));
     }
   }
   int64_t updated = 0;

@@ -1,9 +1,9 @@
 // ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
 #include <atomic>
 #include <cmath>
-#include <limits>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <random>
 #include <set>
@@ -280,10 +280,9 @@ TEST(ReplayServerCreateTest, ACorruptCheckpointIsRefusedAndLeftAsItWas) {
   const std::string path = ::testing::TempDir() + "/corrupt_replay.ckpt";
   const std::string junk = "HSADRPL\x01 this is no checkpoint";
   std::ofstream(path, std::ios::binary) << junk;
-  auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "replay.capacity=128",
-                                      "replay.min_size_to_sample=1",
-                                      "replay.listen_address=127.0.0.1:0",
-                                      "replay.checkpoint_path=" + path});
+  auto config = ResolveRunConfig(
+      "", {"game.preset=Hanabi-Very-Small", "replay.capacity=128", "replay.min_size_to_sample=1",
+           "replay.listen_address=127.0.0.1:0", "replay.checkpoint_path=" + path});
   ASSERT_TRUE(config.ok());
   auto server = ReplayServer::Create(*config);
   EXPECT_EQ(server.status().code(), absl::StatusCode::kDataLoss);

@@ -18,12 +18,12 @@
 namespace hanabi::replay {
 namespace {
 
-constexpr size_t kHeaderBytes = 8;  // length, CRC
+constexpr size_t kHeaderBytes = 8;    // length, CRC
 constexpr size_t kFixedPayload = 16;  // key, priority
 
 uint32_t Crc(absl::string_view data) {
-  return static_cast<uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(data.data()),
-                                     static_cast<uInt>(data.size())));
+  return static_cast<uint32_t>(
+      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size())));
 }
 
 template <typename T>
@@ -111,8 +111,8 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
         std::error_code ec;
         std::filesystem::resize_file(path, at, ec);
         if (ec) {
-          return absl::InternalError(absl::StrCat("cannot truncate the torn tail of ", path, ": ",
-                                                  ec.message()));
+          return absl::InternalError(
+              absl::StrCat("cannot truncate the torn tail of ", path, ": ", ec.message()));
         }
         break;
       }
@@ -123,9 +123,9 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
       auto episode =
           StoredEpisode::Parse(std::string(payload + kFixedPayload, length - kFixedPayload));
       if (!episode.ok()) {
-        return absl::DataLossError(absl::StrCat("write-ahead log ", path, ": the record at byte ",
-                                                at, " passes its checksum but does not parse: ",
-                                                episode.status().message()));
+        return absl::DataLossError(
+            absl::StrCat("write-ahead log ", path, ": the record at byte ", at,
+                         " passes its checksum but does not parse: ", episode.status().message()));
       }
       record.episode = *std::move(episode);
       if (auto s = each(std::move(record)); !s.ok()) return s;
@@ -201,9 +201,8 @@ absl::Status WriteAheadLog::Sync() {
   absl::MutexLock lock(&mu_);
   if (!dirty_ || absl::Now() - last_sync_ < sync_interval_) return absl::OkStatus();
   if (::fdatasync(fd_) != 0) {
-    return absl::InternalError(
-        absl::StrCat("fsync of the write-ahead log ", prefix_, ".", segment_, ": ",
-                     strerror(errno)));
+    return absl::InternalError(absl::StrCat("fsync of the write-ahead log ", prefix_, ".", segment_,
+                                            ": ", strerror(errno)));
   }
   dirty_ = false;
   last_sync_ = absl::Now();

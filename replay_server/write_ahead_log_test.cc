@@ -116,7 +116,8 @@ TEST_F(WriteAheadLogTest, DamageBeforeTheNewestSegmentsEndIsDataLoss) {
     f.seekp(20);
     f.put('\x55');
   }
-  auto read = WriteAheadLog::ReadAll(prefix_, [](WriteAheadLog::Record) { return absl::OkStatus(); });
+  auto read =
+      WriteAheadLog::ReadAll(prefix_, [](WriteAheadLog::Record) { return absl::OkStatus(); });
   EXPECT_EQ(read.status().code(), absl::StatusCode::kDataLoss);
   EXPECT_THAT(read.status().message(), HasSubstr(older));
 }

@@ -133,7 +133,7 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
     absl::SleepFor(absl::Milliseconds(100));
   }
   EXPECT_GE(version, 50) << "the learner published new weights as it trained\n"
-                        << Log("learner.log");
+                         << Log("learner.log");
 
   // The learner's status reflects the training.
   {
