@@ -19,40 +19,14 @@ screenshot=${3:-}
 browser=$(command -v chromium || command -v chromium-browser || true)
 [[ -n $browser ]] || { echo "FAIL: no chromium on PATH (deploy/setup.sh installs it)" >&2; exit 1; }
 
-tmp=$(mktemp -d)
-local_pid=
-cleanup() {
-  if [[ -n $local_pid ]] && kill -0 "$local_pid" 2>/dev/null; then
-    kill -TERM "$local_pid" 2>/dev/null || true
-    wait "$local_pid" 2>/dev/null || true
-  fi
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
-fail() {
-  echo "FAIL: $*" >&2
-  for log in "$tmp"/run/logs/*.log "$tmp/local.out"; do
-    [[ -f $log ]] && { echo "--- $log (tail)" >&2; tail -5 "$log" >&2; }
-  done
-  exit 1
-}
-
-# GET PATH from the learner's HTTP port with bash's /dev/tcp (no curl on a minimal machine):
-# prints the body.
-http_get() {
-  local port=$1 path=$2 response
-  exec 3<>"/dev/tcp/127.0.0.1/$port" || return 1
-  printf 'GET %s HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n' "$path" >&3
-  response=$(cat <&3)
-  exec 3<&-
-  printf '%s' "${response#*$'\r\n\r\n'}"
-}
+# shellcheck source=tests/deploy/local_run.sh
+source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
 
 small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=2000"
 small+=",replay.min_size_to_sample=100,learner.batch_size=16,learner.eval_interval=20"
 small+=",learner.eval_games=20,learner.log_interval_s=1,learner.checkpoint_interval=100"
 small+=",actor.games_per_thread=16,actor.log_interval_s=2"
-SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$tmp/run" --set "$small" \
+SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" --set "$small" \
   >"$tmp/local.out" 2>&1 &
 local_pid=$!
 
@@ -112,10 +86,10 @@ if [[ -n $screenshot ]]; then
 fi
 
 # The picture of the run.
-"$repo/deploy/plot.sh" "$tmp/run" --out "$tmp/curves.png" || fail "deploy/plot.sh failed"
+"$repo/deploy/plot.sh" "$run" --out "$tmp/curves.png" || fail "deploy/plot.sh failed"
 [[ $(head -c 8 "$tmp/curves.png" | od -An -tx1 | tr -d ' \n') == 89504e470d0a1a0a ]] ||
   fail "deploy/plot.sh wrote no PNG"
-"$repo/deploy/plot.sh" "$tmp/run" --x updates --out "$tmp/curves.svg" || fail "plot.sh --x updates failed"
+"$repo/deploy/plot.sh" "$run" --x updates --out "$tmp/curves.svg" || fail "plot.sh --x updates failed"
 grep -q '<svg' "$tmp/curves.svg" || fail "deploy/plot.sh wrote no SVG"
 
 # local.sh stops every service and exits 0.

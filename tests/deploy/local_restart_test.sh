@@ -10,34 +10,14 @@ set -euo pipefail
 repo=${1:?usage: local_restart_test.sh REPO BUILD_DIR}
 build_dir=${2:?usage: local_restart_test.sh REPO BUILD_DIR}
 command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >&2; exit 1; }
-tmp=$(mktemp -d)
-run=$tmp/run
-local_pid=
-cleanup() {
-  if [[ -n $local_pid ]] && kill -0 "$local_pid" 2>/dev/null; then
-    kill -TERM "$local_pid" 2>/dev/null || true
-    wait "$local_pid" 2>/dev/null || true
-  fi
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
-fail() {
-  echo "FAIL: $*" >&2
-  for log in "$run"/logs/*.log "$tmp/local.out"; do
-    [[ -f $log ]] && { echo "--- $log (tail)" >&2; tail -8 "$log" >&2; }
-  done
-  exit 1
-}
+# shellcheck source=tests/deploy/local_run.sh
+source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
 
-# The learner's /status with bash's /dev/tcp; prints the updates, or nothing.
+# The learner's update count from /status, or nothing.
 updates() {
-  local port response
+  local port
   port=$(cat "$run/http.port" 2>/dev/null) || return 0
-  exec 3<>"/dev/tcp/127.0.0.1/$port" 2>/dev/null || return 0
-  printf 'GET /status HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n' >&3
-  response=$(cat <&3)
-  exec 3<&-
-  jq -r '.updates // empty' <<<"${response#*$'\r\n\r\n'}" 2>/dev/null || true
+  (http_get "$port" /status 2>/dev/null || true) | jq -r '.updates // empty' 2>/dev/null || true
 }
 # Waits until the learner's update count passes $1; prints it.
 wait_updates() {
