@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
+#include "replay_server/byte_io.h"
 
 namespace hanabi::replay {
 namespace {
@@ -20,20 +21,6 @@ constexpr char kMagic[8] = {'H', 'S', 'A', 'D', 'R', 'P', 'L', 1};
 // Keeps every episode sampleable: a priority of 0 would make an all-zero buffer unsampleable.
 constexpr double kMinPriority = 1e-8;
 constexpr absl::Duration kRateWindow = absl::Seconds(10);
-
-template <typename T>
-void Put(std::string* out, T value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof(value));
-}
-
-// Reads a fixed-size value; false when the data ends first.
-template <typename T>
-bool Take(absl::string_view* in, T* value) {
-  if (in->size() < sizeof(T)) return false;
-  std::memcpy(value, in->data(), sizeof(T));
-  in->remove_prefix(sizeof(T));
-  return true;
-}
 
 }  // namespace
 
@@ -239,36 +226,31 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
     }
   }
   std::string data(kMagic, sizeof(kMagic));
-  Put<uint32_t>(&data, static_cast<uint32_t>(fingerprint.size()));
+  PutValue<uint32_t>(&data, static_cast<uint32_t>(fingerprint.size()));
   data += fingerprint;
-  Put<uint64_t>(&data, static_cast<uint64_t>(options_.capacity));
-  Put<uint64_t>(&data, next_key);
-  Put<uint64_t>(&data, entries.size());
+  PutValue<uint64_t>(&data, static_cast<uint64_t>(options_.capacity));
+  PutValue<uint64_t>(&data, next_key);
+  PutValue<uint64_t>(&data, entries.size());
   std::string bytes;
   for (const Slot& s : entries) {
     bytes = s.episode->Serialize();
-    Put<uint64_t>(&data, s.key);
-    Put<double>(&data, s.priority);
-    Put<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
+    PutValue<uint64_t>(&data, s.key);
+    PutValue<double>(&data, s.priority);
+    PutValue<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
     data += bytes;
   }
-  Put<uint32_t>(&data, static_cast<uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(data.data()),
-                                                   static_cast<uInt>(data.size()))));
+  PutValue<uint32_t>(&data,
+                     static_cast<uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(data.data()),
+                                                 static_cast<uInt>(data.size()))));
 
   const std::string tmp = path + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   if (fd < 0)
     return absl::InternalError(absl::StrCat("cannot create ", tmp, ": ", strerror(errno)));
-  size_t written = 0;
-  while (written < data.size()) {
-    const ssize_t n = ::write(fd, data.data() + written, data.size() - written);
-    if (n <= 0) {
-      const std::string err = strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return absl::InternalError(absl::StrCat("writing ", tmp, ": ", err));
-    }
-    written += static_cast<size_t>(n);
+  if (absl::Status s = WriteFully(fd, data, tmp); !s.ok()) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    return s;
   }
   if (::fsync(fd) != 0 || ::close(fd) != 0) {
     ::unlink(tmp.c_str());
@@ -313,11 +295,12 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
 
   absl::string_view in_view(data.data() + sizeof(kMagic), data.size() - sizeof(kMagic) - 4);
   uint32_t fp_len;
-  if (!Take(&in_view, &fp_len) || in_view.size() < fp_len) return corrupt("short header");
+  if (!TakeValue(&in_view, &fp_len) || in_view.size() < fp_len) return corrupt("short header");
   const std::string stored_fp(in_view.substr(0, fp_len));
   in_view.remove_prefix(fp_len);
   uint64_t capacity, next_key, count;
-  if (!Take(&in_view, &capacity) || !Take(&in_view, &next_key) || !Take(&in_view, &count)) {
+  if (!TakeValue(&in_view, &capacity) || !TakeValue(&in_view, &next_key) ||
+      !TakeValue(&in_view, &count)) {
     return corrupt("short header");
   }
   if (stored_fp != fingerprint) {
@@ -340,8 +323,8 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   for (uint64_t i = 0; i < count; ++i) {
     Entry e;
     uint32_t len;
-    if (!Take(&in_view, &e.key) || !Take(&in_view, &e.priority) || !Take(&in_view, &len) ||
-        in_view.size() < len) {
+    if (!TakeValue(&in_view, &e.key) || !TakeValue(&in_view, &e.priority) ||
+        !TakeValue(&in_view, &len) || in_view.size() < len) {
       return corrupt(absl::StrCat("entry ", i, " of ", count, " is cut short"));
     }
     auto parsed = StoredEpisode::Parse(std::string(in_view.substr(0, len)));

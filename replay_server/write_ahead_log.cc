@@ -14,6 +14,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
+#include "replay_server/byte_io.h"
 
 namespace hanabi::replay {
 namespace {
@@ -27,28 +28,10 @@ uint32_t Crc(absl::string_view data) {
 }
 
 template <typename T>
-void Put(std::string* out, T value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof(value));
-}
-
-template <typename T>
 T Get(const char* p) {
   T value;
   std::memcpy(&value, p, sizeof(T));
   return value;
-}
-
-absl::Status WriteAll(int fd, const std::string& data, const std::string& path) {
-  size_t written = 0;
-  while (written < data.size()) {
-    const ssize_t n = ::write(fd, data.data() + written, data.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      return absl::InternalError(absl::StrCat("write-ahead log ", path, ": ", strerror(errno)));
-    }
-    written += static_cast<size_t>(n);
-  }
-  return absl::OkStatus();
 }
 
 }  // namespace
@@ -183,16 +166,16 @@ absl::Status WriteAheadLog::Append(uint64_t key, double priority, const StoredEp
   const std::string bytes = episode.Serialize();
   std::string payload;
   payload.reserve(kFixedPayload + bytes.size());
-  Put<uint64_t>(&payload, key);
-  Put<double>(&payload, priority);
+  PutValue<uint64_t>(&payload, key);
+  PutValue<double>(&payload, priority);
   payload += bytes;
   std::string record;
   record.reserve(kHeaderBytes + payload.size());
-  Put<uint32_t>(&record, static_cast<uint32_t>(payload.size()));
-  Put<uint32_t>(&record, Crc(payload));
+  PutValue<uint32_t>(&record, static_cast<uint32_t>(payload.size()));
+  PutValue<uint32_t>(&record, Crc(payload));
   record += payload;
   absl::MutexLock lock(&mu_);
-  if (auto s = WriteAll(fd_, record, absl::StrCat(prefix_, ".", segment_)); !s.ok()) return s;
+  if (auto s = WriteFully(fd_, record, absl::StrCat(prefix_, ".", segment_)); !s.ok()) return s;
   dirty_ = true;
   return absl::OkStatus();
 }

@@ -1,0 +1,47 @@
+// Little helpers for the replay server's files (the checkpoint and the write-ahead log):
+// fixed-size values in native byte order, appended to and taken from byte strings, and a
+// write(2) loop. Both files are read back only by the machine kind that wrote them.
+#ifndef HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
+#define HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
+
+namespace hanabi::replay {
+
+template <typename T>
+void PutValue(std::string* out, T value) {
+  out->append(reinterpret_cast<const char*>(&value), sizeof(value));
+}
+
+// Reads a fixed-size value off the front of `in`; false when it ends first.
+template <typename T>
+bool TakeValue(absl::string_view* in, T* value) {
+  if (in->size() < sizeof(T)) return false;
+  std::memcpy(value, in->data(), sizeof(T));
+  in->remove_prefix(sizeof(T));
+  return true;
+}
+
+// Writes all of `data` to `fd`; INTERNAL naming `path` and errno's text otherwise.
+inline absl::Status WriteFully(int fd, absl::string_view data, const std::string& path) {
+  size_t written = 0;
+  while (written < data.size()) {
+    const ssize_t n = ::write(fd, data.data() + written, data.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return absl::InternalError(absl::StrCat("writing ", path, ": ", strerror(errno)));
+    written += static_cast<size_t>(n);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace hanabi::replay
+
+#endif  // HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
