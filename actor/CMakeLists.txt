@@ -3,7 +3,8 @@
 # The episode stream to the replay server, torch-free (replay_bench measures it).
 add_project_library(hanabi_episode_sender
   SOURCES episode_sender.cc
-  DEPS hanabi_proto absl::strings absl::synchronization absl::time spdlog::spdlog)
+  DEPS hanabi_proto hanabi_grpc_security absl::strings absl::synchronization absl::time
+       spdlog::spdlog)
 
 add_project_library(hanabi_actor
   SOURCES inference_batcher.cc actor.cc

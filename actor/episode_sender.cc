@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/grpc_security.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
@@ -49,10 +50,8 @@ EpisodeSender::Stats EpisodeSender::stats() const {
 }
 
 void EpisodeSender::Loop() {
-  grpc::ChannelArguments args;
-  args.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
-  args.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);  // as OpenChannel (grpc_security.h)
+  const grpc::ChannelArguments args =
+      ClientChannelArguments(static_cast<int>(options_.max_message_bytes));
   auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
       options_.replay_address,
       options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials(),

@@ -167,6 +167,14 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> Security::ChannelCrede
                                            grpc::AccessTokenCredentials(*token));
 }
 
+grpc::ChannelArguments ClientChannelArguments(int max_message_bytes) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(max_message_bytes);
+  args.SetMaxSendMessageSize(max_message_bytes);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
+  return args;
+}
+
 bool IsPermanentRefusal(const grpc::Status& status) {
   return status.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
          status.error_code() == grpc::StatusCode::PERMISSION_DENIED;
@@ -177,13 +185,8 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> OpenChannel(const std::string& ad
                                                            int max_message_bytes) {
   auto credentials = security.ChannelCredentials(as);
   if (!credentials.ok()) return credentials.status();
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(max_message_bytes);
-  args.SetMaxSendMessageSize(max_message_bytes);
-  // gRPC's reconnect back-off grows to 2 minutes by default, so a client started before its
-  // server would wait that long after the server came up; 5 s at most.
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
-  return grpc::CreateCustomChannel(address, *credentials, args);
+  return grpc::CreateCustomChannel(address, *credentials,
+                                   ClientChannelArguments(max_message_bytes));
 }
 
 }  // namespace hanabi

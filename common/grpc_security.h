@@ -78,8 +78,12 @@ class Security {
 // waiting for a service stops on them with the error.
 bool IsPermanentRefusal(const grpc::Status& status);
 
-// A client channel to `address` with the run's message limit, `security`'s credentials, and
-// reconnect attempts at least every 5 s.
+// The arguments of every client channel: the run's message limit both ways, and reconnect
+// attempts at least every 5 s (gRPC's back-off grows to 2 minutes, so a client started before
+// its server would wait that long after the server came up).
+grpc::ChannelArguments ClientChannelArguments(int max_message_bytes);
+
+// A client channel to `address` with ClientChannelArguments and `security`'s credentials.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> OpenChannel(const std::string& address,
                                                            const Security& security, Role as,
                                                            int max_message_bytes);

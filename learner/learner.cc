@@ -213,10 +213,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   const std::string address = config_.learner().replay_address().empty()
                                   ? config_.replay().listen_address()
                                   : config_.learner().replay_address();
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(config_.replay().max_message_bytes());
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);  // as OpenChannel (grpc_security.h)
-  args.SetMaxSendMessageSize(config_.replay().max_message_bytes());
+  grpc::ChannelArguments args = ClientChannelArguments(config_.replay().max_message_bytes());
   // The sample stream's flow-control window stays at 64 KB (no BDP growth): the server streams
   // batches as fast as the window allows, and with a grown window hundreds of small batches
   // waited in flight, so the learner trained on samples (and priorities) hundreds of updates
