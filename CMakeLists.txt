@@ -41,6 +41,22 @@ find_package(Torch CONFIG REQUIRED)
 
 include(cmake/project_helpers.cmake)
 
+# A libFuzzer build (deploy/fuzz.sh, in build-fuzz/): clang, every source compiled with
+# coverage for libFuzzer and with AddressSanitizer and UndefinedBehaviorSanitizer, and the
+# replay files' checksums not checked (replay_server/byte_io.h). Only the fuzz targets
+# (tests/fuzz, target `fuzzers`) are built and run in it. vptr checks are off: LibTorch and
+# protobuf are GCC-built without them.
+option(HANABI_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
+if(HANABI_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "HANABI_FUZZ needs clang (CMAKE_CXX_COMPILER=clang++); deploy/fuzz.sh sets it")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize=vptr
+                      -fno-sanitize-recover=undefined)
+  add_compile_definitions(FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
+endif()
+
 enable_testing()
 
 add_subdirectory(proto)

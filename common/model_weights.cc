@@ -2,6 +2,7 @@
 
 #include <cstring>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "grpcpp/grpcpp.h"
@@ -38,12 +39,18 @@ absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2
                                                       " tensors, this network has ", params.size(),
                                                       " (another architecture or game?)"));
   }
-  // Check everything before changing anything.
+  // Check everything before changing anything. As many tensors as parameters, each known and
+  // none twice, means every parameter is set.
+  absl::flat_hash_set<std::string> seen;
   for (const hanabi_sad::NamedTensor& w : weights) {
     const torch::Tensor* p = params.find(w.name());
     if (p == nullptr) {
       return absl::FailedPreconditionError(
           absl::StrCat("the weights hold tensor '", w.name(), "', which this network lacks"));
+    }
+    if (!seen.insert(w.name()).second) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("the weights hold tensor '", w.name(), "' twice"));
     }
     const std::vector<int64_t> shape(w.tensor().shape().begin(), w.tensor().shape().end());
     const std::vector<int64_t> mine(p->sizes().begin(), p->sizes().end());

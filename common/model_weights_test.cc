@@ -58,5 +58,24 @@ TEST(ModelWeightsTest, WeightsOfAnotherArchitectureOrGameAreRefused) {
   EXPECT_THAT(AssembleWeights(chunks).status().message(), HasSubstr("arrived"));
 }
 
+// Found by tests/fuzz/weights_fuzzer (regressions/weights/): one tensor sent twice in place of
+// another passed the count check and left the other parameter as it was.
+TEST(ModelWeightsTest, ATensorSentTwiceIsRefusedAndNothingChanges) {
+  torch::manual_seed(1);
+  R2d2Net net = *CreateR2d2Net(Options());
+  const auto before = ExportWeights(net);
+  auto weights = before;
+  weights[1] = weights[0];
+  std::vector<float> ones(weights[0].tensor().data().size() / 4, 1.0f);
+  weights[0].mutable_tensor()->set_data(ones.data(), ones.size() * 4);
+  const absl::Status s = ImportWeights(weights, net);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr("'" + before[0].name() + "' twice"));
+  const auto after = ExportWeights(net);
+  for (size_t i = 0; i < before.size(); ++i) {
+    EXPECT_EQ(after[i].tensor().data(), before[i].tensor().data()) << before[i].name();
+  }
+}
+
 }  // namespace
 }  // namespace hanabi

@@ -129,19 +129,23 @@ absl::StatusOr<GameParameters> HanabiParameters(const GameConfig& game) {
 
 }  // namespace
 
+absl::StatusOr<RunConfig> ParseRunConfig(const std::string& text, const std::string& source) {
+  RunConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  ErrorCollector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &config)) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", errors.error()));
+  }
+  return config;
+}
+
 absl::StatusOr<RunConfig> LoadRunConfig(const std::string& path) {
   std::ifstream in(path);
   if (!in) return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
   std::stringstream text;
   text << in.rdbuf();
-  RunConfig config;
-  google::protobuf::TextFormat::Parser parser;
-  ErrorCollector errors;
-  parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text.str(), &config)) {
-    return absl::InvalidArgumentError(absl::StrCat("config file ", path, ": ", errors.error()));
-  }
-  return config;
+  return ParseRunConfig(text.str(), absl::StrCat("config file ", path));
 }
 
 absl::Status ApplyOverride(const std::string& assignment, RunConfig* config) {

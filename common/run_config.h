@@ -16,6 +16,9 @@ namespace hanabi {
 // Reads a text-format RunConfig. NOT_FOUND when the file cannot be read, INVALID_ARGUMENT
 // with the line and column of a syntax error. The result is not yet validated.
 absl::StatusOr<hanabi_sad::RunConfig> LoadRunConfig(const std::string& path);
+// The same from the text itself; `source` names it in errors ("config file F").
+absl::StatusOr<hanabi_sad::RunConfig> ParseRunConfig(const std::string& text,
+                                                     const std::string& source);
 
 // Sets one field from "path.to.field=value", e.g. "replay.capacity=65536" or
 // "game.observation=BELIEF". INVALID_ARGUMENT naming the field for an unknown field, a

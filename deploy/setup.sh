@@ -36,10 +36,11 @@ packages=(
 )
 # Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml,
 # chromium loads the dashboard, iproute2 and curl make and query the multi-host test's network
-# namespaces, and kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl
-# already installed does) for python3-yaml to check.
+# namespaces, kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl
+# already installed does) for python3-yaml to check, and clang with its runtime libraries
+# (libFuzzer, the sanitizers) builds deploy/fuzz.sh's targets.
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2 curl python3-yaml)
+  packages+=(docker-compose chromium iproute2 curl python3-yaml clang libclang-rt-dev)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 

@@ -7,11 +7,18 @@ add_project_library(hanabi_learner_status
 # Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).
 target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
 
-# The learner: the loss, training batches from sampled episodes, the trainer, the service.
+# Sampled episodes (wire form) made into the tensors of one training step; its own library so
+# the episode fuzzer (tests/fuzz) links only this of the learner.
+add_project_library(hanabi_training_batch
+  SOURCES training_batch.cc
+  DEPS hanabi_replay hanabi_run_config torch absl::status absl::statusor absl::strings)
+
+# The learner: the loss, the trainer, checkpoints, the service.
 add_project_library(hanabi_learner
-  SOURCES td_loss.cc training_batch.cc trainer.cc checkpoints.cc learner_service.cc learner.cc
+  SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc learner.cc
           periodic_evaluator.cc
-  DEPS hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay hanabi_learner_status
+  DEPS hanabi_training_batch hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay
+       hanabi_learner_status
        hanabi_grpc_security
        hanabi_priority
        torch

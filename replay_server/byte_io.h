@@ -1,12 +1,16 @@
 // Little helpers for the replay server's files (the checkpoint and the write-ahead log):
 // fixed-size values in native byte order, appended to and taken from byte strings, and a
-// write(2) loop. Both files are read back only by the machine kind that wrote them.
+// write(2) loop, and their CRC-32. Both files are read back only by the machine kind that wrote
+// them.
 #ifndef HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
 #define HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
 
 #include <unistd.h>
+#include <zlib.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 #include <string>
 
@@ -28,6 +32,30 @@ bool TakeValue(absl::string_view* in, T* value) {
   std::memcpy(value, in->data(), sizeof(T));
   in->remove_prefix(sizeof(T));
   return true;
+}
+
+// zlib's CRC-32 of `data` of any length (zlib takes 32-bit lengths, so it goes in pieces).
+inline uint32_t Crc32(absl::string_view data) {
+  constexpr size_t kPiece = size_t{1} << 30;
+  uLong crc = crc32(0L, Z_NULL, 0);
+  for (size_t at = 0; at < data.size(); at += kPiece) {
+    const size_t n = std::min(kPiece, data.size() - at);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(data.data() + at), static_cast<uInt>(n));
+  }
+  return static_cast<uint32_t>(crc);
+}
+
+// Whether `stored` is the CRC-32 of `data`. A fuzzing build (tests/fuzz, which defines
+// FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION as libFuzzer's convention has it) accepts any, so
+// that mutated files reach the parsing behind the check; nothing else is changed there.
+inline bool ChecksumMatches(uint32_t stored, absl::string_view data) {
+#ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
+  (void)stored;
+  (void)data;
+  return true;
+#else
+  return stored == Crc32(data);
+#endif
 }
 
 // Writes all of `data` to `fd`; INTERNAL naming `path` and errno's text otherwise.

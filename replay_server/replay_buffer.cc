@@ -2,7 +2,6 @@
 
 #include <fcntl.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <cmath>
@@ -239,9 +238,7 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
     PutValue<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
     data += bytes;
   }
-  PutValue<uint32_t>(&data,
-                     static_cast<uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(data.data()),
-                                                 static_cast<uInt>(data.size()))));
+  PutValue<uint32_t>(&data, Crc32(data));
 
   const std::string tmp = path + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -289,9 +286,9 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   }
   uint32_t stored_crc;
   std::memcpy(&stored_crc, data.data() + data.size() - 4, 4);
-  const uint32_t crc = static_cast<uint32_t>(
-      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size() - 4)));
-  if (crc != stored_crc) return corrupt("checksum mismatch (truncated or damaged)");
+  if (!ChecksumMatches(stored_crc, absl::string_view(data.data(), data.size() - 4))) {
+    return corrupt("checksum mismatch (truncated or damaged)");
+  }
 
   absl::string_view in_view(data.data() + sizeof(kMagic), data.size() - sizeof(kMagic) - 4);
   uint32_t fp_len;
@@ -312,6 +309,10 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
     return absl::FailedPreconditionError(absl::StrCat("replay checkpoint ", path, " has capacity ",
                                                       capacity, ", this server ",
                                                       options_.capacity));
+  }
+  // At most one entry per slot; the count also bounds what is reserved below.
+  if (count > capacity) {
+    return corrupt(absl::StrCat(count, " entries for a capacity of ", capacity));
   }
   struct Entry {
     uint64_t key;

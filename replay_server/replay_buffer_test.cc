@@ -1,6 +1,7 @@
 #include "replay_server/replay_buffer.h"
 
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -11,6 +12,7 @@
 #include "common/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "replay_server/byte_io.h"
 
 namespace hanabi::replay {
 namespace {
@@ -275,6 +277,31 @@ TEST_F(CheckpointTest, MismatchedCorruptTruncatedAndMissingCheckpointsAreErrors)
   ReplayBuffer missing(Options(5));
   EXPECT_EQ(missing.RestoreCheckpoint(path_ + ".nope", "game-A").code(),
             absl::StatusCode::kNotFound);
+}
+
+// Found by tests/fuzz/replay_checkpoint_fuzzer (regressions/replay_checkpoint/): a count field
+// of 2^62 under a valid checksum threw std::length_error from reserve(), ending the server.
+TEST_F(CheckpointTest, ACountBeyondTheCapacityIsCorruptNotACrash) {
+  std::string data = ReadFile();
+  // magic (8), fingerprint length (4) and "game-A", capacity, next key, then the count.
+  const size_t count_at = 8 + 4 + 6 + 8 + 8;
+  const uint64_t huge = uint64_t{1} << 62;
+  std::memcpy(&data[count_at], &huge, sizeof(huge));
+  const uint32_t crc = Crc32(absl::string_view(data.data(), data.size() - 4));
+  std::memcpy(&data[data.size() - 4], &crc, sizeof(crc));
+  WriteFile(data);
+  ReplayBuffer restored(Options(5));
+  const absl::Status s = restored.RestoreCheckpoint(path_, "game-A");
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(s.message(), HasSubstr("4611686018427387904 entries for a capacity of 5"));
+  EXPECT_EQ(restored.size(), 0);
+}
+
+TEST(Crc32Test, IsZlibsCrc32) {
+  EXPECT_EQ(Crc32("123456789"), 0xCBF43926u);
+  EXPECT_EQ(Crc32(""), 0u);
+  EXPECT_TRUE(ChecksumMatches(0xCBF43926u, "123456789"));
+  EXPECT_FALSE(ChecksumMatches(0xCBF43927u, "123456789"));
 }
 
 }  // namespace

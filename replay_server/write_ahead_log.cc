@@ -2,7 +2,6 @@
 
 #include <fcntl.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -21,11 +20,6 @@ namespace {
 
 constexpr size_t kHeaderBytes = 8;    // length, CRC
 constexpr size_t kFixedPayload = 16;  // key, priority
-
-uint32_t Crc(absl::string_view data) {
-  return static_cast<uint32_t>(
-      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size())));
-}
 
 template <typename T>
 T Get(const char* p) {
@@ -79,8 +73,8 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
           damage = absl::StrCat("an impossible record length ", length);
         } else if (data.size() - at - kHeaderBytes < length) {
           damage = "a record cut short";
-        } else if (Get<uint32_t>(data.data() + at + 4) !=
-                   Crc(absl::string_view(data.data() + at + kHeaderBytes, length))) {
+        } else if (!ChecksumMatches(Get<uint32_t>(data.data() + at + 4),
+                                    absl::string_view(data.data() + at + kHeaderBytes, length))) {
           damage = "a record failing its checksum";
         }
       }
@@ -172,7 +166,7 @@ absl::Status WriteAheadLog::Append(uint64_t key, double priority, const StoredEp
   std::string record;
   record.reserve(kHeaderBytes + payload.size());
   PutValue<uint32_t>(&record, static_cast<uint32_t>(payload.size()));
-  PutValue<uint32_t>(&record, Crc(payload));
+  PutValue<uint32_t>(&record, Crc32(payload));
   record += payload;
   absl::MutexLock lock(&mu_);
   if (auto s = WriteFully(fd_, record, absl::StrCat(prefix_, ".", segment_)); !s.ok()) return s;

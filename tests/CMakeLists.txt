@@ -5,6 +5,7 @@ add_project_library(hanabi_data_files
 
 add_subdirectory(conformance)
 add_subdirectory(reference)
+add_subdirectory(fuzz)
 
 # Shared fixtures for tests that run the real executables.
 add_project_library(hanabi_test_support

@@ -1,0 +1,60 @@
+# libFuzzer targets for every decoder of outside input (see the README's "Fuzzing"). Each
+# NAME_fuzzer.cc defines LLVMFuzzerTestOneInput.
+#
+# In a HANABI_FUZZ build (deploy/fuzz.sh: clang, sanitizers) each is linked with libFuzzer and
+# registered as the test NAME_fuzzer, label `fuzz`: HANABI_FUZZ_SECONDS of fuzzing from its
+# seed corpus. In an ordinary build each is linked with replay_inputs_main.cc and registered
+# as NAME_fuzz_inputs, label `unit`: its seed corpus and every input that once crashed it
+# (regressions/NAME/) run once, so they stay regression tests in the default run.
+add_project_library(hanabi_fuzz_support
+  SOURCES fuzz_support.cc
+  DEPS hanabi_run_config absl::status absl::strings)
+target_compile_definitions(hanabi_fuzz_support PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+set(HANABI_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz test fuzzes (HANABI_FUZZ builds)")
+add_custom_target(fuzzers)
+
+# add_fuzz_target(NAME DEPS ... [CORPUS dir ...]): NAME_fuzzer.cc, seeded from corpus/NAME and
+# any further CORPUS directories.
+function(add_fuzz_target name)
+  cmake_parse_arguments(ARG "" "" "DEPS;CORPUS" ${ARGN})
+  set(inputs ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name} ${ARG_CORPUS})
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+    list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  endif()
+  set(target ${name}_fuzzer)
+  if(HANABI_FUZZ)
+    add_project_executable(${target} SOURCES ${target}.cc DEPS hanabi_fuzz_support ${ARG_DEPS})
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+    # New inputs go to the build tree's corpus (libFuzzer writes to the first directory);
+    # crashes to NAME-crash-... in the build tree, which the test's output names.
+    set(work ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})
+    file(MAKE_DIRECTORY ${work})
+    add_test(NAME ${target}
+             COMMAND ${target} -max_total_time=${HANABI_FUZZ_SECONDS} -timeout=10
+                     -rss_limit_mb=4096 -print_final_stats=1
+                     -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/${name}- ${work} ${inputs})
+    math(EXPR timeout "${HANABI_FUZZ_SECONDS} * 2 + 120")
+    set_tests_properties(${target} PROPERTIES LABELS fuzz TIMEOUT ${timeout})
+  else()
+    add_project_executable(${target}
+      SOURCES ${target}.cc replay_inputs_main.cc
+      DEPS hanabi_fuzz_support ${ARG_DEPS})
+    add_test(NAME ${name}_fuzz_inputs COMMAND ${target} ${inputs})
+    set_tests_properties(${name}_fuzz_inputs PROPERTIES LABELS unit TIMEOUT 120)
+  endif()
+  add_dependencies(fuzzers ${target})
+endfunction()
+
+add_fuzz_target(episode DEPS hanabi_training_batch hanabi_replay)
+add_fuzz_target(replay_checkpoint DEPS hanabi_replay)
+add_fuzz_target(write_ahead_log DEPS hanabi_replay)
+add_fuzz_target(run_config DEPS hanabi_model_weights CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
+add_fuzz_target(weights DEPS hanabi_model_weights)
+
+if(NOT HANABI_FUZZ)
+  add_project_executable(make_fuzz_seeds
+    SOURCES make_fuzz_seeds.cc
+    DEPS hanabi_fuzz_support hanabi_replay hanabi_model_weights)
+  target_compile_definitions(make_fuzz_seeds PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
