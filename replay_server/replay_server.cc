@@ -15,15 +15,54 @@ std::string ReplayServer::Fingerprint(const hanabi_sad::RunConfig& config) {
                       shape.ok() ? shape->seats_per_sequence : 0, " seats");
 }
 
-ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, Security security)
-    : config_(config), security_(std::move(security)) {
+ReplayBufferOptions ReplayServer::BufferOptions(const hanabi_sad::RunConfig& config) {
   ReplayBufferOptions options;
   options.capacity = config.replay().capacity();
   options.alpha = config.replay().alpha();
   options.min_size_to_sample = config.replay().min_size_to_sample();
   options.samples_per_insert = config.replay().samples_per_insert();
   options.samples_per_insert_tolerance = config.replay().samples_per_insert_tolerance();
-  buffer_ = std::make_unique<ReplayBuffer>(options);
+  return options;
+}
+
+ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, Security security)
+    : config_(config),
+      security_(std::move(security)),
+      buffer_(std::make_unique<ReplayBuffer>(BufferOptions(config))) {}
+
+absl::StatusOr<int64_t> ReplayServer::Restore(const hanabi_sad::RunConfig& config,
+                                              ReplayBuffer* buffer) {
+  const std::string& path = config.replay().checkpoint_path();
+  if (path.empty()) return 0;
+  const absl::Status restored = buffer->RestoreCheckpoint(path, Fingerprint(config));
+  if (restored.ok()) {
+    spdlog::info("restored {} episodes from {}", buffer->size(), path);
+  } else if (absl::IsNotFound(restored)) {
+    spdlog::info("no checkpoint at {} yet; starting empty", path);
+  } else {
+    return restored;
+  }
+  if (config.replay().wal_sync_interval_ms() < 0) return 0;
+  // The write-ahead log over the checkpoint: what was acknowledged after it.
+  const std::string prefix = path + ".wal";
+  int64_t logged = 0;
+  auto read = WriteAheadLog::ReadAll(prefix, [&](WriteAheadLog::Record r) {
+    logged += buffer->RestoreLogged(r.key, r.priority, std::move(r.episode));
+    return absl::OkStatus();
+  });
+  if (!read.ok()) return read.status();
+  if (read->torn_bytes > 0) {
+    spdlog::warn(
+        "write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a crash, never "
+        "acknowledged)",
+        prefix, read->torn_bytes);
+  }
+  if (read->segments > 0) {
+    spdlog::info(
+        "write-ahead log {}: {} records in {} segments, {} episodes restored over the checkpoint",
+        prefix, read->records, read->segments, logged);
+  }
+  return read->segments;
 }
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
@@ -37,43 +76,22 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
                                           {Role::kActor, Role::kLearner, Role::kViewer});
   if (!credentials.ok()) return credentials.status();
 
+  auto logged_segments = Restore(config, server->buffer_.get());
+  if (!logged_segments.ok()) return logged_segments.status();
   const std::string& path = config.replay().checkpoint_path();
-  if (!path.empty()) {
-    const absl::Status restored = server->buffer_->RestoreCheckpoint(path, Fingerprint(config));
-    if (restored.ok()) {
-      spdlog::info("restored {} episodes from {}", server->buffer_->size(), path);
-    } else if (absl::IsNotFound(restored)) {
-      spdlog::info("no checkpoint at {} yet; starting empty", path);
-    } else {
-      return restored;
-    }
-  }
-  // The write-ahead log over the checkpoint: what was acknowledged after it.
   if (!path.empty() && config.replay().wal_sync_interval_ms() >= 0) {
-    const std::string prefix = path + ".wal";
-    int64_t restored = 0;
-    auto read = WriteAheadLog::ReadAll(prefix, [&](WriteAheadLog::Record r) {
-      restored += server->buffer_->RestoreLogged(r.key, r.priority, std::move(r.episode));
-      return absl::OkStatus();
-    });
-    if (!read.ok()) return read.status();
-    if (read->torn_bytes > 0) {
-      spdlog::warn(
-          "write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a "
-          "crash, never acknowledged)",
-          prefix, read->torn_bytes);
-    }
-    auto wal =
-        WriteAheadLog::Open(prefix, absl::Milliseconds(config.replay().wal_sync_interval_ms()));
+    auto wal = WriteAheadLog::Open(path + ".wal",
+                                   absl::Milliseconds(config.replay().wal_sync_interval_ms()));
     if (!wal.ok()) return wal.status();
     server->wal_ = *std::move(wal);
-    if (read->segments > 0) {
-      spdlog::info(
-          "write-ahead log {}: {} records in {} segments, {} episodes restored over the "
-          "checkpoint",
-          prefix, read->records, read->segments, restored);
-      // Fold the log into a checkpoint, which trims it.
-      if (auto s = server->Checkpoint(); !s.ok()) return s;
+    // Fold the log into a checkpoint, which trims it. Not fatal (a full disk): the log keeps
+    // every segment until a later checkpoint succeeds.
+    if (*logged_segments > 0) {
+      if (auto s = server->Checkpoint(); !s.ok()) {
+        spdlog::warn("cannot fold the write-ahead log into a checkpoint ({}); serving on, the "
+                     "log keeps everything",
+                     std::string(s.message()));
+      }
     }
   }
   server->service_ = std::make_unique<ReplayServiceImpl>(config, *shape, server->buffer_.get(),

@@ -43,6 +43,13 @@ class ReplayServer {
 
   // The string a checkpoint is tagged with: the game it holds episodes of.
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);
+  // The buffer options of the config's replay section.
+  static ReplayBufferOptions BufferOptions(const hanabi_sad::RunConfig& config);
+  // What a starting server holds: restores replay.checkpoint_path and the write-ahead log over
+  // it into the empty `buffer` (a torn tail of the log is cut off, and logged). Returns the
+  // number of log segments read. Errors as Create's.
+  static absl::StatusOr<int64_t> Restore(const hanabi_sad::RunConfig& config,
+                                         ReplayBuffer* buffer);
 
  private:
   ReplayServer(const hanabi_sad::RunConfig& config, Security security);

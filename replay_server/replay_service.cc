@@ -93,7 +93,10 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
         }
         return kShuttingDown;
       }
-      if (wal_ != nullptr && !outcome->duplicate) {
+      // Logged even when a duplicate: the first copy may be in the buffer unlogged, its log
+      // write having failed (a full disk), and this acknowledgement promises it. The log's
+      // reader stores a key once.
+      if (wal_ != nullptr) {
         if (absl::Status s = wal_->Append(outcome->key, stored->rest.initial_priority(), *stored);
             !s.ok()) {
           return LogFailed(s);

@@ -169,7 +169,20 @@ absl::Status WriteAheadLog::Append(uint64_t key, double priority, const StoredEp
   PutValue<uint32_t>(&record, Crc32(payload));
   record += payload;
   absl::MutexLock lock(&mu_);
-  if (auto s = WriteFully(fd_, record, absl::StrCat(prefix_, ".", segment_)); !s.ok()) return s;
+  const std::string path = absl::StrCat(prefix_, ".", segment_);
+  if (broken_) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the write-ahead log ", path, " ends in a record cut short by an earlier failed write "
+        "that could not be cut away; restart the server (it drops that tail)"));
+  }
+  // O_APPEND: the record goes at the end, where it starts.
+  const off_t start = ::lseek(fd_, 0, SEEK_END);
+  if (auto s = WriteFully(fd_, record, path); !s.ok()) {
+    // A failed write (a full disk) may have written part of the record. Cut it away so that
+    // later records follow whole ones: a torn record before them would end the log there.
+    if (start < 0 || ::ftruncate(fd_, start) != 0) broken_ = true;
+    return s;
+  }
   dirty_ = true;
   return absl::OkStatus();
 }
@@ -188,6 +201,8 @@ absl::Status WriteAheadLog::Sync() {
 
 absl::StatusOr<int64_t> WriteAheadLog::Rotate() {
   absl::MutexLock lock(&mu_);
+  // A cut-short record must stay the newest segment's tail, where a restart drops it.
+  if (broken_) return absl::FailedPreconditionError("the write-ahead log cannot rotate past a cut-short record");
   if (auto s = OpenSegmentLocked(segment_ + 1); !s.ok()) return s;
   return segment_;
 }

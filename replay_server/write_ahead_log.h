@@ -58,7 +58,9 @@ class WriteAheadLog {
   ~WriteAheadLog();
 
   // Appends one record (a write(2) of the whole record). INTERNAL with errno's text (a full
-  // disk) when it cannot.
+  // disk) when it cannot; what part of the record was written is truncated away, so the log
+  // takes later appends once there is room (if even that fails, every later append and rotate
+  // is FAILED_PRECONDITION until a restart drops the cut-short tail).
   absl::Status Append(uint64_t key, double priority, const StoredEpisode& episode);
   // Makes the appended records durable per the sync interval; call before acknowledging.
   absl::Status Sync();
@@ -83,6 +85,8 @@ class WriteAheadLog {
   int fd_ ABSL_GUARDED_BY(mu_) = -1;
   int64_t segment_ ABSL_GUARDED_BY(mu_) = 0;
   bool dirty_ ABSL_GUARDED_BY(mu_) = false;  // appended since the last fsync
+  // A failed write left part of a record that could not be truncated away.
+  bool broken_ ABSL_GUARDED_BY(mu_) = false;
   absl::Time last_sync_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
 };
 

@@ -1,19 +1,27 @@
 // The real replay_server executable on 127.0.0.1 with a port picked at run time: insert,
 // update priorities, stop it with SIGTERM, restart it, and find every episode and priority.
+#include <sched.h>
 #include <signal.h>
+#include <sys/mount.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <optional>
 #include <random>
+#include <sstream>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "common/episode_recorder.h"
 #include "common/run_config.h"
 #include "grpcpp/grpcpp.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
@@ -26,7 +34,9 @@ using testing::ChildProcess;
 
 class ReplayServerProcess {
  public:
-  explicit ReplayServerProcess(const std::string& dir) : dir_(dir) {}
+  // Its port file and log in `dir`, its checkpoint and write-ahead log in `checkpoint_dir`.
+  explicit ReplayServerProcess(const std::string& dir, std::string checkpoint_dir = "")
+      : dir_(dir), checkpoint_dir_(checkpoint_dir.empty() ? dir : std::move(checkpoint_dir)) {}
   void Start() {
     const std::string port_file = dir_ + "/port";
     std::remove(port_file.c_str());
@@ -34,7 +44,7 @@ class ReplayServerProcess {
         {REPLAY_SERVER_BINARY, "--listen=127.0.0.1:0", "--port_file=" + port_file,
          "--set=game.preset=Hanabi-Small,replay.capacity=256,replay.min_size_to_sample=1,"
          "replay.checkpoint_path=" +
-             dir_ + "/replay.ckpt"},
+             checkpoint_dir_ + "/replay.ckpt"},
         dir_ + "/replay_server.log");
     ASSERT_TRUE(child.ok()) << child.status();
     child_.emplace(*std::move(child));
@@ -58,6 +68,7 @@ class ReplayServerProcess {
 
  private:
   std::string dir_;
+  std::string checkpoint_dir_;
   std::optional<ChildProcess> child_;
   std::unique_ptr<hanabi_sad::ReplayService::Stub> stub_;
 };
@@ -172,6 +183,97 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
   }
   // The log was folded into a checkpoint at start.
   EXPECT_TRUE(std::filesystem::exists(dir + "/replay.ckpt"));
+  EXPECT_EQ(server.Stop(), 0);
+}
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream bytes;
+  bytes << in.rdbuf();
+  return bytes.str();
+}
+
+int64_t ReplaySize(hanabi_sad::ReplayService::Stub& stub) {
+  grpc::ClientContext context;
+  hanabi_sad::GetStatsResponse stats;
+  EXPECT_TRUE(stub.GetStats(&context, {}, &stats).ok());
+  return stats.stats().size();
+}
+
+// A full disk. The checkpoint and the write-ahead log live on a 128 KiB tmpfs, mounted in a
+// mount namespace of this test's own (private, so nothing outside sees it; skipped without the
+// right to mount), with ballast taking most of it. The server must refuse to acknowledge what
+// it cannot log, stay up, keep its old checkpoint when the final one does not fit, start on the
+// full disk, and once there is room take the refused episode again and lose nothing.
+TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
+  const std::string dir = ::testing::TempDir() + "/replay_full_disk";
+  const std::string disk = dir + "/disk";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(disk);
+  if (unshare(CLONE_NEWNS) != 0) GTEST_SKIP() << "no mount namespace: " << strerror(errno);
+  if (mount(nullptr, "/", nullptr, MS_REC | MS_PRIVATE, nullptr) != 0) {
+    GTEST_SKIP() << "cannot make mounts private: " << strerror(errno);
+  }
+  if (mount("tmpfs", disk.c_str(), "tmpfs", 0, "size=128k") != 0) {
+    GTEST_SKIP() << "cannot mount a tmpfs: " << strerror(errno);
+  }
+  absl::Cleanup unmount = [&] { umount2(disk.c_str(), MNT_DETACH); };
+  std::ofstream(disk + "/ballast", std::ios::binary) << std::string(96 << 10, 'x');
+
+  auto config = ResolveRunConfig("", {"game.preset=Hanabi-Small"});
+  ASSERT_TRUE(config.ok());
+  auto env = CreateEnvironment(config->game(), 3);
+  std::mt19937_64 rng(9);
+  uint64_t sequence = 0;
+  auto next = [&] { return RecordRandomEpisode(env->get(), &rng, "full", sequence++); };
+  ReplayServerProcess server(dir, disk);
+
+  // A first checkpoint, while there is room.
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  ASSERT_TRUE(testing::InsertAll(server.stub(), {next(), next(), next()}).ok());
+  ASSERT_EQ(server.Stop(), 0);
+  const std::string first_checkpoint = ReadFile(disk + "/replay.ckpt");
+  ASSERT_FALSE(first_checkpoint.empty());
+
+  // Fill the disk one episode at a time until the server refuses one.
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  int64_t acknowledged = 3;
+  hanabi_sad::Episode refused;
+  absl::Status status;
+  while (acknowledged < 250) {
+    refused = next();
+    status = testing::InsertAll(server.stub(), {refused});
+    if (!status.ok()) break;
+    ++acknowledged;
+  }
+  ASSERT_FALSE(status.ok()) << "the disk did not fill with " << acknowledged << " episodes";
+  EXPECT_THAT(std::string(status.message()), ::testing::HasSubstr("No space left on device"));
+  EXPECT_GT(acknowledged, 10);
+  // Up, and refusing again while the disk is full.
+  EXPECT_FALSE(testing::InsertAll(server.stub(), {refused}).ok());
+  EXPECT_EQ(ReplaySize(server.stub()), acknowledged + 1) << "the refused episode is held, unlogged";
+
+  // The final checkpoint does not fit: an error, the old checkpoint as it was, no temporary.
+  EXPECT_NE(server.Stop(), 0);
+  EXPECT_EQ(ReadFile(disk + "/replay.ckpt"), first_checkpoint);
+  EXPECT_FALSE(std::filesystem::exists(disk + "/replay.ckpt.tmp"));
+  EXPECT_THAT(ReadFile(dir + "/replay_server.log"),
+              ::testing::HasSubstr("No space left on device"));
+
+  // Started on the full disk: everything acknowledged is back (folding it into a checkpoint
+  // does not fit, which is not fatal), and the refused episode is still refused.
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  EXPECT_EQ(ReplaySize(server.stub()), acknowledged);
+  EXPECT_FALSE(testing::InsertAll(server.stub(), {refused}).ok());
+
+  // Room again, the server running on: the refused episode resent and a new one are taken, and
+  // survive a SIGKILL (the refused write's part-record was cut away, so they follow whole
+  // records in the log).
+  std::filesystem::remove(disk + "/ballast");
+  ASSERT_TRUE(testing::InsertAll(server.stub(), {refused, next()}).ok());
+  server.Kill();
+  ASSERT_NO_FATAL_FAILURE(server.Start());
+  EXPECT_EQ(ReplaySize(server.stub()), acknowledged + 2);
   EXPECT_EQ(server.Stop(), 0);
 }
 
