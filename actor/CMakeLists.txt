@@ -9,8 +9,8 @@ add_project_library(hanabi_episode_sender
 add_project_library(hanabi_actor
   SOURCES inference_batcher.cc actor.cc
   DEPS hanabi_episode_sender hanabi_game_group hanabi_model_weights hanabi_r2d2_net hanabi_proto
-       hanabi_grpc_security torch absl::status absl::statusor absl::strings absl::synchronization
-       absl::time spdlog::spdlog)
+       hanabi_grpc_security torch absl::cleanup absl::status absl::statusor absl::strings
+       absl::synchronization absl::time spdlog::spdlog)
 
 add_project_executable(actor
   SOURCES actor_main.cc

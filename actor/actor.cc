@@ -1,13 +1,17 @@
 #include "actor/actor.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <memory>
 #include <optional>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "actor/episode_sender.h"
@@ -190,6 +194,17 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   auto learner = hanabi_sad::LearnerService::NewStub(*learner_channel);
   auto sender_credentials = options.security.ChannelCredentials(Role::kActor);
   if (!sender_credentials.ok()) return sender_credentials.status();
+  int acknowledged_log = -1;
+  if (!ac.acknowledged_log().empty()) {
+    acknowledged_log = ::open(ac.acknowledged_log().c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    if (acknowledged_log < 0) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "actor.acknowledged_log: cannot open ", ac.acknowledged_log(), ": ", strerror(errno)));
+    }
+  }
+  absl::Cleanup close_acknowledged_log = [acknowledged_log] {
+    if (acknowledged_log >= 0) ::close(acknowledged_log);
+  };
 
   // The exploration slot: leased from the learner, or given by hand.
   Slot slot{options.actor_index, options.num_actors, absl::InfiniteDuration()};
@@ -345,6 +360,7 @@ absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& 
   sender_options.credentials = *sender_credentials;
   sender_options.queue_episodes = ac.send_queue_episodes();
   sender_options.max_message_bytes = max_message;
+  sender_options.acknowledged_log_fd = acknowledged_log;
   EpisodeSender sender(sender_options);
 
   std::vector<std::thread> workers;

@@ -1,6 +1,10 @@
 #include "actor/episode_sender.h"
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <utility>
 #include <vector>
 
@@ -184,6 +188,7 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
       context.TryCancel();
       return;
     }
+    std::string acknowledged;
     for (const auto& result : response.results()) {
       if (result.error_code() != 0) {
         ++stats_.rejected;
@@ -191,9 +196,17 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
                       result.sequence(), result.error());
       } else {
         ++stats_.acknowledged;
+        if (options_.acknowledged_log_fd >= 0) {
+          absl::StrAppend(&acknowledged, result.actor_id(), " ", result.sequence(), "\n");
+        }
       }
       queue_.pop_front();
       --sent_;
+    }
+    if (!acknowledged.empty() && ::write(options_.acknowledged_log_fd, acknowledged.data(),
+                                         acknowledged.size()) !=
+                                     static_cast<ssize_t>(acknowledged.size())) {
+      spdlog::warn("cannot append to the acknowledged-episodes log: {}", strerror(errno));
     }
     in_flight_.pop_front();
     stats_.queued = static_cast<int64_t>(queue_.size());

@@ -34,6 +34,10 @@ struct EpisodeSenderOptions {
   // Requests in flight without an acknowledgement at most; 1 is stop-and-wait.
   int window = 8;
   int64_t max_message_bytes = 64 << 20;
+  // When >= 0, a file (opened O_APPEND; the caller owns it) to which "actor_id sequence" is
+  // appended for every acknowledged episode, one write(2) per response: an audit of what the
+  // replay server has promised to keep (actor.acknowledged_log).
+  int acknowledged_log_fd = -1;
   absl::Duration min_backoff = absl::Milliseconds(100);
   absl::Duration max_backoff = absl::Seconds(5);
 };

@@ -173,6 +173,15 @@ int64_t ReplayBuffer::size() const {
   return size_;
 }
 
+void ReplayBuffer::ForEachEpisode(
+    const std::function<void(uint64_t key, double priority, const StoredEpisode& episode)>& each)
+    const {
+  absl::MutexLock lock(&mu_);
+  for (const Slot& s : slots_) {
+    if (s.episode != nullptr) each(s.key, s.priority, *s.episode);
+  }
+}
+
 hanabi_sad::ReplayStats ReplayBuffer::Stats() const {
   hanabi_sad::ReplayStats stats;
   const absl::Time now = absl::Now();

@@ -12,6 +12,7 @@
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_BUFFER_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -76,6 +77,12 @@ class ReplayBuffer {
 
   // Counts an episode the service rejected, under `reason`.
   void RecordRejection(const std::string& reason);
+
+  // Calls `each` with every stored episode, its key and priority, in slot order, under the
+  // buffer's lock (`each` must not call back into the buffer).
+  void ForEachEpisode(
+      const std::function<void(uint64_t key, double priority, const StoredEpisode& episode)>& each)
+      const;
 
   hanabi_sad::ReplayStats Stats() const;
   int64_t size() const;

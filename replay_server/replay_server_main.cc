@@ -1,5 +1,6 @@
 // replay_server: the prioritized episode replay of a hanabi-sad run.
 #include <csignal>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,7 @@
 #include "common/run_config.h"
 #include "common/security_flags.h"
 #include "replay_server/replay_server.h"
+#include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 
 ABSL_FLAG(std::string, config, "", "Run config file (text format, proto/run_config.proto).");
@@ -20,11 +22,32 @@ ABSL_FLAG(std::vector<std::string>, set, {},
 ABSL_FLAG(std::string, listen, "", "Address to listen on (overrides replay.listen_address).");
 ABSL_FLAG(std::string, port_file, "",
           "Write the port actually bound here once serving (for listen addresses with port 0).");
+ABSL_FLAG(bool, list_episodes, false,
+          "Print what a starting server would hold (the checkpoint with the write-ahead log over "
+          "it), one line per episode: key, actor_id, sequence, priority; then exit without "
+          "serving. For audits; run it only while no server uses the checkpoint.");
 
 namespace {
 
 volatile std::sig_atomic_t g_stop = 0;
 void OnSignal(int) { g_stop = 1; }
+
+int ListEpisodes(const hanabi_sad::RunConfig& config) {
+  using hanabi::replay::ReplayServer;
+  // The listing is stdout's; the log goes to stderr.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("replay_server"));
+  hanabi::replay::ReplayBuffer buffer(ReplayServer::BufferOptions(config));
+  if (auto restored = ReplayServer::Restore(config, &buffer); !restored.ok()) {
+    spdlog::error("{}", std::string(restored.status().message()));
+    return 1;
+  }
+  buffer.ForEachEpisode([](uint64_t key, double priority, const hanabi::replay::StoredEpisode& e) {
+    std::printf("%llu %s %llu %.9g\n", static_cast<unsigned long long>(key),
+                e.rest.actor_id().c_str(), static_cast<unsigned long long>(e.rest.sequence()),
+                priority);
+  });
+  return std::fflush(stdout) == 0 ? 0 : 1;
+}
 
 }  // namespace
 
@@ -33,7 +56,8 @@ int main(int argc, char** argv) {
       "Serves the prioritized replay of whole episodes over gRPC (ReplayService): actors insert, "
       "the learner samples and updates priorities.\n  replay_server --config FILE [--set "
       "field=value,...] [--listen HOST:PORT] [--secrets DIR | --insecure]\nOff loopback it needs "
-      "--secrets (TLS and tokens) or --insecure. Stops cleanly, with a final checkpoint, on "
+      "--secrets (TLS and tokens) or --insecure. --list_episodes prints what the checkpoint and "
+      "write-ahead log hold instead of serving. Stops cleanly, with a final checkpoint, on "
       "SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
@@ -51,6 +75,7 @@ int main(int argc, char** argv) {
     spdlog::error("{}", std::string(security.status().message()));
     return 2;
   }
+  if (absl::GetFlag(FLAGS_list_episodes)) return ListEpisodes(*config);
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
   auto server = hanabi::replay::ReplayServer::Create(*config, *std::move(security));

@@ -56,11 +56,20 @@ add_test(NAME k8s_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(k8s_test PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77)
 
-# deploy/local.sh restarts each service after SIGKILL and appends to its logs (about 30 s).
+# deploy/local.sh restarts each service after SIGKILL and appends to its logs, and gives up on
+# one that keeps dying (about 40 s).
 add_test(NAME local_restart_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/local_restart_test.sh" "${PROJECT_SOURCE_DIR}"
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(local_restart_test PROPERTIES LABELS integration TIMEOUT 300)
+
+# Each of the three services killed with SIGKILL once at random moments of a short local.sh run:
+# the run finishes, the replay holds every acknowledged episode, the final checkpoint evaluates
+# (a few minutes).
+add_test(NAME fault_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/fault_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(fault_test PROPERTIES LABELS "integration;slow" TIMEOUT 900)
 
 add_project_test(system_test
   SOURCES integration/system_test.cc

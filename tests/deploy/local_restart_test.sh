@@ -3,7 +3,7 @@
 # server, the learner and the actor with SIGKILL, one after the other, and checks that
 # local.sh restarts each on its ports, that the learner resumes from its checkpoint and goes on
 # training, and that every log was appended to (two start marks), not truncated. Then SIGTERM
-# stops local.sh cleanly.
+# stops local.sh cleanly. Last, local.sh gives up on an actor that keeps dying.
 #
 #   tests/deploy/local_restart_test.sh REPO BUILD_DIR
 set -euo pipefail
@@ -78,4 +78,25 @@ wait "$local_pid" || rc=$?
 local_pid=
 ((rc == 0)) || fail "local.sh exited $rc after SIGTERM"
 grep -q "local.sh: stopped" "$tmp/local.out" || fail "local.sh did not say it stopped"
-echo "local restart: all checks passed (the learner resumed, then trained on past $after updates)"
+
+# An actor that cannot start (its acknowledged-episodes log lies in a missing directory) dies
+# at once every time: after its fifth exit within 10 minutes local.sh gives up, stops the
+# others and exits non-zero, naming the log.
+rm -rf "$run"
+SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" \
+  --set "$small,actor.acknowledged_log=$tmp/no/such/dir/acknowledged.log" >"$tmp/local.out" 2>&1 &
+local_pid=$!
+for _ in $(seq 1 600); do kill -0 "$local_pid" 2>/dev/null || break; sleep 0.2; done
+kill -0 "$local_pid" 2>/dev/null && fail "local.sh did not give up on an actor that keeps dying"
+rc=0
+wait "$local_pid" || rc=$?
+local_pid=
+((rc == 1)) || fail "local.sh exited $rc after giving up, want 1"
+grep -q "actor-0 exited 5 times within 10 minutes (last exit code 1); giving up. See $run/logs/actor-0.log" \
+  "$tmp/local.out" || fail "local.sh did not say it gave up, naming the log"
+grep -q "actor.acknowledged_log: cannot open" "$run/logs/actor-0.log" ||
+  fail "the actor's log does not say why it stopped"
+marks=$(grep -c "==== local.sh: starting" "$run/logs/actor-0.log")
+((marks == 5)) || fail "actor-0.log has $marks start marks, want 5"
+echo "local restart: all checks passed (the learner resumed and trained on past $after updates;" \
+  "local.sh gave up on an actor that kept dying)"
