@@ -1,6 +1,11 @@
 #include "actor/episode_sender.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <atomic>
+#include <cstdio>
+#include <fstream>
 #include <random>
 #include <thread>
 #include <vector>
@@ -50,6 +55,30 @@ TEST_F(EpisodeSenderTest, DeliversEveryEpisode) {
   EXPECT_EQ(sender.Stop(absl::Seconds(10)), 0);
   EXPECT_EQ(sender.stats().acknowledged, 50);
   EXPECT_EQ((*server)->buffer().size(), 50);
+}
+
+TEST_F(EpisodeSenderTest, LogsEveryAcknowledgedEpisode) {
+  auto server = replay::ReplayServer::Create(Config(0));
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string path = ::testing::TempDir() + "/acknowledged.log";
+  std::remove(path.c_str());
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  ASSERT_GE(fd, 0);
+  EpisodeSenderOptions options;
+  options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.acknowledged_log_fd = fd;
+  EpisodeSender sender(options);
+  for (int i = 0; i < 30; ++i) ASSERT_TRUE(sender.Send(Next()));
+  EXPECT_EQ(sender.Stop(absl::Seconds(10)), 0);
+  ::close(fd);
+  std::ifstream in(path);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    EXPECT_EQ(line, absl::StrCat("sender-test ", n)) << "in the order acknowledged";
+    ++n;
+  }
+  EXPECT_EQ(n, 30);
 }
 
 TEST_F(EpisodeSenderTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenItIsBack) {

@@ -71,6 +71,14 @@ add_test(NAME fault_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(fault_test PROPERTIES LABELS "integration;slow" TIMEOUT 900)
 
+# Eight actor processes for 10 minutes on Hanabi-Full: memory bounded, no error, no rejection,
+# a steady learner; prints the figures (about 12 minutes; alone, so that nothing else takes its
+# cores).
+add_test(NAME soak_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/soak_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(soak_test PROPERTIES LABELS "integration;slow" TIMEOUT 1800 RUN_SERIAL TRUE)
+
 add_project_test(system_test
   SOURCES integration/system_test.cc
   DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib

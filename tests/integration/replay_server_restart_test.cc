@@ -41,10 +41,7 @@ class ReplayServerProcess {
     const std::string port_file = dir_ + "/port";
     std::remove(port_file.c_str());
     auto child = ChildProcess::Start(
-        {REPLAY_SERVER_BINARY, "--listen=127.0.0.1:0", "--port_file=" + port_file,
-         "--set=game.preset=Hanabi-Small,replay.capacity=256,replay.min_size_to_sample=1,"
-         "replay.checkpoint_path=" +
-             checkpoint_dir_ + "/replay.ckpt"},
+        {REPLAY_SERVER_BINARY, "--listen=127.0.0.1:0", "--port_file=" + port_file, SetFlag()},
         dir_ + "/replay_server.log");
     ASSERT_TRUE(child.ok()) << child.status();
     child_.emplace(*std::move(child));
@@ -65,8 +62,38 @@ class ReplayServerProcess {
     return code.ok() ? *code : -1;
   }
   hanabi_sad::ReplayService::Stub& stub() { return *stub_; }
+  // What `replay_server --list_episodes` prints (the server must not be running): sequence ->
+  // actor_id of every episode.
+  std::map<uint64_t, std::string> ListEpisodes() {
+    const std::string out = dir_ + "/list_episodes.txt";
+    std::remove(out.c_str());
+    auto child = ChildProcess::Start({REPLAY_SERVER_BINARY, "--list_episodes", SetFlag()}, out);
+    EXPECT_TRUE(child.ok()) << child.status();
+    if (!child.ok()) return {};
+    auto code = child->Wait(absl::Seconds(30));
+    EXPECT_TRUE(code.ok() && *code == 0) << "see " << out;
+    std::map<uint64_t, std::string> listed;
+    std::ifstream in(out);
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '[') continue;  // the log, on stderr
+      std::istringstream fields(line);
+      uint64_t key, sequence;
+      std::string actor_id;
+      double priority;
+      EXPECT_TRUE(fields >> key >> actor_id >> sequence >> priority) << line;
+      listed[sequence] = actor_id;
+    }
+    return listed;
+  }
 
  private:
+  std::string SetFlag() const {
+    return "--set=game.preset=Hanabi-Small,replay.capacity=256,replay.min_size_to_sample=1,"
+           "replay.checkpoint_path=" +
+           checkpoint_dir_ + "/replay.ckpt";
+  }
+
   std::string dir_;
   std::string checkpoint_dir_;
   std::optional<ChildProcess> child_;
@@ -165,6 +192,13 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
   ASSERT_TRUE(testing::InsertAll(server.stub(), episodes).ok());
   server.Kill();
   EXPECT_FALSE(std::filesystem::exists(dir + "/replay.ckpt")) << "no checkpoint was written";
+  // The audit tool sees what the restart will: every one, from the log alone.
+  const std::map<uint64_t, std::string> listed = server.ListEpisodes();
+  ASSERT_EQ(listed.size(), static_cast<size_t>(kEpisodes));
+  for (const auto& [sequence, actor_id] : listed) {
+    EXPECT_LT(sequence, static_cast<uint64_t>(kEpisodes));
+    EXPECT_EQ(actor_id, "killed");
+  }
 
   ASSERT_NO_FATAL_FAILURE(server.Start());
   {
