@@ -12,8 +12,9 @@
 #   - the learner's rate does not decay: updates/s over the last third of the run at least 0.7
 #     times that over the first third.
 # Last it prints one JSON line of figures: memory, the learner's rate, the replay's insert rate,
-# and the share of time the actors' inserts waited on the rate limiter (how far the learner
-# keeps up with the actors).
+# the share of time the actors' inserts waited on the rate limiter (how far the learner keeps
+# up with the actors), and what the replay's episodes take by its own count (to set against
+# its resident memory).
 #
 #   tests/deploy/soak_test.sh REPO BUILD_DIR [--actors N] [--minutes M]
 set -euo pipefail
@@ -72,6 +73,12 @@ for _ in $(seq 1 1200); do
 done
 (( $(field replay_size "$s") >= capacity )) || fail "the replay did not fill within 10 minutes"
 rss >"$tmp/rss_start"
+# What the replay's episodes take, from its latest stats line ("held X MB").
+held_mb() {
+  (grep -h "replay: size" "$run/logs/replay_server.log" || true) | tail -1 |
+    sed -n 's/.* held \([0-9.]*\) MB.*/\1/p'
+}
+held_start=$(held_mb)
 ((  $(wc -l <"$tmp/rss_start") == actors + 2 )) || fail "not every process is running: $(cat "$tmp/rss_start")"
 echo "soak_test: the replay is full; measuring for $minutes minutes with $actors actors"
 
@@ -86,6 +93,7 @@ while (( $(date +%s) - start_s < minutes * 60 )); do
   sleep 10
 done
 rss >"$tmp/rss_end"
+held_end=$(held_mb)
 grep -q "restarting" "$tmp/local.out" && fail "a service died during the soak: $(grep restarting "$tmp/local.out")"
 
 # The figures, then the checks.
@@ -104,7 +112,7 @@ join <(sort "$tmp/rss_start") <(sort "$tmp/rss_mid") | join - <(sort "$tmp/rss_e
 memory=$(awk '{printf "%s\"%s\": [%d, %d, %d]", (NR > 1 ? ", " : ""), $1, $2, $3, $4}' "$tmp/rss")
 echo "{\"actors\": $actors, \"minutes\": $minutes, \"rss_mb_start_mid_end\": {$memory}," \
   "\"updates_per_s_first_last_third\": [$first, $last], \"replay_insert_rate\": $insert_rate," \
-  "\"insert_wait_share\": $wait_share}"
+  "\"insert_wait_share\": $wait_share, \"replay_held_mb_start_end\": [${held_start:-null}, ${held_end:-null}]}"
 
 while read -r name start mid end; do
   (( end <= mid * 115 / 100 + 32 )) ||
