@@ -38,9 +38,10 @@ packages=(
 # chromium loads the dashboard, iproute2 and curl make and query the multi-host test's network
 # namespaces, kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl
 # already installed does) for python3-yaml to check, and clang with its runtime libraries
-# (libFuzzer, the sanitizers) builds deploy/fuzz.sh's targets.
+# (libFuzzer, the sanitizers) builds deploy/fuzz.sh's targets (llvm: llvm-symbolizer, so that
+# a crash's stack names its functions and lines).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2 curl python3-yaml clang libclang-rt-dev)
+  packages+=(docker-compose chromium iproute2 curl python3-yaml clang libclang-rt-dev llvm)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 

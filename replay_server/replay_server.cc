@@ -1,5 +1,7 @@
 #include "replay_server/replay_server.h"
 
+#include <malloc.h>
+
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
@@ -7,6 +9,16 @@
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {
+namespace {
+
+// How often freed memory goes back to the system (malloc_trim). Every insert frees request
+// buffers and an evicted episode, and glibc keeps what was freed between long-lived episodes:
+// without trimming, resident memory rose to about 8 times the content (replay_bench, capacity
+// 4,096, 300,000 inserts: 89 KB per stored episode, levelling off; trimmed every second: 17 KB).
+// A trim takes milliseconds.
+constexpr absl::Duration kTrimInterval = absl::Seconds(1);
+
+}  // namespace
 
 std::string ReplayServer::Fingerprint(const hanabi_sad::RunConfig& config) {
   // The game by meaning, and the unit stored: whole episodes, or IQL's seat sequences.
@@ -156,9 +168,10 @@ void ReplayServer::BackgroundLoop() {
           ? absl::Milliseconds(config_.replay().wal_sync_interval_ms())
           : absl::InfiniteDuration();
   absl::Time next_sync = absl::Now() + sync_every;
+  absl::Time next_trim = absl::Now() + kTrimInterval;
   absl::MutexLock lock(&mu_);
   while (true) {
-    const absl::Time wake = std::min({next_stats, next_checkpoint, next_sync});
+    const absl::Time wake = std::min({next_stats, next_checkpoint, next_sync, next_trim});
     mu_.AwaitWithDeadline(absl::Condition(&stopping_), wake);
     if (stopping_) return;
     mu_.Unlock();
@@ -176,6 +189,10 @@ void ReplayServer::BackgroundLoop() {
           absl::StrJoin(rejected, " "), s.insert_rate(), s.sample_rate(), s.bytes_held() / 1e6,
           s.samples_per_insert(), s.insert_wait_s(), s.sample_wait_s());
       next_stats = now + stats_every;
+    }
+    if (now >= next_trim) {
+      malloc_trim(0);
+      next_trim = now + kTrimInterval;
     }
     if (now >= next_sync) {
       if (auto st = wal_->Sync(); !st.ok()) spdlog::error("{}", std::string(st.message()));

@@ -11,6 +11,10 @@ namespace {
 // Memory of a message besides its tensors' bytes (string headers, the object itself).
 constexpr int64_t kOverhead = 400;
 
+// The change mask of a record is one uint64: at most 64 words per observation (every game's
+// packed observation is well under that; the validator admits only the run's game's).
+constexpr int64_t kMaxWords = 64;
+
 int64_t Words(const hanabi_sad::Tensor& t) { return t.shape_size() == 3 ? t.shape(2) : 0; }
 
 }  // namespace
@@ -101,6 +105,12 @@ absl::StatusOr<std::shared_ptr<const StoredEpisode>> StoredEpisode::Parse(
   const hanabi_sad::Tensor& obs = stored->rest.observations();
   const int64_t w = Words(obs);
   if (w > 0) {
+    // A record is at least its mask's bytes, so a true shape has no more records than bytes.
+    if (w > kMaxWords || obs.shape(0) < 0 || obs.shape(1) < 1 ||
+        obs.shape(0) > static_cast<int64_t>(stored->observations.size()) / obs.shape(1)) {
+      return absl::DataLossError(absl::StrCat("stored observations of an impossible shape [",
+                                              obs.shape(0), ", ", obs.shape(1), ", ", w, "]"));
+    }
     const int mask_bytes = static_cast<int>((w + 7) / 8);
     const int64_t records = obs.shape(0) * obs.shape(1);
     size_t at = 0;

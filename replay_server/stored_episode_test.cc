@@ -1,6 +1,8 @@
 #include "replay_server/stored_episode.h"
 
+#include <array>
 #include <random>
+#include <vector>
 
 #include "common/episode_recorder.h"
 #include "common/run_config.h"
@@ -49,6 +51,29 @@ TEST(StoredEpisodeTest, MalformedBytesAreDataLoss) {
   EXPECT_EQ(StoredEpisode::Parse(good.substr(0, good.size() - 3)).status().code(),
             absl::StatusCode::kDataLoss);
   EXPECT_EQ(StoredEpisode::Parse(good + "x").status().code(), absl::StatusCode::kDataLoss);
+}
+
+// Found by tests/fuzz/replay_checkpoint_fuzzer: a stored form claiming more than 64 words per
+// observation made Parse copy a mask of more than 8 bytes into its uint64 (a stack overflow
+// under AddressSanitizer). Shapes the code cannot hold, or with more records than bytes, are
+// refused.
+TEST(StoredEpisodeTest, ImpossibleObservationShapesAreDataLoss) {
+  const auto bytes_with_shape = [](int64_t steps, int64_t seats, int64_t words, size_t code) {
+    hanabi_sad::Episode rest;
+    for (int64_t d : {steps, seats, words}) rest.mutable_observations()->add_shape(d);
+    const std::string rest_bytes = rest.SerializeAsString();
+    const uint32_t n = static_cast<uint32_t>(rest_bytes.size());
+    return std::string(reinterpret_cast<const char*>(&n), 4) + rest_bytes +
+           std::string(code, '\xff');
+  };
+  for (const auto& [steps, seats, words] : std::vector<std::array<int64_t, 3>>{
+           {1, 1, 100}, {1, 1, 65}, {-1, 2, 4}, {3, 0, 4}, {int64_t{1} << 40, 1 << 30, 4}}) {
+    const auto parsed = StoredEpisode::Parse(bytes_with_shape(steps, seats, words, 64));
+    EXPECT_EQ(parsed.status().code(), absl::StatusCode::kDataLoss)
+        << steps << " x " << seats << " x " << words;
+  }
+  // 64 words, every one changed: a full mask and 64 deltas, which parses.
+  EXPECT_TRUE(StoredEpisode::Parse(bytes_with_shape(1, 1, 64, 8 + 64 * 8)).ok());
 }
 
 }  // namespace

@@ -2,8 +2,10 @@
 # NAME_fuzzer.cc defines LLVMFuzzerTestOneInput.
 #
 # In a HANABI_FUZZ build (deploy/fuzz.sh: clang, sanitizers) each is linked with libFuzzer and
-# registered as the test NAME_fuzzer, label `fuzz`: HANABI_FUZZ_SECONDS of fuzzing from its
-# seed corpus. In an ordinary build each is linked with replay_inputs_main.cc and registered
+# registered as the test NAME_fuzzer, label `fuzz`, fuzzing from its seed corpus: with
+# HANABI_FUZZ_SECONDS 0 (the default, what CI runs) its RUNS inputs from seed 1, about a minute
+# here and the same inputs on every machine, so that CI passes or fails on the code alone;
+# otherwise that many seconds from a random seed, to explore. In an ordinary build each is linked with replay_inputs_main.cc and registered
 # as NAME_fuzz_inputs, label `unit`: its seed corpus and every input that once crashed it
 # (regressions/NAME/) run once, so they stay regression tests in the default run.
 add_project_library(hanabi_fuzz_support
@@ -11,13 +13,15 @@ add_project_library(hanabi_fuzz_support
   DEPS hanabi_run_config absl::status absl::strings)
 target_compile_definitions(hanabi_fuzz_support PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-set(HANABI_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz test fuzzes (HANABI_FUZZ builds)")
+set(HANABI_FUZZ_SECONDS 0 CACHE STRING
+    "Seconds each fuzz test fuzzes from a random seed; 0: its fixed runs from seed 1")
 add_custom_target(fuzzers)
 
-# add_fuzz_target(NAME DEPS ... [CORPUS dir ...]): NAME_fuzzer.cc, seeded from corpus/NAME and
-# any further CORPUS directories.
+# add_fuzz_target(NAME RUNS n DEPS ... [CORPUS dir ...]): NAME_fuzzer.cc, seeded from
+# corpus/NAME and any further CORPUS directories; RUNS inputs make about a minute on this
+# project's 2-core machine.
 function(add_fuzz_target name)
-  cmake_parse_arguments(ARG "" "" "DEPS;CORPUS" ${ARGN})
+  cmake_parse_arguments(ARG "" "RUNS" "DEPS;CORPUS" ${ARGN})
   set(inputs ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name} ${ARG_CORPUS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
     list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
@@ -30,11 +34,17 @@ function(add_fuzz_target name)
     # crashes to NAME-crash-... in the build tree, which the test's output names.
     set(work ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})
     file(MAKE_DIRECTORY ${work})
+    if(HANABI_FUZZ_SECONDS GREATER 0)
+      set(budget -max_total_time=${HANABI_FUZZ_SECONDS})
+      math(EXPR timeout "${HANABI_FUZZ_SECONDS} * 2 + 120")
+    else()
+      # deploy/fuzz.sh empties the work corpora first, so that earlier runs do not count.
+      set(budget -runs=${ARG_RUNS} -seed=1)
+      set(timeout 600)
+    endif()
     add_test(NAME ${target}
-             COMMAND ${target} -max_total_time=${HANABI_FUZZ_SECONDS} -timeout=10
-                     -rss_limit_mb=4096 -print_final_stats=1
+             COMMAND ${target} ${budget} -timeout=10 -rss_limit_mb=4096 -print_final_stats=1
                      -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/${name}- ${work} ${inputs})
-    math(EXPR timeout "${HANABI_FUZZ_SECONDS} * 2 + 120")
     set_tests_properties(${target} PROPERTIES LABELS fuzz TIMEOUT ${timeout})
   else()
     add_project_executable(${target}
@@ -46,11 +56,11 @@ function(add_fuzz_target name)
   add_dependencies(fuzzers ${target})
 endfunction()
 
-add_fuzz_target(episode DEPS hanabi_training_batch hanabi_replay)
-add_fuzz_target(replay_checkpoint DEPS hanabi_replay)
-add_fuzz_target(write_ahead_log DEPS hanabi_replay)
-add_fuzz_target(run_config DEPS hanabi_model_weights CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
-add_fuzz_target(weights DEPS hanabi_model_weights)
+add_fuzz_target(episode RUNS 500000 DEPS hanabi_training_batch hanabi_replay)
+add_fuzz_target(replay_checkpoint RUNS 150000 DEPS hanabi_replay)
+add_fuzz_target(write_ahead_log RUNS 150000 DEPS hanabi_replay)
+add_fuzz_target(run_config RUNS 100000 DEPS hanabi_model_weights CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
+add_fuzz_target(weights RUNS 500000 DEPS hanabi_model_weights)
 
 if(NOT HANABI_FUZZ)
   add_project_executable(make_fuzz_seeds
