@@ -203,9 +203,9 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
       queue_.pop_front();
       --sent_;
     }
-    if (!acknowledged.empty() && ::write(options_.acknowledged_log_fd, acknowledged.data(),
-                                         acknowledged.size()) !=
-                                     static_cast<ssize_t>(acknowledged.size())) {
+    if (!acknowledged.empty() &&
+        ::write(options_.acknowledged_log_fd, acknowledged.data(), acknowledged.size()) !=
+            static_cast<ssize_t>(acknowledged.size())) {
       spdlog::warn("cannot append to the acknowledged-episodes log: {}", strerror(errno));
     }
     in_flight_.pop_front();

@@ -80,9 +80,8 @@ class ReplayBuffer {
 
   // Calls `each` with every stored episode, its key and priority, in slot order, under the
   // buffer's lock (`each` must not call back into the buffer).
-  void ForEachEpisode(
-      const std::function<void(uint64_t key, double priority, const StoredEpisode& episode)>& each)
-      const;
+  void ForEachEpisode(const std::function<void(uint64_t key, double priority,
+                                               const StoredEpisode& episode)>& each) const;
 
   hanabi_sad::ReplayStats Stats() const;
   int64_t size() const;

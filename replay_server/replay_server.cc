@@ -100,9 +100,10 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
     // every segment until a later checkpoint succeeds.
     if (*logged_segments > 0) {
       if (auto s = server->Checkpoint(); !s.ok()) {
-        spdlog::warn("cannot fold the write-ahead log into a checkpoint ({}); serving on, the "
-                     "log keeps everything",
-                     std::string(s.message()));
+        spdlog::warn(
+            "cannot fold the write-ahead log into a checkpoint ({}); serving on, the "
+            "log keeps everything",
+            std::string(s.message()));
       }
     }
   }

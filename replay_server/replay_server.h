@@ -48,8 +48,7 @@ class ReplayServer {
   // What a starting server holds: restores replay.checkpoint_path and the write-ahead log over
   // it into the empty `buffer` (a torn tail of the log is cut off, and logged). Returns the
   // number of log segments read. Errors as Create's.
-  static absl::StatusOr<int64_t> Restore(const hanabi_sad::RunConfig& config,
-                                         ReplayBuffer* buffer);
+  static absl::StatusOr<int64_t> Restore(const hanabi_sad::RunConfig& config, ReplayBuffer* buffer);
 
  private:
   ReplayServer(const hanabi_sad::RunConfig& config, Security security);

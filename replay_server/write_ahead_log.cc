@@ -171,9 +171,10 @@ absl::Status WriteAheadLog::Append(uint64_t key, double priority, const StoredEp
   absl::MutexLock lock(&mu_);
   const std::string path = absl::StrCat(prefix_, ".", segment_);
   if (broken_) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "the write-ahead log ", path, " ends in a record cut short by an earlier failed write "
-        "that could not be cut away; restart the server (it drops that tail)"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("the write-ahead log ", path,
+                     " ends in a record cut short by an earlier failed write "
+                     "that could not be cut away; restart the server (it drops that tail)"));
   }
   // O_APPEND: the record goes at the end, where it starts.
   const off_t start = ::lseek(fd_, 0, SEEK_END);
@@ -202,7 +203,9 @@ absl::Status WriteAheadLog::Sync() {
 absl::StatusOr<int64_t> WriteAheadLog::Rotate() {
   absl::MutexLock lock(&mu_);
   // A cut-short record must stay the newest segment's tail, where a restart drops it.
-  if (broken_) return absl::FailedPreconditionError("the write-ahead log cannot rotate past a cut-short record");
+  if (broken_)
+    return absl::FailedPreconditionError(
+        "the write-ahead log cannot rotate past a cut-short record");
   if (auto s = OpenSegmentLocked(segment_ + 1); !s.ok()) return s;
   return segment_;
 }

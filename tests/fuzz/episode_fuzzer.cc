@@ -14,7 +14,8 @@
 namespace hanabi::fuzz {
 namespace {
 
-void CheckSame(const hanabi_sad::Episode& a, const hanabi_sad::Episode& b, const std::string& what) {
+void CheckSame(const hanabi_sad::Episode& a, const hanabi_sad::Episode& b,
+               const std::string& what) {
   Check(google::protobuf::util::MessageDifferencer::Equals(a, b), what);
 }
 

@@ -14,7 +14,8 @@ const std::vector<FuzzGame>& FuzzGames() {
   static const std::vector<FuzzGame>* games = [] {
     auto* out = new std::vector<FuzzGame>();
     for (const char* name : {"sad_aux_2p", "iql_3p", "matrix_sad"}) {
-      const std::string path = absl::StrCat(HANABI_SOURCE_DIR, "/deploy/configs/", name, ".textproto");
+      const std::string path =
+          absl::StrCat(HANABI_SOURCE_DIR, "/deploy/configs/", name, ".textproto");
       auto config = ResolveRunConfig(path, {"model.hidden_size=16"});
       CheckOk(config.status(), path);
       auto shape = SequenceShapeOf(*config);

@@ -46,14 +46,16 @@ void Main(const std::string& out) {
   const std::vector<FuzzGame>& games = FuzzGames();
 
   for (const FuzzGame& game : games) {
-    WriteFile(absl::StrCat(dir("episode"), "/", game.name), ValidEpisode(game, 1).SerializeAsString());
+    WriteFile(absl::StrCat(dir("episode"), "/", game.name),
+              ValidEpisode(game, 1).SerializeAsString());
   }
 
   {
     replay::ReplayBufferOptions options;
     options.capacity = 8;
     replay::ReplayBuffer buffer(options);
-    CheckOk(buffer.WriteCheckpoint(dir("replay_checkpoint") + "/empty", "fuzz"), "empty checkpoint");
+    CheckOk(buffer.WriteCheckpoint(dir("replay_checkpoint") + "/empty", "fuzz"),
+            "empty checkpoint");
     for (uint64_t i = 1; i <= 3; ++i) {
       CheckOk(buffer.Insert(replay::StoredEpisode::Compact(ValidEpisode(games[i % 2], i))).status(),
               "insert");
@@ -66,7 +68,8 @@ void Main(const std::string& out) {
     auto log = replay::WriteAheadLog::Open(prefix, absl::ZeroDuration());
     CheckOk(log.status(), "log");
     for (uint64_t i = 1; i <= 3; ++i) {
-      CheckOk((*log)->Append(i, 0.5 * i, *replay::StoredEpisode::Compact(ValidEpisode(games[i % 2], i))),
+      CheckOk((*log)->Append(i, 0.5 * i,
+                             *replay::StoredEpisode::Compact(ValidEpisode(games[i % 2], i))),
               "append");
     }
     CheckOk((*log)->Sync(), "sync");
