@@ -2,7 +2,7 @@
 # NAME_fuzzer.cc defines LLVMFuzzerTestOneInput.
 #
 # In a HANABI_FUZZ build (deploy/fuzz.sh: clang, sanitizers) each is linked with libFuzzer and
-# registered as the test NAME_fuzzer, label `fuzz`, fuzzing from its seed corpus: with
+# registered as the test NAME_fuzzer, labels `fuzz` and `slow`, fuzzing from its seed corpus: with
 # HANABI_FUZZ_SECONDS 0 (the default, what CI runs) its RUNS inputs from seed 1, about a minute
 # here and the same inputs on every machine, so that CI passes or fails on the code alone;
 # otherwise that many seconds from a random seed, to explore. In an ordinary build each is linked with replay_inputs_main.cc and registered
@@ -45,13 +45,14 @@ function(add_fuzz_target name)
     add_test(NAME ${target}
              COMMAND ${target} ${budget} -timeout=10 -rss_limit_mb=4096 -print_final_stats=1
                      -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/${name}- ${work} ${inputs})
-    set_tests_properties(${target} PROPERTIES LABELS fuzz TIMEOUT ${timeout})
+    # `slow` too: a minute or more each, never part of the default run.
+    set_tests_properties(${target} PROPERTIES LABELS "fuzz;slow" TIMEOUT ${timeout})
   else()
     add_project_executable(${target}
       SOURCES ${target}.cc replay_inputs_main.cc
       DEPS hanabi_fuzz_support ${ARG_DEPS})
     add_test(NAME ${name}_fuzz_inputs COMMAND ${target} ${inputs})
-    set_tests_properties(${name}_fuzz_inputs PROPERTIES LABELS unit TIMEOUT 120)
+    set_tests_properties(${name}_fuzz_inputs PROPERTIES LABELS unit TIMEOUT 60)
   endif()
   add_dependencies(fuzzers ${target})
 endfunction()
