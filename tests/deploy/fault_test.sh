@@ -29,12 +29,6 @@ small+=",replay.min_size_to_sample=200,learner.batch_size=16,learner.eval_interv
 small+=",learner.log_interval_s=1,learner.checkpoint_interval=100,learner.max_updates=$max_updates"
 small+=",actor.games_per_thread=16,actor.acknowledged_log=$run/acknowledged.log"
 
-updates() {
-  local port
-  port=$(cat "$run/http.port" 2>/dev/null) || return 0
-  (http_get "$port" /status 2>/dev/null || true) | jq -r '.updates // empty' 2>/dev/null || true
-}
-service_pid() { pgrep -f -- "$1" | head -1; }
 pattern_of() {
   case $1 in
     replay) echo "replay_server --config .*--port_file $run/replay.port" ;;

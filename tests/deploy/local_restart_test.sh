@@ -13,12 +13,6 @@ command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >
 # shellcheck source=tests/deploy/local_run.sh
 source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
 
-# The learner's update count from /status, or nothing.
-updates() {
-  local port
-  port=$(cat "$run/http.port" 2>/dev/null) || return 0
-  (http_get "$port" /status 2>/dev/null || true) | jq -r '.updates // empty' 2>/dev/null || true
-}
 # Waits until the learner's update count passes $1; prints it.
 wait_updates() {
   local n
@@ -30,8 +24,6 @@ wait_updates() {
   done
   fail "the learner did not pass $1 updates"
 }
-# The pid of the service whose command line holds $1.
-service_pid() { pgrep -f -- "$1" | head -1; }
 # Kills service $1 (found by $2) with SIGKILL and waits until local.sh has started a new one.
 kill_and_wait() {
   local name=$1 pattern=$2 old new

@@ -1,6 +1,7 @@
 # Shared by the tests that drive deploy/local.sh (source it; not a command): a scratch
 # directory $tmp with the run in $tmp/run, local.sh stopped with SIGTERM and the scratch
-# removed on exit, `fail` showing the logs' tails, and `http_get`.
+# removed on exit, `fail` showing the logs' tails, `http_get`, the learner's status and update
+# count, and `service_pid`.
 tmp=$(mktemp -d)
 run=$tmp/run
 local_pid=  # set it to local.sh's pid once started
@@ -30,3 +31,14 @@ http_get() {
   exec 3<&-
   printf '%s' "${response#*$'\r\n\r\n'}"
 }
+
+# The learner's /status JSON, or nothing while it is not serving.
+learner_status() {
+  local port
+  port=$(cat "$run/http.port" 2>/dev/null) || return 0
+  http_get "$port" /status 2>/dev/null || true
+}
+# The learner's update count, or nothing.
+updates() { learner_status | jq -r '.updates // empty' 2>/dev/null || true; }
+# The pid of the (first) process whose command line matches $1.
+service_pid() { pgrep -f -- "$1" | head -1; }

@@ -41,11 +41,6 @@ SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --config "$config" --r
   >"$tmp/local.out" 2>&1 &
 local_pid=$!
 
-status() {
-  local port
-  port=$(cat "$run/http.port" 2>/dev/null) || return 0
-  http_get "$port" /status 2>/dev/null || true
-}
 field() { jq -r ".$1 // 0" <<<"$2"; }
 # name pid per line, for every service process.
 processes() {
@@ -67,7 +62,7 @@ rss() {
 # Training starts, and the replay fills.
 for _ in $(seq 1 1200); do
   kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited"
-  s=$(status)
+  s=$(learner_status)
   [[ -n $s ]] && (( $(field replay_size "$s") >= capacity )) && (( $(field updates "$s") > 0 )) && break
   sleep 0.5
 done
@@ -88,7 +83,7 @@ start_s=$(date +%s)
 while (( $(date +%s) - start_s < minutes * 60 )); do
   [[ -f $tmp/rss_mid ]] || (( $(date +%s) - start_s < minutes * 30 )) || rss >"$tmp/rss_mid"
   kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited during the soak"
-  s=$(status)
+  s=$(learner_status)
   echo "$(( $(date +%s) - start_s )) $(field updates "$s") $(field replay_insert_wait_s "$s") $(field replay_insert_rate "$s")" >>"$tmp/samples"
   sleep 10
 done
