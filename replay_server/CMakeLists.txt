@@ -1,7 +1,7 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
   SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc rate_limiter.cc
-          replay_buffer.cc importance_weights.cc write_ahead_log.cc
+          replay_buffer.cc checksummed_file.cc importance_weights.cc write_ahead_log.cc
           replay_service.cc
   DEPS hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time spdlog::spdlog
@@ -18,10 +18,16 @@ add_project_test(priority_sum_tree_test
   LABELS unit)
 
 add_project_test(replay_buffer_test
-  SOURCES replay_buffer_test.cc episode_validator_test.cc stored_episode_test.cc
+  SOURCES replay_buffer_test.cc checksummed_file_test.cc episode_validator_test.cc
+          stored_episode_test.cc
           importance_weights_test.cc rate_limiter_test.cc
   DEPS hanabi_replay
   LABELS unit)
+
+add_project_test(checksummed_file_large_test
+  SOURCES checksummed_file_large_test.cc
+  DEPS hanabi_replay
+  LABELS slow)
 
 add_project_library(hanabi_replay_server
   SOURCES replay_server.cc

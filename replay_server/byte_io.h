@@ -1,6 +1,6 @@
 // Little helpers for the replay server's files (the checkpoint and the write-ahead log):
-// fixed-size values in native byte order, appended to and taken from byte strings, and a
-// write(2) loop, and their CRC-32. Both files are read back only by the machine kind that wrote
+// fixed-size values in native byte order, appended to and taken from byte strings, a write(2)
+// loop, and their CRC-32. Both files are read back only by the machine kind that wrote
 // them.
 #ifndef HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
 #define HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
@@ -34,27 +34,29 @@ bool TakeValue(absl::string_view* in, T* value) {
   return true;
 }
 
-// zlib's CRC-32 of `data` of any length (zlib takes 32-bit lengths, so it goes in pieces).
-inline uint32_t Crc32(absl::string_view data) {
+// zlib's CRC-32 of `data` of any length (zlib takes 32-bit lengths, so it goes in pieces),
+// continued from `crc`, the CRC-32 of the bytes before it: Crc32(b, Crc32(a)) == Crc32(a + b).
+inline uint32_t Crc32(absl::string_view data, uint32_t crc = 0) {
   constexpr size_t kPiece = size_t{1} << 30;
-  uLong crc = crc32(0L, Z_NULL, 0);
+  uLong value = crc;
   for (size_t at = 0; at < data.size(); at += kPiece) {
     const size_t n = std::min(kPiece, data.size() - at);
-    crc = crc32(crc, reinterpret_cast<const Bytef*>(data.data() + at), static_cast<uInt>(n));
+    value = crc32(value, reinterpret_cast<const Bytef*>(data.data() + at), static_cast<uInt>(n));
   }
-  return static_cast<uint32_t>(crc);
+  return static_cast<uint32_t>(value);
 }
 
-// Whether `stored` is the CRC-32 of `data`. A fuzzing build (tests/fuzz, which defines
-// FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION as libFuzzer's convention has it) accepts any, so
-// that mutated files reach the parsing behind the check; nothing else is changed there.
-inline bool ChecksumMatches(uint32_t stored, absl::string_view data) {
+// Whether a stored CRC-32 matches the one computed over the data read. A fuzzing build
+// (tests/fuzz, which defines FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION as libFuzzer's convention
+// has it) accepts any, so that mutated files reach the parsing behind the check; nothing else is
+// changed there.
+inline bool ChecksumMatches(uint32_t stored, uint32_t computed) {
 #ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
   (void)stored;
-  (void)data;
+  (void)computed;
   return true;
 #else
-  return stored == Crc32(data);
+  return stored == computed;
 #endif
 }
 

@@ -1,17 +1,12 @@
 #include "replay_server/replay_buffer.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <cstring>
-#include <fstream>
-#include <sstream>
 
 #include "absl/strings/str_cat.h"
 #include "replay_server/byte_io.h"
+#include "replay_server/checksummed_file.h"
 
 namespace hanabi::replay {
 namespace {
@@ -222,7 +217,8 @@ void ReplayBuffer::Close() {
 
 absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
                                            const std::string& fingerprint) const {
-  // Take the entries under the lock (shared pointers: cheap), serialize outside it.
+  // Take the entries under the lock (shared pointers: cheap), write them outside it, one
+  // episode at a time.
   std::vector<Slot> entries;
   uint64_t next_key;
   {
@@ -233,40 +229,25 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
       if (s.episode != nullptr) entries.push_back(s);
     }
   }
-  std::string data(kMagic, sizeof(kMagic));
-  PutValue<uint32_t>(&data, static_cast<uint32_t>(fingerprint.size()));
-  data += fingerprint;
-  PutValue<uint64_t>(&data, static_cast<uint64_t>(options_.capacity));
-  PutValue<uint64_t>(&data, next_key);
-  PutValue<uint64_t>(&data, entries.size());
-  std::string bytes;
-  for (const Slot& s : entries) {
-    bytes = s.episode->Serialize();
-    PutValue<uint64_t>(&data, s.key);
-    PutValue<double>(&data, s.priority);
-    PutValue<uint32_t>(&data, static_cast<uint32_t>(bytes.size()));
-    data += bytes;
+  auto file = ChecksummedFileWriter::Create(path);
+  if (!file.ok()) return file.status();
+  std::string header(kMagic, sizeof(kMagic));
+  PutValue<uint32_t>(&header, static_cast<uint32_t>(fingerprint.size()));
+  header += fingerprint;
+  PutValue<uint64_t>(&header, static_cast<uint64_t>(options_.capacity));
+  PutValue<uint64_t>(&header, next_key);
+  PutValue<uint64_t>(&header, entries.size());
+  if (absl::Status s = (*file)->Append(header); !s.ok()) return s;
+  for (const Slot& slot : entries) {
+    const std::string bytes = slot.episode->Serialize();
+    std::string head;
+    PutValue<uint64_t>(&head, slot.key);
+    PutValue<double>(&head, slot.priority);
+    PutValue<uint32_t>(&head, static_cast<uint32_t>(bytes.size()));
+    if (absl::Status s = (*file)->Append(head); !s.ok()) return s;
+    if (absl::Status s = (*file)->Append(bytes); !s.ok()) return s;
   }
-  PutValue<uint32_t>(&data, Crc32(data));
-
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0)
-    return absl::InternalError(absl::StrCat("cannot create ", tmp, ": ", strerror(errno)));
-  if (absl::Status s = WriteFully(fd, data, tmp); !s.ok()) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    return s;
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    return absl::InternalError(absl::StrCat("flushing ", tmp, ": ", strerror(errno)));
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    return absl::InternalError(absl::StrCat("renaming ", tmp, " to ", path, ": ", strerror(errno)));
-  }
-  return absl::OkStatus();
+  return (*file)->Commit();
 }
 
 bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
@@ -282,31 +263,36 @@ bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
 
 absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
                                              const std::string& fingerprint) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string data = buffer.str();
+  auto opened = ChecksummedFileReader::Open(path);
+  if (!opened.ok()) {
+    if (absl::IsNotFound(opened.status()))
+      return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
+    return opened.status();
+  }
+  ChecksummedFileReader& in = **opened;
+  // The file is read once, front to back, and its CRC is known only at the end: a fault found
+  // on the way is reported as the damage it is when the CRC fails too (a truncated file cut
+  // inside an entry is "truncated", not "entry 7 is cut short").
   auto corrupt = [&](absl::string_view what) {
-    return absl::DataLossError(absl::StrCat("replay checkpoint ", path, " is corrupt: ", what));
+    return absl::DataLossError(absl::StrCat(
+        "replay checkpoint ", path, " is corrupt: ",
+        in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
   };
-  if (data.size() < sizeof(kMagic) + 4 || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
-    return corrupt("not a replay checkpoint (bad magic)");
+  std::string magic;
+  if (!in.Take(sizeof(kMagic), &magic) || std::memcmp(magic.data(), kMagic, sizeof(kMagic)) != 0) {
+    return absl::DataLossError(
+        absl::StrCat("replay checkpoint ", path, " is corrupt: not a replay checkpoint (bad magic)"));
   }
-  uint32_t stored_crc;
-  std::memcpy(&stored_crc, data.data() + data.size() - 4, 4);
-  if (!ChecksumMatches(stored_crc, absl::string_view(data.data(), data.size() - 4))) {
-    return corrupt("checksum mismatch (truncated or damaged)");
-  }
-
-  absl::string_view in_view(data.data() + sizeof(kMagic), data.size() - sizeof(kMagic) - 4);
   uint32_t fp_len;
-  if (!TakeValue(&in_view, &fp_len) || in_view.size() < fp_len) return corrupt("short header");
-  const std::string stored_fp(in_view.substr(0, fp_len));
-  in_view.remove_prefix(fp_len);
+  std::string stored_fp;
+  if (!in.TakeValue(&fp_len) || !in.Take(fp_len, &stored_fp)) return corrupt("short header");
   uint64_t capacity, next_key, count;
-  if (!TakeValue(&in_view, &capacity) || !TakeValue(&in_view, &next_key) ||
-      !TakeValue(&in_view, &count)) {
+  if (!in.TakeValue(&capacity) || !in.TakeValue(&next_key) || !in.TakeValue(&count)) {
+    return corrupt("short header");
+  }
+  // A damaged header must not pass for another game's or capacity's checkpoint.
+  if ((stored_fp != fingerprint || capacity != static_cast<uint64_t>(options_.capacity)) &&
+      !in.Intact()) {
     return corrupt("short header");
   }
   if (stored_fp != fingerprint) {
@@ -330,23 +316,24 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   };
   std::vector<Entry> entries;
   entries.reserve(count);
+  std::string bytes;
   for (uint64_t i = 0; i < count; ++i) {
     Entry e;
     uint32_t len;
-    if (!TakeValue(&in_view, &e.key) || !TakeValue(&in_view, &e.priority) ||
-        !TakeValue(&in_view, &len) || in_view.size() < len) {
+    if (!in.TakeValue(&e.key) || !in.TakeValue(&e.priority) || !in.TakeValue(&len) ||
+        !in.Take(len, &bytes)) {
       return corrupt(absl::StrCat("entry ", i, " of ", count, " is cut short"));
     }
-    auto parsed = StoredEpisode::Parse(std::string(in_view.substr(0, len)));
+    auto parsed = StoredEpisode::Parse(bytes);
     if (!parsed.ok()) return corrupt(absl::StrCat("entry ", i, ": ", parsed.status().message()));
     e.episode = *std::move(parsed);
-    in_view.remove_prefix(len);
     if (e.key >= next_key || !std::isfinite(e.priority) || e.priority < 0) {
       return corrupt(absl::StrCat("entry ", i, " has an impossible key or priority"));
     }
     entries.push_back(std::move(e));
   }
-  if (!in_view.empty()) return corrupt("trailing bytes");
+  if (in.remaining() > 0) return corrupt("trailing bytes");
+  if (!in.Intact()) return corrupt("");
 
   absl::MutexLock lock(&mu_);
   if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");

@@ -297,12 +297,5 @@ TEST_F(CheckpointTest, ACountBeyondTheCapacityIsCorruptNotACrash) {
   EXPECT_EQ(restored.size(), 0);
 }
 
-TEST(Crc32Test, IsZlibsCrc32) {
-  EXPECT_EQ(Crc32("123456789"), 0xCBF43926u);
-  EXPECT_EQ(Crc32(""), 0u);
-  EXPECT_TRUE(ChecksumMatches(0xCBF43926u, "123456789"));
-  EXPECT_FALSE(ChecksumMatches(0xCBF43927u, "123456789"));
-}
-
 }  // namespace
 }  // namespace hanabi::replay

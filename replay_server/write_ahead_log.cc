@@ -74,7 +74,7 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
         } else if (data.size() - at - kHeaderBytes < length) {
           damage = "a record cut short";
         } else if (!ChecksumMatches(Get<uint32_t>(data.data() + at + 4),
-                                    absl::string_view(data.data() + at + kHeaderBytes, length))) {
+                                    Crc32(absl::string_view(data.data() + at + kHeaderBytes, length)))) {
           damage = "a record failing its checksum";
         }
       }
