@@ -11,7 +11,6 @@
 #include <utility>
 #include <vector>
 
-#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "actor/episode_sender.h"
@@ -53,18 +52,12 @@ absl::Status Refused(const std::string& what, const grpc::Status& status) {
       absl::StrCat(what, " refuses this actor: ", status.error_message()));
 }
 
-// A leased exploration slot.
-struct Slot {
-  int index = 0;
-  int of = 1;
-  absl::Duration lease;
-};
-
 // Leases a slot from the learner (renewing `want` when set), waiting while every slot is leased
-// or the learner is unreachable. CANCELLED when stopped; FAILED_PRECONDITION when refused.
-absl::StatusOr<Slot> LeaseSlot(hanabi_sad::LearnerService::Stub& learner,
-                               const std::string& actor_id, std::optional<int> want,
-                               const std::atomic<bool>& stop) {
+// or the learner is unreachable; a renewal does not wait (UNAVAILABLE: retry later). CANCELLED
+// when stopped; FAILED_PRECONDITION when refused.
+absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
+    hanabi_sad::LearnerService::Stub& learner, const std::string& actor_id,
+    std::optional<int> want, const std::atomic<bool>& stop) {
   hanabi_sad::RegisterActorRequest request;
   request.set_actor_id(actor_id);
   if (want) request.set_want_index(*want);
@@ -74,14 +67,12 @@ absl::StatusOr<Slot> LeaseSlot(hanabi_sad::LearnerService::Stub& learner,
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
     hanabi_sad::RegisterActorResponse response;
     const grpc::Status status = learner.RegisterActor(&context, request, &response);
-    if (status.ok()) {
-      return Slot{response.actor_index(), response.num_actors(), absl::Seconds(response.lease_s())};
-    }
+    if (status.ok()) return response;
     if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
         IsPermanentRefusal(status)) {
       return Refused("the learner", status);
     }
-    if (want) return absl::UnavailableError(status.error_message());  // a renewal retries later
+    if (want) return absl::UnavailableError(status.error_message());
     if (absl::Now() >= next_note) {
       spdlog::info("waiting for an actor slot from the learner ({})", status.error_message());
       next_note = absl::Now() + absl::Seconds(10);
@@ -97,16 +88,6 @@ std::string DefaultActorId() {
   // The start time keeps a restarted process's (actor_id, sequence) pairs new.
   return absl::StrCat(host, ":", getpid(), ":", absl::ToUnixSeconds(absl::Now()));
 }
-
-// What the acting threads count, read by the log line.
-struct Counters {
-  std::atomic<int64_t> steps{0};  // environment steps over all games
-  std::atomic<int64_t> episodes{0};
-  std::atomic<int64_t> score_sum{0};
-  std::atomic<int64_t> engine_ns{0};
-  std::atomic<int64_t> inference_ns{0};
-  std::atomic<int64_t> sending_ns{0};
-};
 
 int64_t Nanos(absl::Time since) { return absl::ToInt64Nanoseconds(absl::Now() - since); }
 
@@ -153,334 +134,382 @@ absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options
   return config;
 }
 
-absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& config,
-                      const std::atomic<bool>& stop) {
+Actor::Actor(const ActorOptions& options, const hanabi_sad::RunConfig& config, R2d2Net net,
+             torch::Device device)
+    : options_(options),
+      config_(config),
+      actor_id_(options.actor_id.empty() ? DefaultActorId() : options.actor_id),
+      net_(std::move(net)),
+      device_(device) {}
+
+absl::StatusOr<std::unique_ptr<Actor>> Actor::Create(const ActorOptions& options,
+                                                     const hanabi_sad::RunConfig& config,
+                                                     const std::atomic<bool>& stop) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  const hanabi_sad::ActorConfig& ac = config.actor();
-  const int max_message = config.replay().max_message_bytes();
-
-  // The replay server must serve the learner's game.
-  auto replay_channel =
-      OpenChannel(options.replay_address, options.security, Role::kActor, max_message);
-  if (!replay_channel.ok()) return replay_channel.status();
-  auto replay = hanabi_sad::ReplayService::NewStub(*replay_channel);
-  hanabi_sad::GetConfigResponse replay_config;
-  const std::string replay_name = absl::StrCat("the replay server at ", options.replay_address);
-  const grpc::Status replay_status = WaitFor(replay_name, stop, [&](grpc::ClientContext& c) {
-    return replay->GetConfig(&c, {}, &replay_config);
-  });
-  if (IsPermanentRefusal(replay_status)) return Refused(replay_name, replay_status);
-  if (!replay_status.ok()) return absl::OkStatus();  // stopped while waiting
-  if (!SameGame(replay_config.config().game(), config.game())) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("the replay server at ", options.replay_address, " serves another game (",
-                     GameIdentity(replay_config.config().game()), ") than the learner at ",
-                     options.learner_address, " (", GameIdentity(config.game()), ")"));
-  }
-
   auto net_options = NetOptionsFor(config);
   if (!net_options.ok()) return net_options.status();
-  auto device = DeviceFor(ac.device(), "actor.device");
+  auto device = DeviceFor(config.actor().device(), "actor.device");
   if (!device.ok()) return device.status();
   auto net = CreateR2d2Net(*net_options);
   if (!net.ok()) return net.status();
-  const int threads = ac.threads() > 0 ? ac.threads() : 1;
-  const int games = ac.games_per_thread();
+  std::unique_ptr<Actor> actor(new Actor(options, config, *std::move(net), *device));
+  if (auto s = actor->Connect(stop); !s.ok()) return s;
+  if (auto s = actor->LeaseSlot(stop); !s.ok()) return s;
+  if (auto s = actor->TakeFirstWeights(stop); !s.ok()) return s;
+  if (auto s = actor->CreateGames(); !s.ok()) return s;
+  return actor;
+}
 
-  const std::string actor_id = options.actor_id.empty() ? DefaultActorId() : options.actor_id;
+absl::Status Actor::Connect(const std::atomic<bool>& stop) {
+  const int max_message = config_.replay().max_message_bytes();
+  // The replay server must serve the learner's game.
+  auto replay_channel =
+      OpenChannel(options_.replay_address, options_.security, Role::kActor, max_message);
+  if (!replay_channel.ok()) return replay_channel.status();
+  replay_ = hanabi_sad::ReplayService::NewStub(*replay_channel);
+  hanabi_sad::GetConfigResponse replay_config;
+  const std::string replay_name = absl::StrCat("the replay server at ", options_.replay_address);
+  const grpc::Status replay_status = WaitFor(replay_name, stop, [&](grpc::ClientContext& c) {
+    return replay_->GetConfig(&c, {}, &replay_config);
+  });
+  if (IsPermanentRefusal(replay_status)) return Refused(replay_name, replay_status);
+  if (!replay_status.ok()) return absl::CancelledError("stopped while waiting for the replay");
+  if (!SameGame(replay_config.config().game(), config_.game())) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the replay server at ", options_.replay_address, " serves another game (",
+                     GameIdentity(replay_config.config().game()), ") than the learner at ",
+                     options_.learner_address, " (", GameIdentity(config_.game()), ")"));
+  }
   auto learner_channel =
-      OpenChannel(options.learner_address, options.security, Role::kActor, max_message);
+      OpenChannel(options_.learner_address, options_.security, Role::kActor, max_message);
   if (!learner_channel.ok()) return learner_channel.status();
-  auto learner = hanabi_sad::LearnerService::NewStub(*learner_channel);
-  auto sender_credentials = options.security.ChannelCredentials(Role::kActor);
+  learner_ = hanabi_sad::LearnerService::NewStub(*learner_channel);
+  auto sender_credentials = options_.security.ChannelCredentials(Role::kActor);
   if (!sender_credentials.ok()) return sender_credentials.status();
-  int acknowledged_log = -1;
-  if (!ac.acknowledged_log().empty()) {
-    acknowledged_log = ::open(ac.acknowledged_log().c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    if (acknowledged_log < 0) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "actor.acknowledged_log: cannot open ", ac.acknowledged_log(), ": ", strerror(errno)));
+  sender_credentials_ = *sender_credentials;
+  const std::string& log = config_.actor().acknowledged_log();
+  if (!log.empty()) {
+    acknowledged_log_ = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (acknowledged_log_ < 0) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("actor.acknowledged_log: cannot open ", log, ": ", strerror(errno)));
     }
   }
-  absl::Cleanup close_acknowledged_log = [acknowledged_log] {
-    if (acknowledged_log >= 0) ::close(acknowledged_log);
-  };
+  return absl::OkStatus();
+}
 
-  // The exploration slot: leased from the learner, or given by hand.
-  Slot slot{options.actor_index, options.num_actors, absl::InfiniteDuration()};
-  if (options.actor_index < 0) {
-    auto leased = LeaseSlot(*learner, actor_id, std::nullopt, stop);
-    if (absl::IsCancelled(leased.status())) return absl::OkStatus();
-    if (!leased.ok()) return leased.status();
-    slot = *leased;
-    spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot.index,
-                 slot.of, absl::FormatDuration(slot.lease / 4));
-  }
+absl::Status Actor::LeaseSlot(const std::atomic<bool>& stop) {
+  slot_ = {options_.actor_index, options_.num_actors, absl::InfiniteDuration()};
+  if (options_.actor_index >= 0) return absl::OkStatus();  // given by hand
+  auto leased = LeaseSlotFrom(*learner_, actor_id_, std::nullopt, stop);
+  if (!leased.ok()) return leased.status();
+  slot_ = {leased->actor_index(), leased->num_actors(), absl::Seconds(leased->lease_s())};
+  spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot_.index,
+               slot_.of, absl::FormatDuration(slot_.lease / 4));
+  return absl::OkStatus();
+}
 
-  // The first weights before acting: the learner publishes when it starts.
-  int64_t first_version = -1, first_updates = 0;
-  uint64_t first_incarnation = 0;
-  hanabi_sad::GetWeightsRequest weights_request;
-  weights_request.set_actor_id(actor_id);
-  weights_request.set_have_version(-1);
-  while (!stop && first_version < 0) {
-    auto pulled = PullWeights(*learner, weights_request);
+absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
+  // The learner publishes when it starts.
+  weights_request_.set_actor_id(actor_id_);
+  weights_request_.set_have_version(-1);
+  while (!stop) {
+    auto pulled = PullWeights(*learner_, weights_request_);
     if (!pulled.ok()) {
       if (absl::IsUnauthenticated(pulled.status())) {
         return absl::FailedPreconditionError(
-            absl::StrCat("the learner at ", options.learner_address,
+            absl::StrCat("the learner at ", options_.learner_address,
                          " refuses this actor: ", pulled.status().message()));
       }
-      if (pulled.status().code() != absl::StatusCode::kUnavailable) return pulled.status();
+      if (!absl::IsUnavailable(pulled.status())) return pulled.status();
       spdlog::info("waiting for weights from the learner ({})",
                    std::string(pulled.status().message()));
       absl::SleepFor(absl::Seconds(1));
-      continue;
-    }
-    if (!pulled->has_value()) {  // nothing published yet
+    } else if (!pulled->has_value()) {  // nothing published yet
       absl::SleepFor(absl::Milliseconds(200));
-      continue;
+    } else {
+      if (auto s = ImportWeights((*pulled)->tensors, net_); !s.ok()) return s;
+      first_version_ = (*pulled)->version;
+      first_updates_ = (*pulled)->updates;
+      first_incarnation_ = (*pulled)->incarnation;
+      return absl::OkStatus();
     }
-    if (auto s = ImportWeights((*pulled)->tensors, *net); !s.ok()) return s;
-    first_version = (*pulled)->version;
-    first_updates = (*pulled)->updates;
-    first_incarnation = (*pulled)->incarnation;
   }
-  if (stop) return absl::OkStatus();
-  InferenceBatcher batcher(*net, *device, threads, first_version);
+  return absl::CancelledError("stopped while waiting for weights");
+}
 
-  // Exploration slots: this process's games are a contiguous block of the run's list.
-  const int slots_here = threads * games;
-  const int all_slots = slot.of * slots_here;
-  // Deals and exploration draws follow from the seed and the slot, so a run is repeatable.
+absl::Status Actor::CreateGames() {
+  const hanabi_sad::ActorConfig& ac = config_.actor();
+  const int threads = ac.threads() > 0 ? ac.threads() : 1;
+  const int games = ac.games_per_thread();
+  // This process's games are a contiguous block of the run's list of exploration slots; deals
+  // and exploration draws follow from the seed and the slot, so a run is repeatable.
+  const int all_slots = slot_.of * threads * games;
   const uint32_t seed = static_cast<uint32_t>(ac.seed());
-  const int first_slot = slot.index * slots_here;
-  const bool seat_sequences = config.learner().method() == hanabi_sad::LearnerConfig::IQL;
-
-  Counters counters;
-  std::atomic<bool> acting_stop{false};
-  std::vector<std::shared_ptr<GameGroup>> groups;
+  first_game_slot_ = slot_.index * threads * games;
   for (int t = 0; t < threads; ++t) {
     GameGroupOptions group_options;
     group_options.record = true;
-    group_options.seat_sequences = seat_sequences;
-    group_options.n_step = config.learner().n_step();
-    group_options.gamma = config.learner().gamma();
+    group_options.seat_sequences = config_.learner().method() == hanabi_sad::LearnerConfig::IQL;
+    group_options.n_step = config_.learner().n_step();
+    group_options.gamma = config_.learner().gamma();
     group_options.epsilon_anneal_updates = ac.epsilon_anneal_updates();
-    group_options.learner_updates = first_updates;
-    group_options.actor_id = absl::StrCat(actor_id, "/t", t);
-    group_options.exploration_seed =
-        static_cast<uint64_t>(seed) * 1000003u + static_cast<uint64_t>(first_slot + t * games);
+    group_options.learner_updates = first_updates_;
+    group_options.actor_id = absl::StrCat(actor_id_, "/t", t);
+    group_options.exploration_seed = static_cast<uint64_t>(seed) * 1000003u +
+                                     static_cast<uint64_t>(first_game_slot_ + t * games);
     std::vector<std::unique_ptr<Environment>> envs;
     for (int g = 0; g < games; ++g) {
-      const int slot = first_slot + t * games + g;
+      const int slot = first_game_slot_ + t * games + g;
       group_options.epsilons.push_back(
           ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
-      auto env = CreateEnvironment(config.game(), seed * 7919u + static_cast<uint32_t>(slot));
+      auto env = CreateEnvironment(config_.game(), seed * 7919u + static_cast<uint32_t>(slot));
       if (!env.ok()) return env.status();
       envs.push_back(*std::move(env));
     }
-    groups.push_back(std::make_shared<GameGroup>(std::move(envs), std::move(group_options)));
+    groups_.push_back(std::make_unique<GameGroup>(std::move(envs), std::move(group_options)));
   }
-  // Weights: a background thread asks for newer ones and hands them to the batcher, and
-  // renews the slot's lease.
-  absl::Notification stop_weights;
-  std::atomic<int64_t> learner_version{batcher.weights_version()};
-  std::atomic<int64_t> fetched_version{batcher.weights_version()};
-  // The learner's update count behind the newest weights (for the epsilon anneal).
-  std::atomic<int64_t> learner_updates{first_updates};
-  // Set when the lease could not be renewed because another actor holds the slot now.
-  absl::Mutex lease_mu;
-  absl::Status lease_lost;  // guarded by lease_mu
-  std::atomic<bool> lost{false};
-  std::thread weights_thread([&] {
-    const absl::Duration poll = absl::Seconds(ac.weights_poll_s());
-    absl::Time next_warning = absl::InfinitePast();
-    absl::Time last_poll = absl::Now();
-    absl::Time next_renewal = absl::Now() + slot.lease / 4;
-    int64_t last_poll_steps = counters.steps;
-    uint64_t incarnation = first_incarnation;
-    while (!stop_weights.WaitForNotificationWithTimeout(poll)) {
-      if (absl::Now() >= next_renewal) {
-        auto renewed = LeaseSlot(*learner, actor_id, slot.index, stop);
-        if (renewed.ok() || absl::IsUnavailable(renewed.status())) {
-          // Unreachable: try again at the next poll; the learner keeps the slot for lease_s.
-          next_renewal = renewed.ok() ? absl::Now() + slot.lease / 4 : absl::Now();
-        } else if (!absl::IsCancelled(renewed.status())) {
-          absl::MutexLock lock(&lease_mu);
-          lease_lost = renewed.status();
-          lost = true;
-          return;
-        }
-      }
-      // The steps since the previous poll go with the request (the learner's status).
-      const absl::Time now = absl::Now();
-      const int64_t steps = counters.steps;
-      weights_request.set_have_version(fetched_version);
-      weights_request.set_have_incarnation(incarnation);
-      weights_request.set_steps_per_s(static_cast<double>(steps - last_poll_steps) /
-                                      std::max(1e-3, absl::ToDoubleSeconds(now - last_poll)));
-      last_poll = now;
-      last_poll_steps = steps;
-      auto pulled = PullWeights(*learner, weights_request);
-      if (!pulled.ok()) {
-        if (absl::Now() >= next_warning) {  // acting goes on with the weights it has
-          spdlog::warn("no new weights from the learner at {}: {}", options.learner_address,
-                       std::string(pulled.status().message()));
-          next_warning = absl::Now() + absl::Seconds(30);
-        }
-        continue;
-      }
-      next_warning = absl::InfinitePast();
-      if (pulled->has_value()) {
-        const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
-        const uint64_t from = (*pulled)->incarnation;
-        if (auto s = batcher.SetWeights(**std::move(pulled)); !s.ok()) {
-          spdlog::error("{}", std::string(s.message()));
-          continue;
-        }
-        if (from != incarnation) {
-          spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
-        }
-        fetched_version = version;
-        learner_updates = updates;
-        incarnation = from;
-      }
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-      hanabi_sad::GetStatusResponse status;
-      if (learner->GetStatus(&context, {}, &status).ok()) {
-        learner_version = status.status().weights_version();
-      }
-    }
-  });
+  return absl::OkStatus();
+}
+
+Actor::~Actor() {
+  Shutdown();
+  if (acknowledged_log_ >= 0) ::close(acknowledged_log_);
+}
+
+void Actor::Fail(absl::Status status) {
+  absl::MutexLock lock(&mu_);
+  if (error_.ok()) error_ = std::move(status);
+  failed_ = true;
+}
+
+void Actor::Start() {
+  InferenceBatcherOptions batcher_options;
+  batcher_options.clients = static_cast<int>(groups_.size());
+  batcher_options.weights_version = first_version_;
+  batcher_options.before_pass = options_.before_pass;
+  batcher_ = std::make_unique<InferenceBatcher>(net_, device_, batcher_options);
+  learner_version_ = fetched_version_ = first_version_;
+  learner_updates_ = first_updates_;
 
   EpisodeSenderOptions sender_options;
-  sender_options.replay_address = options.replay_address;
-  sender_options.credentials = *sender_credentials;
-  sender_options.queue_episodes = ac.send_queue_episodes();
-  sender_options.max_message_bytes = max_message;
-  sender_options.acknowledged_log_fd = acknowledged_log;
-  EpisodeSender sender(sender_options);
+  sender_options.replay_address = options_.replay_address;
+  sender_options.credentials = sender_credentials_;
+  sender_options.queue_episodes = config_.actor().send_queue_episodes();
+  sender_options.max_message_bytes = config_.replay().max_message_bytes();
+  sender_options.acknowledged_log_fd = acknowledged_log_;
+  sender_ = std::make_unique<EpisodeSender>(sender_options);
 
-  std::vector<std::thread> workers;
-  for (const auto& group : groups) {
-    workers.emplace_back([&, group] {
-      const int rows = group->rows();
-      torch::Tensor obs = torch::empty({rows, group->observation_size()});
-      torch::Tensor legal = torch::empty({rows, group->num_actions()});
-      R2d2Hidden hidden = batcher.InitialHidden(rows);
-      std::vector<FinishedGame> finished;
-      while (!acting_stop) {
-        absl::Time t0 = absl::Now();
-        group->WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
-                           absl::MakeSpan(legal.data_ptr<float>(), legal.numel()));
-        counters.engine_ns += Nanos(t0);
-        t0 = absl::Now();
-        auto reply = batcher.Infer({obs, legal, hidden});
-        counters.inference_ns += Nanos(t0);
-        if (!reply.ok()) {
-          if (reply.status().code() != absl::StatusCode::kCancelled) {
-            spdlog::error("{}", std::string(reply.status().message()));
-          }
-          return;
-        }
-        hidden = reply->hidden;
-        t0 = absl::Now();
-        finished.clear();
-        group->SetLearnerUpdates(learner_updates);
-        group->Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()),
-                   reply->weights_version, &finished);
-        counters.steps += group->num_games();
-        counters.engine_ns += Nanos(t0);
-        t0 = absl::Now();
-        for (FinishedGame& f : finished) {
-          const int players = group->num_players();
-          hidden.h.narrow(1, f.game * players, players).zero_();
-          hidden.c.narrow(1, f.game * players, players).zero_();
-          counters.episodes += 1;
-          counters.score_sum += f.score;
-          for (hanabi_sad::Episode& e : f.episodes) {
-            if (!sender.Send(std::move(e))) return;
-          }
-        }
-        counters.sending_ns += Nanos(t0);
-      }
-    });
+  started_ = true;
+  weights_thread_ = std::thread([this] { FollowWeights(); });
+  for (const auto& group : groups_) {
+    workers_.emplace_back([this, g = group.get()] { Act(*g); });
   }
+}
+
+absl::Status Actor::Run(const std::atomic<bool>& stop) {
+  Start();
+  const int games = config_.actor().games_per_thread();
+  const int here = static_cast<int>(groups_.size()) * games;
   spdlog::info(
       "actor {}: {} threads x {} games of {} (exploration slots {}..{} of {}), "
       "learner {}, replay {}",
-      actor_id, threads, games, config.game().ShortDebugString(), first_slot,
-      first_slot + slots_here - 1, all_slots, options.learner_address, options.replay_address);
-
-  // The periodic log line, until stopped.
-  const absl::Duration log_every = absl::Seconds(ac.log_interval_s());
-  absl::Time last = absl::Now();
-  int64_t last_steps = 0, last_episodes = 0, last_score = 0, last_engine = 0, last_inference = 0,
-          last_sending = 0;
-  InferenceBatcher::Stats last_batch;
-  while (!stop && !lost) {
+      actor_id_, groups_.size(), games, config_.game().ShortDebugString(), first_game_slot_,
+      first_game_slot_ + here - 1, slot_.of * here, options_.learner_address,
+      options_.replay_address);
+  const absl::Duration log_every = absl::Seconds(config_.actor().log_interval_s());
+  Snapshot last = TakeSnapshot();
+  while (!stop && !failed_) {
     absl::SleepFor(absl::Milliseconds(200));
-    if (absl::Now() - last < log_every) continue;
-    const double dt = absl::ToDoubleSeconds(absl::Now() - last);
-    const int64_t steps = counters.steps, episodes = counters.episodes, score = counters.score_sum,
-                  engine = counters.engine_ns, inference = counters.inference_ns,
-                  sending = counters.sending_ns;
-    const InferenceBatcher::Stats batch = batcher.stats();
-    const double busy = static_cast<double>((engine - last_engine) + (inference - last_inference) +
-                                            (sending - last_sending));
-    const int64_t passes = batch.passes - last_batch.passes;
-    const EpisodeSender::Stats sent = sender.stats();
-    // The replay's ratio and its rate limiter's waits (an insert held back pauses acting).
-    std::string replay_line;
-    {
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
-      hanabi_sad::GetStatsResponse stats;
-      if (replay->GetStats(&context, {}, &stats).ok()) {
-        replay_line = fmt::format(
-            ", replay {:.2f} samples/insert, limiter waits: inserts {:.1f} s samples {:.1f} s",
-            stats.stats().samples_per_insert(), stats.stats().insert_wait_s(),
-            stats.stats().sample_wait_s());
+    if (absl::Now() - last.at < log_every) continue;
+    const Snapshot now = TakeSnapshot();
+    LogProgress(last, now);
+    last = now;
+  }
+  Shutdown();
+  absl::MutexLock lock(&mu_);
+  return error_;
+}
+
+void Actor::Shutdown() {
+  if (!started_ || shut_down_) return;
+  shut_down_ = true;
+  // Stop acting, send what is queued (bounded), join everything.
+  acting_stop_ = true;
+  batcher_->Close();
+  const int64_t unsent = sender_->Stop(options_.flush_deadline);
+  for (std::thread& w : workers_) w.join();
+  stop_weights_.Notify();
+  weights_thread_.join();
+  spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sender_->stats().acknowledged,
+               unsent);
+}
+
+void Actor::Act(GameGroup& group) {
+  absl::Status status;
+  try {
+    status = ActUntilStopped(group);
+  } catch (const std::exception& e) {
+    status = TorchError("acting", e);
+  }
+  if (!status.ok()) Fail(std::move(status));
+}
+
+absl::Status Actor::ActUntilStopped(GameGroup& group) {
+  const int rows = group.rows();
+  const int players = group.num_players();
+  torch::Tensor obs = torch::empty({rows, group.observation_size()});
+  torch::Tensor legal = torch::empty({rows, group.num_actions()});
+  R2d2Hidden hidden = batcher_->InitialHidden(rows);
+  std::vector<FinishedGame> finished;
+  while (!acting_stop_) {
+    absl::Time t0 = absl::Now();
+    group.WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
+                      absl::MakeSpan(legal.data_ptr<float>(), legal.numel()));
+    counters_.engine_ns += Nanos(t0);
+    t0 = absl::Now();
+    auto reply = batcher_->Infer({obs, legal, hidden});
+    counters_.inference_ns += Nanos(t0);
+    if (absl::IsCancelled(reply.status())) return absl::OkStatus();  // shutting down
+    if (!reply.ok()) return reply.status();
+    hidden = reply->hidden;
+    t0 = absl::Now();
+    finished.clear();
+    group.SetLearnerUpdates(learner_updates_);
+    group.Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()),
+              reply->weights_version, &finished);
+    counters_.steps += group.num_games();
+    counters_.engine_ns += Nanos(t0);
+    t0 = absl::Now();
+    for (FinishedGame& f : finished) {
+      hidden.h.narrow(1, f.game * players, players).zero_();
+      hidden.c.narrow(1, f.game * players, players).zero_();
+      counters_.episodes += 1;
+      counters_.score_sum += f.score;
+      for (hanabi_sad::Episode& e : f.episodes) {
+        if (!sender_->Send(std::move(e))) return absl::OkStatus();  // the sender stopped
       }
     }
-    spdlog::info(
-        "actor: {:.0f} steps/s, {:.1f} episodes/s, mean score {:.2f}, forward batch {:.0f}, "
-        "weights v{} ({} updates behind), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
-        "queued {} acknowledged {}{}{}",
-        (steps - last_steps) / dt, (episodes - last_episodes) / dt,
-        episodes > last_episodes
-            ? static_cast<double>(score - last_score) / (episodes - last_episodes)
-            : 0.0,
-        passes > 0 ? static_cast<double>(batch.rows - last_batch.rows) / passes : 0.0,
-        batcher.weights_version(),
-        std::max<int64_t>(0, learner_version - batcher.weights_version()),
-        busy > 0 ? 100 * (engine - last_engine) / busy : 0.0,
-        busy > 0 ? 100 * (inference - last_inference) / busy : 0.0,
-        busy > 0 ? 100 * (sending - last_sending) / busy : 0.0, sent.queued, sent.acknowledged,
-        replay_line, sent.connected ? "" : " (replay server unreachable)");
-    last = absl::Now();
-    last_steps = steps;
-    last_episodes = episodes;
-    last_score = score;
-    last_engine = engine;
-    last_inference = inference;
-    last_sending = sending;
-    last_batch = batch;
+    counters_.sending_ns += Nanos(t0);
   }
+  return absl::OkStatus();
+}
 
-  // Shutdown: stop acting, send what is queued (bounded), join everything.
-  acting_stop = true;
-  batcher.Close();
-  const int64_t unsent = sender.Stop(options.flush_deadline);
-  for (std::thread& w : workers) w.join();
-  stop_weights.Notify();
-  weights_thread.join();
-  const EpisodeSender::Stats sent = sender.stats();
-  spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sent.acknowledged, unsent);
-  absl::MutexLock lock(&lease_mu);
-  return lease_lost;
+void Actor::FollowWeights() {
+  const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
+  absl::Time next_warning = absl::InfinitePast();
+  absl::Time next_renewal = absl::Now() + slot_.lease / 4;
+  uint64_t incarnation = first_incarnation_;
+  last_poll_ = absl::Now();
+  while (!stop_weights_.WaitForNotificationWithTimeout(poll)) {
+    if (absl::Now() >= next_renewal) {
+      if (absl::Status s = RenewLease(&next_renewal); !s.ok()) {
+        Fail(std::move(s));
+        return;
+      }
+    }
+    PullNewerWeights(&incarnation, &next_warning);
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    hanabi_sad::GetStatusResponse status;
+    if (learner_->GetStatus(&context, {}, &status).ok()) {
+      learner_version_ = status.status().weights_version();
+    }
+  }
+}
+
+absl::Status Actor::RenewLease(absl::Time* next_renewal) {
+  const std::atomic<bool> never{false};  // a renewal makes one call, it does not wait
+  auto renewed = LeaseSlotFrom(*learner_, actor_id_, slot_.index, never);
+  if (renewed.ok()) {
+    *next_renewal = absl::Now() + slot_.lease / 4;
+    return absl::OkStatus();
+  }
+  // Unreachable: try again at the next poll; the learner keeps the slot for lease_s.
+  if (absl::IsUnavailable(renewed.status())) return absl::OkStatus();
+  return renewed.status();  // another actor holds the slot now
+}
+
+void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
+  // The steps since the previous poll go with the request (the learner's status).
+  const absl::Time now = absl::Now();
+  const int64_t steps = counters_.steps;
+  weights_request_.set_have_version(fetched_version_);
+  weights_request_.set_have_incarnation(*incarnation);
+  weights_request_.set_steps_per_s(static_cast<double>(steps - last_poll_steps_) /
+                                   std::max(1e-3, absl::ToDoubleSeconds(now - last_poll_)));
+  last_poll_ = now;
+  last_poll_steps_ = steps;
+  auto pulled = PullWeights(*learner_, weights_request_);
+  if (!pulled.ok()) {
+    if (absl::Now() >= *next_warning) {  // acting goes on with the weights it has
+      spdlog::warn("no new weights from the learner at {}: {}", options_.learner_address,
+                   std::string(pulled.status().message()));
+      *next_warning = absl::Now() + absl::Seconds(30);
+    }
+    return;
+  }
+  *next_warning = absl::InfinitePast();
+  if (!pulled->has_value()) return;  // nothing newer
+  const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
+  const uint64_t from = (*pulled)->incarnation;
+  if (auto s = batcher_->SetWeights(**std::move(pulled)); !s.ok()) {
+    spdlog::error("{}", std::string(s.message()));
+    return;
+  }
+  if (from != *incarnation) {
+    spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
+  }
+  fetched_version_ = version;
+  learner_updates_ = updates;
+  *incarnation = from;
+}
+
+Actor::Snapshot Actor::TakeSnapshot() const {
+  return {absl::Now(),           counters_.steps,        counters_.episodes,
+          counters_.score_sum,   counters_.engine_ns,    counters_.inference_ns,
+          counters_.sending_ns,  batcher_->stats()};
+}
+
+void Actor::LogProgress(const Snapshot& last, const Snapshot& now) const {
+  const double dt = absl::ToDoubleSeconds(now.at - last.at);
+  const double engine = static_cast<double>(now.engine_ns - last.engine_ns);
+  const double inference = static_cast<double>(now.inference_ns - last.inference_ns);
+  const double sending = static_cast<double>(now.sending_ns - last.sending_ns);
+  const double busy = engine + inference + sending;
+  const int64_t passes = now.batch.passes - last.batch.passes;
+  const int64_t episodes = now.episodes - last.episodes;
+  const EpisodeSender::Stats sent = sender_->stats();
+  // The replay's ratio and its rate limiter's waits (an insert held back pauses acting).
+  std::string replay_line;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  hanabi_sad::GetStatsResponse stats;
+  if (replay_->GetStats(&context, {}, &stats).ok()) {
+    replay_line = fmt::format(
+        ", replay {:.2f} samples/insert, limiter waits: inserts {:.1f} s samples {:.1f} s",
+        stats.stats().samples_per_insert(), stats.stats().insert_wait_s(),
+        stats.stats().sample_wait_s());
+  }
+  const int64_t version = batcher_->weights_version();
+  spdlog::info(
+      "actor: {:.0f} steps/s, {:.1f} episodes/s, mean score {:.2f}, forward batch {:.0f}, "
+      "weights v{} ({} updates behind), time: engine {:.0f}% inference {:.0f}% sending {:.0f}%, "
+      "queued {} acknowledged {}{}{}",
+      (now.steps - last.steps) / dt, episodes / dt,
+      episodes > 0 ? static_cast<double>(now.score_sum - last.score_sum) / episodes : 0.0,
+      passes > 0 ? static_cast<double>(now.batch.rows - last.batch.rows) / passes : 0.0, version,
+      std::max<int64_t>(0, learner_version_ - version), busy > 0 ? 100 * engine / busy : 0.0,
+      busy > 0 ? 100 * inference / busy : 0.0, busy > 0 ? 100 * sending / busy : 0.0, sent.queued,
+      sent.acknowledged, replay_line, sent.connected ? "" : " (replay server unreachable)");
+}
+
+absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& config,
+                      const std::atomic<bool>& stop) {
+  auto actor = Actor::Create(options, config, stop);
+  if (absl::IsCancelled(actor.status())) return absl::OkStatus();  // stopped while waiting
+  if (!actor.ok()) return actor.status();
+  return (*actor)->Run(stop);
 }
 
 }  // namespace hanabi::actor

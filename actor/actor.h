@@ -7,12 +7,23 @@
 #define HANABI_SAD_ACTOR_ACTOR_H_
 
 #include <atomic>
+#include <functional>
+#include <memory>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/time.h"
+#include "actor/episode_sender.h"
+#include "actor/inference_batcher.h"
+#include "common/game_group.h"
 #include "common/grpc_security.h"
+#include "proto/learner_service.grpc.pb.h"
+#include "proto/replay_service.grpc.pb.h"
 #include "proto/run_config.pb.h"
 
 namespace hanabi::actor {
@@ -35,6 +46,9 @@ struct ActorOptions {
   std::string actor_id;  // empty: host:pid
   // How long shutdown may spend sending queued episodes.
   absl::Duration flush_deadline = absl::Seconds(10);
+  // Called on the batcher thread before every forward pass; empty in production. Tests throw
+  // from it to inject a failing pass (InferenceBatcherOptions::before_pass).
+  std::function<void()> before_pass;
 
   // INVALID_ARGUMENT naming the bad option.
   absl::Status Validate() const;
@@ -46,10 +60,113 @@ struct ActorOptions {
 absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
                                                      const std::atomic<bool>& stop);
 
-// Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
-// returns OK. FAILED_PRECONDITION when the replay server serves another game than the learner,
-// the learner's weights do not fit, a service refuses the actor's token, or its leased slot was
-// given to another actor (its lease expired); INVALID_ARGUMENT for bad options.
+// One actor process's work. Create connects and waits for what acting needs; Run acts until
+// stopped or failed. The Actor owns every thread it starts and joins them on every path out of
+// Run, and in its destructor.
+class Actor {
+ public:
+  // Checks that the replay server serves the learner's game, leases an exploration slot
+  // (unless options.actor_index names one) and waits for the learner's first weights, waiting
+  // while either service is unreachable. CANCELLED when `stop` is set meanwhile;
+  // FAILED_PRECONDITION when the replay server serves another game, the weights do not fit, a
+  // service refuses the actor's token or the learner refuses a slot; INVALID_ARGUMENT for bad
+  // options.
+  static absl::StatusOr<std::unique_ptr<Actor>> Create(const ActorOptions& options,
+                                                      const hanabi_sad::RunConfig& config,
+                                                      const std::atomic<bool>& stop);
+  ~Actor();  // stops and joins whatever runs
+  Actor(const Actor&) = delete;
+  Actor& operator=(const Actor&) = delete;
+
+  // Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
+  // returns OK; or until a thread fails: INTERNAL with the error (a forward pass or another
+  // LibTorch call that threw), FAILED_PRECONDITION when the slot's lease was given to another
+  // actor. Every thread is joined before it returns. Call once.
+  absl::Status Run(const std::atomic<bool>& stop);
+
+ private:
+  // A leased (or given) exploration slot.
+  struct Slot {
+    int index = 0;
+    int of = 1;
+    absl::Duration lease = absl::InfiniteDuration();
+  };
+  // What the acting threads count, read by the log line.
+  struct Counters {
+    std::atomic<int64_t> steps{0};  // environment steps over all games
+    std::atomic<int64_t> episodes{0};
+    std::atomic<int64_t> score_sum{0};
+    std::atomic<int64_t> engine_ns{0};
+    std::atomic<int64_t> inference_ns{0};
+    std::atomic<int64_t> sending_ns{0};
+  };
+  // The counters at one moment, for the rates of the log line.
+  struct Snapshot {
+    absl::Time at;
+    int64_t steps, episodes, score_sum, engine_ns, inference_ns, sending_ns;
+    InferenceBatcher::Stats batch;
+  };
+
+  Actor(const ActorOptions& options, const hanabi_sad::RunConfig& config, R2d2Net net,
+        torch::Device device);
+  // The steps of Create.
+  absl::Status Connect(const std::atomic<bool>& stop);
+  absl::Status LeaseSlot(const std::atomic<bool>& stop);
+  absl::Status TakeFirstWeights(const std::atomic<bool>& stop);
+  absl::Status CreateGames();
+
+  void Start();
+  void Shutdown();
+  // Records the first failure; Run stops on it.
+  void Fail(absl::Status status);
+  // One acting thread: its games' steps until stopped, or failed (exceptions caught here).
+  void Act(GameGroup& group);
+  absl::Status ActUntilStopped(GameGroup& group);
+  // The weights thread: newer weights to the batcher, lease renewals, the learner's version.
+  void FollowWeights();
+  absl::Status RenewLease(absl::Time* next_renewal);
+  void PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning);
+  Snapshot TakeSnapshot() const;
+  void LogProgress(const Snapshot& last, const Snapshot& now) const;
+
+  const ActorOptions options_;
+  const hanabi_sad::RunConfig config_;
+  const std::string actor_id_;
+  R2d2Net net_;
+  const torch::Device device_;
+  std::unique_ptr<hanabi_sad::ReplayService::Stub> replay_;
+  std::unique_ptr<hanabi_sad::LearnerService::Stub> learner_;
+  std::shared_ptr<grpc::ChannelCredentials> sender_credentials_;
+  int acknowledged_log_ = -1;  // actor.acknowledged_log's descriptor, or -1
+  Slot slot_;
+  int64_t first_version_ = -1;
+  int64_t first_updates_ = 0;
+  uint64_t first_incarnation_ = 0;
+  std::vector<std::unique_ptr<GameGroup>> groups_;
+  int first_game_slot_ = 0;  // of the run's list of exploration slots
+
+  // Made by Start.
+  std::unique_ptr<InferenceBatcher> batcher_;
+  std::unique_ptr<EpisodeSender> sender_;
+  Counters counters_;
+  std::atomic<int64_t> learner_version_{-1};  // the learner's newest, from its status
+  std::atomic<int64_t> fetched_version_{-1};  // the newest this actor pulled
+  std::atomic<int64_t> learner_updates_{0};   // behind the newest weights (epsilon anneal)
+  hanabi_sad::GetWeightsRequest weights_request_;  // the weights thread's
+  absl::Time last_poll_;                           // the weights thread's
+  int64_t last_poll_steps_ = 0;                    // the weights thread's
+  std::atomic<bool> acting_stop_{false};
+  absl::Notification stop_weights_;
+  std::atomic<bool> failed_{false};
+  absl::Mutex mu_;
+  absl::Status error_ ABSL_GUARDED_BY(mu_);
+  bool started_ = false;
+  bool shut_down_ = false;
+  std::vector<std::thread> workers_;
+  std::thread weights_thread_;
+};
+
+// Create, then Run; OK when stopped before acting began.
 absl::Status RunActor(const ActorOptions& options, const hanabi_sad::RunConfig& config,
                       const std::atomic<bool>& stop);
 

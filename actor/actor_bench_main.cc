@@ -68,7 +68,9 @@ Phase Ceiling(hanabi::R2d2Net& net, const hanabi::R2d2Options& options, int thre
 // The acting loop, as the actor runs it, after a 2-second warm-up.
 Phase Acting(hanabi::R2d2Net& net, const hanabi_sad::RunConfig& config, int threads, int games,
              int players, absl::Duration measure, int round) {
-  hanabi::actor::InferenceBatcher batcher(net, torch::kCPU, threads);
+  hanabi::actor::InferenceBatcherOptions batcher_options;
+  batcher_options.clients = threads;
+  hanabi::actor::InferenceBatcher batcher(net, torch::kCPU, batcher_options);
   std::atomic<bool> stop{false};
   std::atomic<int64_t> steps{0}, episodes{0};
   std::vector<std::thread> workers;

@@ -8,13 +8,12 @@
 
 namespace hanabi::actor {
 
-InferenceBatcher::InferenceBatcher(R2d2Net net, torch::Device device, int clients,
-                                   int64_t weights_version, absl::Duration max_wait)
+InferenceBatcher::InferenceBatcher(R2d2Net net, torch::Device device,
+                                   InferenceBatcherOptions options)
     : net_(std::move(net)),
       device_(device),
-      clients_(clients),
-      max_wait_(max_wait),
-      version_(weights_version) {
+      options_(std::move(options)),
+      version_(options_.weights_version) {
   net_->to(device_);
   net_->eval();
   for (const auto& item : net_->named_parameters()) {
@@ -41,6 +40,11 @@ absl::StatusOr<InferenceReply> InferenceBatcher::Infer(InferenceRequest request)
     if (closed_) return absl::CancelledError("the inference batcher is closed");
     pending_.push_back({std::move(request), {}});
     reply = pending_.back().reply.get_future();
+  }
+  if (reply.wait_for(absl::ToChronoMilliseconds(options_.reply_deadline)) !=
+      std::future_status::ready) {
+    return absl::DeadlineExceededError(absl::StrCat("no forward pass within ",
+                                                    absl::FormatDuration(options_.reply_deadline)));
   }
   return reply.get();
 }
@@ -88,9 +92,9 @@ void InferenceBatcher::Loop() {
       auto any = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) { return closed_ || !pending_.empty(); };
       mu_.Await(absl::Condition(&any));
       auto all = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
-        return closed_ || static_cast<int>(pending_.size()) >= clients_;
+        return closed_ || static_cast<int>(pending_.size()) >= options_.clients;
       };
-      mu_.AwaitWithTimeout(absl::Condition(&all), max_wait_);
+      mu_.AwaitWithTimeout(absl::Condition(&all), options_.max_wait);
       if (closed_) {
         for (Pending& p : pending_) p.reply.set_value(absl::CancelledError("batcher closed"));
         pending_.clear();
@@ -100,7 +104,12 @@ void InferenceBatcher::Loop() {
       weights.swap(new_weights_);
     }
     if (weights) {  // between two passes
-      const absl::Status s = ImportWeights(weights->tensors, net_);
+      absl::Status s;
+      try {
+        s = ImportWeights(weights->tensors, net_);
+      } catch (const std::exception& e) {
+        s = TorchError("importing weights", e);
+      }
       if (s.ok()) {
         absl::MutexLock lock(&mu_);
         version_ = weights->version;
@@ -128,33 +137,36 @@ void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
     version = version_;
   }
   const absl::Time start = absl::Now();
+  // Replies given so far: a failure part-way through answers only the rest (a promise takes
+  // one value).
+  size_t answered = 0;
   try {
     torch::NoGradGuard no_grad;
     const torch::Tensor x = torch::cat(obs, 0).to(device_).unsqueeze(0);       // [1, N, O]
     const torch::Tensor mask = torch::cat(legal, 0).to(device_).unsqueeze(0);  // [1, N, A]
-    R2d2Output out = net_->Forward(x, {torch::cat(h, 1), torch::cat(c, 1)}, mask);
+    const R2d2Hidden in{torch::cat(h, 1), torch::cat(c, 1)};
+    if (options_.before_pass) options_.before_pass();
+    R2d2Output out = net_->Forward(x, in, mask);
     const torch::Tensor q = out.q.squeeze(0).to(torch::kCPU).contiguous();
     const int64_t pass_ns = absl::ToInt64Nanoseconds(absl::Now() - start);
     int64_t offset = 0;
-    for (size_t i = 0; i < batch.size(); ++i) {
+    for (; answered < batch.size(); ++answered) {
+      const int64_t n = rows[answered];
       InferenceReply reply;
-      reply.q = q.narrow(0, offset, rows[i]);
-      reply.hidden = {out.hidden.h.narrow(1, offset, rows[i]),
-                      out.hidden.c.narrow(1, offset, rows[i])};
+      reply.q = q.narrow(0, offset, n);
+      reply.hidden = {out.hidden.h.narrow(1, offset, n), out.hidden.c.narrow(1, offset, n)};
       reply.weights_version = version;
-      offset += rows[i];
-      batch[i].reply.set_value(std::move(reply));
+      offset += n;
+      batch[answered].reply.set_value(std::move(reply));
     }
     absl::MutexLock lock(&mu_);
     ++stats_.passes;
     stats_.pass_ns += pass_ns;
     stats_.rows += offset;
     stats_.requests += static_cast<int64_t>(batch.size());
-  } catch (const c10::Error& e) {
-    for (Pending& p : batch) {
-      p.reply.set_value(
-          absl::InternalError(absl::StrCat("forward pass: ", e.what_without_backtrace())));
-    }
+  } catch (const std::exception& e) {
+    const absl::Status error = TorchError("forward pass", e);
+    for (; answered < batch.size(); ++answered) batch[answered].reply.set_value(error);
   }
 }
 

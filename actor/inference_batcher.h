@@ -8,6 +8,7 @@
 #define HANABI_SAD_ACTOR_INFERENCE_BATCHER_H_
 
 #include <cstdint>
+#include <functional>
 #include <future>
 #include <map>
 #include <optional>
@@ -35,18 +36,29 @@ struct InferenceReply {
   int64_t weights_version = -1;
 };
 
+struct InferenceBatcherOptions {
+  int clients = 1;  // the threads that will call Infer
+  int64_t weights_version = -1;  // of the network given; -1 for none
+  // A pass starts once every client is waiting, or this long after the first.
+  absl::Duration max_wait = absl::Milliseconds(2);
+  // How long (finite) Infer waits for its pass before DEADLINE_EXCEEDED. A pass takes ms (the
+  // first on a GPU, seconds); this bounds the wait on a batcher thread that is stuck.
+  absl::Duration reply_deadline = absl::Seconds(60);
+  // Called on the batcher thread before every forward pass; empty in production. Tests throw
+  // from it (a failing pass) or block in it (a stuck one).
+  std::function<void()> before_pass;
+};
+
 class InferenceBatcher {
  public:
-  // `net` (holding weights version `weights_version`, -1 for none) lives on `device`; only the
-  // batcher thread runs it and changes its weights (InitialHidden, on any thread, reads only its
-  // shape). `clients` threads will call Infer; a pass starts once all of them are waiting or
-  // `max_wait` after the first.
-  InferenceBatcher(R2d2Net net, torch::Device device, int clients, int64_t weights_version = -1,
-                   absl::Duration max_wait = absl::Milliseconds(2));
+  // `net` lives on `device`; only the batcher thread runs it and changes its weights
+  // (InitialHidden, on any thread, reads only its shape).
+  InferenceBatcher(R2d2Net net, torch::Device device, InferenceBatcherOptions options = {});
   ~InferenceBatcher();  // Close()s and joins
 
   // Blocks until the pass that includes this request is done. CANCELLED after Close();
-  // INTERNAL with LibTorch's message if the pass failed.
+  // INTERNAL with the error's message if the pass failed (LibTorch threw); DEADLINE_EXCEEDED
+  // after options.reply_deadline.
   absl::StatusOr<InferenceReply> Infer(InferenceRequest request);
 
   // Weights for the next pass (the newest given wins). Checked against the network before the
@@ -81,8 +93,7 @@ class InferenceBatcher {
 
   R2d2Net net_;
   const torch::Device device_;
-  const int clients_;
-  const absl::Duration max_wait_;
+  const InferenceBatcherOptions options_;
   std::map<std::string, std::vector<int64_t>> shapes_;  // of the network's parameters
   mutable absl::Mutex mu_;
   std::vector<Pending> pending_ ABSL_GUARDED_BY(mu_);

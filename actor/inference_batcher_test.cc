@@ -1,6 +1,9 @@
 #include "actor/inference_batcher.h"
 
+#include <atomic>
 #include <thread>
+
+#include "absl/synchronization/notification.h"
 
 #include "gtest/gtest.h"
 
@@ -23,8 +26,10 @@ TEST(InferenceBatcherTest, OnePassServesEveryThreadWithItsOwnRows) {
   R2d2Net net = *CreateR2d2Net(SmallNet());
   R2d2Net reference = *CreateR2d2Net(SmallNet());
   ASSERT_TRUE(ImportWeights(ExportWeights(net), reference).ok());
-  InferenceBatcher batcher(net, torch::kCPU, /*clients=*/2, /*weights_version=*/-1,
-                           absl::Seconds(5));
+  InferenceBatcherOptions options;
+  options.clients = 2;
+  options.max_wait = absl::Seconds(5);
+  InferenceBatcher batcher(net, torch::kCPU, options);
   const torch::Tensor a = torch::rand({3, 6});
   const torch::Tensor b = torch::rand({5, 6});
   // Masks with illegal actions: the dueling head must see each request's own rows.
@@ -54,7 +59,7 @@ TEST(InferenceBatcherTest, SwapsWeightsBetweenPassesAndRefusesOnesThatDoNotFit) 
   torch::manual_seed(2);
   R2d2Net net = *CreateR2d2Net(SmallNet());
   R2d2Net other = *CreateR2d2Net(SmallNet());
-  InferenceBatcher batcher(net, torch::kCPU, 1);
+  InferenceBatcher batcher(net, torch::kCPU);
   EXPECT_EQ(batcher.weights_version(), -1);
 
   R2d2Options bigger = SmallNet();
@@ -80,11 +85,55 @@ TEST(InferenceBatcherTest, SwapsWeightsBetweenPassesAndRefusesOnesThatDoNotFit) 
 
 TEST(InferenceBatcherTest, CloseCancelsWaitingAndLaterRequests) {
   R2d2Net net = *CreateR2d2Net(SmallNet());
-  InferenceBatcher batcher(net, torch::kCPU, 1);
+  InferenceBatcher batcher(net, torch::kCPU);
   batcher.Close();
   auto reply =
       batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}), batcher.InitialHidden(1)});
   EXPECT_EQ(reply.status().code(), absl::StatusCode::kCancelled);
+}
+
+// A pass that throws (LibTorch's c10::Error, as a wrong shape or a device fault would) answers
+// every request in it with INTERNAL and its message; the batcher serves on.
+TEST(InferenceBatcherTest, AFailingPassAnswersEveryRequestWithTheError) {
+  R2d2Net net = *CreateR2d2Net(SmallNet());
+  std::atomic<int> passes{0};
+  InferenceBatcherOptions options;
+  options.clients = 2;
+  options.max_wait = absl::Seconds(5);
+  options.before_pass = [&] { TORCH_CHECK(passes++ > 0, "injected fault"); };
+  InferenceBatcher batcher(net, torch::kCPU, options);
+  absl::StatusOr<InferenceReply> replies[2];
+  std::thread ta([&] {
+    replies[0] = batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}),
+                                batcher.InitialHidden(1)});
+  });
+  std::thread tb([&] {
+    replies[1] = batcher.Infer({torch::rand({2, 6}), torch::ones({2, kActions}),
+                                batcher.InitialHidden(2)});
+  });
+  ta.join();
+  tb.join();
+  for (const auto& reply : replies) {
+    EXPECT_EQ(reply.status().code(), absl::StatusCode::kInternal);
+    EXPECT_EQ(reply.status().message(), "forward pass: injected fault");
+  }
+  auto after =
+      batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}), batcher.InitialHidden(1)});
+  EXPECT_TRUE(after.ok()) << after.status();
+}
+
+// A pass that never ends: Infer gives up at its deadline instead of waiting forever.
+TEST(InferenceBatcherTest, AStuckPassEndsTheWaitAtTheDeadline) {
+  R2d2Net net = *CreateR2d2Net(SmallNet());
+  absl::Notification release;
+  InferenceBatcherOptions options;
+  options.reply_deadline = absl::Milliseconds(200);
+  options.before_pass = [&] { release.WaitForNotification(); };
+  InferenceBatcher batcher(net, torch::kCPU, options);
+  auto reply =
+      batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}), batcher.InitialHidden(1)});
+  EXPECT_EQ(reply.status().code(), absl::StatusCode::kDeadlineExceeded);
+  release.Notify();  // lets the batcher thread finish, so it can be joined
 }
 
 }  // namespace

@@ -22,7 +22,8 @@ function(add_project_executable name)
 endfunction()
 
 # add_project_test(name SOURCES ... DEPS ... LABELS ... [TIMEOUT s] [ARGS ...]): a GoogleTest
-# binary registered with ctest under the given labels (unit, integration, slow).
+# binary registered with ctest under the given labels (unit, integration, slow; sanitize: also
+# run under AddressSanitizer and UndefinedBehaviorSanitizer by deploy/sanitize.sh; fuzz).
 function(add_project_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;LABELS;ARGS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})

@@ -15,9 +15,11 @@
 #define HANABI_SAD_COMMON_R2D2_NET_H_
 
 #include <cstdint>
+#include <exception>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "common/model_limits.h"
 #include "torch/torch.h"
 
@@ -89,6 +91,10 @@ torch::Tensor GreedyActions(const torch::Tensor& q, const torch::Tensor& legal);
 // Checks an observation batch against the network: FAILED_PRECONDITION naming the shapes when
 // it does not match (a batch from another game or encoding).
 absl::Status CheckObservationShape(const R2d2Options& options, const torch::Tensor& obs);
+
+// An exception caught where LibTorch is called, as INTERNAL "`context`: message" (for
+// c10::Error its message without the C++ backtrace LibTorch appends).
+absl::Status TorchError(absl::string_view context, const std::exception& e);
 
 }  // namespace hanabi
 

@@ -130,10 +130,10 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
   std::filesystem::remove(port_file);
   std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
   for (const auto& p : profile) absl::StrAppend(&set, ",", p);
-  auto child = hanabi::testing::ChildProcess::Start(
+  auto child = hanabi::test_support::ChildProcess::Start(
       {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log");
   if (!child.ok()) return child.status();
-  auto port = hanabi::testing::WaitForPort(port_file, absl::Seconds(30));
+  auto port = hanabi::test_support::WaitForPort(port_file, absl::Seconds(30));
   if (!port.ok()) return port.status();
   const std::string address = absl::StrCat("127.0.0.1:", *port);
 
@@ -161,7 +161,7 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
   args.SetMaxReceiveMessageSize(64 << 20);
   auto stub = hanabi_sad::ReplayService::NewStub(
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
-  if (auto s = hanabi::testing::InsertAll(*stub, pool); !s.ok()) return s;
+  if (auto s = hanabi::test_support::InsertAll(*stub, pool); !s.ok()) return s;
 
   std::vector<Round> result(rounds);
   for (Round& round : result) {

@@ -10,19 +10,19 @@ add_project_library(hanabi_replay
 add_project_test(write_ahead_log_test
   SOURCES write_ahead_log_test.cc
   DEPS hanabi_replay
-  LABELS unit)
+  LABELS unit sanitize)
 
 add_project_test(priority_sum_tree_test
   SOURCES priority_sum_tree_test.cc
   DEPS hanabi_replay
-  LABELS unit)
+  LABELS unit sanitize)
 
 add_project_test(replay_buffer_test
   SOURCES replay_buffer_test.cc checksummed_file_test.cc episode_validator_test.cc
           stored_episode_test.cc
           importance_weights_test.cc rate_limiter_test.cc
   DEPS hanabi_replay
-  LABELS unit)
+  LABELS unit sanitize)
 
 add_project_test(checksummed_file_large_test
   SOURCES checksummed_file_large_test.cc
@@ -40,7 +40,7 @@ add_project_executable(replay_server
 add_project_test(replay_service_test
   SOURCES replay_service_test.cc
   DEPS hanabi_replay_server
-  LABELS unit)
+  LABELS unit sanitize)
 
 add_project_executable(replay_bench
   SOURCES replay_bench_main.cc

@@ -143,7 +143,9 @@ class DelayProxy {
       }
       sockets_.push_back(client);
       sockets_.push_back(server);
-      for (auto [from, to] : {std::pair{client, server}, std::pair{server, client}}) {
+      for (const auto& [source, sink] : {std::pair{client, server}, std::pair{server, client}}) {
+        // Copies: C++17 lambdas cannot capture structured bindings.
+        const int from = source, to = sink;
         auto line = std::make_shared<Line>();
         threads_.emplace_back([this, from, line] { Read(from, *line); });
         threads_.emplace_back([to, line] { Deliver(to, *line); });
@@ -246,7 +248,7 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(dir);
   const std::string port_file = dir + "/port";
   std::filesystem::remove(port_file);
-  auto child = hanabi::testing::ChildProcess::Start(
+  auto child = hanabi::test_support::ChildProcess::Start(
       {server_path, "--listen=127.0.0.1:0", "--port_file=" + port_file,
        absl::StrCat("--set=replay.capacity=", capacity,
                     ",replay.min_size_to_sample=1,replay.stats_log_interval_s=3600")},
@@ -255,7 +257,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "replay_bench: %s\n", std::string(child.status().message()).c_str());
     return 1;
   }
-  auto port = hanabi::testing::WaitForPort(port_file, absl::Seconds(30));
+  auto port = hanabi::test_support::WaitForPort(port_file, absl::Seconds(30));
   if (!port.ok()) {
     std::fprintf(stderr, "replay_bench: the server did not start (%s)\n", dir.c_str());
     return 1;

@@ -12,7 +12,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
-namespace hanabi::testing {
+namespace hanabi::test_support {
 
 absl::StatusOr<ChildProcess> ChildProcess::Start(const std::vector<std::string>& argv,
                                                  const std::string& log_path) {
@@ -87,4 +87,4 @@ absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout)
   return port;
 }
 
-}  // namespace hanabi::testing
+}  // namespace hanabi::test_support

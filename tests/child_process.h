@@ -11,7 +11,7 @@
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 
-namespace hanabi::testing {
+namespace hanabi::test_support {
 
 class ChildProcess {
  public:
@@ -40,6 +40,6 @@ absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration 
 // Waits for a service's port file (common/port_file.h) and returns the port.
 absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout);
 
-}  // namespace hanabi::testing
+}  // namespace hanabi::test_support
 
 #endif  // HANABI_SAD_TESTS_CHILD_PROCESS_H_

@@ -2,7 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 
-namespace hanabi::testing {
+namespace hanabi::test_support {
 
 absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
                        const std::vector<hanabi_sad::Episode>& episodes,
@@ -28,4 +28,4 @@ absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
   return absl::OkStatus();
 }
 
-}  // namespace hanabi::testing
+}  // namespace hanabi::test_support

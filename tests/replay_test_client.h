@@ -7,7 +7,7 @@
 #include "absl/status/status.h"
 #include "proto/replay_service.grpc.pb.h"
 
-namespace hanabi::testing {
+namespace hanabi::test_support {
 
 // Sends `episodes` in one request and checks that every one was stored (its results go to
 // `results` when given). INTERNAL naming the first episode's error, or the stream's status,
@@ -16,6 +16,6 @@ absl::Status InsertAll(hanabi_sad::ReplayService::Stub& stub,
                        const std::vector<hanabi_sad::Episode>& episodes,
                        std::vector<hanabi_sad::InsertResult>* results = nullptr);
 
-}  // namespace hanabi::testing
+}  // namespace hanabi::test_support
 
 #endif  // HANABI_SAD_TESTS_REPLAY_TEST_CLIENT_H_

@@ -25,7 +25,7 @@
 namespace hanabi {
 namespace {
 
-using testing::ChildProcess;
+using test_support::ChildProcess;
 
 const char* kGame = "game.preset=Hanabi-Very-Small";
 const char* kSmall =
@@ -64,7 +64,7 @@ class Services : public ::testing::Test {
   }
 
   int ReadPort(const std::string& path) {
-    auto port = testing::WaitForPort(path, absl::Seconds(60));
+    auto port = test_support::WaitForPort(path, absl::Seconds(60));
     EXPECT_TRUE(port.ok()) << port.status() << " (logs in " << dir_ << ")";
     return port.ok() ? *port : 0;
   }
@@ -84,7 +84,7 @@ class Services : public ::testing::Test {
         absl::StrCat("127.0.0.1:", replay_port), grpc::InsecureChannelCredentials()));
     std::vector<hanabi_sad::Episode> episodes;
     for (int i = 0; i < n; ++i) episodes.push_back(RecordRandomEpisode(env.get(), &rng, "it", i));
-    ASSERT_TRUE(testing::InsertAll(*stub, episodes).ok());
+    ASSERT_TRUE(test_support::InsertAll(*stub, episodes).ok());
   }
 
   std::string dir_;

@@ -30,7 +30,7 @@
 namespace hanabi {
 namespace {
 
-using testing::ChildProcess;
+using test_support::ChildProcess;
 
 class ReplayServerProcess {
  public:
@@ -45,7 +45,7 @@ class ReplayServerProcess {
         dir_ + "/replay_server.log");
     ASSERT_TRUE(child.ok()) << child.status();
     child_.emplace(*std::move(child));
-    auto port = testing::WaitForPort(port_file, absl::Seconds(30));
+    auto port = test_support::WaitForPort(port_file, absl::Seconds(30));
     ASSERT_TRUE(port.ok()) << port.status() << " (see " << dir_ << "/replay_server.log)";
     const int p = *port;
     stub_ = hanabi_sad::ReplayService::NewStub(
@@ -136,7 +136,7 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
     for (int i = 0; i < kEpisodes; ++i) {
       episodes.push_back(RecordRandomEpisode(env->get(), &rng, "actor", i));
     }
-    const absl::Status inserted = testing::InsertAll(server.stub(), episodes);
+    const absl::Status inserted = test_support::InsertAll(server.stub(), episodes);
     ASSERT_TRUE(inserted.ok()) << inserted;
   }
   {
@@ -189,7 +189,7 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
     episodes.push_back(RecordRandomEpisode(env->get(), &rng, "killed", i));
   }
   // No checkpoint before the kill (the interval is 10 minutes): the log alone holds them.
-  ASSERT_TRUE(testing::InsertAll(server.stub(), episodes).ok());
+  ASSERT_TRUE(test_support::InsertAll(server.stub(), episodes).ok());
   server.Kill();
   EXPECT_FALSE(std::filesystem::exists(dir + "/replay.ckpt")) << "no checkpoint was written";
   // The audit tool sees what the restart will: every one, from the log alone.
@@ -209,7 +209,7 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
   }
   // Every one by its identity: a resend is a duplicate with its old key.
   std::vector<hanabi_sad::InsertResult> results;
-  ASSERT_TRUE(testing::InsertAll(server.stub(), episodes, &results).ok());
+  ASSERT_TRUE(test_support::InsertAll(server.stub(), episodes, &results).ok());
   ASSERT_EQ(results.size(), static_cast<size_t>(kEpisodes));
   for (int i = 0; i < kEpisodes; ++i) {
     EXPECT_TRUE(results[i].duplicate()) << i;
@@ -264,7 +264,7 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
 
   // A first checkpoint, while there is room.
   ASSERT_NO_FATAL_FAILURE(server.Start());
-  ASSERT_TRUE(testing::InsertAll(server.stub(), {next(), next(), next()}).ok());
+  ASSERT_TRUE(test_support::InsertAll(server.stub(), {next(), next(), next()}).ok());
   ASSERT_EQ(server.Stop(), 0);
   const std::string first_checkpoint = ReadFile(disk + "/replay.ckpt");
   ASSERT_FALSE(first_checkpoint.empty());
@@ -276,7 +276,7 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
   absl::Status status;
   while (acknowledged < 250) {
     refused = next();
-    status = testing::InsertAll(server.stub(), {refused});
+    status = test_support::InsertAll(server.stub(), {refused});
     if (!status.ok()) break;
     ++acknowledged;
   }
@@ -284,7 +284,7 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
   EXPECT_THAT(std::string(status.message()), ::testing::HasSubstr("No space left on device"));
   EXPECT_GT(acknowledged, 10);
   // Up, and refusing again while the disk is full.
-  EXPECT_FALSE(testing::InsertAll(server.stub(), {refused}).ok());
+  EXPECT_FALSE(test_support::InsertAll(server.stub(), {refused}).ok());
   EXPECT_EQ(ReplaySize(server.stub()), acknowledged + 1) << "the refused episode is held, unlogged";
 
   // The final checkpoint does not fit: an error, the old checkpoint as it was, no temporary.
@@ -298,13 +298,13 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
   // does not fit, which is not fatal), and the refused episode is still refused.
   ASSERT_NO_FATAL_FAILURE(server.Start());
   EXPECT_EQ(ReplaySize(server.stub()), acknowledged);
-  EXPECT_FALSE(testing::InsertAll(server.stub(), {refused}).ok());
+  EXPECT_FALSE(test_support::InsertAll(server.stub(), {refused}).ok());
 
   // Room again, the server running on: the refused episode resent and a new one are taken, and
   // survive a SIGKILL (the refused write's part-record was cut away, so they follow whole
   // records in the log).
   std::filesystem::remove(disk + "/ballast");
-  ASSERT_TRUE(testing::InsertAll(server.stub(), {refused, next()}).ok());
+  ASSERT_TRUE(test_support::InsertAll(server.stub(), {refused, next()}).ok());
   server.Kill();
   ASSERT_NO_FATAL_FAILURE(server.Start());
   EXPECT_EQ(ReplaySize(server.stub()), acknowledged + 2);

@@ -34,7 +34,7 @@
 namespace hanabi {
 namespace {
 
-using testing::ChildProcess;
+using test_support::ChildProcess;
 
 class SystemTest : public ::testing::Test {
  protected:
@@ -62,7 +62,7 @@ class SystemTest : public ::testing::Test {
     return text.str();
   }
   int Port(const std::string& name) {
-    auto port = testing::WaitForPort(dir_ + "/" + name, absl::Seconds(60));
+    auto port = test_support::WaitForPort(dir_ + "/" + name, absl::Seconds(60));
     EXPECT_TRUE(port.ok()) << port.status() << " (logs in " << dir_ << ")";
     return port.ok() ? *port : 0;
   }

@@ -1,0 +1,120 @@
+// The Actor against the real services in this process: a ReplayServer and the learner's
+// LearnerService (weights published once, as a learner does when it starts), both on
+// 127.0.0.1 because the actor dials addresses.
+#include "actor/actor.h"
+
+#include <atomic>
+#include <memory>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "common/net_options.h"
+#include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "learner/learner_service.h"
+#include "replay_server/replay_server.h"
+
+namespace hanabi::actor {
+namespace {
+
+class ActorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto config = ResolveRunConfig(
+        "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "replay.capacity=1000",
+             "replay.min_size_to_sample=1", "replay.listen_address=127.0.0.1:0",
+             "actor.threads=2", "actor.games_per_thread=2", "actor.log_interval_s=1",
+             "actor.weights_poll_s=1"});
+    ASSERT_TRUE(config.ok()) << config.status();
+    config_ = *config;
+    auto replay = replay::ReplayServer::Create(config_);
+    ASSERT_TRUE(replay.ok()) << replay.status();
+    replay_ = *std::move(replay);
+
+    learner_ = std::make_unique<learner::LearnerServiceImpl>(config_, 1 << 20, &security_);
+    R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
+    learner_->Publish(net, 0);
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &learner_port_);
+    builder.RegisterService(learner_.get());
+    learner_server_ = builder.BuildAndStart();
+    ASSERT_NE(learner_port_, 0);
+
+    options_.learner_address = absl::StrCat("127.0.0.1:", learner_port_);
+    options_.replay_address = absl::StrCat("127.0.0.1:", replay_->port());
+    options_.actor_index = 0;
+    options_.actor_id = "actor-test";
+  }
+  void TearDown() override {
+    if (learner_server_ != nullptr) learner_server_->Shutdown();
+  }
+
+  hanabi_sad::RunConfig config_;
+  Security security_;
+  std::unique_ptr<replay::ReplayServer> replay_;
+  std::unique_ptr<learner::LearnerServiceImpl> learner_;
+  std::unique_ptr<grpc::Server> learner_server_;
+  int learner_port_ = 0;
+  ActorOptions options_;
+};
+
+TEST_F(ActorTest, ActsUntilStoppedThenSendsWhatIsQueued) {
+  std::atomic<bool> stop{false};
+  auto actor = Actor::Create(options_, config_, stop);
+  ASSERT_TRUE(actor.ok()) << actor.status();
+  absl::Status result;
+  std::thread run([&] { result = (*actor)->Run(stop); });
+  for (int i = 0; i < 600 && replay_->buffer().size() < 20; ++i)
+    absl::SleepFor(absl::Milliseconds(50));
+  stop = true;
+  run.join();
+  EXPECT_TRUE(result.ok()) << result;
+  EXPECT_GE(replay_->buffer().size(), 20);
+}
+
+// A forward pass that throws (as LibTorch does on a device fault): Run ends with the error, its
+// threads joined, instead of the process ending or the actor acting on without inference.
+TEST_F(ActorTest, AFailingForwardPassEndsRunWithTheError) {
+  std::atomic<int> passes{0};
+  options_.before_pass = [&] { TORCH_CHECK(++passes < 5, "injected device fault"); };
+  std::atomic<bool> stop{false};
+  auto actor = Actor::Create(options_, config_, stop);
+  ASSERT_TRUE(actor.ok()) << actor.status();
+  const absl::Time start = absl::Now();
+  const absl::Status result = (*actor)->Run(stop);
+  EXPECT_EQ(result.code(), absl::StatusCode::kInternal);
+  EXPECT_EQ(result.message(), "forward pass: injected device fault");
+  EXPECT_LT(absl::Now() - start, absl::Seconds(30));
+  EXPECT_FALSE(stop);
+}
+
+TEST_F(ActorTest, CreateEndsWithCancelledWhenStoppedWhileWaiting) {
+  options_.replay_address = "127.0.0.1:1";  // nothing listens there
+  std::atomic<bool> stop{false};
+  std::thread stopper([&] {
+    absl::SleepFor(absl::Milliseconds(300));
+    stop = true;
+  });
+  auto actor = Actor::Create(options_, config_, stop);
+  stopper.join();
+  EXPECT_EQ(actor.status().code(), absl::StatusCode::kCancelled);
+  EXPECT_TRUE(RunActor(options_, config_, stop).ok()) << "stopped before acting is a clean end";
+}
+
+TEST_F(ActorTest, AReplayServingAnotherGameIsRefused) {
+  auto other = ResolveRunConfig("", {"game.preset=Hanabi-Small", "replay.listen_address=127.0.0.1:0"});
+  ASSERT_TRUE(other.ok());
+  auto other_replay = replay::ReplayServer::Create(*other);
+  ASSERT_TRUE(other_replay.ok());
+  options_.replay_address = absl::StrCat("127.0.0.1:", (*other_replay)->port());
+  std::atomic<bool> stop{false};
+  auto actor = Actor::Create(options_, config_, stop);
+  EXPECT_EQ(actor.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(actor.status().message().find("serves another game"), std::string::npos)
+      << actor.status();
+}
+
+}  // namespace
+}  // namespace hanabi::actor
