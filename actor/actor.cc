@@ -16,6 +16,7 @@
 #include "actor/episode_sender.h"
 #include "actor/inference_batcher.h"
 #include "common/game_group.h"
+#include "common/grpc_support.h"
 #include "common/model_weights.h"
 #include "common/net_options.h"
 #include "common/run_config.h"
@@ -27,25 +28,6 @@
 
 namespace hanabi::actor {
 namespace {
-
-// Calls `get` until it succeeds or `stop`, logging every 10 s that it waits for `what`. A
-// refused token ends the wait with that status: retrying cannot mend it.
-template <typename Get>
-grpc::Status WaitFor(const std::string& what, const std::atomic<bool>& stop, Get get) {
-  absl::Time next_note = absl::Now();
-  while (!stop) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
-    const grpc::Status status = get(context);
-    if (status.ok() || IsPermanentRefusal(status)) return status;
-    if (absl::Now() >= next_note) {
-      spdlog::info("waiting for {} ({})", what, status.error_message());
-      next_note = absl::Now() + absl::Seconds(10);
-    }
-    absl::SleepFor(absl::Milliseconds(500));
-  }
-  return grpc::Status(grpc::StatusCode::CANCELLED, "stopped");
-}
 
 absl::Status Refused(const std::string& what, const grpc::Status& status) {
   return absl::FailedPreconditionError(
@@ -117,7 +99,7 @@ absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options
           ? ""
           : "; if it serves TLS, this actor needs --secrets";
   const std::string learner = absl::StrCat("the learner at ", options.learner_address);
-  const grpc::Status status = WaitFor(learner + tls_hint, stop, [&](grpc::ClientContext& c) {
+  const grpc::Status status = WaitForService(learner + tls_hint, stop, [&](grpc::ClientContext& c) {
     return stub->GetConfig(&c, {}, &response);
   });
   if (IsPermanentRefusal(status)) return Refused(learner, status);
@@ -169,7 +151,7 @@ absl::Status Actor::Connect(const std::atomic<bool>& stop) {
   replay_ = hanabi_sad::ReplayService::NewStub(*replay_channel);
   hanabi_sad::GetConfigResponse replay_config;
   const std::string replay_name = absl::StrCat("the replay server at ", options_.replay_address);
-  const grpc::Status replay_status = WaitFor(replay_name, stop, [&](grpc::ClientContext& c) {
+  const grpc::Status replay_status = WaitForService(replay_name, stop, [&](grpc::ClientContext& c) {
     return replay_->GetConfig(&c, {}, &replay_config);
   });
   if (IsPermanentRefusal(replay_status)) return Refused(replay_name, replay_status);
@@ -216,12 +198,7 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
   while (!stop) {
     auto pulled = PullWeights(*learner_, weights_request_);
     if (!pulled.ok()) {
-      if (absl::IsUnauthenticated(pulled.status())) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("the learner at ", options_.learner_address,
-                         " refuses this actor: ", pulled.status().message()));
-      }
-      if (!absl::IsUnavailable(pulled.status())) return pulled.status();
+      if (!IsRetryable(pulled.status())) return RefusedWeights(pulled.status());
       spdlog::info("waiting for weights from the learner ({})",
                    std::string(pulled.status().message()));
       absl::SleepFor(absl::Seconds(1));
@@ -441,6 +418,10 @@ void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
   last_poll_ = now;
   last_poll_steps_ = steps;
   auto pulled = PullWeights(*learner_, weights_request_);
+  if (!pulled.ok() && !IsRetryable(pulled.status())) {
+    Fail(RefusedWeights(pulled.status()));
+    return;
+  }
   if (!pulled.ok()) {
     if (absl::Now() >= *next_warning) {  // acting goes on with the weights it has
       spdlog::warn("no new weights from the learner at {}: {}", options_.learner_address,
@@ -463,6 +444,12 @@ void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
   fetched_version_ = version;
   learner_updates_ = updates;
   *incarnation = from;
+}
+
+absl::Status Actor::RefusedWeights(const absl::Status& status) const {
+  return absl::FailedPreconditionError(absl::StrCat(
+      "weights from the learner at ", options_.learner_address, " (retrying cannot mend it): ",
+      status.message()));
 }
 
 Actor::Snapshot Actor::TakeSnapshot() const {

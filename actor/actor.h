@@ -81,7 +81,7 @@ class Actor {
   // Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
   // returns OK; or until a thread fails: INTERNAL with the error (a forward pass or another
   // LibTorch call that threw), FAILED_PRECONDITION when the slot's lease was given to another
-  // actor. Every thread is joined before it returns. Call once.
+  // actor or the learner refuses a weights request (its token, say) rather than being away. Every thread is joined before it returns. Call once.
   absl::Status Run(const std::atomic<bool>& stop);
 
  private:
@@ -126,6 +126,9 @@ class Actor {
   void FollowWeights();
   absl::Status RenewLease(absl::Time* next_renewal);
   void PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning);
+  // A weights request that failed for good (a refused token, a broken chunk stream; not a
+  // learner that is away), as FAILED_PRECONDITION.
+  absl::Status RefusedWeights(const absl::Status& status) const;
   Snapshot TakeSnapshot() const;
   void LogProgress(const Snapshot& last, const Snapshot& now) const;
 

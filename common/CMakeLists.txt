@@ -65,7 +65,7 @@ add_project_executable(r2d2_net_benchmark
 # Network weights on the wire (learner -> actors) and the network a run config describes.
 add_project_library(hanabi_model_weights
   SOURCES model_weights.cc net_options.cc
-  DEPS hanabi_r2d2_net hanabi_run_config hanabi_proto)
+  DEPS hanabi_r2d2_net hanabi_run_config hanabi_proto hanabi_grpc_security)
 
 add_project_test(model_weights_test
   SOURCES model_weights_test.cc
@@ -101,11 +101,14 @@ add_project_test(game_group_test
   DEPS hanabi_evaluation hanabi_model_weights
   LABELS unit)
 
-# TLS and bearer tokens for every gRPC service and client, from one secrets directory
-# (deploy/make_certs.sh), and the --secrets / --insecure flags of the executables.
+# The gRPC toolkit: TLS and bearer tokens for every service and client, from one secrets
+# directory (deploy/make_certs.sh), the --secrets / --insecure flags of the executables, client
+# channels with the run's limits, and grpc_support.h (Status both ways, retryable failures, the
+# wait for a service).
 add_project_library(hanabi_grpc_security
   SOURCES grpc_security.cc security_flags.cc
-  DEPS gRPC::grpc++ absl::status absl::statusor absl::strings absl::flags)
+  DEPS gRPC::grpc++ absl::status absl::statusor absl::strings absl::flags absl::time
+       spdlog::spdlog)
 
 # Integration: it runs deploy/make_certs.sh (openssl) for its certificates.
 add_project_test(grpc_security_test

@@ -5,6 +5,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "common/grpc_support.h"
 #include "grpcpp/grpcpp.h"
 
 namespace hanabi {
@@ -117,13 +118,7 @@ absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
   std::vector<hanabi_sad::WeightsChunk> chunks;
   hanabi_sad::WeightsChunk chunk;
   while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
-  if (const grpc::Status s = reader->Finish(); !s.ok()) {
-    // A refused token stays itself (retrying cannot mend it); anything else is "retry later".
-    if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
-      return absl::UnauthenticatedError(absl::StrCat("GetWeights: ", s.error_message()));
-    }
-    return absl::UnavailableError(absl::StrCat("GetWeights: ", s.error_message()));
-  }
+  if (const grpc::Status s = reader->Finish(); !s.ok()) return FromGrpcStatus(s, "GetWeights");
   if (chunks.empty()) return std::nullopt;
   auto weights = AssembleWeights(chunks);
   if (!weights.ok()) return weights.status();

@@ -44,8 +44,9 @@ absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::We
 
 // Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
 // (or any, from a learner of another incarnation): nullopt when there is nothing newer.
-// UNAUTHENTICATED when the learner refuses the caller's token; UNAVAILABLE for any other
-// failure (with gRPC's message); INVALID_ARGUMENT for a broken chunk stream.
+// A failed call keeps gRPC's code and message (common/grpc_support.h: IsRetryable tells a
+// learner that is away from one that refuses the call); INVALID_ARGUMENT for a broken chunk
+// stream.
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
     hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);
 

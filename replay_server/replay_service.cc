@@ -5,15 +5,12 @@
 
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
+#include "common/grpc_support.h"
 #include "replay_server/episode_validator.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {
 namespace {
-
-grpc::Status ToGrpc(const absl::Status& s) {
-  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
-}
 
 // The stream ends unacknowledged: the actor resends after reconnecting.
 grpc::Status LogFailed(const absl::Status& s) {
@@ -146,7 +143,7 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
     auto batch = buffer_->Sample(request->batch_size(), kWaitSlice, &size);
     if (batch.status().code() == absl::StatusCode::kDeadlineExceeded) continue;
     if (batch.status().code() == absl::StatusCode::kCancelled) return kShuttingDown;
-    if (!batch.ok()) return ToGrpc(batch.status());
+    if (!batch.ok()) return ToGrpcStatus(batch.status());
     // The episodes are shared and immutable: copying them happens outside the buffer's lock.
     response.Clear();
     response.set_replay_size(size);
@@ -190,7 +187,7 @@ grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext* context,
   int64_t ignored = 0;
   const absl::Status s =
       buffer_->UpdatePriorities(request->keys(), request->priorities(), &updated, &ignored);
-  if (!s.ok()) return ToGrpc(s);
+  if (!s.ok()) return ToGrpcStatus(s);
   response->set_updated(updated);
   response->set_ignored_evicted(ignored);
   return grpc::Status::OK;
