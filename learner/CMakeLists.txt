@@ -15,7 +15,7 @@ add_project_library(hanabi_training_batch
 
 # The learner: the loss, the trainer, checkpoints, the service.
 add_project_library(hanabi_learner
-  SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc learner.cc
+  SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc training_pipeline.cc learner.cc
           periodic_evaluator.cc
   DEPS hanabi_training_batch hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay
        hanabi_learner_status
@@ -73,10 +73,19 @@ add_project_test(metrics_writer_test
   DEPS hanabi_learner_status
   LABELS unit)
 
+# The evaluate command's agents, game export and report; evaluate_main.cc maps flags to it.
+add_project_library(hanabi_evaluate_tool
+  SOURCES evaluate_tool.cc
+  DEPS hanabi_learner hanabi_evaluation hanabi_export absl::str_format)
+
+add_project_test(evaluate_tool_test
+  SOURCES evaluate_tool_test.cc
+  DEPS hanabi_evaluate_tool
+  LABELS unit)
+
 add_project_executable(evaluate
   SOURCES evaluate_main.cc
-  DEPS hanabi_learner hanabi_evaluation hanabi_export absl::flags absl::flags_parse
-       absl::flags_usage absl::str_format)
+  DEPS hanabi_evaluate_tool hanabi_grpc_security absl::flags absl::flags_parse absl::flags_usage)
 
 add_project_test(periodic_evaluator_test
   SOURCES periodic_evaluator_test.cc

@@ -4,82 +4,17 @@
 
 #include <functional>
 #include <optional>
-#include <thread>
 #include <utility>
-#include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "common/blocking_queue.h"
+#include "common/grpc_support.h"
 #include "learner/checkpoints.h"
-#include "learner/training_batch.h"
-#include "proto/replay_service.grpc.pb.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
 namespace {
 
-// CPU seconds used so far by the calling thread (CLOCK_THREAD_CPUTIME_ID) or the process.
-double CpuSeconds(clockid_t clock) {
-  timespec t{};
-  clock_gettime(clock, &t);
-  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
-}
-
 constexpr int64_t kWeightsChunkBytes = 4 << 20;
-
-struct PriorityUpdate {
-  std::vector<uint64_t> keys;
-  std::vector<double> priorities;
-};
-
-// The sampler's stream, cancellable from another thread.
-class SampleStream {
- public:
-  void Cancel() {
-    absl::MutexLock lock(&mu_);
-    cancelled_ = true;
-    if (context_ != nullptr) context_->TryCancel();
-  }
-  // Streams batches into `out` until cancelled, reconnecting after errors.
-  void Run(hanabi_sad::ReplayService::Stub* stub, int batch_size,
-           BlockingQueue<hanabi_sad::SampleEpisodesResponse>* out) {
-    absl::Duration backoff = absl::Milliseconds(200);
-    while (true) {
-      grpc::ClientContext context;
-      {
-        absl::MutexLock lock(&mu_);
-        if (cancelled_) return;
-        context_ = &context;
-      }
-      hanabi_sad::SampleEpisodesRequest request;
-      request.set_batch_size(batch_size);
-      auto reader = stub->SampleEpisodes(&context, request);
-      hanabi_sad::SampleEpisodesResponse response;
-      bool got = false;
-      while (reader->Read(&response)) {
-        got = true;
-        if (!out->Push(std::move(response))) break;
-        response = {};
-      }
-      const grpc::Status status = reader->Finish();
-      {
-        absl::MutexLock lock(&mu_);
-        context_ = nullptr;
-        if (cancelled_) return;
-      }
-      if (got) backoff = absl::Milliseconds(200);
-      spdlog::warn("sample stream ended ({}); reconnecting in {}", status.error_message(),
-                   absl::FormatDuration(backoff));
-      absl::SleepFor(backoff);
-      backoff = std::min(backoff * 2, absl::Seconds(10));
-    }
-  }
-
- private:
-  absl::Mutex mu_;
-  grpc::ClientContext* context_ ABSL_GUARDED_BY(mu_) = nullptr;
-  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
-};
 
 }  // namespace
 
@@ -209,7 +144,8 @@ void Learner::WriteMetrics(const hanabi_sad::LearnerStatus& status) {
   if (!s.ok()) spdlog::warn("metrics: {}", std::string(s.message()));
 }
 
-absl::Status Learner::Run(const std::atomic<bool>& stop) {
+absl::StatusOr<std::unique_ptr<hanabi_sad::ReplayService::Stub>> Learner::ConnectToReplay(
+    const std::atomic<bool>& stop) {
   const std::string address = config_.learner().replay_address().empty()
                                   ? config_.replay().listen_address()
                                   : config_.learner().replay_address();
@@ -225,243 +161,150 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   if (!credentials.ok()) return credentials.status();
   auto stub =
       hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(address, *credentials, args));
-
-  // Wait for the replay server and check its game.
-  absl::Time next_note = absl::Now();
-  while (!stop) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
-    hanabi_sad::GetConfigResponse response;
-    const grpc::Status status = stub->GetConfig(&context, {}, &response);
-    if (status.ok()) {
-      if (!SameGame(response.config().game(), config_.game())) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("the replay server at ", address, " serves another game (",
-                         GameIdentity(response.config().game()), "); this learner trains ",
-                         GameIdentity(config_.game())));
-      }
-      // Sampling and priorities take the learner's token, which GetConfig does not check: an
-      // empty priority update asks whether this one is it.
-      grpc::ClientContext probe;
-      probe.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-      hanabi_sad::UpdatePrioritiesResponse ignored;
-      const grpc::Status allowed = stub->UpdatePriorities(&probe, {}, &ignored);
-      if (IsPermanentRefusal(allowed)) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "the replay server at ", address, " refuses this learner: ", allowed.error_message()));
-      }
-      spdlog::info("connected to the replay server at {}", address);
-      break;
-    }
-    if (IsPermanentRefusal(status)) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "the replay server at ", address, " refuses this learner: ", status.error_message()));
-    }
-    if (absl::Now() >= next_note) {
-      spdlog::info("waiting for the replay server at {} ({})", address, status.error_message());
-      next_note = absl::Now() + absl::Seconds(10);
-    }
-    absl::SleepFor(absl::Milliseconds(500));
-  }
-  if (stop) return absl::OkStatus();
-
-  auto env = CreateEnvironment(config_.game(), 1);
-  if (!env.ok()) return env.status();
-  auto shape = SequenceShapeOf(config_);
-  if (!shape.ok()) return shape.status();
-
-  BlockingQueue<hanabi_sad::SampleEpisodesResponse> batches(4);
-  BlockingQueue<PriorityUpdate> updates(16);
-  SampleStream stream;
-  // Each pipeline thread's CPU time, set as it ends (read after the joins).
-  double sampler_cpu = 0, unpacker_cpu = 0, updater_cpu = 0;
-  std::thread sampler([&] {
-    stream.Run(stub.get(), config_.learner().batch_size(), &batches);
-    sampler_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
-  });
-  // The updater thread also polls the replay's rates for the status, every few seconds, so the
-  // training thread never waits on that call.
-  std::atomic<double> insert_rate{0}, sample_rate{0}, samples_per_insert{0}, insert_wait{0},
-      sample_wait{0};
-  std::thread updater([&] {
-    absl::Time next_replay_stats = absl::Now();
-    while (auto u = updates.Pop()) {
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-      hanabi_sad::UpdatePrioritiesRequest request;
-      for (size_t i = 0; i < u->keys.size(); ++i) {
-        request.add_keys(u->keys[i]);
-        request.add_priorities(u->priorities[i]);
-      }
-      hanabi_sad::UpdatePrioritiesResponse response;
-      const grpc::Status s = stub->UpdatePriorities(&context, request, &response);
-      if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
-      if (absl::Now() >= next_replay_stats) {
-        grpc::ClientContext stats_context;
-        stats_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
-        hanabi_sad::GetStatsResponse stats;
-        if (stub->GetStats(&stats_context, {}, &stats).ok()) {
-          insert_rate = stats.stats().insert_rate();
-          sample_rate = stats.stats().sample_rate();
-          samples_per_insert = stats.stats().samples_per_insert();
-          insert_wait = stats.stats().insert_wait_s();
-          sample_wait = stats.stats().sample_wait_s();
-        }
-        next_replay_stats = absl::Now() + absl::Seconds(5);
-      }
-    }
-    updater_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
-  });
-
-  // Unpacking into float tensors runs ahead of the training step on its own thread.
-  struct Prepared {
-    TrainingBatch batch;
-    int64_t replay_size = 0;
-    double mean_weights_version = 0;  // of the policies that played the episodes
+  auto refused = [&](const grpc::Status& status) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the replay server at ", address, " refuses this learner: ", status.error_message()));
   };
-  BlockingQueue<Prepared> prepared(2);
-  absl::Mutex error_mu;
-  absl::Status batch_error;  // guarded by error_mu
-  std::thread batcher([&] {
-    while (auto response = batches.Pop()) {
-      std::vector<const hanabi_sad::Episode*> episodes;
-      std::vector<uint64_t> keys;
-      std::vector<double> probabilities;
-      for (const auto& s : response->episodes()) {
-        episodes.push_back(&s.episode());
-        keys.push_back(s.key());
-        probabilities.push_back(s.probability());
-      }
-      auto batch = MakeTrainingBatch(**env, *shape, episodes, keys, probabilities,
-                                     response->replay_size(), config_.replay().beta());
-      if (!batch.ok()) {
-        absl::MutexLock lock(&error_mu);
-        batch_error = batch.status();
-        break;
-      }
-      double versions = 0;
-      for (const hanabi_sad::Episode* e : episodes) versions += e->weights_version();
-      const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
-      if (!prepared.Push({*std::move(batch), response->replay_size(), mean_version})) break;
-    }
-    prepared.Close();
-    unpacker_cpu = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
-  });
-
-  absl::Status result = absl::OkStatus();
-  const absl::Duration log_every = absl::Seconds(config_.learner().log_interval_s());
-  absl::Time next_log = absl::Now() + log_every;
-  int64_t logged_updates = trainer_->updates();
-  absl::Time logged_at = absl::Now();
-  StepStats last;
-  int64_t replay_size = 0;
-  double data_lag = 0;
-  const int64_t max_updates = config_.learner().max_updates();
-  const absl::Time started = absl::Now();
-  const double cpu_at_start = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
-  const int64_t updates_at_start = trainer_->updates();
-  absl::Duration waiting;
-  std::optional<double> recent_rate;  // updates/s over the latest log interval
-  const absl::Duration checkpoint_every =
-      config_.learner().checkpoint_interval_s() > 0
-          ? absl::Seconds(config_.learner().checkpoint_interval_s())
-          : absl::InfiniteDuration();
-  absl::Time next_checkpoint = absl::Now() + checkpoint_every;
-  while (!stop && result.ok() &&
-         (max_updates == 0 || trainer_->updates() - updates_at_start < max_updates)) {
-    const absl::Time wait_start = absl::Now();
-    auto next = prepared.Pop(absl::Milliseconds(200));
-    waiting += absl::Now() - wait_start;
-    if (!next) {
-      absl::MutexLock lock(&error_mu);
-      result = batch_error;
-      continue;
-    }
-    replay_size = next->replay_size;
-    // Versions are update counts: the lag in versions is the lag in updates over the publish
-    // interval.
-    data_lag = (static_cast<double>(service_->version()) - next->mean_weights_version) /
-               config_.learner().publish_interval();
-    auto stats = trainer_->Step(next->batch);
-    if (!stats.ok()) {
-      result = stats.status();
-      break;
-    }
-    last = *stats;
-    {
-      hanabi_sad::LearnerStatus status;
-      const double elapsed = absl::ToDoubleSeconds(absl::Now() - started);
-      const int64_t done = trainer_->updates() - updates_at_start;
-      // The rate over the latest log interval; since the start before the first.
-      const double rate = recent_rate.value_or(done / elapsed);
-      status.set_updates(trainer_->updates());
-      status.set_updates_per_s(rate);
-      status.set_samples_per_s(rate * config_.learner().batch_size());
-      status.set_loss(last.loss);
-      status.set_mean_q(last.mean_q);
-      status.set_grad_norm(last.grad_norm);
-      double sum = 0;
-      for (double p : last.priorities) sum += p;
-      status.set_mean_priority(last.priorities.empty() ? 0 : sum / last.priorities.size());
-      status.set_replay_size(replay_size);
-      status.set_waiting_for_data(absl::ToDoubleSeconds(waiting) / elapsed);
-      status.set_replay_insert_rate(insert_rate);
-      status.set_replay_sample_rate(sample_rate);
-      status.set_data_lag_versions(data_lag);
-      status.set_replay_samples_per_insert(samples_per_insert);
-      status.set_replay_insert_wait_s(insert_wait);
-      status.set_replay_sample_wait_s(sample_wait);
-      service_->UpdateStatus(status);
-    }
-    updates.Push({next->batch.keys, stats->priorities});
-    if (trainer_->updates() % config_.learner().publish_interval() == 0) {
-      service_->Publish(trainer_->online(), trainer_->updates());
-    }
-    if (evaluator_ != nullptr && trainer_->updates() % config_.learner().eval_interval() == 0) {
-      evaluator_->Submit(trainer_->online(), trainer_->updates());
-    }
-    if (!config_.learner().checkpoint_dir().empty() &&
-        (trainer_->updates() % config_.learner().checkpoint_interval() == 0 ||
-         absl::Now() >= next_checkpoint)) {
-      result = Checkpoint();
-      next_checkpoint = absl::Now() + checkpoint_every;
-    }
-    if (absl::Now() >= next_log) {
-      const double rate =
-          (trainer_->updates() - logged_updates) / absl::ToDoubleSeconds(absl::Now() - logged_at);
-      spdlog::info(
-          "learner: {} updates ({:.1f}/s) loss {:.4f} mean Q {:.3f} grad norm {:.2f} replay {} "
-          "weights v{} data lag {:.1f} versions waiting for data {:.0f}%",
-          trainer_->updates(), rate, last.loss, last.mean_q, last.grad_norm, replay_size,
-          service_->version(), data_lag,
-          100 * absl::ToDoubleSeconds(waiting) / absl::ToDoubleSeconds(absl::Now() - started));
-      recent_rate = rate;
-      hanabi_sad::LearnerStatus status = service_->Status();
-      status.set_updates_per_s(rate);
-      status.set_samples_per_s(rate * config_.learner().batch_size());
-      WriteMetrics(status);
-      logged_updates = trainer_->updates();
-      logged_at = absl::Now();
-      next_log = absl::Now() + log_every;
-    }
+  hanabi_sad::GetConfigResponse response;
+  const grpc::Status status = WaitForService(absl::StrCat("the replay server at ", address), stop,
+                                             [&](grpc::ClientContext& context) {
+                                               return stub->GetConfig(&context, {}, &response);
+                                             });
+  if (IsPermanentRefusal(status)) return refused(status);
+  if (!status.ok()) return absl::CancelledError("stopped while waiting for the replay server");
+  if (!SameGame(response.config().game(), config_.game())) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the replay server at ", address, " serves another game (",
+                     GameIdentity(response.config().game()), "); this learner trains ",
+                     GameIdentity(config_.game())));
   }
-  timing_.total_s = absl::ToDoubleSeconds(absl::Now() - started);
-  timing_.waiting_for_data_s = absl::ToDoubleSeconds(waiting);
-  timing_.updates = trainer_->updates() - updates_at_start;
-  timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - cpu_at_start;
-  stream.Cancel();
-  batches.Close();
-  prepared.Close();
-  sampler.join();
-  batcher.join();
-  updates.Close();
-  updater.join();
-  timing_.sampler_cpu_s = sampler_cpu;
-  timing_.unpacker_cpu_s = unpacker_cpu;
-  timing_.updater_cpu_s = updater_cpu;
+  // Sampling and priorities take the learner's token, which GetConfig does not check: an empty
+  // priority update asks whether this one is it.
+  grpc::ClientContext probe;
+  probe.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  hanabi_sad::UpdatePrioritiesResponse ignored;
+  const grpc::Status allowed = stub->UpdatePriorities(&probe, {}, &ignored);
+  if (IsPermanentRefusal(allowed)) return refused(allowed);
+  spdlog::info("connected to the replay server at {}", address);
+  return stub;
+}
+
+absl::Status Learner::Run(const std::atomic<bool>& stop) {
+  auto replay = ConnectToReplay(stop);
+  if (absl::IsCancelled(replay.status())) return absl::OkStatus();
+  if (!replay.ok()) return replay.status();
+  auto pipeline = TrainingPipeline::Create(config_, replay->get());
+  if (!pipeline.ok()) return pipeline.status();
+
+  Progress p;
+  p.started = p.logged_at = absl::Now();
+  p.cpu_at_start = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+  p.updates_at_start = p.logged_updates = trainer_->updates();
+  p.next_log = p.started + absl::Seconds(config_.learner().log_interval_s());
+  p.checkpoint_every = config_.learner().checkpoint_interval_s() > 0
+                           ? absl::Seconds(config_.learner().checkpoint_interval_s())
+                           : absl::InfiniteDuration();
+  p.next_checkpoint = p.started + p.checkpoint_every;
+  absl::Status result = Train(stop, **pipeline, p);
+
+  timing_.total_s = absl::ToDoubleSeconds(absl::Now() - p.started);
+  timing_.waiting_for_data_s = absl::ToDoubleSeconds(p.waiting);
+  timing_.updates = trainer_->updates() - p.updates_at_start;
+  timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p.cpu_at_start;
+  const TrainingPipeline::CpuTimes cpu = (*pipeline)->Stop();
+  timing_.sampler_cpu_s = cpu.sampler_s;
+  timing_.unpacker_cpu_s = cpu.unpacker_s;
+  timing_.updater_cpu_s = cpu.updater_s;
   if (result.ok()) result = Checkpoint();  // nothing learned is lost on shutdown
   spdlog::info("learner stopped after {} updates", trainer_->updates());
   return result;
+}
+
+absl::Status Learner::Train(const std::atomic<bool>& stop, TrainingPipeline& pipeline,
+                            Progress& p) {
+  const int64_t max_updates = config_.learner().max_updates();
+  while (!stop && (max_updates == 0 || trainer_->updates() - p.updates_at_start < max_updates)) {
+    const absl::Time wait_start = absl::Now();
+    auto next = pipeline.Next(absl::Milliseconds(200));
+    p.waiting += absl::Now() - wait_start;
+    if (!next.ok()) return next.status();
+    if (!next->has_value()) continue;
+    if (auto s = Step(**next, pipeline, p); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& pipeline,
+                           Progress& p) {
+  const hanabi_sad::LearnerConfig& l = config_.learner();
+  p.replay_size = next.replay_size;
+  // Versions are update counts: the lag in versions is the lag in updates over the publish
+  // interval.
+  p.data_lag = (static_cast<double>(service_->version()) - next.mean_weights_version) /
+               l.publish_interval();
+  auto stats = trainer_->Step(next.batch);
+  if (!stats.ok()) return stats.status();
+  p.last = *stats;
+  service_->UpdateStatus(StatusOf(p, pipeline.replay_rates()));
+  pipeline.Update(std::move(next.batch.keys), stats->priorities);
+  const int64_t updates = trainer_->updates();
+  if (updates % l.publish_interval() == 0) service_->Publish(trainer_->online(), updates);
+  if (evaluator_ != nullptr && updates % l.eval_interval() == 0) {
+    evaluator_->Submit(trainer_->online(), updates);
+  }
+  if (!l.checkpoint_dir().empty() &&
+      (updates % l.checkpoint_interval() == 0 || absl::Now() >= p.next_checkpoint)) {
+    if (auto s = Checkpoint(); !s.ok()) return s;
+    p.next_checkpoint = absl::Now() + p.checkpoint_every;
+  }
+  if (absl::Now() >= p.next_log) LogProgress(p);
+  return absl::OkStatus();
+}
+
+hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,
+                                            const TrainingPipeline::ReplayRates& rates) const {
+  hanabi_sad::LearnerStatus status;
+  const double elapsed = absl::ToDoubleSeconds(absl::Now() - p.started);
+  // The rate over the latest log interval; since the start before the first.
+  const double rate = p.recent_rate.value_or((trainer_->updates() - p.updates_at_start) / elapsed);
+  status.set_updates(trainer_->updates());
+  status.set_updates_per_s(rate);
+  status.set_samples_per_s(rate * config_.learner().batch_size());
+  status.set_loss(p.last.loss);
+  status.set_mean_q(p.last.mean_q);
+  status.set_grad_norm(p.last.grad_norm);
+  double sum = 0;
+  for (double priority : p.last.priorities) sum += priority;
+  status.set_mean_priority(p.last.priorities.empty() ? 0 : sum / p.last.priorities.size());
+  status.set_replay_size(p.replay_size);
+  status.set_waiting_for_data(absl::ToDoubleSeconds(p.waiting) / elapsed);
+  status.set_replay_insert_rate(rates.insert_rate);
+  status.set_replay_sample_rate(rates.sample_rate);
+  status.set_data_lag_versions(p.data_lag);
+  status.set_replay_samples_per_insert(rates.samples_per_insert);
+  status.set_replay_insert_wait_s(rates.insert_wait_s);
+  status.set_replay_sample_wait_s(rates.sample_wait_s);
+  return status;
+}
+
+void Learner::LogProgress(Progress& p) {
+  const absl::Time now = absl::Now();
+  const double rate =
+      (trainer_->updates() - p.logged_updates) / absl::ToDoubleSeconds(now - p.logged_at);
+  spdlog::info(
+      "learner: {} updates ({:.1f}/s) loss {:.4f} mean Q {:.3f} grad norm {:.2f} replay {} "
+      "weights v{} data lag {:.1f} versions waiting for data {:.0f}%",
+      trainer_->updates(), rate, p.last.loss, p.last.mean_q, p.last.grad_norm, p.replay_size,
+      service_->version(), p.data_lag,
+      100 * absl::ToDoubleSeconds(p.waiting) / absl::ToDoubleSeconds(now - p.started));
+  p.recent_rate = rate;
+  hanabi_sad::LearnerStatus status = service_->Status();
+  status.set_updates_per_s(rate);
+  status.set_samples_per_s(rate * config_.learner().batch_size());
+  WriteMetrics(status);
+  p.logged_updates = trainer_->updates();
+  p.logged_at = now;
+  p.next_log = now + absl::Seconds(config_.learner().log_interval_s());
 }
 
 }  // namespace hanabi::learner

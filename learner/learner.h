@@ -1,8 +1,7 @@
 // The learner's main loop: connect to the replay server (waiting, and saying so, while it is
-// unreachable), check that it serves this run's game, then train: a sampler thread keeps
-// batches streaming in, the training thread turns them into updates, an updater thread sends
-// the new priorities back without blocking the next update, and every publish_interval updates
-// the weights go to the LearnerService for the actors. Every eval_interval updates a snapshot
+// unreachable), check that it serves this run's game, then train on what the TrainingPipeline
+// prepares (sampled, unpacked, and priorities sent back on its own threads); every
+// publish_interval updates the weights go to the LearnerService for the actors. Every eval_interval updates a snapshot
 // of the weights is evaluated greedily on another thread. The status is served over gRPC and
 // HTTP (/status, /metrics) and written over time to the run directory (metrics.jsonl and
 // TensorBoard event files).
@@ -11,6 +10,7 @@
 
 #include <atomic>
 #include <memory>
+#include <optional>
 #include <utility>
 
 #include "absl/status/statusor.h"
@@ -21,6 +21,8 @@
 #include "learner/periodic_evaluator.h"
 #include "learner/status_http.h"
 #include "learner/trainer.h"
+#include "learner/training_pipeline.h"
+#include "proto/replay_service.grpc.pb.h"
 #include "proto/run_config.pb.h"
 
 namespace hanabi::learner {
@@ -68,6 +70,33 @@ class Learner {
  private:
   Learner(const hanabi_sad::RunConfig& config, Security security)
       : config_(config), security_(std::move(security)) {}
+  // The training loop's clocks and latest figures.
+  struct Progress {
+    absl::Time started;
+    double cpu_at_start = 0;  // the process's CPU seconds
+    int64_t updates_at_start = 0;
+    absl::Duration waiting;  // on the pipeline
+    StepStats last;
+    int64_t replay_size = 0;
+    double data_lag = 0;                // versions behind, of the batch trained on last
+    std::optional<double> recent_rate;  // updates/s over the latest log interval
+    absl::Time next_log;
+    absl::Time logged_at;
+    int64_t logged_updates = 0;
+    absl::Duration checkpoint_every;
+    absl::Time next_checkpoint;
+  };
+  // A stub for the replay server once it answers, serves this run's game and takes this
+  // learner's token. CANCELLED when stopped first; FAILED_PRECONDITION otherwise.
+  absl::StatusOr<std::unique_ptr<hanabi_sad::ReplayService::Stub>> ConnectToReplay(
+      const std::atomic<bool>& stop);
+  absl::Status Train(const std::atomic<bool>& stop, TrainingPipeline& pipeline, Progress& p);
+  // One update on `next`, then what follows it: status, priorities, publishing, evaluation,
+  // checkpoint, log line.
+  absl::Status Step(TrainingPipeline::Prepared& next, TrainingPipeline& pipeline, Progress& p);
+  hanabi_sad::LearnerStatus StatusOf(const Progress& p,
+                                     const TrainingPipeline::ReplayRates& rates) const;
+  void LogProgress(Progress& p);
   // Writes a checkpoint when learner.checkpoint_dir is set.
   absl::Status Checkpoint();
   // The scalars of `status` into the run directory's metrics, when there is one.

@@ -1,0 +1,150 @@
+#include "learner/evaluate_tool.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <memory>
+#include <system_error>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/hanabi_env.h"
+#include "common/model_weights.h"
+#include "common/net_options.h"
+#include "common/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "learner/checkpoints.h"
+#include "proto/learner_service.grpc.pb.h"
+
+namespace hanabi::learner {
+namespace {
+
+int PlayersOf(const hanabi_sad::GameConfig& game) {
+  return game.kind() == hanabi_sad::GameConfig::MATRIX ? 2 : game.players();
+}
+
+const HanabiEnv& AsHanabi(const Environment& env) { return static_cast<const HanabiEnv&>(env); }
+
+}  // namespace
+
+absl::StatusOr<Agents> AgentsFromCheckpoints(const std::vector<std::string>& paths) {
+  Agents agents;
+  for (size_t i = 0; i < paths.size(); ++i) {
+    auto policy = ReadCheckpointPolicy(paths[i]);
+    if (!policy.ok()) return policy.status();
+    if (i == 0) {
+      agents.config = policy->config;
+    } else if (!SameGame(policy->config.game(), agents.config.game())) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("checkpoint for seat ", i, " (", policy->path, ") plays another game: ",
+                       GameIdentity(policy->config.game()), " vs ",
+                       GameIdentity(agents.config.game())));
+    }
+    agents.seats.push_back(policy->net);
+    absl::StrAppend(&agents.source, i ? ", " : "", policy->path, " (update ", policy->updates, ")");
+  }
+  const int players = PlayersOf(agents.config.game());
+  if (agents.seats.size() != 1 && static_cast<int>(agents.seats.size()) != players) {
+    return absl::FailedPreconditionError(absl::StrCat(agents.seats.size(), " checkpoints for ",
+                                                      players,
+                                                      " seats: give one, or one per seat"));
+  }
+  return agents;
+}
+
+absl::StatusOr<Agents> AgentsFromLearner(const std::string& address, const Security& security) {
+  auto channel = OpenChannel(address, security, Role::kActor, 64 << 20);
+  if (!channel.ok()) return channel.status();
+  auto stub = hanabi_sad::LearnerService::NewStub(*channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  hanabi_sad::GetConfigResponse response;
+  if (grpc::Status s = stub->GetConfig(&context, {}, &response); !s.ok()) {
+    return absl::UnavailableError(absl::StrCat("learner at ", address, ": ", s.error_message()));
+  }
+  Agents agents;
+  agents.config = response.config();
+  auto options = NetOptionsFor(agents.config);
+  if (!options.ok()) return options.status();
+  R2d2Net net(*options);
+  hanabi_sad::GetWeightsRequest request;
+  request.set_have_version(-1);
+  request.set_actor_id("evaluate");
+  auto weights = PullWeights(*stub, request);
+  if (!weights.ok()) return weights.status();
+  if (!weights->has_value()) return absl::UnavailableError("the learner has no weights yet");
+  if (auto s = ImportWeights((*weights)->tensors, net); !s.ok()) return s;
+  net->eval();
+  agents.seats.push_back(net);
+  agents.source = absl::StrCat("learner ", address, " weights v", (*weights)->version);
+  return agents;
+}
+
+absl::StatusOr<std::unique_ptr<GameExporter>> GameExporter::Create(
+    const hanabi_sad::GameConfig& game, const std::string& dir, int limit) {
+  if (game.kind() != hanabi_sad::GameConfig::HANABI) {
+    return absl::InvalidArgumentError("--export_dir needs a Hanabi game");
+  }
+  // Before any game is played: hanab.live has no variant for some small games.
+  auto env = CreateEnvironment(game, 1);
+  if (!env.ok()) return env.status();
+  if (auto variant = HanabLiveVariantFor(AsHanabi(**env).game()); !variant.ok()) {
+    return variant.status();
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return absl::InternalError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
+  return std::unique_ptr<GameExporter>(new GameExporter(dir, limit));
+}
+
+void GameExporter::Attach(EvaluationOptions* options) {
+  recorders_.resize(std::min(options->num_games, options->parallel_games));
+  options->on_reset = [this](int slot, const Environment& env) {
+    if (status_.ok()) status_ = recorders_[slot].Begin(AsHanabi(env));
+  };
+  options->on_move = [this](int slot, const Environment& env, int action) {
+    if (status_.ok()) status_ = recorders_[slot].RecordMove(AsHanabi(env), action);
+  };
+  options->on_end = [this](int slot, const Environment& env) {
+    if (!status_.ok() || exported_ >= limit_) return;
+    auto json = recorders_[slot].Finish(AsHanabi(env));
+    if (!json.ok()) {
+      status_ = json.status();
+      return;
+    }
+    status_ = WriteHanabLiveGame(absl::StrCat(dir_, "/game-", exported_++, ".json"), *json);
+  };
+}
+
+std::string EvaluationReport(const Agents& agents, const EvaluationOptions& options,
+                             const EvaluationResult& result) {
+  const hanabi_sad::GameConfig& game = agents.config.game();
+  const std::string protocol =
+      options.max_steps == 0
+          ? std::string("no step cap, as the paper evaluates")
+          : absl::StrCat("cut off after ", options.max_steps, " moves, scored 0");
+  std::string out = absl::StrCat("agent: ", agents.source, "\ngame: ", GameIdentity(game),
+                                 "\nprotocol: greedy (epsilon 0), ", protocol, "\n");
+  absl::StrAppendFormat(&out, "%d games, seed %d: mean score %.2f +/- %.2f (s.e.m.), perfect (%d) %.2f%%\n",
+                        result.games, options.seed, result.mean_score, result.sem,
+                        result.max_score, 100 * result.perfect_rate);
+  absl::StrAppend(&out, "score histogram:\n");
+  int most = 1;
+  for (int n : result.histogram) most = std::max(most, n);
+  for (int s = result.max_score; s >= 0; --s) {
+    absl::StrAppendFormat(&out, "  %2d %6d %s\n", s, result.histogram[s],
+                          std::string(50 * result.histogram[s] / most, '#'));
+  }
+  // The paper's tables: one column per player count, "score +/- sem, perfect rate".
+  const std::string method = hanabi_sad::LearnerConfig::Method_Name(agents.config.learner().method());
+  std::string row = absl::StrCat("| ", method, agents.seats.size() > 1 ? " (cross-play)" : "");
+  for (int p = 2; p <= 5; ++p) {
+    absl::StrAppend(&row, " | ",
+                    p == PlayersOf(game) ? absl::StrFormat("%.2f +/- %.2f, %.2f%%", result.mean_score,
+                                                           result.sem, 100 * result.perfect_rate)
+                                         : "");
+  }
+  absl::StrAppend(&out, "paper table row (2 | 3 | 4 | 5 players; ", protocol, "):\n", row, " |\n");
+  return out;
+}
+
+}  // namespace hanabi::learner

@@ -1,0 +1,128 @@
+#include "learner/evaluate_tool.h"
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/net_options.h"
+#include "common/run_config.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "learner/checkpoints.h"
+#include "learner/trainer.h"
+
+namespace hanabi::learner {
+namespace {
+
+using ::testing::HasSubstr;
+
+hanabi_sad::RunConfig Config(const std::vector<std::string>& extra) {
+  std::vector<std::string> o = {"game.preset=Hanabi-Very-Small", "model.hidden_size=16",
+                                "model.lstm_layers=1", "replay.capacity=100",
+                                "replay.min_size_to_sample=1"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return *ResolveRunConfig("", o);
+}
+
+class EvaluateToolTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/evaluate_tool_" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+  }
+  // A checkpoint of a fresh trainer for `config`, in its own directory; its path.
+  std::string CheckpointOf(const hanabi_sad::RunConfig& config, const std::string& name) {
+    const std::string dir = dir_ + "/" + name;
+    auto trainer = Trainer::Create(config);
+    EXPECT_TRUE(trainer.ok()) << trainer.status();
+    EXPECT_TRUE(WriteCheckpoint(dir, 1, Trainer::Fingerprint(config), trainer->get()).ok());
+    return dir;
+  }
+  std::string dir_;
+};
+
+TEST_F(EvaluateToolTest, ReadsOneCheckpointForAllSeatsOrOnePerSeat) {
+  const std::string a = CheckpointOf(Config({}), "a");
+  const std::string b = CheckpointOf(Config({"learner.seed=7"}), "b");
+  auto one = AgentsFromCheckpoints({a});
+  ASSERT_TRUE(one.ok()) << one.status();
+  EXPECT_EQ(one->seats.size(), 1u);
+  EXPECT_THAT(one->source, HasSubstr("(update 0)"));
+  auto two = AgentsFromCheckpoints({a, b});
+  ASSERT_TRUE(two.ok()) << two.status();
+  EXPECT_EQ(two->seats.size(), 2u);
+}
+
+TEST_F(EvaluateToolTest, RefusesSeatsOfAnotherGameOrTheWrongNumberOfThem) {
+  const std::string a = CheckpointOf(Config({}), "a");
+  const std::string other = CheckpointOf(Config({"game.players=3"}), "other");
+  auto mixed = AgentsFromCheckpoints({a, other});
+  EXPECT_EQ(mixed.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(mixed.status().message(), HasSubstr("plays another game"));
+  auto three = AgentsFromCheckpoints({a, a, a});
+  EXPECT_EQ(three.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(three.status().message(), HasSubstr("3 checkpoints for 2 seats"));
+  EXPECT_FALSE(AgentsFromCheckpoints({dir_ + "/missing"}).ok());
+}
+
+TEST_F(EvaluateToolTest, ExportsTheFirstGamesAsHanabLiveReplays) {
+  // hanab.live has variants of 3 to 6 colours (Hanabi-Very-Small has 1, Hanabi-Small 2).
+  const hanabi_sad::RunConfig config = Config({"game.preset=Hanabi-Full"});
+  auto exporter = GameExporter::Create(config.game(), dir_ + "/games", 2);
+  ASSERT_TRUE(exporter.ok()) << exporter.status();
+  EvaluationOptions options;
+  options.num_games = 5;
+  options.parallel_games = 3;
+  (*exporter)->Attach(&options);
+  torch::manual_seed(3);
+  R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config));
+  auto result = EvaluateGreedy(config.game(), {net}, options);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE((*exporter)->status().ok()) << (*exporter)->status();
+  EXPECT_EQ((*exporter)->exported(), 2);
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/games/game-0.json"));
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/games/game-1.json"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/games/game-2.json"));
+
+  const absl::Status small = GameExporter::Create(Config({}).game(), dir_ + "/s", 1).status();
+  EXPECT_EQ(small.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(small.message(), HasSubstr("no variant with 1 colors"));
+  auto matrix = ResolveRunConfig("", {"game.kind=MATRIX"});
+  ASSERT_TRUE(matrix.ok()) << matrix.status();
+  EXPECT_EQ(GameExporter::Create(matrix->game(), dir_ + "/m", 1).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(EvaluationReportTest, PrintsTheFiguresTheHistogramAndThePaperRow) {
+  Agents agents;
+  agents.config = Config({"learner.method=SAD"});
+  agents.seats.resize(1, R2d2Net(nullptr));
+  agents.source = "ckpt.pt (update 10)";
+  EvaluationOptions options;
+  options.seed = 4;
+  EvaluationResult result;
+  result.games = 4;
+  result.mean_score = 2.5;
+  result.sem = 0.5;
+  result.perfect_rate = 0.25;
+  result.max_score = 3;
+  result.histogram = {0, 1, 1, 2};
+  const std::string report = EvaluationReport(agents, options, result);
+  EXPECT_THAT(report, HasSubstr("agent: ckpt.pt (update 10)\n"));
+  EXPECT_THAT(report, HasSubstr("protocol: greedy (epsilon 0), no step cap, as the paper evaluates\n"));
+  EXPECT_THAT(report,
+              HasSubstr("4 games, seed 4: mean score 2.50 +/- 0.50 (s.e.m.), perfect (3) 25.00%\n"));
+  // The longest bar is 50 wide; the others in proportion.
+  EXPECT_THAT(report, HasSubstr("   3      2 " + std::string(50, '#') + "\n"));
+  EXPECT_THAT(report, HasSubstr("   1      1 " + std::string(25, '#') + "\n"));
+  EXPECT_THAT(report, HasSubstr("   0      0 \n"));
+  EXPECT_THAT(report, HasSubstr("\n| SAD | 2.50 +/- 0.50, 25.00% |  |  |  |\n"));
+  options.max_steps = 80;
+  EXPECT_THAT(EvaluationReport(agents, options, result),
+              HasSubstr("(2 | 3 | 4 | 5 players; cut off after 80 moves, scored 0)"));
+}
+
+}  // namespace
+}  // namespace hanabi::learner

@@ -1,0 +1,173 @@
+#include "learner/training_pipeline.h"
+
+#include <algorithm>
+#include <utility>
+
+#include "spdlog/spdlog.h"
+
+namespace hanabi::learner {
+namespace {
+
+constexpr absl::Duration kReplayRatesEvery = absl::Seconds(5);
+
+}  // namespace
+
+double CpuSeconds(clockid_t clock) {
+  timespec t{};
+  clock_gettime(clock, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+absl::StatusOr<std::unique_ptr<TrainingPipeline>> TrainingPipeline::Create(
+    const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay) {
+  auto env = CreateEnvironment(config.game(), 1);
+  if (!env.ok()) return env.status();
+  auto shape = SequenceShapeOf(config);
+  if (!shape.ok()) return shape.status();
+  return std::unique_ptr<TrainingPipeline>(
+      new TrainingPipeline(config, replay, *std::move(env), *shape));
+}
+
+TrainingPipeline::TrainingPipeline(const hanabi_sad::RunConfig& config,
+                                   hanabi_sad::ReplayService::Stub* replay,
+                                   std::unique_ptr<Environment> env, GameShape shape)
+    : config_(config), replay_(replay), env_(std::move(env)), shape_(shape) {
+  sampler_ = std::thread([this] { Sample(); });
+  unpacker_ = std::thread([this] { Unpack(); });
+  updater_ = std::thread([this] { SendUpdates(); });
+}
+
+TrainingPipeline::~TrainingPipeline() { Stop(); }
+
+TrainingPipeline::CpuTimes TrainingPipeline::Stop() {
+  if (!stopped_) {
+    stopped_ = true;
+    {
+      absl::MutexLock lock(&mu_);
+      cancelled_ = true;
+      if (sample_context_ != nullptr) sample_context_->TryCancel();
+    }
+    sampled_.Close();
+    prepared_.Close();
+    sampler_.join();
+    unpacker_.join();
+    updates_.Close();  // after the last Update: the updater sends what is queued, then ends
+    updater_.join();
+  }
+  absl::MutexLock lock(&mu_);
+  return cpu_;
+}
+
+absl::StatusOr<std::optional<TrainingPipeline::Prepared>> TrainingPipeline::Next(
+    absl::Duration timeout) {
+  std::optional<Prepared> next = prepared_.Pop(timeout);
+  if (next) return next;
+  absl::MutexLock lock(&mu_);
+  if (!unpack_error_.ok()) return unpack_error_;
+  return std::nullopt;
+}
+
+void TrainingPipeline::Update(std::vector<uint64_t> keys, std::vector<double> priorities) {
+  updates_.Push({std::move(keys), std::move(priorities)});
+}
+
+TrainingPipeline::ReplayRates TrainingPipeline::replay_rates() const {
+  absl::MutexLock lock(&mu_);
+  return rates_;
+}
+
+bool TrainingPipeline::SetSampleContext(grpc::ClientContext* context) {
+  absl::MutexLock lock(&mu_);
+  sample_context_ = context;
+  return cancelled_;
+}
+
+void TrainingPipeline::Sample() {
+  absl::Duration backoff = absl::Milliseconds(200);
+  while (true) {
+    grpc::ClientContext context;
+    if (SetSampleContext(&context)) break;
+    hanabi_sad::SampleEpisodesRequest request;
+    request.set_batch_size(config_.learner().batch_size());
+    auto reader = replay_->SampleEpisodes(&context, request);
+    hanabi_sad::SampleEpisodesResponse response;
+    bool got = false;
+    while (reader->Read(&response)) {
+      got = true;
+      if (!sampled_.Push(std::move(response))) break;
+      response = {};
+    }
+    const grpc::Status status = reader->Finish();
+    if (SetSampleContext(nullptr)) break;
+    if (got) backoff = absl::Milliseconds(200);
+    spdlog::warn("sample stream ended ({}); reconnecting in {}", status.error_message(),
+                 absl::FormatDuration(backoff));
+    absl::SleepFor(backoff);
+    backoff = std::min(backoff * 2, absl::Seconds(10));
+  }
+  absl::MutexLock lock(&mu_);
+  cpu_.sampler_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+}
+
+void TrainingPipeline::Unpack() {
+  while (auto response = sampled_.Pop()) {
+    std::vector<const hanabi_sad::Episode*> episodes;
+    std::vector<uint64_t> keys;
+    std::vector<double> probabilities;
+    double versions = 0;
+    for (const auto& s : response->episodes()) {
+      episodes.push_back(&s.episode());
+      keys.push_back(s.key());
+      probabilities.push_back(s.probability());
+      versions += s.episode().weights_version();
+    }
+    auto batch = MakeTrainingBatch(*env_, shape_, episodes, keys, probabilities,
+                                   response->replay_size(), config_.replay().beta());
+    if (!batch.ok()) {
+      absl::MutexLock lock(&mu_);
+      unpack_error_ = batch.status();
+      break;
+    }
+    const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
+    if (!prepared_.Push({*std::move(batch), response->replay_size(), mean_version})) break;
+  }
+  prepared_.Close();
+  absl::MutexLock lock(&mu_);
+  cpu_.unpacker_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+}
+
+void TrainingPipeline::SendUpdates() {
+  absl::Time next_rates = absl::Now();
+  while (auto u = updates_.Pop()) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    hanabi_sad::UpdatePrioritiesRequest request;
+    for (size_t i = 0; i < u->keys.size(); ++i) {
+      request.add_keys(u->keys[i]);
+      request.add_priorities(u->priorities[i]);
+    }
+    hanabi_sad::UpdatePrioritiesResponse response;
+    const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
+    if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
+    // Here, so that the training thread never waits on this call.
+    if (absl::Now() >= next_rates) {
+      PollReplayRates();
+      next_rates = absl::Now() + kReplayRatesEvery;
+    }
+  }
+  absl::MutexLock lock(&mu_);
+  cpu_.updater_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+}
+
+void TrainingPipeline::PollReplayRates() {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  hanabi_sad::GetStatsResponse response;
+  if (!replay_->GetStats(&context, {}, &response).ok()) return;
+  const hanabi_sad::ReplayStats& s = response.stats();
+  absl::MutexLock lock(&mu_);
+  rates_ = {s.insert_rate(), s.sample_rate(), s.samples_per_insert(), s.insert_wait_s(),
+            s.sample_wait_s()};
+}
+
+}  // namespace hanabi::learner

@@ -1,0 +1,108 @@
+// The data path around the learner's training step, on three threads it owns: the sampler
+// streams batches of episodes from the replay server (reconnecting after errors), the unpacker
+// makes the training step's tensors of them ahead of the step, and the updater sends the new
+// priorities back without blocking the next step (and polls the replay's rates for the
+// status). The training thread takes prepared batches with Next and gives back priorities with
+// Update.
+#ifndef HANABI_SAD_LEARNER_TRAINING_PIPELINE_H_
+#define HANABI_SAD_LEARNER_TRAINING_PIPELINE_H_
+
+#include <time.h>
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "common/blocking_queue.h"
+#include "common/environment.h"
+#include "common/run_config.h"
+#include "learner/training_batch.h"
+#include "proto/replay_service.grpc.pb.h"
+
+namespace hanabi::learner {
+
+// CPU seconds used so far by the calling thread (CLOCK_THREAD_CPUTIME_ID) or the process
+// (CLOCK_PROCESS_CPUTIME_ID).
+double CpuSeconds(clockid_t clock);
+
+class TrainingPipeline {
+ public:
+  struct Prepared {
+    TrainingBatch batch;
+    int64_t replay_size = 0;
+    double mean_weights_version = 0;  // of the policies that played the episodes
+  };
+  // The replay server's latest figures, polled every few seconds (0 before the first).
+  struct ReplayRates {
+    double insert_rate = 0;
+    double sample_rate = 0;
+    double samples_per_insert = 0;
+    double insert_wait_s = 0;
+    double sample_wait_s = 0;
+  };
+  // CPU seconds each thread used over its life.
+  struct CpuTimes {
+    double sampler_s = 0;
+    double unpacker_s = 0;
+    double updater_s = 0;
+  };
+
+  // Starts the threads on `replay`, which must outlive the pipeline. Errors as
+  // CreateEnvironment and SequenceShapeOf for the config's game.
+  static absl::StatusOr<std::unique_ptr<TrainingPipeline>> Create(
+      const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay);
+  ~TrainingPipeline();  // Stop()s
+  TrainingPipeline(const TrainingPipeline&) = delete;
+  TrainingPipeline& operator=(const TrainingPipeline&) = delete;
+
+  // The next prepared batch, waiting at most `timeout`: nullopt when none is ready yet; the
+  // unpacker's error (FAILED_PRECONDITION for episodes that do not fit the run) once it failed.
+  absl::StatusOr<std::optional<Prepared>> Next(absl::Duration timeout);
+  // Queues the priorities of the keys of a trained batch for the replay server.
+  void Update(std::vector<uint64_t> keys, std::vector<double> priorities);
+  ReplayRates replay_rates() const;
+  // Stops and joins the threads (the updater sends what is queued first); their CPU times.
+  // Later calls return the same.
+  CpuTimes Stop();
+
+ private:
+  struct PriorityUpdate {
+    std::vector<uint64_t> keys;
+    std::vector<double> priorities;
+  };
+  TrainingPipeline(const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay,
+                   std::unique_ptr<Environment> env, GameShape shape);
+  void Sample();
+  void Unpack();
+  void SendUpdates();
+  void PollReplayRates();
+  // Whether the sampler is cancelled; sets the stream's context to cancel it by, or clears it.
+  bool SetSampleContext(grpc::ClientContext* context);
+
+  const hanabi_sad::RunConfig config_;
+  hanabi_sad::ReplayService::Stub* const replay_;
+  const std::unique_ptr<Environment> env_;  // the unpacker's
+  const GameShape shape_;
+  BlockingQueue<hanabi_sad::SampleEpisodesResponse> sampled_{4};
+  BlockingQueue<Prepared> prepared_{2};
+  BlockingQueue<PriorityUpdate> updates_{16};
+  mutable absl::Mutex mu_;
+  grpc::ClientContext* sample_context_ ABSL_GUARDED_BY(mu_) = nullptr;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status unpack_error_ ABSL_GUARDED_BY(mu_);
+  ReplayRates rates_ ABSL_GUARDED_BY(mu_);
+  CpuTimes cpu_ ABSL_GUARDED_BY(mu_);
+  bool stopped_ = false;  // the caller's thread only
+  std::thread sampler_;
+  std::thread unpacker_;
+  std::thread updater_;
+};
+
+}  // namespace hanabi::learner
+
+#endif  // HANABI_SAD_LEARNER_TRAINING_PIPELINE_H_
