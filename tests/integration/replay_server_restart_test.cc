@@ -22,6 +22,7 @@
 #include "common/run_config.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
@@ -62,9 +63,15 @@ class ReplayServerProcess {
     return code.ok() ? *code : -1;
   }
   hanabi_sad::ReplayService::Stub& stub() { return *stub_; }
-  // What `replay_server --list_episodes` prints (the server must not be running): sequence ->
-  // actor_id of every episode.
-  std::map<uint64_t, std::string> ListEpisodes() {
+  // One line of `replay_server --list_episodes`.
+  struct Listed {
+    uint64_t key = 0;
+    std::string actor_id;
+    double priority = 0;
+  };
+  // What `replay_server --list_episodes` prints (the server must not be running), by the
+  // episodes' sequence numbers.
+  std::map<uint64_t, Listed> ListEpisodes() {
     const std::string out = dir_ + "/list_episodes.txt";
     std::remove(out.c_str());
     auto child = ChildProcess::Start({REPLAY_SERVER_BINARY, "--list_episodes", SetFlag()}, out);
@@ -72,17 +79,16 @@ class ReplayServerProcess {
     if (!child.ok()) return {};
     auto code = child->Wait(absl::Seconds(30));
     EXPECT_TRUE(code.ok() && *code == 0) << "see " << out;
-    std::map<uint64_t, std::string> listed;
+    std::map<uint64_t, Listed> listed;
     std::ifstream in(out);
     std::string line;
     while (std::getline(in, line)) {
       if (line.empty() || line[0] == '[') continue;  // the log, on stderr
       std::istringstream fields(line);
-      uint64_t key, sequence;
-      std::string actor_id;
-      double priority;
-      EXPECT_TRUE(fields >> key >> actor_id >> sequence >> priority) << line;
-      listed[sequence] = actor_id;
+      uint64_t sequence;
+      Listed l;
+      EXPECT_TRUE(fields >> l.key >> l.actor_id >> sequence >> l.priority) << line;
+      listed[sequence] = l;
     }
     return listed;
   }
@@ -100,23 +106,25 @@ class ReplayServerProcess {
   std::unique_ptr<hanabi_sad::ReplayService::Stub> stub_;
 };
 
-// key -> (probability, actor sequence) over many sampled batches.
-std::map<uint64_t, std::pair<double, uint64_t>> SampleAll(hanabi_sad::ReplayService::Stub& stub) {
+// key -> (probability, episode) over many sampled batches.
+std::map<uint64_t, std::pair<double, hanabi_sad::Episode>> SampleAll(
+    hanabi_sad::ReplayService::Stub& stub) {
   grpc::ClientContext context;
   hanabi_sad::SampleEpisodesRequest request;
   request.set_batch_size(64);
   request.set_max_batches(20);
   auto reader = stub.SampleEpisodes(&context, request);
   hanabi_sad::SampleEpisodesResponse response;
-  std::map<uint64_t, std::pair<double, uint64_t>> seen;
+  std::map<uint64_t, std::pair<double, hanabi_sad::Episode>> seen;
   while (reader->Read(&response)) {
-    for (const auto& s : response.episodes())
-      seen[s.key()] = {s.probability(), s.episode().sequence()};
+    for (const auto& s : response.episodes()) seen[s.key()] = {s.probability(), s.episode()};
   }
   EXPECT_TRUE(reader->Finish().ok());
   return seen;
 }
 
+// SIGTERM: the final checkpoint holds every episode, under its key, with its priority; the
+// restarted server serves them unchanged with the same sampling probabilities.
 TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   const std::string dir = ::testing::TempDir() + "/replay_restart";
   std::filesystem::remove_all(dir);
@@ -131,20 +139,18 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   ReplayServerProcess server(dir);
   ASSERT_NO_FATAL_FAILURE(server.Start());
   constexpr int kEpisodes = 40;
-  {
-    std::vector<hanabi_sad::Episode> episodes;
-    for (int i = 0; i < kEpisodes; ++i) {
-      episodes.push_back(RecordRandomEpisode(env->get(), &rng, "actor", i));
-    }
-    const absl::Status inserted = test_support::InsertAll(server.stub(), episodes);
-    ASSERT_TRUE(inserted.ok()) << inserted;
+  std::vector<hanabi_sad::Episode> episodes;
+  for (int i = 0; i < kEpisodes; ++i) {
+    episodes.push_back(RecordRandomEpisode(env->get(), &rng, "actor", i));
   }
+  ASSERT_TRUE(test_support::InsertAll(server.stub(), episodes).ok());
+  auto priority_of = [](uint64_t key) { return 0.25 + static_cast<double>(key % 7); };
   {
     grpc::ClientContext context;
     hanabi_sad::UpdatePrioritiesRequest request;
     for (int k = 0; k < kEpisodes; ++k) {
       request.add_keys(k);
-      request.add_priorities(0.25 + k % 7);
+      request.add_priorities(priority_of(k));
     }
     hanabi_sad::UpdatePrioritiesResponse response;
     ASSERT_TRUE(server.stub().UpdatePriorities(&context, request, &response).ok());
@@ -152,6 +158,15 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   }
   const auto before = SampleAll(server.stub());
   EXPECT_EQ(server.Stop(), 0);
+
+  // Every episode, exactly: its key (inserted in order, so key = sequence) and its priority.
+  const auto listed = server.ListEpisodes();
+  ASSERT_EQ(listed.size(), static_cast<size_t>(kEpisodes));
+  for (const auto& [sequence, l] : listed) {
+    EXPECT_EQ(l.key, sequence);
+    EXPECT_EQ(l.actor_id, "actor");
+    EXPECT_EQ(l.priority, priority_of(l.key)) << "key " << l.key;
+  }
 
   ASSERT_NO_FATAL_FAILURE(server.Start());
   {
@@ -163,7 +178,9 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   const auto after = SampleAll(server.stub());
   EXPECT_GE(after.size(), before.size() / 2);
   for (const auto& [key, value] : after) {
-    EXPECT_EQ(value.second, key) << "the episode behind a key is the same";
+    ASSERT_LT(key, static_cast<uint64_t>(kEpisodes));
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(value.second, episodes[key]))
+        << "episode " << key << " changed across the restart";
     if (before.count(key)) {
       EXPECT_NEAR(value.first, before.at(key).first, 1e-12) << key;
     }
@@ -193,11 +210,11 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
   server.Kill();
   EXPECT_FALSE(std::filesystem::exists(dir + "/replay.ckpt")) << "no checkpoint was written";
   // The audit tool sees what the restart will: every one, from the log alone.
-  const std::map<uint64_t, std::string> listed = server.ListEpisodes();
+  const auto listed = server.ListEpisodes();
   ASSERT_EQ(listed.size(), static_cast<size_t>(kEpisodes));
-  for (const auto& [sequence, actor_id] : listed) {
+  for (const auto& [sequence, l] : listed) {
     EXPECT_LT(sequence, static_cast<uint64_t>(kEpisodes));
-    EXPECT_EQ(actor_id, "killed");
+    EXPECT_EQ(l.actor_id, "killed");
   }
 
   ASSERT_NO_FATAL_FAILURE(server.Start());
