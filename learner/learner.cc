@@ -24,29 +24,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
   if (!trainer.ok()) return trainer.status();
   std::unique_ptr<Learner> learner(new Learner(config, std::move(security)));
   learner->trainer_ = *std::move(trainer);
-  auto credentials = learner->security_.ServerCredentials(
-      "learner.listen_address", config.learner().listen_address(),
-      {Role::kActor, Role::kLearner, Role::kViewer});
-  if (!credentials.ok()) return credentials.status();
-  if (!config.learner().http_address().empty()) {
-    if (auto s =
-            learner->security_.CheckListen("learner.http_address", config.learner().http_address());
-        !s.ok()) {
-      return s;
-    }
-  }
-  learner->service_ =
-      std::make_unique<LearnerServiceImpl>(config, kWeightsChunkBytes, &learner->security_);
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.learner().listen_address(), *credentials, &learner->port_);
-  builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
-  builder.RegisterService(learner->service_.get());
-  learner->server_ = builder.BuildAndStart();
-  if (learner->server_ == nullptr || learner->port_ == 0) {
-    return absl::UnavailableError(
-        absl::StrCat("cannot listen on ", config.learner().listen_address()));
-  }
+  if (auto s = learner->StartService(); !s.ok()) return s;
   if (const std::string& dir = config.learner().checkpoint_dir(); !dir.empty()) {
     auto restored =
         RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config), learner->trainer_.get());
@@ -57,53 +35,80 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     }
   }
   learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
-  const hanabi_sad::LearnerConfig& l = config.learner();
-  if (!l.run_dir().empty()) {
-    auto metrics = MetricsWriter::Create(l.run_dir());
+  if (const std::string& run_dir = config.learner().run_dir(); !run_dir.empty()) {
+    auto metrics = MetricsWriter::Create(run_dir);
     if (!metrics.ok()) return metrics.status();
     learner->metrics_ = *std::move(metrics);
   }
-  if (l.eval_interval() > 0) {
-    Learner* self = learner.get();
-    auto evaluator = PeriodicEvaluator::Create(config, [self](const hanabi_sad::Evaluation& e) {
-      self->service_->SetEvaluation(e);
-      if (self->metrics_ != nullptr) {
-        (void)self->metrics_->Write(e.at_update(), {{"eval/mean_score", e.mean_score()},
-                                                    {"eval/sem", e.sem()},
-                                                    {"eval/perfect_rate", e.perfect_rate()}});
-      }
-    });
-    if (!evaluator.ok()) return evaluator.status();
-    learner->evaluator_ = *std::move(evaluator);
-  }
-  if (!l.http_address().empty()) {
-    LearnerServiceImpl* service = learner->service_.get();
-    std::function<std::string(int64_t)> history;
-    if (MetricsWriter* metrics = learner->metrics_.get(); metrics != nullptr) {
-      history = [metrics](int64_t from) { return metrics->HistoryJson(from); };
-    }
-    HttpSecurity http_security;
-    const Security& security = learner->security_;
-    if (security.enabled()) {
-      http_security.cert_file = security.File("server.pem");
-      http_security.key_file = security.File("server.key");
-      http_security.authorize = [&security](const std::string& authorization) {
-        return security.AuthorizeHeader(authorization);
-      };
-    }
-    auto http = StatusHttpServer::Create(
-        l.http_address(), [service] { return service->Status(); }, std::move(history),
-        std::move(http_security));
-    if (!http.ok()) return http.status();
-    learner->http_ = *std::move(http);
-    spdlog::info("dashboard at {}://{}:{}/{} (and /status, /metrics)",
-                 security.enabled() ? "https" : "http",
-                 l.http_address().substr(0, l.http_address().rfind(':')), learner->http_->port(),
-                 security.enabled() ? "#token=VIEWER_TOKEN" : "");
-  }
+  if (auto s = learner->StartEvaluator(); !s.ok()) return s;
+  if (auto s = learner->StartHttp(); !s.ok()) return s;
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
                learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
   return learner;
+}
+
+absl::Status Learner::StartService() {
+  auto credentials =
+      security_.ServerCredentials("learner.listen_address", config_.learner().listen_address(),
+                                  {Role::kActor, Role::kLearner, Role::kViewer});
+  if (!credentials.ok()) return credentials.status();
+  if (const std::string& http = config_.learner().http_address(); !http.empty()) {
+    if (auto s = security_.CheckListen("learner.http_address", http); !s.ok()) return s;
+  }
+  service_ = std::make_unique<LearnerServiceImpl>(config_, kWeightsChunkBytes, &security_);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config_.learner().listen_address(), *credentials, &port_);
+  builder.SetMaxSendMessageSize(config_.replay().max_message_bytes());
+  builder.RegisterService(service_.get());
+  server_ = builder.BuildAndStart();
+  if (server_ == nullptr || port_ == 0) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", config_.learner().listen_address()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Learner::StartEvaluator() {
+  if (config_.learner().eval_interval() <= 0) return absl::OkStatus();
+  auto evaluator = PeriodicEvaluator::Create(config_, [this](const hanabi_sad::Evaluation& e) {
+    service_->SetEvaluation(e);
+    if (metrics_ != nullptr) {
+      (void)metrics_->Write(e.at_update(), {{"eval/mean_score", e.mean_score()},
+                                            {"eval/sem", e.sem()},
+                                            {"eval/perfect_rate", e.perfect_rate()}});
+    }
+  });
+  if (!evaluator.ok()) return evaluator.status();
+  evaluator_ = *std::move(evaluator);
+  return absl::OkStatus();
+}
+
+absl::Status Learner::StartHttp() {
+  const std::string& address = config_.learner().http_address();
+  if (address.empty()) return absl::OkStatus();
+  LearnerServiceImpl* service = service_.get();
+  std::function<std::string(int64_t)> history;
+  if (MetricsWriter* metrics = metrics_.get(); metrics != nullptr) {
+    history = [metrics](int64_t from) { return metrics->HistoryJson(from); };
+  }
+  HttpSecurity http_security;
+  if (security_.enabled()) {
+    http_security.cert_file = security_.File("server.pem");
+    http_security.key_file = security_.File("server.key");
+    http_security.authorize = [this](const std::string& authorization) {
+      return security_.AuthorizeHeader(authorization);
+    };
+  }
+  auto http = StatusHttpServer::Create(
+      address, [service] { return service->Status(); }, std::move(history),
+      std::move(http_security));
+  if (!http.ok()) return http.status();
+  http_ = *std::move(http);
+  spdlog::info("dashboard at {}://{}:{}/{} (and /status, /metrics)",
+               security_.enabled() ? "https" : "http", address.substr(0, address.rfind(':')),
+               http_->port(), security_.enabled() ? "#token=VIEWER_TOKEN" : "");
+  return absl::OkStatus();
 }
 
 absl::Status Learner::Checkpoint() {

@@ -70,6 +70,10 @@ class Learner {
  private:
   Learner(const hanabi_sad::RunConfig& config, Security security)
       : config_(config), security_(std::move(security)) {}
+  // The steps of Create: the gRPC service (listening), the periodic evaluator, the HTTP status.
+  absl::Status StartService();
+  absl::Status StartEvaluator();
+  absl::Status StartHttp();
   // The training loop's clocks and latest figures.
   struct Progress {
     absl::Time started;
