@@ -76,3 +76,14 @@ add_subdirectory(replay_server)
 add_subdirectory(learner)
 add_subdirectory(actor)
 add_subdirectory(tests)
+
+# The boundaries between libraries, checked at every configure (cmake/project_helpers.cmake).
+# The engine is Abseil only; the episode format and the replay server need neither LibTorch
+# nor the learner; the learner and the actor reach the replay server only over gRPC.
+project_forbid_links(hanabi_engine torch c10 gRPC::grpc++ gRPC::grpc protobuf::libprotobuf)
+project_forbid_links(hanabi_episode_format torch c10 hanabi_replay)
+project_forbid_links(hanabi_replay torch c10 hanabi_learner hanabi_training_batch)
+project_forbid_links(hanabi_replay_server torch c10)
+project_forbid_links(hanabi_learner hanabi_replay hanabi_replay_server)
+project_forbid_links(hanabi_actor hanabi_replay hanabi_replay_server hanabi_learner)
+project_forbid_links(hanabi_episode_sender torch c10)

@@ -42,6 +42,17 @@ add_project_library(hanabi_run_config
   SOURCES run_config.cc episode_recorder.cc port_file.cc
   DEPS hanabi_engine hanabi_proto)
 
+# The episode's wire contract (proto/episode.proto) against a run's game: what the replay server
+# checks before storing one and the learner before training on it. Neither service's code.
+add_project_library(hanabi_episode_format
+  SOURCES episode_validator.cc
+  DEPS hanabi_run_config hanabi_proto absl::status absl::strings)
+
+add_project_test(episode_validator_test
+  SOURCES episode_validator_test.cc
+  DEPS hanabi_episode_format
+  LABELS unit sanitize)
+
 add_project_test(run_config_test
   SOURCES run_config_test.cc
   DEPS hanabi_run_config

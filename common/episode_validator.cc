@@ -1,4 +1,4 @@
-#include "replay_server/episode_validator.h"
+#include "common/episode_validator.h"
 
 #include <cmath>
 #include <cstring>
@@ -7,7 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 using hanabi_sad::DType;
@@ -151,4 +151,4 @@ absl::Status ValidateEpisode(const hanabi_sad::Episode& e, const GameShape& shap
   return absl::OkStatus();
 }
 
-}  // namespace hanabi::replay
+}  // namespace hanabi

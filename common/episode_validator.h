@@ -1,6 +1,6 @@
 // Checks an incoming episode against the run config's game before anything of it is stored.
-#ifndef HANABI_SAD_REPLAY_SERVER_EPISODE_VALIDATOR_H_
-#define HANABI_SAD_REPLAY_SERVER_EPISODE_VALIDATOR_H_
+#ifndef HANABI_SAD_COMMON_EPISODE_VALIDATOR_H_
+#define HANABI_SAD_COMMON_EPISODE_VALIDATOR_H_
 
 #include <string>
 
@@ -8,7 +8,7 @@
 #include "common/run_config.h"
 #include "proto/episode.pb.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 
 // OK, or INVALID_ARGUMENT whose message names the field and what was expected. `reason` (if
 // not null) receives a short stable name of the failed check for the rejection counters
@@ -16,6 +16,6 @@ namespace hanabi::replay {
 absl::Status ValidateEpisode(const hanabi_sad::Episode& episode, const GameShape& shape,
                              std::string* reason);
 
-}  // namespace hanabi::replay
+}  // namespace hanabi
 
-#endif  // HANABI_SAD_REPLAY_SERVER_EPISODE_VALIDATOR_H_
+#endif  // HANABI_SAD_COMMON_EPISODE_VALIDATOR_H_

@@ -1,4 +1,4 @@
-#include "replay_server/episode_validator.h"
+#include "common/episode_validator.h"
 
 #include <functional>
 #include <limits>
@@ -8,7 +8,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 using ::testing::HasSubstr;
@@ -126,4 +126,4 @@ TEST_F(EpisodeValidatorTest, AuxTargetsOnlyForGamesThatHaveThem) {
 }
 
 }  // namespace
-}  // namespace hanabi::replay
+}  // namespace hanabi

@@ -10,14 +10,19 @@ target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
 # Sampled episodes (wire form) made into the tensors of one training step; its own library so
 # the episode fuzzer (tests/fuzz) links only this of the learner.
 add_project_library(hanabi_training_batch
-  SOURCES training_batch.cc
-  DEPS hanabi_replay hanabi_run_config torch absl::status absl::statusor absl::strings)
+  SOURCES training_batch.cc importance_weights.cc
+  DEPS hanabi_episode_format hanabi_run_config torch absl::status absl::statusor absl::strings)
+
+add_project_test(importance_weights_test
+  SOURCES importance_weights_test.cc
+  DEPS hanabi_training_batch
+  LABELS unit)
 
 # The learner: the loss, the trainer, checkpoints, the service.
 add_project_library(hanabi_learner
   SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc training_pipeline.cc learner.cc
           periodic_evaluator.cc
-  DEPS hanabi_training_batch hanabi_r2d2_net hanabi_model_weights hanabi_evaluation hanabi_replay
+  DEPS hanabi_training_batch hanabi_r2d2_net hanabi_model_weights hanabi_evaluation
        hanabi_learner_status
        hanabi_grpc_security
        hanabi_priority

@@ -1,11 +1,11 @@
-#include "replay_server/importance_weights.h"
+#include "learner/importance_weights.h"
 
 #include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
 
-namespace hanabi::replay {
+namespace hanabi::learner {
 
 absl::StatusOr<std::vector<double>> ImportanceWeights(absl::Span<const double> probabilities,
                                                       int64_t replay_size, double beta) {
@@ -29,4 +29,4 @@ absl::StatusOr<std::vector<double>> ImportanceWeights(absl::Span<const double> p
   return w;
 }
 
-}  // namespace hanabi::replay
+}  // namespace hanabi::learner

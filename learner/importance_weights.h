@@ -1,7 +1,7 @@
 // Prioritized replay's importance-sampling weights, as the learner applies them to a sampled
 // batch: w_i = (N * P(i))^-beta, normalised by the batch's largest weight (so w <= 1).
-#ifndef HANABI_SAD_REPLAY_SERVER_IMPORTANCE_WEIGHTS_H_
-#define HANABI_SAD_REPLAY_SERVER_IMPORTANCE_WEIGHTS_H_
+#ifndef HANABI_SAD_LEARNER_IMPORTANCE_WEIGHTS_H_
+#define HANABI_SAD_LEARNER_IMPORTANCE_WEIGHTS_H_
 
 #include <cstdint>
 #include <vector>
@@ -9,7 +9,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 
-namespace hanabi::replay {
+namespace hanabi::learner {
 
 // `probabilities` are the SampledEpisode probabilities of one batch, `replay_size` the size
 // the batch was drawn from. INVALID_ARGUMENT for an empty batch, a probability outside (0, 1],
@@ -17,6 +17,6 @@ namespace hanabi::replay {
 absl::StatusOr<std::vector<double>> ImportanceWeights(absl::Span<const double> probabilities,
                                                       int64_t replay_size, double beta);
 
-}  // namespace hanabi::replay
+}  // namespace hanabi::learner
 
-#endif  // HANABI_SAD_REPLAY_SERVER_IMPORTANCE_WEIGHTS_H_
+#endif  // HANABI_SAD_LEARNER_IMPORTANCE_WEIGHTS_H_

@@ -1,10 +1,10 @@
-#include "replay_server/importance_weights.h"
+#include "learner/importance_weights.h"
 
 #include <cmath>
 
 #include "gtest/gtest.h"
 
-namespace hanabi::replay {
+namespace hanabi::learner {
 namespace {
 
 TEST(ImportanceWeightsTest, MatchHandComputedValues) {
@@ -32,4 +32,4 @@ TEST(ImportanceWeightsTest, RejectsBadInput) {
 }
 
 }  // namespace
-}  // namespace hanabi::replay
+}  // namespace hanabi::learner

@@ -4,8 +4,8 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
-#include "replay_server/episode_validator.h"
-#include "replay_server/importance_weights.h"
+#include "common/episode_validator.h"
+#include "learner/importance_weights.h"
 
 namespace hanabi::learner {
 
@@ -22,13 +22,13 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
   int64_t t_max = 0;
   for (size_t i = 0; i < episodes.size(); ++i) {
     std::string reason;
-    if (absl::Status s = replay::ValidateEpisode(*episodes[i], shape, &reason); !s.ok()) {
+    if (absl::Status s = ValidateEpisode(*episodes[i], shape, &reason); !s.ok()) {
       return absl::FailedPreconditionError(
           absl::StrCat("sampled episode ", i, " does not fit this learner's game: ", s.message()));
     }
     t_max = std::max<int64_t>(t_max, episodes[i]->num_steps());
   }
-  auto weights = replay::ImportanceWeights(probabilities, replay_size, beta);
+  auto weights = ImportanceWeights(probabilities, replay_size, beta);
   if (!weights.ok()) return weights.status();
 
   const int64_t B = static_cast<int64_t>(episodes.size());

@@ -1,9 +1,8 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
-  SOURCES priority_sum_tree.cc episode_validator.cc stored_episode.cc rate_limiter.cc
-          replay_buffer.cc checksummed_file.cc importance_weights.cc write_ahead_log.cc
-          replay_service.cc
-  DEPS hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
+  SOURCES priority_sum_tree.cc stored_episode.cc rate_limiter.cc replay_buffer.cc
+          checksummed_file.cc write_ahead_log.cc replay_service.cc
+  DEPS hanabi_episode_format hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time spdlog::spdlog
        ZLIB::ZLIB)
 
@@ -18,9 +17,8 @@ add_project_test(priority_sum_tree_test
   LABELS unit sanitize)
 
 add_project_test(replay_buffer_test
-  SOURCES replay_buffer_test.cc checksummed_file_test.cc episode_validator_test.cc
-          stored_episode_test.cc
-          importance_weights_test.cc rate_limiter_test.cc
+  SOURCES replay_buffer_test.cc checksummed_file_test.cc stored_episode_test.cc
+          rate_limiter_test.cc
   DEPS hanabi_replay
   LABELS unit sanitize)
 

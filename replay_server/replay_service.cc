@@ -6,7 +6,7 @@
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "common/grpc_support.h"
-#include "replay_server/episode_validator.h"
+#include "common/episode_validator.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {

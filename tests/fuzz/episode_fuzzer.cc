@@ -7,7 +7,7 @@
 
 #include "google/protobuf/util/message_differencer.h"
 #include "learner/training_batch.h"
-#include "replay_server/episode_validator.h"
+#include "common/episode_validator.h"
 #include "replay_server/stored_episode.h"
 #include "tests/fuzz/fuzz_support.h"
 
@@ -24,7 +24,7 @@ void Run(const uint8_t* data, size_t size) {
   if (!episode.ParseFromArray(data, static_cast<int>(size))) return;
   for (const FuzzGame& game : FuzzGames()) {
     std::string reason;
-    if (!replay::ValidateEpisode(episode, game.shape, &reason).ok()) continue;
+    if (!ValidateEpisode(episode, game.shape, &reason).ok()) continue;
 
     auto stored = replay::StoredEpisode::Compact(episode);
     hanabi_sad::Episode expanded;

@@ -13,7 +13,7 @@
 #include "common/episode_recorder.h"
 #include "common/model_weights.h"
 #include "common/net_options.h"
-#include "replay_server/episode_validator.h"
+#include "common/episode_validator.h"
 #include "replay_server/replay_buffer.h"
 #include "replay_server/stored_episode.h"
 #include "replay_server/write_ahead_log.h"
@@ -33,7 +33,7 @@ hanabi_sad::Episode ValidEpisode(const FuzzGame& game, uint64_t sequence) {
   hanabi_sad::Episode episode = RecordRandomEpisode(game.env.get(), &rng, "seed-actor", sequence);
   if (game.shape.seats_per_sequence == 1) episode = SeatSequence(episode, 0);
   std::string reason;
-  CheckOk(replay::ValidateEpisode(episode, game.shape, &reason), game.name + " seed episode");
+  CheckOk(ValidateEpisode(episode, game.shape, &reason), game.name + " seed episode");
   return episode;
 }
 
