@@ -38,8 +38,8 @@ absl::Status Refused(const std::string& what, const grpc::Status& status) {
 // or the learner is unreachable; a renewal does not wait (UNAVAILABLE: retry later). CANCELLED
 // when stopped; FAILED_PRECONDITION when refused.
 absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
-    hanabi_sad::LearnerService::Stub& learner, const std::string& actor_id,
-    std::optional<int> want, const std::atomic<bool>& stop) {
+    hanabi_sad::LearnerService::Stub& learner, const std::string& actor_id, std::optional<int> want,
+    const std::atomic<bool>& stop) {
   hanabi_sad::RegisterActorRequest request;
   request.set_actor_id(actor_id);
   if (want) request.set_want_index(*want);
@@ -447,15 +447,14 @@ void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
 }
 
 absl::Status Actor::RefusedWeights(const absl::Status& status) const {
-  return absl::FailedPreconditionError(absl::StrCat(
-      "weights from the learner at ", options_.learner_address, " (retrying cannot mend it): ",
-      status.message()));
+  return absl::FailedPreconditionError(
+      absl::StrCat("weights from the learner at ", options_.learner_address,
+                   " (retrying cannot mend it): ", status.message()));
 }
 
 Actor::Snapshot Actor::TakeSnapshot() const {
-  return {absl::Now(),           counters_.steps,        counters_.episodes,
-          counters_.score_sum,   counters_.engine_ns,    counters_.inference_ns,
-          counters_.sending_ns,  batcher_->stats()};
+  return {absl::Now(),         counters_.steps,        counters_.episodes,   counters_.score_sum,
+          counters_.engine_ns, counters_.inference_ns, counters_.sending_ns, batcher_->stats()};
 }
 
 void Actor::LogProgress(const Snapshot& last, const Snapshot& now) const {

@@ -72,8 +72,8 @@ class Actor {
   // service refuses the actor's token or the learner refuses a slot; INVALID_ARGUMENT for bad
   // options.
   static absl::StatusOr<std::unique_ptr<Actor>> Create(const ActorOptions& options,
-                                                      const hanabi_sad::RunConfig& config,
-                                                      const std::atomic<bool>& stop);
+                                                       const hanabi_sad::RunConfig& config,
+                                                       const std::atomic<bool>& stop);
   ~Actor();  // stops and joins whatever runs
   Actor(const Actor&) = delete;
   Actor& operator=(const Actor&) = delete;
@@ -81,7 +81,8 @@ class Actor {
   // Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
   // returns OK; or until a thread fails: INTERNAL with the error (a forward pass or another
   // LibTorch call that threw), FAILED_PRECONDITION when the slot's lease was given to another
-  // actor or the learner refuses a weights request (its token, say) rather than being away. Every thread is joined before it returns. Call once.
+  // actor or the learner refuses a weights request (its token, say) rather than being away. Every
+  // thread is joined before it returns. Call once.
   absl::Status Run(const std::atomic<bool>& stop);
 
  private:
@@ -152,9 +153,9 @@ class Actor {
   std::unique_ptr<InferenceBatcher> batcher_;
   std::unique_ptr<EpisodeSender> sender_;
   Counters counters_;
-  std::atomic<int64_t> learner_version_{-1};  // the learner's newest, from its status
-  std::atomic<int64_t> fetched_version_{-1};  // the newest this actor pulled
-  std::atomic<int64_t> learner_updates_{0};   // behind the newest weights (epsilon anneal)
+  std::atomic<int64_t> learner_version_{-1};       // the learner's newest, from its status
+  std::atomic<int64_t> fetched_version_{-1};       // the newest this actor pulled
+  std::atomic<int64_t> learner_updates_{0};        // behind the newest weights (epsilon anneal)
   hanabi_sad::GetWeightsRequest weights_request_;  // the weights thread's
   absl::Time last_poll_;                           // the weights thread's
   int64_t last_poll_steps_ = 0;                    // the weights thread's

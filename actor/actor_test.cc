@@ -24,9 +24,8 @@ class ActorTest : public ::testing::Test {
   void SetUp() override {
     auto config = ResolveRunConfig(
         "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "replay.capacity=1000",
-             "replay.min_size_to_sample=1", "replay.listen_address=127.0.0.1:0",
-             "actor.threads=2", "actor.games_per_thread=2", "actor.log_interval_s=1",
-             "actor.weights_poll_s=1"});
+             "replay.min_size_to_sample=1", "replay.listen_address=127.0.0.1:0", "actor.threads=2",
+             "actor.games_per_thread=2", "actor.log_interval_s=1", "actor.weights_poll_s=1"});
     ASSERT_TRUE(config.ok()) << config.status();
     config_ = *config;
     auto replay = replay::ReplayServer::Create(config_);
@@ -104,7 +103,8 @@ TEST_F(ActorTest, CreateEndsWithCancelledWhenStoppedWhileWaiting) {
 }
 
 TEST_F(ActorTest, AReplayServingAnotherGameIsRefused) {
-  auto other = ResolveRunConfig("", {"game.preset=Hanabi-Small", "replay.listen_address=127.0.0.1:0"});
+  auto other =
+      ResolveRunConfig("", {"game.preset=Hanabi-Small", "replay.listen_address=127.0.0.1:0"});
   ASSERT_TRUE(other.ok());
   auto other_replay = replay::ReplayServer::Create(*other);
   ASSERT_TRUE(other_replay.ok());

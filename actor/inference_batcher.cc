@@ -43,8 +43,8 @@ absl::StatusOr<InferenceReply> InferenceBatcher::Infer(InferenceRequest request)
   }
   if (reply.wait_for(absl::ToChronoMilliseconds(options_.reply_deadline)) !=
       std::future_status::ready) {
-    return absl::DeadlineExceededError(absl::StrCat("no forward pass within ",
-                                                    absl::FormatDuration(options_.reply_deadline)));
+    return absl::DeadlineExceededError(
+        absl::StrCat("no forward pass within ", absl::FormatDuration(options_.reply_deadline)));
   }
   return reply.get();
 }

@@ -37,7 +37,7 @@ struct InferenceReply {
 };
 
 struct InferenceBatcherOptions {
-  int clients = 1;  // the threads that will call Infer
+  int clients = 1;               // the threads that will call Infer
   int64_t weights_version = -1;  // of the network given; -1 for none
   // A pass starts once every client is waiting, or this long after the first.
   absl::Duration max_wait = absl::Milliseconds(2);

@@ -4,7 +4,6 @@
 #include <thread>
 
 #include "absl/synchronization/notification.h"
-
 #include "gtest/gtest.h"
 
 namespace hanabi::actor {
@@ -104,12 +103,12 @@ TEST(InferenceBatcherTest, AFailingPassAnswersEveryRequestWithTheError) {
   InferenceBatcher batcher(net, torch::kCPU, options);
   absl::StatusOr<InferenceReply> replies[2];
   std::thread ta([&] {
-    replies[0] = batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}),
-                                batcher.InitialHidden(1)});
+    replies[0] =
+        batcher.Infer({torch::rand({1, 6}), torch::ones({1, kActions}), batcher.InitialHidden(1)});
   });
   std::thread tb([&] {
-    replies[1] = batcher.Infer({torch::rand({2, 6}), torch::ones({2, kActions}),
-                                batcher.InitialHidden(2)});
+    replies[1] =
+        batcher.Infer({torch::rand({2, 6}), torch::ones({2, kActions}), batcher.InitialHidden(2)});
   });
   ta.join();
   tb.join();

@@ -34,19 +34,17 @@ absl::StatusOr<Agents> AgentsFromCheckpoints(const std::vector<std::string>& pat
     if (i == 0) {
       agents.config = policy->config;
     } else if (!SameGame(policy->config.game(), agents.config.game())) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("checkpoint for seat ", i, " (", policy->path, ") plays another game: ",
-                       GameIdentity(policy->config.game()), " vs ",
-                       GameIdentity(agents.config.game())));
+      return absl::FailedPreconditionError(absl::StrCat(
+          "checkpoint for seat ", i, " (", policy->path, ") plays another game: ",
+          GameIdentity(policy->config.game()), " vs ", GameIdentity(agents.config.game())));
     }
     agents.seats.push_back(policy->net);
     absl::StrAppend(&agents.source, i ? ", " : "", policy->path, " (update ", policy->updates, ")");
   }
   const int players = PlayersOf(agents.config.game());
   if (agents.seats.size() != 1 && static_cast<int>(agents.seats.size()) != players) {
-    return absl::FailedPreconditionError(absl::StrCat(agents.seats.size(), " checkpoints for ",
-                                                      players,
-                                                      " seats: give one, or one per seat"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        agents.seats.size(), " checkpoints for ", players, " seats: give one, or one per seat"));
   }
   return agents;
 }
@@ -124,9 +122,10 @@ std::string EvaluationReport(const Agents& agents, const EvaluationOptions& opti
           : absl::StrCat("cut off after ", options.max_steps, " moves, scored 0");
   std::string out = absl::StrCat("agent: ", agents.source, "\ngame: ", GameIdentity(game),
                                  "\nprotocol: greedy (epsilon 0), ", protocol, "\n");
-  absl::StrAppendFormat(&out, "%d games, seed %d: mean score %.2f +/- %.2f (s.e.m.), perfect (%d) %.2f%%\n",
-                        result.games, options.seed, result.mean_score, result.sem,
-                        result.max_score, 100 * result.perfect_rate);
+  absl::StrAppendFormat(
+      &out, "%d games, seed %d: mean score %.2f +/- %.2f (s.e.m.), perfect (%d) %.2f%%\n",
+      result.games, options.seed, result.mean_score, result.sem, result.max_score,
+      100 * result.perfect_rate);
   absl::StrAppend(&out, "score histogram:\n");
   int most = 1;
   for (int n : result.histogram) most = std::max(most, n);
@@ -135,13 +134,15 @@ std::string EvaluationReport(const Agents& agents, const EvaluationOptions& opti
                           std::string(50 * result.histogram[s] / most, '#'));
   }
   // The paper's tables: one column per player count, "score +/- sem, perfect rate".
-  const std::string method = hanabi_sad::LearnerConfig::Method_Name(agents.config.learner().method());
+  const std::string method =
+      hanabi_sad::LearnerConfig::Method_Name(agents.config.learner().method());
   std::string row = absl::StrCat("| ", method, agents.seats.size() > 1 ? " (cross-play)" : "");
   for (int p = 2; p <= 5; ++p) {
     absl::StrAppend(&row, " | ",
-                    p == PlayersOf(game) ? absl::StrFormat("%.2f +/- %.2f, %.2f%%", result.mean_score,
-                                                           result.sem, 100 * result.perfect_rate)
-                                         : "");
+                    p == PlayersOf(game)
+                        ? absl::StrFormat("%.2f +/- %.2f, %.2f%%", result.mean_score, result.sem,
+                                          100 * result.perfect_rate)
+                        : "");
   }
   absl::StrAppend(&out, "paper table row (2 | 3 | 4 | 5 players; ", protocol, "):\n", row, " |\n");
   return out;

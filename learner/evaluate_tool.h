@@ -19,9 +19,9 @@
 namespace hanabi::learner {
 
 struct Agents {
-  hanabi_sad::RunConfig config;   // of the (first) checkpoint, or the learner's
-  std::vector<R2d2Net> seats;     // one for all seats, or one per seat
-  std::string source;             // where they came from, for the report
+  hanabi_sad::RunConfig config;  // of the (first) checkpoint, or the learner's
+  std::vector<R2d2Net> seats;    // one for all seats, or one per seat
+  std::string source;            // where they came from, for the report
 };
 
 // One checkpoint (file, or directory: its newest) per seat, or one for all. Errors as
@@ -39,7 +39,7 @@ class GameExporter {
   // INVALID_ARGUMENT when the game is not Hanabi or hanab.live has no variant for it (fewer
   // than 3 colours); INTERNAL when `dir` cannot be made.
   static absl::StatusOr<std::unique_ptr<GameExporter>> Create(const hanabi_sad::GameConfig& game,
-                                                             const std::string& dir, int limit);
+                                                              const std::string& dir, int limit);
   // Sets options->on_reset, on_move and on_end. The exporter must outlive the evaluation.
   void Attach(EvaluationOptions* options);
   // The first failure of the hooks (they stop exporting after it).

@@ -111,9 +111,11 @@ TEST(EvaluationReportTest, PrintsTheFiguresTheHistogramAndThePaperRow) {
   result.histogram = {0, 1, 1, 2};
   const std::string report = EvaluationReport(agents, options, result);
   EXPECT_THAT(report, HasSubstr("agent: ckpt.pt (update 10)\n"));
-  EXPECT_THAT(report, HasSubstr("protocol: greedy (epsilon 0), no step cap, as the paper evaluates\n"));
   EXPECT_THAT(report,
-              HasSubstr("4 games, seed 4: mean score 2.50 +/- 0.50 (s.e.m.), perfect (3) 25.00%\n"));
+              HasSubstr("protocol: greedy (epsilon 0), no step cap, as the paper evaluates\n"));
+  EXPECT_THAT(
+      report,
+      HasSubstr("4 games, seed 4: mean score 2.50 +/- 0.50 (s.e.m.), perfect (3) 25.00%\n"));
   // The longest bar is 50 wide; the others in proportion.
   EXPECT_THAT(report, HasSubstr("   3      2 " + std::string(50, '#') + "\n"));
   EXPECT_THAT(report, HasSubstr("   1      1 " + std::string(25, '#') + "\n"));

@@ -171,10 +171,9 @@ absl::StatusOr<std::unique_ptr<hanabi_sad::ReplayService::Stub>> Learner::Connec
         "the replay server at ", address, " refuses this learner: ", status.error_message()));
   };
   hanabi_sad::GetConfigResponse response;
-  const grpc::Status status = WaitForService(absl::StrCat("the replay server at ", address), stop,
-                                             [&](grpc::ClientContext& context) {
-                                               return stub->GetConfig(&context, {}, &response);
-                                             });
+  const grpc::Status status = WaitForService(
+      absl::StrCat("the replay server at ", address), stop,
+      [&](grpc::ClientContext& context) { return stub->GetConfig(&context, {}, &response); });
   if (IsPermanentRefusal(status)) return refused(status);
   if (!status.ok()) return absl::CancelledError("stopped while waiting for the replay server");
   if (!SameGame(response.config().game(), config_.game())) {
@@ -245,8 +244,8 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   p.replay_size = next.replay_size;
   // Versions are update counts: the lag in versions is the lag in updates over the publish
   // interval.
-  p.data_lag = (static_cast<double>(service_->version()) - next.mean_weights_version) /
-               l.publish_interval();
+  p.data_lag =
+      (static_cast<double>(service_->version()) - next.mean_weights_version) / l.publish_interval();
   auto stats = trainer_->Step(next.batch);
   if (!stats.ok()) return stats.status();
   p.last = *stats;

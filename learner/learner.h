@@ -1,10 +1,10 @@
 // The learner's main loop: connect to the replay server (waiting, and saying so, while it is
 // unreachable), check that it serves this run's game, then train on what the TrainingPipeline
 // prepares (sampled, unpacked, and priorities sent back on its own threads); every
-// publish_interval updates the weights go to the LearnerService for the actors. Every eval_interval updates a snapshot
-// of the weights is evaluated greedily on another thread. The status is served over gRPC and
-// HTTP (/status, /metrics) and written over time to the run directory (metrics.jsonl and
-// TensorBoard event files).
+// publish_interval updates the weights go to the LearnerService for the actors. Every eval_interval
+// updates a snapshot of the weights is evaluated greedily on another thread. The status is served
+// over gRPC and HTTP (/status, /metrics) and written over time to the run directory (metrics.jsonl
+// and TensorBoard event files).
 #ifndef HANABI_SAD_LEARNER_LEARNER_H_
 #define HANABI_SAD_LEARNER_LEARNER_H_
 

@@ -96,7 +96,7 @@ void DoubleDqnTargets(const EpisodeBatch& b, const LossOptions& options, const t
 
 // rela aggregatePriority over each sequence's valid steps of |td_err| ([T, B]).
 std::vector<float> SequencePriorities(const torch::Tensor& td_errors,
-                                       const torch::Tensor& lengths) {
+                                      const torch::Tensor& lengths) {
   const int64_t T = td_errors.size(0), B = td_errors.size(1);
   const torch::Tensor abs_delta =
       td_errors.abs().transpose(0, 1).to(torch::kCPU, torch::kFloat32).contiguous();  // [B, T]

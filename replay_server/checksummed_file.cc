@@ -136,7 +136,8 @@ bool ChecksummedFileReader::Intact() {
     while (body_left_ > 0 && Take(std::min<uint64_t>(body_left_, kBufferBytes), &piece)) {
     }
     uint32_t stored;
-    intact_ = body_left_ == 0 && has_crc_ && Read(reinterpret_cast<char*>(&stored), sizeof(stored)) &&
+    intact_ = body_left_ == 0 && has_crc_ &&
+              Read(reinterpret_cast<char*>(&stored), sizeof(stored)) &&
               ChecksumMatches(stored, crc_);
   }
   return *intact_;

@@ -275,13 +275,13 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   // inside an entry is "truncated", not "entry 7 is cut short").
   auto corrupt = [&](absl::string_view what) {
     return absl::DataLossError(absl::StrCat(
-        "replay checkpoint ", path, " is corrupt: ",
-        in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
+        "replay checkpoint ", path,
+        " is corrupt: ", in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
   };
   std::string magic;
   if (!in.Take(sizeof(kMagic), &magic) || std::memcmp(magic.data(), kMagic, sizeof(kMagic)) != 0) {
-    return absl::DataLossError(
-        absl::StrCat("replay checkpoint ", path, " is corrupt: not a replay checkpoint (bad magic)"));
+    return absl::DataLossError(absl::StrCat("replay checkpoint ", path,
+                                            " is corrupt: not a replay checkpoint (bad magic)"));
   }
   uint32_t fp_len;
   std::string stored_fp;

@@ -73,8 +73,9 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
           damage = absl::StrCat("an impossible record length ", length);
         } else if (data.size() - at - kHeaderBytes < length) {
           damage = "a record cut short";
-        } else if (!ChecksumMatches(Get<uint32_t>(data.data() + at + 4),
-                                    Crc32(absl::string_view(data.data() + at + kHeaderBytes, length)))) {
+        } else if (!ChecksumMatches(
+                       Get<uint32_t>(data.data() + at + 4),
+                       Crc32(absl::string_view(data.data() + at + kHeaderBytes, length)))) {
           damage = "a record failing its checksum";
         }
       }

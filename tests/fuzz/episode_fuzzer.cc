@@ -5,9 +5,9 @@
 // the learner cannot use.
 #include <cstdint>
 
+#include "common/episode_validator.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learner/training_batch.h"
-#include "common/episode_validator.h"
 #include "replay_server/stored_episode.h"
 #include "tests/fuzz/fuzz_support.h"
 

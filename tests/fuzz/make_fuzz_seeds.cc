@@ -11,9 +11,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/episode_recorder.h"
+#include "common/episode_validator.h"
 #include "common/model_weights.h"
 #include "common/net_options.h"
-#include "common/episode_validator.h"
 #include "replay_server/replay_buffer.h"
 #include "replay_server/stored_episode.h"
 #include "replay_server/write_ahead_log.h"
