@@ -1,7 +1,6 @@
 // actor: plays the run's games with the learner's newest weights and streams the episodes
 // to the replay server.
 #include <atomic>
-#include <csignal>
 #include <string>
 
 #include "absl/flags/flag.h"
@@ -25,11 +24,6 @@ ABSL_FLAG(std::string, actor_index, "lease",
 ABSL_FLAG(int, num_actors, 1,
           "Actor processes in the whole run, with a numeric --actor_index (unused with lease).");
 ABSL_FLAG(std::string, actor_id, "", "Name in the learner's status (default: host:pid:time).");
-
-namespace {
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop = true; }
-}  // namespace
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
@@ -66,15 +60,14 @@ int main(int argc, char** argv) {
     spdlog::error("{}", std::string(s.message()));
     return 2;
   }
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
-  auto config = hanabi::actor::FetchRunConfig(options, g_stop);
+  const std::atomic<bool>& stop = hanabi::StopOnSignals();
+  auto config = hanabi::actor::FetchRunConfig(options, stop);
   if (!config.ok()) {
     if (config.status().code() == absl::StatusCode::kCancelled) return 0;
     spdlog::error("{}", std::string(config.status().message()));
     return 2;
   }
-  if (auto s = hanabi::actor::RunActor(options, *config, g_stop); !s.ok()) {
+  if (auto s = hanabi::actor::RunActor(options, *config, stop); !s.ok()) {
     spdlog::error("{}", std::string(s.message()));
     return 1;
   }

@@ -1,6 +1,5 @@
 // learner: trains the run's agents from the replay server and serves their weights.
 #include <atomic>
-#include <csignal>
 #include <cstdio>
 #include <string>
 #include <thread>
@@ -24,11 +23,6 @@ ABSL_FLAG(std::string, port_file, "",
 ABSL_FLAG(std::string, http_port_file, "",
           "Write the HTTP status port actually bound here (for http_address with port 0).");
 
-namespace {
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop = true; }
-}  // namespace
-
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Trains IQL / VDN / SAD / SAD+aux from the replay server's prioritized batches and serves "
@@ -50,8 +44,7 @@ int main(int argc, char** argv) {
     spdlog::error("{}", std::string(security.status().message()));
     return 2;
   }
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
+  const std::atomic<bool>& stop = hanabi::StopOnSignals();
   auto learner = hanabi::learner::Learner::Create(*config, *std::move(security));
   if (!learner.ok()) {
     spdlog::error("cannot start: {}", std::string(learner.status().message()));
@@ -69,7 +62,7 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  const absl::Status s = (*learner)->Run(g_stop);
+  const absl::Status s = (*learner)->Run(stop);
   if (!s.ok()) {
     spdlog::error("{}", std::string(s.message()));
     return 1;

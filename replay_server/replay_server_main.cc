@@ -1,5 +1,5 @@
 // replay_server: the prioritized episode replay of a hanabi-sad run.
-#include <csignal>
+#include <atomic>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -28,9 +28,6 @@ ABSL_FLAG(bool, list_episodes, false,
           "serving. For audits; run it only while no server uses the checkpoint.");
 
 namespace {
-
-volatile std::sig_atomic_t g_stop = 0;
-void OnSignal(int) { g_stop = 1; }
 
 int ListEpisodes(const hanabi_sad::RunConfig& config) {
   using hanabi::replay::ReplayServer;
@@ -76,8 +73,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (absl::GetFlag(FLAGS_list_episodes)) return ListEpisodes(*config);
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
+  const std::atomic<bool>& stop = hanabi::StopOnSignals();
   auto server = hanabi::replay::ReplayServer::Create(*config, *std::move(security));
   if (!server.ok()) {
     spdlog::error("cannot start: {}", std::string(server.status().message()));
@@ -89,7 +85,7 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  while (!g_stop) absl::SleepFor(absl::Milliseconds(100));
+  while (!stop) absl::SleepFor(absl::Milliseconds(100));
   spdlog::info("signal received");
   const absl::Status s = (*server)->Shutdown();
   if (!s.ok()) {
