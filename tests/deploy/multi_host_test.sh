@@ -43,8 +43,16 @@ run_netns_was_mounted=0
 mountpoint -q /run/netns 2>/dev/null && run_netns_was_mounted=1
 cleanup() {
   local rc=$?
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+  # Each service runs in a process group of its own (in_ns_bg): SIGTERM to the whole group,
+  # then SIGKILL to what is left after 20 s. (Signalling only the background job's pid left
+  # the services running once their namespaces were gone.)
+  local pid deadline=$((SECONDS + 20))
+  for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null || true; done
+  for pid in "${pids[@]}"; do
+    while kill -0 -- "-$pid" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.2; done
+    kill -KILL -- "-$pid" 2>/dev/null || true
+    wait "$pid" 2>/dev/null || true
+  done
   for h in "${hosts[@]}" net; do ip netns del "$tag-$h" 2>/dev/null || true; done
   if ((!run_netns_was_mounted)) && [[ -z $(ip netns list 2>/dev/null) ]]; then
     umount /run/netns 2>/dev/null || true
@@ -63,6 +71,12 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 # netns_run NAMESPACE COMMAND...: runs it in that network namespace (only that one).
 netns_run() { local ns=$1; shift; nsenter --net="/run/netns/$ns" "$@"; }
 in_ns() { local h=$1; shift; netns_run "$tag-$h" "$@"; }
+# in_ns_bg HOST COMMAND...: in_ns in the background, in a new session and process group whose
+# id is $! (a background job of a script is no group leader, so setsid does not fork).
+in_ns_bg() {
+  local h=$1; shift
+  setsid nsenter --net="/run/netns/$tag-$h" "$@" &
+}
 
 # The network: a bridge in its own namespace, one veth pair per host. A machine that cannot
 # build it (no namespaces, no veth or bridge support) skips the test, naming the step.
@@ -109,16 +123,16 @@ in_ns server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$s
 ((rc != 0)) || fail "the replay server started on $server without --secrets"
 grep -q -- "--secrets" "$tmp/refused.log" || fail "the refusal does not say what to do"
 
-in_ns server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$server:7100" \
-  --secrets "$tmp/secrets" --set "$set" >"$tmp/replay.log" 2>&1 &
+in_ns_bg server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$server:7100" \
+  --secrets "$tmp/secrets" --set "$set" >"$tmp/replay.log" 2>&1
 pids+=($!)
-in_ns server "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7200" \
+in_ns_bg server "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7200" \
   --http "$server:7280" --replay "$server:7100" --run_dir "$tmp/run" \
-  --secrets "$tmp/secrets" --set "$set" >"$tmp/learner.log" 2>&1 &
+  --secrets "$tmp/secrets" --set "$set" >"$tmp/learner.log" 2>&1
 pids+=($!)
 for h in actor1 actor2; do
-  in_ns "$h" "$repo/deploy/run_actor.sh" --learner "$server:7200" --replay "$server:7100" \
-    --secrets "$tmp/actor-secrets" --actor_id "$h" >"$tmp/$h.log" 2>&1 &
+  in_ns_bg "$h" "$repo/deploy/run_actor.sh" --learner "$server:7200" --replay "$server:7100" \
+    --secrets "$tmp/actor-secrets" --actor_id "$h" >"$tmp/$h.log" 2>&1
   pids+=($!)
 done
 
