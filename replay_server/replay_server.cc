@@ -129,6 +129,10 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   return server;
 }
 
+std::shared_ptr<grpc::Channel> ReplayServer::InProcessChannel() const {
+  return server_->InProcessChannel(ClientChannelArguments(config_.replay().max_message_bytes()));
+}
+
 ReplayServer::~ReplayServer() {
   if (auto s = Shutdown(); !s.ok())
     spdlog::error("replay server shutdown: {}", std::string(s.message()));

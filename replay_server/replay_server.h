@@ -35,6 +35,9 @@ class ReplayServer {
   ~ReplayServer();
 
   int port() const { return port_; }
+  // A channel to this server inside the process (no socket, no credentials: the calls carry
+  // no token), with the run's message limits. For tests.
+  std::shared_ptr<grpc::Channel> InProcessChannel() const;
   ReplayBuffer& buffer() { return *buffer_; }
 
   // Stops accepting, ends open streams with CANCELLED, joins the background thread and writes

@@ -1,4 +1,4 @@
-// ReplayService against an in-process ReplayServer on 127.0.0.1 (a port picked at run time).
+// ReplayService against a ReplayServer in this process, over an in-process channel.
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -11,9 +11,11 @@
 #include <vector>
 
 #include "absl/synchronization/barrier.h"
+#include "absl/synchronization/notification.h"
 #include "common/episode_recorder.h"
 #include "common/hanabi_env.h"
 #include "gmock/gmock.h"
+#include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "gtest/gtest.h"
@@ -39,8 +41,7 @@ class ReplayServiceTest : public ::testing::Test {
     auto server = ReplayServer::Create(config_);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = *std::move(server);
-    channel_ = grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
-                                   grpc::InsecureChannelCredentials());
+    channel_ = server_->InProcessChannel();
     stub_ = hanabi_sad::ReplayService::NewStub(channel_);
     env_ = *CreateEnvironment(config_.game(), 11);
   }
@@ -469,8 +470,28 @@ TEST_F(ReplayServiceTest, ServesItsConfigAndTheHealthService) {
   EXPECT_EQ(response.config().game().preset(), "Hanabi-Very-Small");
   EXPECT_EQ(response.config().replay().capacity(), 128);
   EXPECT_EQ(Stats().capacity(), 128);
-  EXPECT_TRUE(
-      channel_->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(5)));
+  // grpc.health.v1.Health/Check of the whole server (an empty request): SERVING is field 1 = 1,
+  // the bytes 08 01 (generic bytes spare a copy of health.proto, as health_probe does).
+  grpc::GenericStub health(channel_);
+  grpc::ClientContext health_context;
+  grpc::Slice empty(std::string{});
+  grpc::ByteBuffer request(&empty, 1), reply;
+  absl::Notification done;
+  grpc::Status status;
+  health.UnaryCall(&health_context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                   &reply, [&](grpc::Status s) {
+                     status = std::move(s);
+                     done.Notify();
+                   });
+  done.WaitForNotification();
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(reply.Dump(&slices).ok());
+  std::string bytes;
+  for (const grpc::Slice& slice : slices) {
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  }
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));
 }
 
 TEST_F(ReplayServiceTest, RestartRestoresEveryEpisodeAndPriority) {
