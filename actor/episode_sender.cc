@@ -27,7 +27,11 @@ bool EpisodeSender::Send(hanabi_sad::Episode episode) {
   auto room = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
     return stopping_ || static_cast<int>(queue_.size()) < options_.queue_episodes;
   };
-  mu_.Await(absl::Condition(&room));
+  if (!room()) {
+    ++stats_.waiting_senders;
+    mu_.Await(absl::Condition(&room));
+    --stats_.waiting_senders;
+  }
   if (stopping_) return false;
   queue_.push_back(std::move(episode));
   stats_.queued = static_cast<int64_t>(queue_.size());

@@ -61,6 +61,7 @@ class EpisodeSender {
     int64_t resent = 0;    // sent again after a broken stream
     int64_t queued = 0;    // waiting for acknowledgement
     int64_t reconnects = 0;
+    int64_t waiting_senders = 0;  // Send calls waiting for room in a full queue
     bool connected = false;
   };
   Stats stats() const;

@@ -98,8 +98,12 @@ TEST_F(EpisodeSenderTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenIt
   ASSERT_TRUE(WaitAcknowledged(sender, 10));
   ASSERT_TRUE((*server)->Shutdown().ok());
   server->reset();
+  const int64_t reconnects = sender.stats().reconnects;
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(sender.Send(Next()));
-  absl::SleepFor(absl::Milliseconds(500));
+  // Two failed attempts on the stopped server (the first may be the broken stream's).
+  for (int i = 0; i < 1000 && sender.stats().reconnects < reconnects + 2; ++i)
+    absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_GE(sender.stats().reconnects, reconnects + 2);
   EXPECT_EQ(sender.stats().acknowledged, 10);
   EXPECT_FALSE(sender.stats().connected);
   auto back = replay::ReplayServer::Create(Config(port));
@@ -123,8 +127,10 @@ TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
     accepted = sender.Send(Next());
     returned = true;
   });
-  absl::SleepFor(absl::Milliseconds(300));
-  EXPECT_FALSE(returned) << "a full queue pauses the caller";
+  for (int i = 0; i < 1000 && sender.stats().waiting_senders < 1; ++i)
+    absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_EQ(sender.stats().waiting_senders, 1) << "a full queue pauses the caller";
+  EXPECT_FALSE(returned);
   EXPECT_EQ(sender.Stop(absl::Milliseconds(200)), 2);  // two could not be sent
   blocked.join();
   EXPECT_FALSE(accepted);
