@@ -28,9 +28,7 @@ absl::StatusOr<std::unique_ptr<ChecksummedFileWriter>> ChecksummedFileWriter::Cr
 }
 
 ChecksummedFileWriter::ChecksummedFileWriter(std::string path, int fd)
-    : path_(std::move(path)), tmp_(path_ + ".tmp"), fd_(fd) {
-  buffer_.reserve(kBufferBytes);
-}
+    : path_(std::move(path)), tmp_(path_ + ".tmp"), fd_(fd) {}
 
 ChecksummedFileWriter::~ChecksummedFileWriter() {
   if (fd_ >= 0) ::close(fd_);
@@ -90,18 +88,20 @@ absl::StatusOr<std::unique_ptr<ChecksummedFileReader>> ChecksummedFileReader::Op
   const uint64_t size = static_cast<uint64_t>(st.st_size);
   const bool has_crc = size >= sizeof(uint32_t);
   return std::unique_ptr<ChecksummedFileReader>(
-      new ChecksummedFileReader(fd, has_crc ? size - sizeof(uint32_t) : 0, has_crc));
+      new ChecksummedFileReader(fd, size, has_crc));
 }
 
-ChecksummedFileReader::ChecksummedFileReader(int fd, uint64_t body, bool has_crc)
-    : fd_(fd), body_left_(body), has_crc_(has_crc) {}
+ChecksummedFileReader::ChecksummedFileReader(int fd, uint64_t size, bool has_crc)
+    : fd_(fd), body_left_(has_crc ? size - sizeof(uint32_t) : 0), has_crc_(has_crc),
+      unread_(size) {}
 
 ChecksummedFileReader::~ChecksummedFileReader() { ::close(fd_); }
 
 bool ChecksummedFileReader::Read(char* out, uint64_t n) {
   while (n > 0 && !failed_) {
     if (buffered_at_ == buffer_.size()) {
-      buffer_.resize(kBufferBytes);
+      // No larger than what is left of the file: a small file takes a small buffer.
+      buffer_.resize(std::max<uint64_t>(1, std::min<uint64_t>(kBufferBytes, unread_)));
       ssize_t got;
       do {
         got = ::read(fd_, buffer_.data(), buffer_.size());
@@ -109,6 +109,7 @@ bool ChecksummedFileReader::Read(char* out, uint64_t n) {
       // A file that shrank under the reader fails like an unreadable one.
       if (got <= 0) failed_ = true;
       buffer_.resize(got > 0 ? static_cast<size_t>(got) : 0);
+      unread_ -= std::min<uint64_t>(unread_, buffer_.size());
       buffered_at_ = 0;
       continue;
     }

@@ -70,7 +70,7 @@ class ChecksummedFileReader {
   bool Intact();
 
  private:
-  ChecksummedFileReader(int fd, uint64_t body, bool has_crc);
+  ChecksummedFileReader(int fd, uint64_t size, bool has_crc);
   // Copies the file's next `n` bytes to `out` through buffer_; false at a read error.
   bool Read(char* out, uint64_t n);
 
@@ -79,6 +79,7 @@ class ChecksummedFileReader {
   const bool has_crc_;
   bool failed_ = false;
   uint32_t crc_ = 0;
+  uint64_t unread_;             // bytes of the file not read from it yet (its size at Open)
   std::optional<bool> intact_;  // once Intact() has read the CRC
   std::string buffer_;
   size_t buffered_at_ = 0;
