@@ -11,11 +11,10 @@ repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${SANITIZE_BUILD_DIR:-$repo/build-sanitize}
 SKIP_BUILD=1 "$repo/deploy/setup.sh"
 
-if [[ ! -f $build_dir/build.ninja ]]; then
-  echo "sanitize: configuring $build_dir (AddressSanitizer, UndefinedBehaviorSanitizer)"
-  cmake -S "$repo" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DHANABI_SANITIZE=ON >/dev/null
-fi
+# Configured every time (quick once done), so that the list of tests below is current.
+echo "sanitize: configuring $build_dir (AddressSanitizer, UndefinedBehaviorSanitizer)"
+cmake -S "$repo" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DHANABI_SANITIZE=ON >/dev/null
 # Each test is built by the target of its name.
 mapfile -t tests < <(cd "$build_dir" && ctest -N -L sanitize | sed -n 's/^ *Test *#[0-9]*: //p')
 ((${#tests[@]} > 0)) || { echo "sanitize: no test labelled sanitize" >&2; exit 1; }
