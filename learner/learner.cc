@@ -249,7 +249,7 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   auto stats = trainer_->Step(next.batch);
   if (!stats.ok()) return stats.status();
   p.last = *stats;
-  service_->UpdateStatus(StatusOf(p, pipeline.replay_rates()));
+  service_->UpdateStatus(StatusOf(p, pipeline.replay_stats()));
   pipeline.Update(std::move(next.batch.keys), stats->priorities);
   const int64_t updates = trainer_->updates();
   if (updates % l.publish_interval() == 0) service_->Publish(trainer_->online(), updates);
@@ -266,7 +266,7 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
 }
 
 hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,
-                                            const TrainingPipeline::ReplayRates& rates) const {
+                                            const hanabi_sad::ReplayStats& replay) const {
   hanabi_sad::LearnerStatus status;
   const double elapsed = absl::ToDoubleSeconds(absl::Now() - p.started);
   // The rate over the latest log interval; since the start before the first.
@@ -282,12 +282,12 @@ hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,
   status.set_mean_priority(p.last.priorities.empty() ? 0 : sum / p.last.priorities.size());
   status.set_replay_size(p.replay_size);
   status.set_waiting_for_data(absl::ToDoubleSeconds(p.waiting) / elapsed);
-  status.set_replay_insert_rate(rates.insert_rate);
-  status.set_replay_sample_rate(rates.sample_rate);
+  status.set_replay_insert_rate(replay.insert_rate());
+  status.set_replay_sample_rate(replay.sample_rate());
   status.set_data_lag_versions(p.data_lag);
-  status.set_replay_samples_per_insert(rates.samples_per_insert);
-  status.set_replay_insert_wait_s(rates.insert_wait_s);
-  status.set_replay_sample_wait_s(rates.sample_wait_s);
+  status.set_replay_samples_per_insert(replay.samples_per_insert());
+  status.set_replay_insert_wait_s(replay.insert_wait_s());
+  status.set_replay_sample_wait_s(replay.sample_wait_s());
   return status;
 }
 

@@ -99,7 +99,7 @@ class Learner {
   // checkpoint, log line.
   absl::Status Step(TrainingPipeline::Prepared& next, TrainingPipeline& pipeline, Progress& p);
   hanabi_sad::LearnerStatus StatusOf(const Progress& p,
-                                     const TrainingPipeline::ReplayRates& rates) const;
+                                     const hanabi_sad::ReplayStats& replay) const;
   void LogProgress(Progress& p);
   // Writes a checkpoint when learner.checkpoint_dir is set.
   absl::Status Checkpoint();

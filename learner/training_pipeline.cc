@@ -8,7 +8,7 @@
 namespace hanabi::learner {
 namespace {
 
-constexpr absl::Duration kReplayRatesEvery = absl::Seconds(5);
+constexpr absl::Duration kReplayStatsEvery = absl::Seconds(5);
 
 }  // namespace
 
@@ -71,9 +71,9 @@ void TrainingPipeline::Update(std::vector<uint64_t> keys, std::vector<double> pr
   updates_.Push({std::move(keys), std::move(priorities)});
 }
 
-TrainingPipeline::ReplayRates TrainingPipeline::replay_rates() const {
+hanabi_sad::ReplayStats TrainingPipeline::replay_stats() const {
   absl::MutexLock lock(&mu_);
-  return rates_;
+  return replay_stats_;
 }
 
 bool TrainingPipeline::SetSampleContext(grpc::ClientContext* context) {
@@ -137,7 +137,7 @@ void TrainingPipeline::Unpack() {
 }
 
 void TrainingPipeline::SendUpdates() {
-  absl::Time next_rates = absl::Now();
+  absl::Time next_stats = absl::Now();
   while (auto u = updates_.Pop()) {
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
@@ -150,24 +150,22 @@ void TrainingPipeline::SendUpdates() {
     const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
     if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
     // Here, so that the training thread never waits on this call.
-    if (absl::Now() >= next_rates) {
-      PollReplayRates();
-      next_rates = absl::Now() + kReplayRatesEvery;
+    if (absl::Now() >= next_stats) {
+      PollReplayStats();
+      next_stats = absl::Now() + kReplayStatsEvery;
     }
   }
   absl::MutexLock lock(&mu_);
   cpu_.updater_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
 }
 
-void TrainingPipeline::PollReplayRates() {
+void TrainingPipeline::PollReplayStats() {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
   hanabi_sad::GetStatsResponse response;
   if (!replay_->GetStats(&context, {}, &response).ok()) return;
-  const hanabi_sad::ReplayStats& s = response.stats();
   absl::MutexLock lock(&mu_);
-  rates_ = {s.insert_rate(), s.sample_rate(), s.samples_per_insert(), s.insert_wait_s(),
-            s.sample_wait_s()};
+  replay_stats_ = std::move(*response.mutable_stats());
 }
 
 }  // namespace hanabi::learner

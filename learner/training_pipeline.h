@@ -37,14 +37,6 @@ class TrainingPipeline {
     int64_t replay_size = 0;
     double mean_weights_version = 0;  // of the policies that played the episodes
   };
-  // The replay server's latest figures, polled every few seconds (0 before the first).
-  struct ReplayRates {
-    double insert_rate = 0;
-    double sample_rate = 0;
-    double samples_per_insert = 0;
-    double insert_wait_s = 0;
-    double sample_wait_s = 0;
-  };
   // CPU seconds each thread used over its life.
   struct CpuTimes {
     double sampler_s = 0;
@@ -65,7 +57,8 @@ class TrainingPipeline {
   absl::StatusOr<std::optional<Prepared>> Next(absl::Duration timeout);
   // Queues the priorities of the keys of a trained batch for the replay server.
   void Update(std::vector<uint64_t> keys, std::vector<double> priorities);
-  ReplayRates replay_rates() const;
+  // The replay server's latest stats, polled every few seconds (empty before the first).
+  hanabi_sad::ReplayStats replay_stats() const;
   // Stops and joins the threads (the updater sends what is queued first); their CPU times.
   // Later calls return the same.
   CpuTimes Stop();
@@ -80,7 +73,7 @@ class TrainingPipeline {
   void Sample();
   void Unpack();
   void SendUpdates();
-  void PollReplayRates();
+  void PollReplayStats();
   // Whether the sampler is cancelled; sets the stream's context to cancel it by, or clears it.
   bool SetSampleContext(grpc::ClientContext* context);
 
@@ -95,7 +88,7 @@ class TrainingPipeline {
   grpc::ClientContext* sample_context_ ABSL_GUARDED_BY(mu_) = nullptr;
   bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
   absl::Status unpack_error_ ABSL_GUARDED_BY(mu_);
-  ReplayRates rates_ ABSL_GUARDED_BY(mu_);
+  hanabi_sad::ReplayStats replay_stats_ ABSL_GUARDED_BY(mu_);
   CpuTimes cpu_ ABSL_GUARDED_BY(mu_);
   bool stopped_ = false;  // the caller's thread only
   std::thread sampler_;
