@@ -208,7 +208,7 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
       if (auto s = ImportWeights((*pulled)->tensors, net_); !s.ok()) return s;
       first_version_ = (*pulled)->version;
       first_updates_ = (*pulled)->updates;
-      first_incarnation_ = (*pulled)->incarnation;
+      incarnation_ = (*pulled)->incarnation;
       return absl::OkStatus();
     }
   }
@@ -374,18 +374,16 @@ absl::Status Actor::ActUntilStopped(GameGroup& group) {
 
 void Actor::FollowWeights() {
   const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
-  absl::Time next_warning = absl::InfinitePast();
-  absl::Time next_renewal = absl::Now() + slot_.lease / 4;
-  uint64_t incarnation = first_incarnation_;
+  next_renewal_ = absl::Now() + slot_.lease / 4;
   last_poll_ = absl::Now();
   while (!stop_weights_.WaitForNotificationWithTimeout(poll)) {
-    if (absl::Now() >= next_renewal) {
-      if (absl::Status s = RenewLease(&next_renewal); !s.ok()) {
+    if (absl::Now() >= next_renewal_) {
+      if (absl::Status s = RenewLease(); !s.ok()) {
         Fail(std::move(s));
         return;
       }
     }
-    PullNewerWeights(&incarnation, &next_warning);
+    PullNewerWeights();
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
     hanabi_sad::GetStatusResponse status;
@@ -395,11 +393,11 @@ void Actor::FollowWeights() {
   }
 }
 
-absl::Status Actor::RenewLease(absl::Time* next_renewal) {
+absl::Status Actor::RenewLease() {
   const std::atomic<bool> never{false};  // a renewal makes one call, it does not wait
   auto renewed = LeaseSlotFrom(*learner_, actor_id_, slot_.index, never);
   if (renewed.ok()) {
-    *next_renewal = absl::Now() + slot_.lease / 4;
+    next_renewal_ = absl::Now() + slot_.lease / 4;
     return absl::OkStatus();
   }
   // Unreachable: try again at the next poll; the learner keeps the slot for lease_s.
@@ -407,12 +405,12 @@ absl::Status Actor::RenewLease(absl::Time* next_renewal) {
   return renewed.status();  // another actor holds the slot now
 }
 
-void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
+void Actor::PullNewerWeights() {
   // The steps since the previous poll go with the request (the learner's status).
   const absl::Time now = absl::Now();
   const int64_t steps = counters_.steps;
   weights_request_.set_have_version(fetched_version_);
-  weights_request_.set_have_incarnation(*incarnation);
+  weights_request_.set_have_incarnation(incarnation_);
   weights_request_.set_steps_per_s(static_cast<double>(steps - last_poll_steps_) /
                                    std::max(1e-3, absl::ToDoubleSeconds(now - last_poll_)));
   last_poll_ = now;
@@ -423,14 +421,14 @@ void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
     return;
   }
   if (!pulled.ok()) {
-    if (absl::Now() >= *next_warning) {  // acting goes on with the weights it has
+    if (absl::Now() >= next_warning_) {  // acting goes on with the weights it has
       spdlog::warn("no new weights from the learner at {}: {}", options_.learner_address,
                    std::string(pulled.status().message()));
-      *next_warning = absl::Now() + absl::Seconds(30);
+      next_warning_ = absl::Now() + absl::Seconds(30);
     }
     return;
   }
-  *next_warning = absl::InfinitePast();
+  next_warning_ = absl::InfinitePast();
   if (!pulled->has_value()) return;  // nothing newer
   const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
   const uint64_t from = (*pulled)->incarnation;
@@ -438,12 +436,12 @@ void Actor::PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning) {
     spdlog::error("{}", std::string(s.message()));
     return;
   }
-  if (from != *incarnation) {
+  if (from != incarnation_) {
     spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
   }
   fetched_version_ = version;
   learner_updates_ = updates;
-  *incarnation = from;
+  incarnation_ = from;
 }
 
 absl::Status Actor::RefusedWeights(const absl::Status& status) const {

@@ -125,8 +125,8 @@ class Actor {
   absl::Status ActUntilStopped(GameGroup& group);
   // The weights thread: newer weights to the batcher, lease renewals, the learner's version.
   void FollowWeights();
-  absl::Status RenewLease(absl::Time* next_renewal);
-  void PullNewerWeights(uint64_t* incarnation, absl::Time* next_warning);
+  absl::Status RenewLease();
+  void PullNewerWeights();
   // A weights request that failed for good (a refused token, a broken chunk stream; not a
   // learner that is away), as FAILED_PRECONDITION.
   absl::Status RefusedWeights(const absl::Status& status) const;
@@ -145,7 +145,6 @@ class Actor {
   Slot slot_;
   int64_t first_version_ = -1;
   int64_t first_updates_ = 0;
-  uint64_t first_incarnation_ = 0;
   std::vector<std::unique_ptr<GameGroup>> groups_;
   int first_game_slot_ = 0;  // of the run's list of exploration slots
 
@@ -157,8 +156,12 @@ class Actor {
   std::atomic<int64_t> fetched_version_{-1};       // the newest this actor pulled
   std::atomic<int64_t> learner_updates_{0};        // behind the newest weights (epsilon anneal)
   hanabi_sad::GetWeightsRequest weights_request_;  // the weights thread's
-  absl::Time last_poll_;                           // the weights thread's
-  int64_t last_poll_steps_ = 0;                    // the weights thread's
+  // The weights thread's, after Start (incarnation_ set first by TakeFirstWeights).
+  uint64_t incarnation_ = 0;  // the learner process whose weights the actor holds
+  absl::Time last_poll_;
+  int64_t last_poll_steps_ = 0;
+  absl::Time next_renewal_;
+  absl::Time next_warning_ = absl::InfinitePast();
   std::atomic<bool> acting_stop_{false};
   absl::Notification stop_weights_;
   std::atomic<bool> failed_{false};
