@@ -77,13 +77,34 @@ add_subdirectory(learner)
 add_subdirectory(actor)
 add_subdirectory(tests)
 
-# The boundaries between libraries, checked at every configure (cmake/project_helpers.cmake).
-# The engine is Abseil only; the episode format and the replay server need neither LibTorch
-# nor the learner; the learner and the actor reach the replay server only over gRPC.
+# The boundaries between libraries, checked at every configure (cmake/project_helpers.cmake;
+# common/CMakeLists.txt lists what each shared library holds). The engine is Abseil only; the
+# wire (run config, episode format) and the replay server need neither LibTorch nor the
+# learner; the learner and the actor reach the replay server only over gRPC; no production
+# library links the test fixtures. And no file includes a header of a library its target does
+# not link.
+set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire hanabi_model
+    hanabi_replay hanabi_replay_server hanabi_learner_status hanabi_training_batch hanabi_learner
+    hanabi_evaluate_tool hanabi_episode_sender hanabi_actor)
+foreach(library IN LISTS HANABI_PRODUCTION_LIBRARIES)
+  project_forbid_links(${library} hanabi_test_support hanabi_data_files)
+endforeach()
+# common/'s libraries in their order (common/CMakeLists.txt): each may link only those before it.
+set(HANABI_COMMON_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire
+    hanabi_model)
+set(later ${HANABI_COMMON_LIBRARIES})
+foreach(library IN LISTS HANABI_COMMON_LIBRARIES)
+  list(POP_FRONT later)
+  if(later)
+    project_forbid_links(${library} ${later})
+  endif()
+endforeach()
 project_forbid_links(hanabi_engine torch c10 gRPC::grpc++ gRPC::grpc protobuf::libprotobuf)
-project_forbid_links(hanabi_episode_format torch c10 hanabi_replay)
-project_forbid_links(hanabi_replay torch c10 hanabi_learner hanabi_training_batch)
+project_forbid_links(hanabi_rpc torch c10 hanabi_proto)
+project_forbid_links(hanabi_wire torch c10 hanabi_replay)
+project_forbid_links(hanabi_replay torch c10 hanabi_learner hanabi_training_batch hanabi_model)
 project_forbid_links(hanabi_replay_server torch c10)
 project_forbid_links(hanabi_learner hanabi_replay hanabi_replay_server)
 project_forbid_links(hanabi_actor hanabi_replay hanabi_replay_server hanabi_learner)
 project_forbid_links(hanabi_episode_sender torch c10)
+project_check_includes()

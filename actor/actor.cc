@@ -15,11 +15,12 @@
 #include "absl/synchronization/notification.h"
 #include "actor/episode_sender.h"
 #include "actor/inference_batcher.h"
-#include "common/game_group.h"
-#include "common/grpc_support.h"
-#include "common/model_weights.h"
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/base/status_macros.h"
+#include "common/model/game_group.h"
+#include "common/model/model_weights.h"
+#include "common/model/net_options.h"
+#include "common/rpc/grpc_support.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
@@ -88,10 +89,10 @@ absl::Status ActorOptions::Validate() const {
 
 absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
                                                      const std::atomic<bool>& stop) {
-  if (auto s = options.Validate(); !s.ok()) return s;
-  auto channel = OpenChannel(options.learner_address, options.security, Role::kActor, 64 << 20);
-  if (!channel.ok()) return channel.status();
-  auto stub = hanabi_sad::LearnerService::NewStub(*channel);
+  RETURN_IF_ERROR(options.Validate());
+  ASSIGN_OR_RETURN(auto channel,
+                   OpenChannel(options.learner_address, options.security, Role::kActor, 64 << 20));
+  auto stub = hanabi_sad::LearnerService::NewStub(channel);
   hanabi_sad::GetConfigResponse response;
   // A plain client cannot tell a TLS server from a dead one; the waiting line says so.
   const std::string tls_hint =
@@ -112,7 +113,7 @@ absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options
   if (actor.threads() == 0) {
     actor.set_threads(static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   }
-  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
+  RETURN_IF_ERROR(ValidateRunConfig(config));
   return config;
 }
 
@@ -127,28 +128,29 @@ Actor::Actor(const ActorOptions& options, const hanabi_sad::RunConfig& config, R
 absl::StatusOr<std::unique_ptr<Actor>> Actor::Create(const ActorOptions& options,
                                                      const hanabi_sad::RunConfig& config,
                                                      const std::atomic<bool>& stop) {
-  if (auto s = options.Validate(); !s.ok()) return s;
-  auto net_options = NetOptionsFor(config);
-  if (!net_options.ok()) return net_options.status();
-  auto device = DeviceFor(config.actor().device(), "actor.device");
-  if (!device.ok()) return device.status();
-  auto net = CreateR2d2Net(*net_options);
-  if (!net.ok()) return net.status();
-  std::unique_ptr<Actor> actor(new Actor(options, config, *std::move(net), *device));
-  if (auto s = actor->Connect(stop); !s.ok()) return s;
-  if (auto s = actor->LeaseSlot(stop); !s.ok()) return s;
-  if (auto s = actor->TakeFirstWeights(stop); !s.ok()) return s;
-  if (auto s = actor->CreateGames(); !s.ok()) return s;
+  RETURN_IF_ERROR(options.Validate());
+  ASSIGN_OR_RETURN(auto net_options, NetOptionsFor(config));
+  ASSIGN_OR_RETURN(auto device, DeviceFor(config.actor().device(), "actor.device"));
+  ASSIGN_OR_RETURN(auto net, CreateR2d2Net(net_options));
+  std::unique_ptr<Actor> actor(new Actor(options, config, std::move(net), device));
+  RETURN_IF_ERROR(actor->Connect(stop));
+  RETURN_IF_ERROR(actor->LeaseSlot(stop));
+  RETURN_IF_ERROR(actor->TakeFirstWeights(stop));
+  RETURN_IF_ERROR(actor->CreateGames());
   return actor;
 }
 
+absl::StatusOr<std::shared_ptr<grpc::Channel>> Actor::ChannelTo(
+    const std::string& address, std::shared_ptr<grpc::Channel> given) const {
+  if (given != nullptr) return given;
+  return OpenChannel(address, options_.security, Role::kActor,
+                     config_.replay().max_message_bytes());
+}
+
 absl::Status Actor::Connect(const std::atomic<bool>& stop) {
-  const int max_message = config_.replay().max_message_bytes();
   // The replay server must serve the learner's game.
-  auto replay_channel =
-      OpenChannel(options_.replay_address, options_.security, Role::kActor, max_message);
-  if (!replay_channel.ok()) return replay_channel.status();
-  replay_ = hanabi_sad::ReplayService::NewStub(*replay_channel);
+  ASSIGN_OR_RETURN(replay_channel_, ChannelTo(options_.replay_address, options_.replay_channel));
+  replay_ = hanabi_sad::ReplayService::NewStub(replay_channel_);
   hanabi_sad::GetConfigResponse replay_config;
   const std::string replay_name = absl::StrCat("the replay server at ", options_.replay_address);
   const grpc::Status replay_status = WaitForService(replay_name, stop, [&](grpc::ClientContext& c) {
@@ -162,13 +164,9 @@ absl::Status Actor::Connect(const std::atomic<bool>& stop) {
                      GameIdentity(replay_config.config().game()), ") than the learner at ",
                      options_.learner_address, " (", GameIdentity(config_.game()), ")"));
   }
-  auto learner_channel =
-      OpenChannel(options_.learner_address, options_.security, Role::kActor, max_message);
-  if (!learner_channel.ok()) return learner_channel.status();
-  learner_ = hanabi_sad::LearnerService::NewStub(*learner_channel);
-  auto sender_credentials = options_.security.ChannelCredentials(Role::kActor);
-  if (!sender_credentials.ok()) return sender_credentials.status();
-  sender_credentials_ = *sender_credentials;
+  ASSIGN_OR_RETURN(auto learner_channel,
+                   ChannelTo(options_.learner_address, options_.learner_channel));
+  learner_ = hanabi_sad::LearnerService::NewStub(learner_channel);
   const std::string& log = config_.actor().acknowledged_log();
   if (!log.empty()) {
     acknowledged_log_ = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
@@ -183,9 +181,8 @@ absl::Status Actor::Connect(const std::atomic<bool>& stop) {
 absl::Status Actor::LeaseSlot(const std::atomic<bool>& stop) {
   slot_ = {options_.actor_index, options_.num_actors, absl::InfiniteDuration()};
   if (options_.actor_index >= 0) return absl::OkStatus();  // given by hand
-  auto leased = LeaseSlotFrom(*learner_, actor_id_, std::nullopt, stop);
-  if (!leased.ok()) return leased.status();
-  slot_ = {leased->actor_index(), leased->num_actors(), absl::Seconds(leased->lease_s())};
+  ASSIGN_OR_RETURN(auto leased, LeaseSlotFrom(*learner_, actor_id_, std::nullopt, stop));
+  slot_ = {leased.actor_index(), leased.num_actors(), absl::Seconds(leased.lease_s())};
   spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot_.index,
                slot_.of, absl::FormatDuration(slot_.lease / 4));
   return absl::OkStatus();
@@ -205,7 +202,7 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
     } else if (!pulled->has_value()) {  // nothing published yet
       absl::SleepFor(absl::Milliseconds(200));
     } else {
-      if (auto s = ImportWeights((*pulled)->tensors, net_); !s.ok()) return s;
+      RETURN_IF_ERROR(ImportWeights((*pulled)->tensors, net_));
       first_version_ = (*pulled)->version;
       first_updates_ = (*pulled)->updates;
       incarnation_ = (*pulled)->incarnation;
@@ -240,9 +237,9 @@ absl::Status Actor::CreateGames() {
       const int slot = first_game_slot_ + t * games + g;
       group_options.epsilons.push_back(
           ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
-      auto env = CreateEnvironment(config_.game(), seed * 7919u + static_cast<uint32_t>(slot));
-      if (!env.ok()) return env.status();
-      envs.push_back(*std::move(env));
+      ASSIGN_OR_RETURN(
+          auto env, CreateEnvironment(config_.game(), seed * 7919u + static_cast<uint32_t>(slot)));
+      envs.push_back(std::move(env));
     }
     groups_.push_back(std::make_unique<GameGroup>(std::move(envs), std::move(group_options)));
   }
@@ -270,8 +267,8 @@ void Actor::Start() {
   learner_updates_ = first_updates_;
 
   EpisodeSenderOptions sender_options;
+  sender_options.channel = replay_channel_;
   sender_options.replay_address = options_.replay_address;
-  sender_options.credentials = sender_credentials_;
   sender_options.queue_episodes = config_.actor().send_queue_episodes();
   sender_options.max_message_bytes = config_.replay().max_message_bytes();
   sender_options.acknowledged_log_fd = acknowledged_log_;

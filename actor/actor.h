@@ -20,8 +20,8 @@
 #include "absl/time/time.h"
 #include "actor/episode_sender.h"
 #include "actor/inference_batcher.h"
-#include "common/game_group.h"
-#include "common/grpc_security.h"
+#include "common/model/game_group.h"
+#include "common/rpc/grpc_security.h"
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "proto/run_config.pb.h"
@@ -49,6 +49,11 @@ struct ActorOptions {
   // Called on the batcher thread before every forward pass; empty in production. Tests throw
   // from it to inject a failing pass (InferenceBatcherOptions::before_pass).
   std::function<void()> before_pass;
+  // Channels to use instead of dialing learner_address and replay_address (which then only
+  // name the services in the log); null in production. Tests give in-process channels
+  // (ReplayServer::InProcessChannel, grpc::Server::InProcessChannel).
+  std::shared_ptr<grpc::Channel> learner_channel;
+  std::shared_ptr<grpc::Channel> replay_channel;
 
   // INVALID_ARGUMENT naming the bad option.
   absl::Status Validate() const;
@@ -112,6 +117,9 @@ class Actor {
         torch::Device device);
   // The steps of Create.
   absl::Status Connect(const std::atomic<bool>& stop);
+  // `given` when set, else a channel dialed to `address` with the actor's credentials.
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> ChannelTo(
+      const std::string& address, std::shared_ptr<grpc::Channel> given) const;
   absl::Status LeaseSlot(const std::atomic<bool>& stop);
   absl::Status TakeFirstWeights(const std::atomic<bool>& stop);
   absl::Status CreateGames();
@@ -140,7 +148,7 @@ class Actor {
   const torch::Device device_;
   std::unique_ptr<hanabi_sad::ReplayService::Stub> replay_;
   std::unique_ptr<hanabi_sad::LearnerService::Stub> learner_;
-  std::shared_ptr<grpc::ChannelCredentials> sender_credentials_;
+  std::shared_ptr<grpc::Channel> replay_channel_;  // the replay stub's and the sender's
   int acknowledged_log_ = -1;  // actor.acknowledged_log's descriptor, or -1
   Slot slot_;
   int64_t first_version_ = -1;

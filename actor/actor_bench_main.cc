@@ -22,9 +22,9 @@
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "actor/inference_batcher.h"
-#include "common/game_group.h"
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/model/game_group.h"
+#include "common/model/net_options.h"
+#include "common/wire/run_config.h"
 
 ABSL_FLAG(int, threads, 2, "Acting threads.");
 ABSL_FLAG(int, games_per_thread, 80, "Games per thread.");
@@ -65,54 +65,64 @@ Phase Ceiling(hanabi::R2d2Net& net, const hanabi::R2d2Options& options, int thre
   return phase;
 }
 
-// The acting loop, as the actor runs it, after a 2-second warm-up.
+// What one acting thread of an actor phase counts, shared with the phase.
+struct ActingCounters {
+  std::atomic<bool> stop{false};
+  std::atomic<int64_t> steps{0};
+  std::atomic<int64_t> episodes{0};
+};
+
+// Acting thread `t` of `threads`: `games` games stepped in lockstep, as the actor's threads do,
+// until counters->stop.
+void ActingThread(hanabi::actor::InferenceBatcher& batcher, const hanabi_sad::RunConfig& config,
+                  int t, int threads, int games, int players, int round, ActingCounters* counters) {
+  hanabi::GameGroupOptions group_options;
+  group_options.record = true;
+  group_options.actor_id = "bench";
+  std::vector<std::unique_ptr<hanabi::Environment>> envs;
+  for (int g = 0; g < games; ++g) {
+    group_options.epsilons.push_back(hanabi::ApeXEpsilon(t * games + g, threads * games, 0.1, 7));
+    // Each round deals other games, so the phases do not replay the same deals.
+    envs.push_back(
+        *hanabi::CreateEnvironment(config.game(), 1 + round * threads * games + t * games + g));
+  }
+  hanabi::GameGroup group(std::move(envs), group_options);
+  torch::Tensor obs = torch::empty({group.rows(), group.observation_size()});
+  torch::Tensor legal = torch::empty({group.rows(), group.num_actions()});
+  hanabi::R2d2Hidden hidden = batcher.InitialHidden(group.rows());
+  std::vector<hanabi::FinishedGame> finished;
+  while (!counters->stop) {
+    group.WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
+                      absl::MakeSpan(legal.data_ptr<float>(), legal.numel()));
+    auto reply = batcher.Infer({obs, legal, hidden});
+    if (!reply.ok()) return;
+    hidden = reply->hidden;
+    finished.clear();
+    group.Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()), 0, &finished);
+    for (const auto& f : finished) {
+      hidden.h.narrow(1, f.game * players, players).zero_();
+      hidden.c.narrow(1, f.game * players, players).zero_();
+    }
+    counters->steps += games;
+    counters->episodes += static_cast<int64_t>(finished.size());
+  }
+}
+
+// The acting loop, as the actor runs it (`threads` threads of `games` games, one batched
+// forward pass), after a 2-second warm-up.
 Phase Acting(hanabi::R2d2Net& net, const hanabi_sad::RunConfig& config, int threads, int games,
              int players, absl::Duration measure, int round) {
   hanabi::actor::InferenceBatcherOptions batcher_options;
   batcher_options.clients = threads;
   hanabi::actor::InferenceBatcher batcher(net, torch::kCPU, batcher_options);
-  std::atomic<bool> stop{false};
-  std::atomic<int64_t> steps{0}, episodes{0};
+  ActingCounters counters;
   std::vector<std::thread> workers;
   for (int t = 0; t < threads; ++t) {
-    workers.emplace_back([&, t] {
-      hanabi::GameGroupOptions group_options;
-      group_options.record = true;
-      group_options.actor_id = "bench";
-      for (int g = 0; g < games; ++g) {
-        group_options.epsilons.push_back(
-            hanabi::ApeXEpsilon(t * games + g, threads * games, 0.1, 7));
-      }
-      std::vector<std::unique_ptr<hanabi::Environment>> envs;
-      for (int g = 0; g < games; ++g) {
-        // Each round deals other games, so the phases do not replay the same deals.
-        envs.push_back(
-            *hanabi::CreateEnvironment(config.game(), 1 + round * threads * games + t * games + g));
-      }
-      hanabi::GameGroup group(std::move(envs), group_options);
-      torch::Tensor obs = torch::empty({group.rows(), group.observation_size()});
-      torch::Tensor legal = torch::empty({group.rows(), group.num_actions()});
-      hanabi::R2d2Hidden hidden = batcher.InitialHidden(group.rows());
-      std::vector<hanabi::FinishedGame> finished;
-      while (!stop) {
-        group.WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
-                          absl::MakeSpan(legal.data_ptr<float>(), legal.numel()));
-        auto reply = batcher.Infer({obs, legal, hidden});
-        if (!reply.ok()) return;
-        hidden = reply->hidden;
-        finished.clear();
-        group.Act(absl::MakeConstSpan(reply->q.data_ptr<float>(), reply->q.numel()), 0, &finished);
-        for (const auto& f : finished) {
-          hidden.h.narrow(1, f.game * players, players).zero_();
-          hidden.c.narrow(1, f.game * players, players).zero_();
-        }
-        steps += games;
-        episodes += static_cast<int64_t>(finished.size());
-      }
-    });
+    workers.emplace_back(
+        [&, t] { ActingThread(batcher, config, t, threads, games, players, round, &counters); });
   }
   absl::SleepFor(absl::Seconds(2));  // warm-up
-  const int64_t steps0 = steps, episodes0 = episodes;
+  const int64_t steps0 = counters.steps, episodes0 = counters.episodes;
   const auto stats0 = batcher.stats();
   const absl::Time start = absl::Now();
   absl::SleepFor(measure);
@@ -120,12 +130,12 @@ Phase Acting(hanabi::R2d2Net& net, const hanabi_sad::RunConfig& config, int thre
   const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
   Phase phase;
   phase.kind = "actor";
-  phase.steps_per_s = (steps - steps0) / elapsed;
-  phase.episodes_per_s = (episodes - episodes0) / elapsed;
+  phase.steps_per_s = (counters.steps - steps0) / elapsed;
+  phase.episodes_per_s = (counters.episodes - episodes0) / elapsed;
   phase.device_busy_share = (stats1.pass_ns - stats0.pass_ns) / 1e9 / elapsed;
   phase.mean_forward_batch = static_cast<double>(stats1.rows - stats0.rows) /
                              std::max<int64_t>(1, stats1.passes - stats0.passes);
-  stop = true;
+  counters.stop = true;
   batcher.Close();
   for (auto& w : workers) w.join();
   return phase;

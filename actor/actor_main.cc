@@ -8,7 +8,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "actor/actor.h"
-#include "common/security_flags.h"
+#include "common/rpc/security_flags.h"
 #include "spdlog/spdlog.h"
 
 ABSL_FLAG(std::string, learner, "", "The learner's gRPC address, HOST:PORT (required).");

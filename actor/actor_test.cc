@@ -1,6 +1,6 @@
 // The Actor against the real services in this process: a ReplayServer and the learner's
-// LearnerService (weights published once, as a learner does when it starts), both on
-// 127.0.0.1 because the actor dials addresses.
+// LearnerService (weights published once, as a learner does when it starts), reached over
+// in-process channels (ActorOptions::learner_channel, replay_channel).
 #include "actor/actor.h"
 
 #include <atomic>
@@ -9,8 +9,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/model/net_options.h"
+#include "common/rpc/grpc_security.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "learner/learner_service.h"
@@ -36,13 +37,15 @@ class ActorTest : public ::testing::Test {
     R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
     learner_->Publish(net, 0);
     grpc::ServerBuilder builder;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &learner_port_);
     builder.RegisterService(learner_.get());
     learner_server_ = builder.BuildAndStart();
-    ASSERT_NE(learner_port_, 0);
+    ASSERT_NE(learner_server_, nullptr);
 
-    options_.learner_address = absl::StrCat("127.0.0.1:", learner_port_);
-    options_.replay_address = absl::StrCat("127.0.0.1:", replay_->port());
+    options_.learner_address = "in-process learner";
+    options_.learner_channel = learner_server_->InProcessChannel(
+        ClientChannelArguments(config_.replay().max_message_bytes()));
+    options_.replay_address = "in-process replay";
+    options_.replay_channel = replay_->InProcessChannel();
     options_.actor_index = 0;
     options_.actor_id = "actor-test";
   }
@@ -55,7 +58,6 @@ class ActorTest : public ::testing::Test {
   std::unique_ptr<replay::ReplayServer> replay_;
   std::unique_ptr<learner::LearnerServiceImpl> learner_;
   std::unique_ptr<grpc::Server> learner_server_;
-  int learner_port_ = 0;
   ActorOptions options_;
 };
 
@@ -90,7 +92,10 @@ TEST_F(ActorTest, AFailingForwardPassEndsRunWithTheError) {
 }
 
 TEST_F(ActorTest, CreateEndsWithCancelledWhenStoppedWhileWaiting) {
-  options_.replay_address = "127.0.0.1:1";  // nothing listens there
+  // Nothing listens there.
+  options_.replay_channel =
+      grpc::CreateChannel("unix:" + ::testing::TempDir() + "/actor_test_nothing_listens",
+                          grpc::InsecureChannelCredentials());
   std::atomic<bool> stop{false};
   std::thread stopper([&] {
     absl::SleepFor(absl::Milliseconds(300));
@@ -108,7 +113,7 @@ TEST_F(ActorTest, AReplayServingAnotherGameIsRefused) {
   ASSERT_TRUE(other.ok());
   auto other_replay = replay::ReplayServer::Create(*other);
   ASSERT_TRUE(other_replay.ok());
-  options_.replay_address = absl::StrCat("127.0.0.1:", (*other_replay)->port());
+  options_.replay_channel = (*other_replay)->InProcessChannel();
   std::atomic<bool> stop{false};
   auto actor = Actor::Create(options_, config_, stop);
   EXPECT_EQ(actor.status().code(), absl::StatusCode::kFailedPrecondition);

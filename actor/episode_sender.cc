@@ -3,18 +3,19 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cassert>
 #include <cerrno>
 #include <cstring>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "common/grpc_security.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
 
 EpisodeSender::EpisodeSender(const EpisodeSenderOptions& options) : options_(options) {
+  assert(options_.channel != nullptr);
   thread_ = std::thread([this] { Loop(); });
 }
 
@@ -58,12 +59,7 @@ EpisodeSender::Stats EpisodeSender::stats() const {
 }
 
 void EpisodeSender::Loop() {
-  const grpc::ChannelArguments args =
-      ClientChannelArguments(static_cast<int>(options_.max_message_bytes));
-  auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
-      options_.replay_address,
-      options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials(),
-      args));
+  auto stub = hanabi_sad::ReplayService::NewStub(options_.channel);
   absl::Duration backoff = options_.min_backoff;
   bool first = true;
   while (true) {

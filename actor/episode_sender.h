@@ -25,9 +25,11 @@
 namespace hanabi::actor {
 
 struct EpisodeSenderOptions {
-  std::string replay_address;
-  // TLS and the actor's token (common/grpc_security.h); null: plain.
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  // The channel to the replay server (common/rpc/grpc_security.h's OpenChannel: its message
+  // limit, TLS and the actor's token; an in-process one in tests). Required. gRPC reconnects it
+  // while the sender backs off.
+  std::shared_ptr<grpc::Channel> channel;
+  std::string replay_address;  // names the server in the log
   int queue_episodes = 4096;
   // Episodes per InsertEpisodes request at most (and half of max_message_bytes).
   int max_batch_episodes = 256;

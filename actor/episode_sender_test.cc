@@ -11,11 +11,12 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/rpc/grpc_security.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::actor {
 namespace {
@@ -31,7 +32,7 @@ hanabi_sad::RunConfig Config(int port) {
 class EpisodeSenderTest : public ::testing::Test {
  protected:
   hanabi_sad::Episode Next() {
-    return RecordRandomEpisode(env_.get(), &rng_, "sender-test", sequence_++);
+    return test_support::RecordRandomEpisode(env_.get(), &rng_, "sender-test", sequence_++);
   }
   // Waits (up to 20 s) for `n` acknowledgements.
   bool WaitAcknowledged(const EpisodeSender& sender, int64_t n) {
@@ -49,7 +50,8 @@ TEST_F(EpisodeSenderTest, DeliversEveryEpisode) {
   auto server = replay::ReplayServer::Create(Config(0));
   ASSERT_TRUE(server.ok()) << server.status();
   EpisodeSenderOptions options;
-  options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.channel = (*server)->InProcessChannel();
+  options.replay_address = "the in-process replay server";
   EpisodeSender sender(options);
   for (int i = 0; i < 50; ++i) ASSERT_TRUE(sender.Send(Next()));
   EXPECT_EQ(sender.Stop(absl::Seconds(10)), 0);
@@ -65,7 +67,8 @@ TEST_F(EpisodeSenderTest, LogsEveryAcknowledgedEpisode) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   ASSERT_GE(fd, 0);
   EpisodeSenderOptions options;
-  options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.channel = (*server)->InProcessChannel();
+  options.replay_address = "the in-process replay server";
   options.acknowledged_log_fd = fd;
   EpisodeSender sender(options);
   for (int i = 0; i < 30; ++i) ASSERT_TRUE(sender.Send(Next()));
@@ -81,7 +84,21 @@ TEST_F(EpisodeSenderTest, LogsEveryAcknowledgedEpisode) {
   EXPECT_EQ(n, 30);
 }
 
-TEST_F(EpisodeSenderTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenItIsBack) {
+// The sender over loopback TCP, as in production, for what an in-process channel cannot show:
+// a server stopped and restarted on the same port, and requests that the transport buffers
+// while the server does not read them. Registered as its own test, label `integration`
+// (actor/CMakeLists.txt).
+class EpisodeSenderTcpTest : public EpisodeSenderTest {
+ protected:
+  // The actor's channel to 127.0.0.1:port, without TLS.
+  static std::shared_ptr<grpc::Channel> ChannelTo(int port) {
+    return grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", port),
+                                     grpc::InsecureChannelCredentials(),
+                                     ClientChannelArguments(64 << 20));
+  }
+};
+
+TEST_F(EpisodeSenderTcpTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenItIsBack) {
   int port;
   {
     auto probe = replay::ReplayServer::Create(Config(0));
@@ -92,6 +109,7 @@ TEST_F(EpisodeSenderTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenIt
   ASSERT_TRUE(server.ok()) << server.status();
   EpisodeSenderOptions options;
   options.replay_address = absl::StrCat("127.0.0.1:", port);
+  options.channel = ChannelTo(port);
   options.max_backoff = absl::Milliseconds(200);
   EpisodeSender sender(options);
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(sender.Send(Next()));
@@ -114,29 +132,7 @@ TEST_F(EpisodeSenderTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhenIt
   EXPECT_EQ((*back)->buffer().size(), 10);
 }
 
-TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
-  EpisodeSenderOptions options;
-  options.replay_address = "127.0.0.1:1";  // nothing listens there
-  options.queue_episodes = 2;
-  EpisodeSender sender(options);
-  ASSERT_TRUE(sender.Send(Next()));
-  ASSERT_TRUE(sender.Send(Next()));
-  std::atomic<bool> returned{false};
-  bool accepted = true;
-  std::thread blocked([&] {
-    accepted = sender.Send(Next());
-    returned = true;
-  });
-  for (int i = 0; i < 1000 && sender.stats().waiting_senders < 1; ++i)
-    absl::SleepFor(absl::Milliseconds(10));
-  EXPECT_EQ(sender.stats().waiting_senders, 1) << "a full queue pauses the caller";
-  EXPECT_FALSE(returned);
-  EXPECT_EQ(sender.Stop(absl::Milliseconds(200)), 2);  // two could not be sent
-  blocked.join();
-  EXPECT_FALSE(accepted);
-}
-
-TEST_F(EpisodeSenderTest, KeepsAWindowOfRequestsInFlight) {
+TEST_F(EpisodeSenderTcpTest, KeepsAWindowOfRequestsInFlight) {
   // The rate limiter holds inserts (and so acknowledgements) back once a few are in: the
   // sender goes on writing until `window` requests are unacknowledged, and no further.
   auto config = ResolveRunConfig(
@@ -148,6 +144,7 @@ TEST_F(EpisodeSenderTest, KeepsAWindowOfRequestsInFlight) {
   ASSERT_TRUE(server.ok()) << server.status();
   EpisodeSenderOptions options;
   options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.channel = ChannelTo((*server)->port());
   options.max_batch_episodes = 1;
   options.window = 4;
   EpisodeSender sender(options);
@@ -171,6 +168,31 @@ TEST_F(EpisodeSenderTest, KeepsAWindowOfRequestsInFlight) {
   EXPECT_EQ(sender.stats().acknowledged, 20);
   EXPECT_EQ((*server)->buffer().size(), 20);
   EXPECT_EQ(sender.stats().requests, 20);
+}
+
+TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
+  EpisodeSenderOptions options;
+  // Nothing listens there.
+  options.channel = grpc::CreateChannel("unix:" + ::testing::TempDir() + "/sender_nothing_listens",
+                                        grpc::InsecureChannelCredentials());
+  options.replay_address = "nowhere";
+  options.queue_episodes = 2;
+  EpisodeSender sender(options);
+  ASSERT_TRUE(sender.Send(Next()));
+  ASSERT_TRUE(sender.Send(Next()));
+  std::atomic<bool> returned{false};
+  bool accepted = true;
+  std::thread blocked([&] {
+    accepted = sender.Send(Next());
+    returned = true;
+  });
+  for (int i = 0; i < 1000 && sender.stats().waiting_senders < 1; ++i)
+    absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_EQ(sender.stats().waiting_senders, 1) << "a full queue pauses the caller";
+  EXPECT_FALSE(returned);
+  EXPECT_EQ(sender.Stop(absl::Milliseconds(200)), 2);  // two could not be sent
+  blocked.join();
+  EXPECT_FALSE(accepted);
 }
 
 // Answers each request with the results of the one before it (out of order) on the first
@@ -201,14 +223,13 @@ class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
 
 TEST_F(EpisodeSenderTest, AcknowledgementsThatDoNotMatchBreakTheStreamAndEverythingIsResent) {
   MisorderingReplay service;
-  int port = 0;
   grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
   builder.RegisterService(&service);
   auto server = builder.BuildAndStart();
-  ASSERT_NE(port, 0);
+  ASSERT_NE(server, nullptr);
   EpisodeSenderOptions options;
-  options.replay_address = absl::StrCat("127.0.0.1:", port);
+  options.channel = server->InProcessChannel(grpc::ChannelArguments());
+  options.replay_address = "the misordering replay";
   options.min_backoff = absl::Milliseconds(10);
   EpisodeSender sender(options);
   for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));

@@ -19,8 +19,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/model_weights.h"
-#include "common/r2d2_net.h"
+#include "common/model/model_weights.h"
+#include "common/model/r2d2_net.h"
 
 namespace hanabi::actor {
 

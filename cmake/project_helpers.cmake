@@ -2,14 +2,29 @@
 
 set(HANABI_WARNINGS -Wall -Wextra)
 
-# add_project_library(name SOURCES ... DEPS ...): a static library rooted at the source tree,
-# so includes read "common/foo.h".
+# Every include path is the source tree's root, so an include names the file's path
+# ("common/hanabi/hanabi_game.h") and its folder is its library's include prefix. That root
+# alone would let any file include any header; project_check_includes() (below) closes that:
+# a file may include only the headers of its own target and of the libraries it links.
+
+# add_project_library(name SOURCES ... [HEADERS ...] DEPS ...): a static library. It owns the
+# header of each source (foo.cc: foo.h beside it) and the header-only files in HEADERS.
 function(add_project_library name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
-  add_library(${name} STATIC ${ARG_SOURCES})
+  cmake_parse_arguments(ARG "" "" "SOURCES;HEADERS;DEPS" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES} ${ARG_HEADERS})
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${HANABI_WARNINGS})
   target_link_libraries(${name} PUBLIC ${ARG_DEPS})
+  project_register_target(${name} ${ARG_SOURCES} ${ARG_HEADERS})
+endfunction()
+
+# add_project_interface_library(name HEADERS ... DEPS ...): a header-only library.
+function(add_project_interface_library name)
+  cmake_parse_arguments(ARG "" "" "HEADERS;DEPS" ${ARGN})
+  add_library(${name} INTERFACE)
+  target_include_directories(${name} INTERFACE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} INTERFACE ${ARG_DEPS})
+  project_register_target(${name} ${ARG_HEADERS})
 endfunction()
 
 # add_project_executable(name SOURCES ... DEPS ...)
@@ -19,6 +34,7 @@ function(add_project_executable name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${HANABI_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS})
+  project_register_target(${name} ${ARG_SOURCES})
 endfunction()
 
 # add_project_test(name SOURCES ... DEPS ... LABELS ... [TIMEOUT s] [ARGS ...]): a GoogleTest
@@ -30,6 +46,7 @@ function(add_project_test name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${HANABI_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  project_register_target(${name} ${ARG_SOURCES})
   add_test(NAME ${name} COMMAND ${name} ${ARG_ARGS})
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
@@ -82,4 +99,64 @@ function(project_forbid_links target)
                           "libraries (see the boundaries at the end of the top CMakeLists.txt)")
     endif()
   endforeach()
+endfunction()
+
+# project_register_target(target FILES...): records `target` and the files it owns (FILES, and
+# the header beside each .cc) for project_check_includes().
+function(project_register_target target)
+  set_property(GLOBAL APPEND PROPERTY HANABI_PROJECT_TARGETS ${target})
+  foreach(file IN LISTS ARGN)
+    get_filename_component(path "${file}" ABSOLUTE BASE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
+    file(RELATIVE_PATH path "${PROJECT_SOURCE_DIR}" "${path}")
+    set(owned "${path}")
+    string(REGEX REPLACE "\\.cc$" ".h" header "${path}")
+    if(NOT header STREQUAL path AND EXISTS "${PROJECT_SOURCE_DIR}/${header}")
+      list(APPEND owned "${header}")
+    endif()
+    foreach(owned_path IN LISTS owned)
+      set_property(GLOBAL APPEND PROPERTY HANABI_FILES_OF_${target} "${owned_path}")
+      if(owned_path MATCHES "\\.h$")
+        get_property(owner GLOBAL PROPERTY "HANABI_OWNER_OF_${owned_path}")
+        if(owner AND NOT owner STREQUAL target)
+          message(FATAL_ERROR "${owned_path} belongs to both ${owner} and ${target}")
+        endif()
+        set_property(GLOBAL PROPERTY "HANABI_OWNER_OF_${owned_path}" ${target})
+      endif()
+    endforeach()
+  endforeach()
+endfunction()
+
+# project_check_includes(): the configure step fails when a file of a project target includes
+# a project header ("dir/foo.h") that belongs to no library, or to one the target does not
+# link, directly or through others. proto/*.pb.h belong to hanabi_proto. Run once, after every
+# directory is added.
+function(project_check_includes)
+  get_property(targets GLOBAL PROPERTY HANABI_PROJECT_TARGETS)
+  set(problems "")
+  foreach(target IN LISTS targets)
+    project_link_closure(${target} closure)
+    get_property(files GLOBAL PROPERTY HANABI_FILES_OF_${target})
+    foreach(file IN LISTS files)
+      file(STRINGS "${PROJECT_SOURCE_DIR}/${file}" includes REGEX "^#include \"[^\"]+\"")
+      foreach(line IN LISTS includes)
+        string(REGEX REPLACE "^#include \"([^\"]+)\".*" "\\1" header "${line}")
+        if(header MATCHES "^proto/.*\\.pb\\.h$")
+          set(owner hanabi_proto)
+        elseif(EXISTS "${PROJECT_SOURCE_DIR}/${header}")
+          get_property(owner GLOBAL PROPERTY "HANABI_OWNER_OF_${header}")
+        else()
+          continue()  # not ours (a system or third-party header)
+        endif()
+        if(NOT owner)
+          list(APPEND problems "${file} includes ${header}, which no library owns")
+        elseif(NOT owner IN_LIST closure)
+          list(APPEND problems "${file} (${target}) includes ${header} of ${owner}, which ${target} does not link")
+        endif()
+      endforeach()
+    endforeach()
+  endforeach()
+  if(problems)
+    list(JOIN problems "\n  " text)
+    message(FATAL_ERROR "Includes across library boundaries:\n  ${text}")
+  endif()
 endfunction()

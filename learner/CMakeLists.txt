@@ -2,7 +2,7 @@
 # files (JSON lines and a TensorBoard event file). No LibTorch.
 add_project_library(hanabi_learner_status
   SOURCES status_format.cc status_http.cc dashboard_page.cc tfrecord.cc metrics_writer.cc
-  DEPS hanabi_proto absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
+  DEPS hanabi_base hanabi_proto absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
        absl::strings absl::synchronization absl::time spdlog::spdlog nlohmann_json::nlohmann_json)
 # Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).
 target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
@@ -11,7 +11,7 @@ target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
 # the episode fuzzer (tests/fuzz) links only this of the learner.
 add_project_library(hanabi_training_batch
   SOURCES training_batch.cc importance_weights.cc
-  DEPS hanabi_episode_format hanabi_run_config torch absl::status absl::statusor absl::strings)
+  DEPS hanabi_wire torch absl::status absl::statusor absl::strings)
 
 add_project_test(importance_weights_test
   SOURCES importance_weights_test.cc
@@ -22,12 +22,14 @@ add_project_test(importance_weights_test
 add_project_library(hanabi_learner
   SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc training_pipeline.cc learner.cc
           periodic_evaluator.cc
-  DEPS hanabi_training_batch hanabi_r2d2_net hanabi_model_weights hanabi_evaluation
-       hanabi_learner_status
-       hanabi_grpc_security
-       hanabi_priority
-       torch
+  HEADERS blocking_queue.h
+  DEPS hanabi_training_batch hanabi_model hanabi_learner_status hanabi_rpc torch
        absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
+
+add_project_test(blocking_queue_test
+  SOURCES blocking_queue_test.cc
+  DEPS hanabi_learner
+  LABELS unit)
 
 add_project_test(td_loss_test
   SOURCES td_loss_test.cc
@@ -36,7 +38,7 @@ add_project_test(td_loss_test
 
 add_project_test(trainer_test
   SOURCES trainer_test.cc
-  DEPS hanabi_learner
+  DEPS hanabi_learner hanabi_test_support
   LABELS unit)
 
 add_project_test(learner_service_test
@@ -50,7 +52,7 @@ add_project_executable(learner
 
 add_project_test(checkpoints_test
   SOURCES checkpoints_test.cc
-  DEPS hanabi_learner
+  DEPS hanabi_learner hanabi_test_support
   LABELS unit)
 
 add_project_executable(learner_bench
@@ -81,7 +83,7 @@ add_project_test(metrics_writer_test
 # The evaluate command's agents, game export and report; evaluate_main.cc maps flags to it.
 add_project_library(hanabi_evaluate_tool
   SOURCES evaluate_tool.cc
-  DEPS hanabi_learner hanabi_evaluation hanabi_export absl::str_format)
+  DEPS hanabi_learner hanabi_model hanabi_export absl::str_format)
 
 add_project_test(evaluate_tool_test
   SOURCES evaluate_tool_test.cc
@@ -90,7 +92,7 @@ add_project_test(evaluate_tool_test
 
 add_project_executable(evaluate
   SOURCES evaluate_main.cc
-  DEPS hanabi_evaluate_tool hanabi_grpc_security absl::flags absl::flags_parse absl::flags_usage)
+  DEPS hanabi_evaluate_tool hanabi_rpc absl::flags absl::flags_parse absl::flags_usage)
 
 add_project_test(periodic_evaluator_test
   SOURCES periodic_evaluator_test.cc

@@ -9,7 +9,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
-#include "common/net_options.h"
+#include "common/base/status_macros.h"
+#include "common/model/net_options.h"
 
 namespace hanabi::learner {
 namespace {
@@ -40,7 +41,7 @@ absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string
   if (ec) return absl::InternalError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
   const std::string path = absl::StrCat(dir, "/checkpoint-", trainer->updates(), ".pt");
   const std::string tmp = path + ".tmp";
-  if (auto s = trainer->Save(tmp, fingerprint); !s.ok()) return s;
+  RETURN_IF_ERROR(trainer->Save(tmp, fingerprint));
   std::filesystem::rename(tmp, path, ec);
   if (ec) return absl::InternalError(absl::StrCat("renaming ", tmp, ": ", ec.message()));
   auto all = List(dir);
@@ -52,7 +53,7 @@ absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::
                                              Trainer* trainer) {
   const auto all = List(dir);
   if (all.empty()) return false;
-  if (auto s = trainer->Load(all.back().second, fingerprint); !s.ok()) return s;
+  RETURN_IF_ERROR(trainer->Load(all.back().second, fingerprint));
   return true;
 }
 
@@ -76,9 +77,8 @@ absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
       return absl::DataLossError(absl::StrCat(policy.path, ": the run config does not parse"));
     }
     policy.updates = updates.toInt();
-    auto options = NetOptionsFor(policy.config);
-    if (!options.ok()) return options.status();
-    policy.net = R2d2Net(*options);
+    ASSIGN_OR_RETURN(auto options, NetOptionsFor(policy.config));
+    policy.net = R2d2Net(options);
     torch::serialize::InputArchive online;
     archive.read("online", online);
     policy.net->load(online);

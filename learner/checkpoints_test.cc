@@ -4,10 +4,10 @@
 #include <fstream>
 #include <random>
 
-#include "common/episode_recorder.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/training_batch.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::learner {
 namespace {
@@ -24,7 +24,8 @@ class CheckpointsTest : public ::testing::Test {
     config_ = Config({});
     env_ = *CreateEnvironment(config_.game(), 4);
     std::mt19937_64 rng(8);
-    for (int i = 0; i < 6; ++i) episodes_.push_back(RecordRandomEpisode(env_.get(), &rng, "t", i));
+    for (int i = 0; i < 6; ++i)
+      episodes_.push_back(test_support::RecordRandomEpisode(env_.get(), &rng, "t", i));
     std::vector<const hanabi_sad::Episode*> pointers;
     std::vector<uint64_t> keys;
     std::vector<double> probabilities;

@@ -1,13 +1,12 @@
 // evaluate: greedy games of a trained agent, from a learner checkpoint or a running learner.
 #include <cstdio>
-#include <memory>
 #include <string>
 #include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "common/security_flags.h"
+#include "common/rpc/security_flags.h"
 #include "learner/evaluate_tool.h"
 #include "spdlog/spdlog.h"
 
@@ -37,56 +36,27 @@ int main(int argc, char** argv) {
       "  evaluate --learner HOST:PORT             (a running learner's newest weights)\n"
       "  evaluate ... --export_dir DIR            (games as hanab.live JSON replays)");
   absl::ParseCommandLine(argc, argv);
-  const auto paths = absl::GetFlag(FLAGS_checkpoint);
-  const std::string learner = absl::GetFlag(FLAGS_learner);
-  if (paths.empty() == learner.empty()) {
-    spdlog::error("give exactly one of --checkpoint and --learner (see --help)");
-    return 2;
-  }
-  hanabi::EvaluationOptions options;
-  options.num_games = absl::GetFlag(FLAGS_games);
-  options.seed = static_cast<uint32_t>(absl::GetFlag(FLAGS_seed));
-  options.parallel_games = absl::GetFlag(FLAGS_parallel);
-  options.max_steps = absl::GetFlag(FLAGS_max_steps);
-  if (options.num_games < 1 || options.parallel_games < 1 || options.max_steps < 0) {
-    spdlog::error("--games and --parallel must be at least 1, --max_steps at least 0");
-    return 2;
-  }
+  hanabi::learner::EvaluateToolOptions options;
+  options.checkpoints = absl::GetFlag(FLAGS_checkpoint);
+  options.learner = absl::GetFlag(FLAGS_learner);
+  options.evaluation.num_games = absl::GetFlag(FLAGS_games);
+  options.evaluation.seed = static_cast<uint32_t>(absl::GetFlag(FLAGS_seed));
+  options.evaluation.parallel_games = absl::GetFlag(FLAGS_parallel);
+  options.evaluation.max_steps = absl::GetFlag(FLAGS_max_steps);
+  options.export_dir = absl::GetFlag(FLAGS_export_dir);
+  options.export_games = absl::GetFlag(FLAGS_export_games);
   auto security = hanabi::SecurityFromFlags();
   if (!security.ok()) {
     spdlog::error("{}", std::string(security.status().message()));
     return 2;
   }
-  auto agents = paths.empty() ? hanabi::learner::AgentsFromLearner(learner, *security)
-                              : hanabi::learner::AgentsFromCheckpoints(paths);
-  if (!agents.ok()) {
-    spdlog::error("{}", std::string(agents.status().message()));
-    return 1;
+  options.security = *std::move(security);
+  auto report = hanabi::learner::RunEvaluateTool(std::move(options));
+  if (!report.ok()) {
+    const bool usage = absl::IsInvalidArgument(report.status());
+    spdlog::error("{}{}", std::string(report.status().message()), usage ? " (see --help)" : "");
+    return usage ? 2 : 1;
   }
-  std::unique_ptr<hanabi::learner::GameExporter> exporter;
-  if (const std::string dir = absl::GetFlag(FLAGS_export_dir); !dir.empty()) {
-    auto created = hanabi::learner::GameExporter::Create(agents->config.game(), dir,
-                                                         absl::GetFlag(FLAGS_export_games));
-    if (!created.ok()) {
-      spdlog::error("{}", std::string(created.status().message()));
-      return 2;
-    }
-    exporter = *std::move(created);
-    exporter->Attach(&options);
-  }
-  auto result = hanabi::EvaluateGreedy(agents->config.game(), agents->seats, options);
-  if (!result.ok()) {
-    spdlog::error("{}", std::string(result.status().message()));
-    return 1;
-  }
-  if (exporter != nullptr && !exporter->status().ok()) {
-    spdlog::error("export: {}", std::string(exporter->status().message()));
-    return 1;
-  }
-  std::fputs(hanabi::learner::EvaluationReport(*agents, options, *result).c_str(), stdout);
-  if (exporter != nullptr) {
-    std::printf("exported %d games to %s\n", exporter->exported(),
-                absl::GetFlag(FLAGS_export_dir).c_str());
-  }
+  std::fputs(report->c_str(), stdout);
   return 0;
 }

@@ -7,10 +7,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "common/hanabi_env.h"
-#include "common/model_weights.h"
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/base/status_macros.h"
+#include "common/hanabi/hanabi_env.h"
+#include "common/model/model_weights.h"
+#include "common/model/net_options.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/checkpoints.h"
 #include "proto/learner_service.grpc.pb.h"
@@ -29,17 +30,16 @@ const HanabiEnv& AsHanabi(const Environment& env) { return static_cast<const Han
 absl::StatusOr<Agents> AgentsFromCheckpoints(const std::vector<std::string>& paths) {
   Agents agents;
   for (size_t i = 0; i < paths.size(); ++i) {
-    auto policy = ReadCheckpointPolicy(paths[i]);
-    if (!policy.ok()) return policy.status();
+    ASSIGN_OR_RETURN(auto policy, ReadCheckpointPolicy(paths[i]));
     if (i == 0) {
-      agents.config = policy->config;
-    } else if (!SameGame(policy->config.game(), agents.config.game())) {
+      agents.config = policy.config;
+    } else if (!SameGame(policy.config.game(), agents.config.game())) {
       return absl::FailedPreconditionError(absl::StrCat(
-          "checkpoint for seat ", i, " (", policy->path, ") plays another game: ",
-          GameIdentity(policy->config.game()), " vs ", GameIdentity(agents.config.game())));
+          "checkpoint for seat ", i, " (", policy.path, ") plays another game: ",
+          GameIdentity(policy.config.game()), " vs ", GameIdentity(agents.config.game())));
     }
-    agents.seats.push_back(policy->net);
-    absl::StrAppend(&agents.source, i ? ", " : "", policy->path, " (update ", policy->updates, ")");
+    agents.seats.push_back(policy.net);
+    absl::StrAppend(&agents.source, i ? ", " : "", policy.path, " (update ", policy.updates, ")");
   }
   const int players = PlayersOf(agents.config.game());
   if (agents.seats.size() != 1 && static_cast<int>(agents.seats.size()) != players) {
@@ -50,9 +50,8 @@ absl::StatusOr<Agents> AgentsFromCheckpoints(const std::vector<std::string>& pat
 }
 
 absl::StatusOr<Agents> AgentsFromLearner(const std::string& address, const Security& security) {
-  auto channel = OpenChannel(address, security, Role::kActor, 64 << 20);
-  if (!channel.ok()) return channel.status();
-  auto stub = hanabi_sad::LearnerService::NewStub(*channel);
+  ASSIGN_OR_RETURN(auto channel, OpenChannel(address, security, Role::kActor, 64 << 20));
+  auto stub = hanabi_sad::LearnerService::NewStub(channel);
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
   hanabi_sad::GetConfigResponse response;
@@ -61,19 +60,17 @@ absl::StatusOr<Agents> AgentsFromLearner(const std::string& address, const Secur
   }
   Agents agents;
   agents.config = response.config();
-  auto options = NetOptionsFor(agents.config);
-  if (!options.ok()) return options.status();
-  R2d2Net net(*options);
+  ASSIGN_OR_RETURN(auto options, NetOptionsFor(agents.config));
+  R2d2Net net(options);
   hanabi_sad::GetWeightsRequest request;
   request.set_have_version(-1);
   request.set_actor_id("evaluate");
-  auto weights = PullWeights(*stub, request);
-  if (!weights.ok()) return weights.status();
-  if (!weights->has_value()) return absl::UnavailableError("the learner has no weights yet");
-  if (auto s = ImportWeights((*weights)->tensors, net); !s.ok()) return s;
+  ASSIGN_OR_RETURN(auto weights, PullWeights(*stub, request));
+  if (!weights.has_value()) return absl::UnavailableError("the learner has no weights yet");
+  RETURN_IF_ERROR(ImportWeights(weights->tensors, net));
   net->eval();
   agents.seats.push_back(net);
-  agents.source = absl::StrCat("learner ", address, " weights v", (*weights)->version);
+  agents.source = absl::StrCat("learner ", address, " weights v", weights->version);
   return agents;
 }
 
@@ -83,9 +80,8 @@ absl::StatusOr<std::unique_ptr<GameExporter>> GameExporter::Create(
     return absl::InvalidArgumentError("--export_dir needs a Hanabi game");
   }
   // Before any game is played: hanab.live has no variant for some small games.
-  auto env = CreateEnvironment(game, 1);
-  if (!env.ok()) return env.status();
-  if (auto variant = HanabLiveVariantFor(AsHanabi(**env).game()); !variant.ok()) {
+  ASSIGN_OR_RETURN(auto env, CreateEnvironment(game, 1));
+  if (auto variant = HanabLiveVariantFor(AsHanabi(*env).game()); !variant.ok()) {
     return variant.status();
   }
   std::error_code ec;
@@ -146,6 +142,45 @@ std::string EvaluationReport(const Agents& agents, const EvaluationOptions& opti
   }
   absl::StrAppend(&out, "paper table row (2 | 3 | 4 | 5 players; ", protocol, "):\n", row, " |\n");
   return out;
+}
+
+absl::Status EvaluateToolOptions::Validate() const {
+  if (checkpoints.empty() == learner.empty()) {
+    return absl::InvalidArgumentError("give exactly one of --checkpoint and --learner");
+  }
+  if (evaluation.num_games < 1 || evaluation.parallel_games < 1 || evaluation.max_steps < 0) {
+    return absl::InvalidArgumentError(
+        "--games and --parallel must be at least 1, --max_steps at least 0");
+  }
+  if (!export_dir.empty() && export_games < 0) {
+    return absl::InvalidArgumentError("--export_games must be at least 0");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> RunEvaluateTool(EvaluateToolOptions options) {
+  RETURN_IF_ERROR(options.Validate());
+  ASSIGN_OR_RETURN(const Agents agents, options.checkpoints.empty()
+                                            ? AgentsFromLearner(options.learner, options.security)
+                                            : AgentsFromCheckpoints(options.checkpoints));
+  std::unique_ptr<GameExporter> exporter;
+  if (!options.export_dir.empty()) {
+    ASSIGN_OR_RETURN(exporter, GameExporter::Create(agents.config.game(), options.export_dir,
+                                                    options.export_games));
+    exporter->Attach(&options.evaluation);
+  }
+  ASSIGN_OR_RETURN(const EvaluationResult result,
+                   EvaluateGreedy(agents.config.game(), agents.seats, options.evaluation));
+  std::string report = EvaluationReport(agents, options.evaluation, result);
+  if (exporter != nullptr) {
+    if (!exporter->status().ok()) {
+      return absl::Status(exporter->status().code(),
+                          absl::StrCat("export: ", exporter->status().message()));
+    }
+    absl::StrAppend(&report, "exported ", exporter->exported(), " games to ", options.export_dir,
+                    "\n");
+  }
+  return report;
 }
 
 }  // namespace hanabi::learner

@@ -10,10 +10,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "common/evaluation.h"
-#include "common/grpc_security.h"
-#include "common/hanab_live_export.h"
-#include "common/r2d2_net.h"
+#include "common/export/hanab_live_export.h"
+#include "common/model/evaluation.h"
+#include "common/model/r2d2_net.h"
+#include "common/rpc/grpc_security.h"
 #include "proto/run_config.pb.h"
 
 namespace hanabi::learner {
@@ -60,6 +60,24 @@ class GameExporter {
 // player count).
 std::string EvaluationReport(const Agents& agents, const EvaluationOptions& options,
                              const EvaluationResult& result);
+
+// The whole `evaluate` command, from its flags.
+struct EvaluateToolOptions {
+  std::vector<std::string> checkpoints;  // AgentsFromCheckpoints, or
+  std::string learner;                   // AgentsFromLearner: exactly one of the two
+  Security security;                     // for `learner`
+  EvaluationOptions evaluation;
+  std::string export_dir;  // empty: no export
+  int export_games = 20;
+
+  // INVALID_ARGUMENT naming the flag that is wrong.
+  absl::Status Validate() const;
+};
+
+// Loads the agents, plays, exports, and returns the report to print (EvaluationReport, and the
+// export's line). INVALID_ARGUMENT for bad options or a game the export cannot write; the
+// errors of the steps otherwise.
+absl::StatusOr<std::string> RunEvaluateTool(EvaluateToolOptions options);
 
 }  // namespace hanabi::learner
 

@@ -5,8 +5,8 @@
 #include <string>
 #include <vector>
 
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/model/net_options.h"
+#include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/checkpoints.h"
@@ -93,6 +93,29 @@ TEST_F(EvaluateToolTest, ExportsTheFirstGamesAsHanabLiveReplays) {
   ASSERT_TRUE(matrix.ok()) << matrix.status();
   EXPECT_EQ(GameExporter::Create(matrix->game(), dir_ + "/m", 1).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(EvaluateToolTest, RunsTheWholeCommandOrNamesTheWrongFlag) {
+  EvaluateToolOptions options;
+  options.checkpoints = {CheckpointOf(Config({"game.preset=Hanabi-Full"}), "a")};
+  options.evaluation.num_games = 4;
+  options.evaluation.parallel_games = 2;
+  options.export_dir = dir_ + "/games";
+  options.export_games = 1;
+  auto report = RunEvaluateTool(options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_THAT(*report, HasSubstr("exported 1 games to " + options.export_dir));
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/games/game-0.json"));
+
+  EvaluateToolOptions both = options;
+  both.learner = "127.0.0.1:1";
+  EXPECT_EQ(RunEvaluateTool(both).status().code(), absl::StatusCode::kInvalidArgument);
+  EvaluateToolOptions no_games = options;
+  no_games.evaluation.num_games = 0;
+  EXPECT_THAT(RunEvaluateTool(no_games).status().message(), HasSubstr("--games"));
+  EvaluateToolOptions missing = options;
+  missing.checkpoints = {dir_ + "/missing"};
+  EXPECT_FALSE(RunEvaluateTool(missing).ok());
 }
 
 TEST(EvaluationReportTest, PrintsTheFiguresTheHistogramAndThePaperRow) {

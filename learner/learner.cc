@@ -7,7 +7,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "common/grpc_support.h"
+#include "common/base/status_macros.h"
+#include "common/rpc/grpc_support.h"
 #include "learner/checkpoints.h"
 #include "spdlog/spdlog.h"
 
@@ -20,45 +21,42 @@ constexpr int64_t kWeightsChunkBytes = 4 << 20;
 
 absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunConfig& config,
                                                          Security security) {
-  auto trainer = Trainer::Create(config);
-  if (!trainer.ok()) return trainer.status();
+  ASSIGN_OR_RETURN(auto trainer, Trainer::Create(config));
   std::unique_ptr<Learner> learner(new Learner(config, std::move(security)));
-  learner->trainer_ = *std::move(trainer);
-  if (auto s = learner->StartService(); !s.ok()) return s;
+  learner->trainer_ = std::move(trainer);
+  RETURN_IF_ERROR(learner->StartService());
   if (const std::string& dir = config.learner().checkpoint_dir(); !dir.empty()) {
-    auto restored =
-        RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config), learner->trainer_.get());
-    if (!restored.ok()) return restored.status();
-    if (*restored) {
+    ASSIGN_OR_RETURN(auto restored, RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config),
+                                                            learner->trainer_.get()));
+    if (restored) {
       spdlog::info("resumed from {} at update {}", dir, learner->trainer_->updates());
       learner->service_->HoldSlotsForRenewals();
     }
   }
   learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
   if (const std::string& run_dir = config.learner().run_dir(); !run_dir.empty()) {
-    auto metrics = MetricsWriter::Create(run_dir);
-    if (!metrics.ok()) return metrics.status();
-    learner->metrics_ = *std::move(metrics);
+    ASSIGN_OR_RETURN(auto metrics, MetricsWriter::Create(run_dir));
+    learner->metrics_ = std::move(metrics);
   }
-  if (auto s = learner->StartEvaluator(); !s.ok()) return s;
-  if (auto s = learner->StartHttp(); !s.ok()) return s;
+  RETURN_IF_ERROR(learner->StartEvaluator());
+  RETURN_IF_ERROR(learner->StartHttp());
   spdlog::info("learner listening on port {} ({} parameters on {})", learner->port_,
                learner->trainer_->net_options().NumParameters(), learner->trainer_->device().str());
   return learner;
 }
 
 absl::Status Learner::StartService() {
-  auto credentials =
+  ASSIGN_OR_RETURN(
+      auto credentials,
       security_.ServerCredentials("learner.listen_address", config_.learner().listen_address(),
-                                  {Role::kActor, Role::kLearner, Role::kViewer});
-  if (!credentials.ok()) return credentials.status();
+                                  {Role::kActor, Role::kLearner, Role::kViewer}));
   if (const std::string& http = config_.learner().http_address(); !http.empty()) {
-    if (auto s = security_.CheckListen("learner.http_address", http); !s.ok()) return s;
+    RETURN_IF_ERROR(security_.CheckListen("learner.http_address", http));
   }
   service_ = std::make_unique<LearnerServiceImpl>(config_, kWeightsChunkBytes, &security_);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config_.learner().listen_address(), *credentials, &port_);
+  builder.AddListeningPort(config_.learner().listen_address(), credentials, &port_);
   builder.SetMaxSendMessageSize(config_.replay().max_message_bytes());
   builder.RegisterService(service_.get());
   server_ = builder.BuildAndStart();
@@ -162,10 +160,9 @@ absl::StatusOr<std::unique_ptr<hanabi_sad::ReplayService::Stub>> Learner::Connec
   // learner's own queue still holds a few batches ahead.
   args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
   args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 * 1024);
-  auto credentials = security_.ChannelCredentials(Role::kLearner);
-  if (!credentials.ok()) return credentials.status();
+  ASSIGN_OR_RETURN(auto credentials, security_.ChannelCredentials(Role::kLearner));
   auto stub =
-      hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(address, *credentials, args));
+      hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(address, credentials, args));
   auto refused = [&](const grpc::Status& status) {
     return absl::FailedPreconditionError(absl::StrCat(
         "the replay server at ", address, " refuses this learner: ", status.error_message()));
@@ -197,8 +194,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   auto replay = ConnectToReplay(stop);
   if (absl::IsCancelled(replay.status())) return absl::OkStatus();
   if (!replay.ok()) return replay.status();
-  auto pipeline = TrainingPipeline::Create(config_, replay->get());
-  if (!pipeline.ok()) return pipeline.status();
+  ASSIGN_OR_RETURN(auto pipeline, TrainingPipeline::Create(config_, replay->get()));
 
   Progress p;
   p.started = p.logged_at = absl::Now();
@@ -209,13 +205,13 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
                            ? absl::Seconds(config_.learner().checkpoint_interval_s())
                            : absl::InfiniteDuration();
   p.next_checkpoint = p.started + p.checkpoint_every;
-  absl::Status result = Train(stop, **pipeline, p);
+  absl::Status result = Train(stop, *pipeline, p);
 
   timing_.total_s = absl::ToDoubleSeconds(absl::Now() - p.started);
   timing_.waiting_for_data_s = absl::ToDoubleSeconds(p.waiting);
   timing_.updates = trainer_->updates() - p.updates_at_start;
   timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p.cpu_at_start;
-  const TrainingPipeline::CpuTimes cpu = (*pipeline)->Stop();
+  const TrainingPipeline::CpuTimes cpu = pipeline->Stop();
   timing_.sampler_cpu_s = cpu.sampler_s;
   timing_.unpacker_cpu_s = cpu.unpacker_s;
   timing_.updater_cpu_s = cpu.updater_s;
@@ -233,7 +229,7 @@ absl::Status Learner::Train(const std::atomic<bool>& stop, TrainingPipeline& pip
     p.waiting += absl::Now() - wait_start;
     if (!next.ok()) return next.status();
     if (!next->has_value()) continue;
-    if (auto s = Step(**next, pipeline, p); !s.ok()) return s;
+    RETURN_IF_ERROR(Step(**next, pipeline, p));
   }
   return absl::OkStatus();
 }
@@ -246,11 +242,10 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   // interval.
   p.data_lag =
       (static_cast<double>(service_->version()) - next.mean_weights_version) / l.publish_interval();
-  auto stats = trainer_->Step(next.batch);
-  if (!stats.ok()) return stats.status();
-  p.last = *stats;
+  ASSIGN_OR_RETURN(auto stats, trainer_->Step(next.batch));
+  p.last = stats;
   service_->UpdateStatus(StatusOf(p, pipeline.replay_stats()));
-  pipeline.Update(std::move(next.batch.keys), stats->priorities);
+  pipeline.Update(std::move(next.batch.keys), stats.priorities);
   const int64_t updates = trainer_->updates();
   if (updates % l.publish_interval() == 0) service_->Publish(trainer_->online(), updates);
   if (evaluator_ != nullptr && updates % l.eval_interval() == 0) {
@@ -258,7 +253,7 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   }
   if (!l.checkpoint_dir().empty() &&
       (updates % l.checkpoint_interval() == 0 || absl::Now() >= p.next_checkpoint)) {
-    if (auto s = Checkpoint(); !s.ok()) return s;
+    RETURN_IF_ERROR(Checkpoint());
     p.next_checkpoint = absl::Now() + p.checkpoint_every;
   }
   if (absl::Now() >= p.next_log) LogProgress(p);

@@ -14,7 +14,7 @@
 #include <utility>
 
 #include "absl/status/statusor.h"
-#include "common/grpc_security.h"
+#include "common/rpc/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/learner_service.h"
 #include "learner/metrics_writer.h"

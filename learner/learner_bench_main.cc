@@ -22,14 +22,15 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/base/status_macros.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/learner.h"
 #include "learner/training_batch.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "spdlog/spdlog.h"
 #include "tests/child_process.h"
+#include "tests/episode_fixtures.h"
 #include "tests/replay_test_client.h"
 
 ABSL_FLAG(std::string, server, "",
@@ -90,17 +91,15 @@ absl::Status MeasureCeiling(const hanabi_sad::RunConfig& config,
     probabilities.push_back(s.probability());
   }
   auto game_env = *hanabi::CreateEnvironment(config.game(), 1);
-  auto batch =
-      hanabi::learner::MakeTrainingBatch(*game_env, *hanabi::SequenceShapeOf(config), episodes,
-                                         keys, probabilities, response.replay_size(), 0.6);
-  if (!batch.ok()) return batch.status();
-  auto trainer = hanabi::learner::Trainer::Create(config);
-  if (!trainer.ok()) return trainer.status();
-  (void)(*trainer)->Step(*batch);  // warm-up
+  ASSIGN_OR_RETURN(auto batch, hanabi::learner::MakeTrainingBatch(
+                                   *game_env, *hanabi::SequenceShapeOf(config), episodes, keys,
+                                   probabilities, response.replay_size(), 0.6));
+  ASSIGN_OR_RETURN(auto trainer, hanabi::learner::Trainer::Create(config));
+  (void)trainer->Step(batch);  // warm-up
   const absl::Time start = absl::Now();
   const double cpu = ProcessCpuSeconds();
   for (int i = 0; i < updates; ++i) {
-    if (auto s = (*trainer)->Step(*batch); !s.ok()) return s.status();
+    if (auto s = trainer->Step(batch); !s.ok()) return s.status();
   }
   round->ceiling_cpu_ms = 1e3 * (ProcessCpuSeconds() - cpu) / updates;
   round->ceiling_updates_per_s = updates / absl::ToDoubleSeconds(absl::Now() - start);
@@ -109,11 +108,10 @@ absl::Status MeasureCeiling(const hanabi_sad::RunConfig& config,
 
 // The learner as it runs: sampling from the replay server, unpacking, training, priorities.
 absl::Status MeasurePipeline(const hanabi_sad::RunConfig& config, Round* round) {
-  auto learner = hanabi::learner::Learner::Create(config);
-  if (!learner.ok()) return learner.status();
+  ASSIGN_OR_RETURN(auto learner, hanabi::learner::Learner::Create(config));
   std::atomic<bool> stop{false};
-  if (auto s = (*learner)->Run(stop); !s.ok()) return s;
-  round->timing = (*learner)->timing();
+  RETURN_IF_ERROR(learner->Run(stop));
+  round->timing = learner->timing();
   round->pipeline_updates_per_s = round->timing.updates / round->timing.total_s;
   round->waiting_fraction = round->timing.waiting_for_data_s / round->timing.total_s;
   return absl::OkStatus();
@@ -130,12 +128,12 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
   std::filesystem::remove(port_file);
   std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
   for (const auto& p : profile) absl::StrAppend(&set, ",", p);
-  auto child = hanabi::test_support::ChildProcess::Start(
-      {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log");
-  if (!child.ok()) return child.status();
-  auto port = hanabi::test_support::WaitForPort(port_file, absl::Seconds(30));
-  if (!port.ok()) return port.status();
-  const std::string address = absl::StrCat("127.0.0.1:", *port);
+  ASSIGN_OR_RETURN(
+      auto child,
+      hanabi::test_support::ChildProcess::Start(
+          {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log"));
+  ASSIGN_OR_RETURN(auto port, hanabi::test_support::WaitForPort(port_file, absl::Seconds(30)));
+  const std::string address = absl::StrCat("127.0.0.1:", port);
 
   std::vector<std::string> overrides = {"replay.capacity=4096",
                                         "replay.min_size_to_sample=256",
@@ -145,8 +143,7 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
                                         "learner.replay_address=" + address,
                                         absl::StrCat("learner.max_updates=", updates)};
   overrides.insert(overrides.end(), profile.begin(), profile.end());
-  auto config = hanabi::ResolveRunConfig("", overrides);
-  if (!config.ok()) return config.status();
+  ASSIGN_OR_RETURN(auto config, hanabi::ResolveRunConfig("", overrides));
 
   // Realistic episodes into the replay server.
   hanabi::HanabiEnvOptions options;
@@ -156,21 +153,21 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
   std::mt19937_64 rng(3);
   std::vector<hanabi_sad::Episode> pool;
   for (int i = 0; i < episodes; ++i)
-    pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "b", i));
+    pool.push_back(hanabi::test_support::RecordLongEpisode(env.get(), &rng, "b", i));
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   auto stub = hanabi_sad::ReplayService::NewStub(
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
-  if (auto s = hanabi::test_support::InsertAll(*stub, pool); !s.ok()) return s;
+  RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, pool));
 
   std::vector<Round> result(rounds);
   for (Round& round : result) {
-    if (auto s = MeasureCeiling(*config, *stub, updates, &round); !s.ok()) return s;
-    if (auto s = MeasurePipeline(*config, &round); !s.ok()) return s;
+    RETURN_IF_ERROR(MeasureCeiling(config, *stub, updates, &round));
+    RETURN_IF_ERROR(MeasurePipeline(config, &round));
     std::fprintf(stderr, "%s\n", RoundJson(round).c_str());
   }
-  child->Signal(SIGTERM);
-  (void)child->Wait(absl::Seconds(30));
+  child.Signal(SIGTERM);
+  (void)child.Wait(absl::Seconds(30));
   return result;
 }
 

@@ -8,9 +8,9 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "common/port_file.h"
-#include "common/run_config.h"
-#include "common/security_flags.h"
+#include "common/rpc/port_file.h"
+#include "common/rpc/security_flags.h"
+#include "common/wire/run_config.h"
 #include "learner/learner.h"
 #include "spdlog/spdlog.h"
 

@@ -3,7 +3,7 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
-#include "common/model_weights.h"
+#include "common/model/model_weights.h"
 
 namespace hanabi::learner {
 namespace {

@@ -14,8 +14,8 @@
 
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/grpc_security.h"
-#include "common/r2d2_net.h"
+#include "common/model/r2d2_net.h"
+#include "common/rpc/grpc_security.h"
 #include "proto/learner_service.grpc.pb.h"
 
 namespace hanabi::learner {

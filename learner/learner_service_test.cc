@@ -5,8 +5,8 @@
 #include <optional>
 
 #include "absl/strings/str_cat.h"
-#include "common/model_weights.h"
-#include "common/run_config.h"
+#include "common/model/model_weights.h"
+#include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"

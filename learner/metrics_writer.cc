@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "common/base/status_macros.h"
 #include "learner/tfrecord.h"
 #include "nlohmann/json.hpp"
 #include "proto/tensorboard_event.pb.h"
@@ -105,7 +106,7 @@ absl::StatusOr<std::unique_ptr<MetricsWriter>> MetricsWriter::Create(const std::
   }
   // A line torn by a crash gets its newline, so the next record starts a line of its own.
   if (existing.torn_end) {
-    if (absl::Status s = Append(jsonl.get(), jsonl_path, "\n"); !s.ok()) return s;
+    RETURN_IF_ERROR(Append(jsonl.get(), jsonl_path, "\n"));
   }
 
   // A new event file per writer: "x" opens only a file that does not exist yet, so a second
@@ -138,7 +139,7 @@ absl::StatusOr<std::unique_ptr<MetricsWriter>> MetricsWriter::Create(const std::
 
 absl::Status MetricsWriter::Write(int64_t step,
                                   const std::vector<std::pair<std::string, double>>& scalars) {
-  if (absl::Status s = CheckNames(scalars); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckNames(scalars));
   const double wall_time = UnixSeconds(absl::Now());
 
   nlohmann::ordered_json line;
@@ -163,7 +164,7 @@ absl::Status MetricsWriter::Write(int64_t step,
   const std::string record = TfRecord(event.SerializeAsString());
 
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = Append(jsonl_.get(), jsonl_path_, text + "\n"); !s.ok()) return s;
+  RETURN_IF_ERROR(Append(jsonl_.get(), jsonl_path_, text + "\n"));
   history_.push_back(std::move(text));
   return Append(events_.get(), event_path_, record);
 }

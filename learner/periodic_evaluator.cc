@@ -2,21 +2,20 @@
 
 #include <utility>
 
-#include "common/evaluation.h"
-#include "common/model_weights.h"
-#include "common/net_options.h"
+#include "common/base/status_macros.h"
+#include "common/model/evaluation.h"
+#include "common/model/model_weights.h"
+#include "common/model/net_options.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
 
 absl::StatusOr<std::unique_ptr<PeriodicEvaluator>> PeriodicEvaluator::Create(
     const hanabi_sad::RunConfig& config, Done done) {
-  auto options = NetOptionsFor(config);
-  if (!options.ok()) return options.status();
-  auto device = DeviceFor(config.learner().device(), "learner.device");
-  if (!device.ok()) return device.status();
-  R2d2Net net(*options);
-  net->to(*device);
+  ASSIGN_OR_RETURN(auto options, NetOptionsFor(config));
+  ASSIGN_OR_RETURN(auto device, DeviceFor(config.learner().device(), "learner.device"));
+  R2d2Net net(options);
+  net->to(device);
   net->eval();
   return std::unique_ptr<PeriodicEvaluator>(
       new PeriodicEvaluator(config, std::move(net), std::move(done)));

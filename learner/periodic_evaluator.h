@@ -14,7 +14,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "common/r2d2_net.h"
+#include "common/model/r2d2_net.h"
 #include "proto/learner_service.pb.h"
 #include "proto/run_config.pb.h"
 

@@ -1,7 +1,7 @@
 #include "learner/periodic_evaluator.h"
 
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/model/net_options.h"
+#include "common/wire/run_config.h"
 #include "gtest/gtest.h"
 
 namespace hanabi::learner {

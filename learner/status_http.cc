@@ -16,6 +16,7 @@
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/base/status_macros.h"
 #include "httplib.h"
 #include "learner/dashboard_page.h"
 #include "learner/status_format.h"
@@ -102,6 +103,12 @@ class StatusHttpServer::Serving {
   int port() const { return port_; }
 
  private:
+  // The pre-routing handler: lets a request through (Unhandled) when it needs no token or
+  // carries one, else answers 401.
+  httplib::Server::HandlerResponse Authorize(const httplib::Request& request,
+                                             httplib::Response& response) const;
+  void AddRoutes();
+  void ServeHistory(const httplib::Request& request, httplib::Response& response) const;
   void Serve();  // the listening thread's body
 
   const std::function<hanabi_sad::LearnerStatus()> status_;
@@ -126,39 +133,45 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
   }
   server_->set_pre_routing_handler(
       [this](const httplib::Request& request, httplib::Response& response) {
-        if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
-            request.path == "/dygraph.min.css") {
-          return httplib::Server::HandlerResponse::Unhandled;
-        }
-        if (security_.authorize(request.get_header_value("Authorization"))) {
-          return httplib::Server::HandlerResponse::Unhandled;
-        }
-        response.status = 401;
-        response.set_header("WWW-Authenticate", "Bearer");
-        response.set_content(
-            "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
-            "/#token=TOKEN)\n",
-            "text/plain");
-        return httplib::Server::HandlerResponse::Handled;
+        return Authorize(request, response);
       });
+  AddRoutes();
+  // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
+  // silently take half the requests; SO_REUSEADDR only allows a quick restart.
+  server_->set_socket_options([](int socket) {
+    int yes = 1;
+    setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
+  server_->new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
+  server_->set_read_timeout(kIoTimeoutSeconds);
+  server_->set_write_timeout(kIoTimeoutSeconds);
+  server_->set_keep_alive_timeout(kKeepAliveSeconds);
+}
+
+httplib::Server::HandlerResponse StatusHttpServer::Serving::Authorize(
+    const httplib::Request& request, httplib::Response& response) const {
+  if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
+      request.path == "/dygraph.min.css") {
+    return httplib::Server::HandlerResponse::Unhandled;
+  }
+  if (security_.authorize(request.get_header_value("Authorization"))) {
+    return httplib::Server::HandlerResponse::Unhandled;
+  }
+  response.status = 401;
+  response.set_header("WWW-Authenticate", "Bearer");
+  response.set_content(
+      "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
+      "/#token=TOKEN)\n",
+      "text/plain");
+  return httplib::Server::HandlerResponse::Handled;
+}
+
+void StatusHttpServer::Serving::AddRoutes() {
   server_->Get("/", [](const httplib::Request&, httplib::Response& response) {
     response.set_content(std::string(DashboardPage()), "text/html; charset=utf-8");
   });
   server_->Get("/history", [this](const httplib::Request& request, httplib::Response& response) {
-    if (!history_) {
-      response.status = 404;
-      response.set_content("no history: the learner was started without learner.run_dir\n",
-                           "text/plain");
-      return;
-    }
-    int64_t from = 0;
-    if (request.has_param("from") &&
-        (!absl::SimpleAtoi(request.get_param_value("from"), &from) || from < 0)) {
-      response.status = 400;
-      response.set_content("from must be a record index (a number >= 0)\n", "text/plain");
-      return;
-    }
-    response.set_content(history_(from), "application/json");
+    ServeHistory(request, response);
   });
   server_->Get("/dygraph.min.js", [](const httplib::Request&, httplib::Response& response) {
     ServeDygraphs("dygraph.min.js", "text/javascript", response);
@@ -176,16 +189,24 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
     if (response.status != 404 || !response.body.empty()) return;
     response.set_content(absl::StrCat("not found; ", kEndpoints, "\n"), "text/plain");
   });
-  // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
-  // silently take half the requests; SO_REUSEADDR only allows a quick restart.
-  server_->set_socket_options([](int socket) {
-    int yes = 1;
-    setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
-  });
-  server_->new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
-  server_->set_read_timeout(kIoTimeoutSeconds);
-  server_->set_write_timeout(kIoTimeoutSeconds);
-  server_->set_keep_alive_timeout(kKeepAliveSeconds);
+}
+
+void StatusHttpServer::Serving::ServeHistory(const httplib::Request& request,
+                                             httplib::Response& response) const {
+  if (!history_) {
+    response.status = 404;
+    response.set_content("no history: the learner was started without learner.run_dir\n",
+                         "text/plain");
+    return;
+  }
+  int64_t from = 0;
+  if (request.has_param("from") &&
+      (!absl::SimpleAtoi(request.get_param_value("from"), &from) || from < 0)) {
+    response.status = 400;
+    response.set_content("from must be a record index (a number >= 0)\n", "text/plain");
+    return;
+  }
+  response.set_content(history_(from), "application/json");
 }
 
 bool StatusHttpServer::Serving::Bind(const HostPort& address) {
@@ -235,8 +256,7 @@ int StatusHttpServer::port() const { return serving_->port(); }
 absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
     const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
     std::function<std::string(int64_t from)> history, HttpSecurity security) {
-  absl::StatusOr<HostPort> parsed = ParseAddress(address);
-  if (!parsed.ok()) return parsed.status();
+  ASSIGN_OR_RETURN(HostPort parsed, ParseAddress(address));
   const bool tls = !security.cert_file.empty();
   auto serving =
       std::make_unique<Serving>(std::move(status), std::move(history), std::move(security));
@@ -244,13 +264,13 @@ absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
     return absl::InvalidArgumentError(
         "the status HTTP server cannot load its TLS certificate and key");
   }
-  if (!serving->Bind(*parsed)) {
+  if (!serving->Bind(parsed)) {
     return absl::UnavailableError(absl::StrCat("cannot bind the status HTTP server to ", address,
                                                " (in use, or not this machine's?)"));
   }
   serving->Start();
   spdlog::info("status HTTP server listening on {}:{} ({}GET /, /status, /metrics, /history)",
-               parsed->host, serving->port(), tls ? "HTTPS, " : "");
+               parsed.host, serving->port(), tls ? "HTTPS, " : "");
   return std::unique_ptr<StatusHttpServer>(new StatusHttpServer(std::move(serving)));
 }
 

@@ -4,8 +4,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "common/priority.h"
-#include "common/r2d2_net.h"
+#include "common/base/status_macros.h"
+#include "common/model/priority.h"
+#include "common/model/r2d2_net.h"
 
 namespace hanabi::learner {
 namespace {
@@ -54,7 +55,7 @@ absl::Status CheckLossInputs(const EpisodeBatch& b, const LossOptions& options) 
         {"rewards", &b.rewards, {T, B}},
         {"lengths", &b.lengths, {B}},
         {"weights", &b.weights, {B}}}) {
-    if (auto s = CheckShape(name, *tensor, shape); !s.ok()) return s;
+    RETURN_IF_ERROR(CheckShape(name, *tensor, shape));
   }
   if (options.n_step < 1) return absl::InvalidArgumentError("n_step must be at least 1");
   if (options.aux_weight > 0) {
@@ -113,7 +114,7 @@ std::vector<float> SequencePriorities(const torch::Tensor& td_errors,
 }  // namespace
 
 absl::StatusOr<LossResult> ComputeLoss(const EpisodeBatch& b, const LossOptions& options) {
-  if (auto s = CheckLossInputs(b, options); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckLossInputs(b, options));
   const int64_t T = b.q_online.size(0);
   LossResult r;
   // mask[t, b]: step t belongs to sequence b.

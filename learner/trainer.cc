@@ -1,7 +1,8 @@
 #include "learner/trainer.h"
 
 #include "absl/strings/str_cat.h"
-#include "common/net_options.h"
+#include "common/base/status_macros.h"
+#include "common/model/net_options.h"
 
 namespace hanabi::learner {
 
@@ -40,13 +41,11 @@ Trainer::Trainer(const hanabi_sad::RunConfig& config, const R2d2Options& options
 }
 
 absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const hanabi_sad::RunConfig& config) {
-  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
-  auto options = NetOptionsFor(config);
-  if (!options.ok()) return options.status();
-  auto device = DeviceFor(config.learner().device(), "learner.device");
-  if (!device.ok()) return device.status();
+  RETURN_IF_ERROR(ValidateRunConfig(config));
+  ASSIGN_OR_RETURN(auto options, NetOptionsFor(config));
+  ASSIGN_OR_RETURN(auto device, DeviceFor(config.learner().device(), "learner.device"));
   torch::manual_seed(config.learner().seed());
-  return std::unique_ptr<Trainer>(new Trainer(config, *options, *device));
+  return std::unique_ptr<Trainer>(new Trainer(config, options, device));
 }
 
 void Trainer::SyncTarget() {
@@ -141,7 +140,7 @@ absl::StatusOr<GradientStep> ComputeGradients(R2d2Net& online, R2d2Net& target,
                                               const torch::Device& device) {
   const int64_t T = batch.obs.size(0), B = batch.obs.size(1), P = batch.obs.size(2);
   const torch::Tensor flat = batch.obs.view({T, B * P, batch.obs.size(3)});
-  if (auto s = CheckObservationShape(online->options(), flat); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckObservationShape(online->options(), flat));
   try {
     const torch::Tensor obs = flat.to(device);
     const torch::Tensor legal = batch.legal.to(device);
@@ -182,15 +181,14 @@ double ClipGradients(R2d2Net& net, double max_norm) {
 }
 
 absl::StatusOr<StepStats> Trainer::Step(const TrainingBatch& batch) {
-  auto step = ComputeGradients(online_, target_, batch, loss_options_, device_);
-  if (!step.ok()) return step.status();
+  ASSIGN_OR_RETURN(auto step, ComputeGradients(online_, target_, batch, loss_options_, device_));
   try {
     const double grad_norm = ClipGradients(online_, config_.learner().max_grad_norm());
     optimizer_->step();
     ++updates_;
     if (updates_ % config_.learner().target_sync_interval() == 0) SyncTarget();
 
-    const LossResult& loss = step->loss;
+    const LossResult& loss = step.loss;
     StepStats stats;
     stats.loss = loss.loss.item<double>();
     stats.td_loss = loss.td_loss.item<double>();

@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "common/r2d2_net.h"
-#include "common/run_config.h"
+#include "common/model/r2d2_net.h"
+#include "common/wire/run_config.h"
 #include "learner/td_loss.h"
 #include "learner/training_batch.h"
 #include "torch/torch.h"

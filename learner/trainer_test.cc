@@ -3,10 +3,10 @@
 #include <random>
 #include <vector>
 
-#include "common/episode_recorder.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/training_batch.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::learner {
 namespace {
@@ -34,7 +34,8 @@ struct Recorded {
 Recorded Record(Environment* env, int n) {
   Recorded r;
   std::mt19937_64 rng(8);
-  for (int i = 0; i < n; ++i) r.episodes.push_back(RecordRandomEpisode(env, &rng, "t", i));
+  for (int i = 0; i < n; ++i)
+    r.episodes.push_back(test_support::RecordRandomEpisode(env, &rng, "t", i));
   for (int i = 0; i < n; ++i) {
     r.pointers.push_back(&r.episodes[i]);
     r.keys.push_back(100 + i);

@@ -4,15 +4,20 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
-#include "common/episode_validator.h"
+#include "common/base/status_macros.h"
+#include "common/wire/episode_validator.h"
 #include "learner/importance_weights.h"
 
 namespace hanabi::learner {
 
-absl::StatusOr<TrainingBatch> MakeTrainingBatch(
-    const Environment& env, const GameShape& shape,
-    absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
-    absl::Span<const double> probabilities, int64_t replay_size, double beta) {
+namespace {
+
+// The number of steps of the longest episode, after checking that the three spans agree and
+// that every episode fits this learner's game.
+absl::StatusOr<int64_t> LongestSampledEpisode(absl::Span<const hanabi_sad::Episode* const> episodes,
+                                              absl::Span<const uint64_t> keys,
+                                              absl::Span<const double> probabilities,
+                                              const GameShape& shape) {
   if (episodes.empty() || episodes.size() != keys.size() ||
       episodes.size() != probabilities.size()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -28,57 +33,77 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     }
     t_max = std::max<int64_t>(t_max, episodes[i]->num_steps());
   }
-  auto weights = ImportanceWeights(probabilities, replay_size, beta);
-  if (!weights.ok()) return weights.status();
+  return t_max;
+}
 
-  const int64_t B = static_cast<int64_t>(episodes.size());
+// The tensors of a batch of `b` episodes of up to `t_max` steps. The two large ones are written
+// whole by WriteEpisode (every step of an episode, zeros after its end), so they start
+// uninitialized: zeroing them first was a quarter of the unpacking time.
+TrainingBatch EmptyBatch(const GameShape& shape, int64_t t_max, int64_t b) {
+  const int64_t P = shape.seats_per_sequence, H = shape.aux_slots;
+  TrainingBatch batch;
+  batch.obs = torch::empty({t_max, b, P, shape.observation_size});
+  batch.legal = torch::empty({t_max, b, P, shape.num_actions});
+  batch.actions = torch::zeros({t_max, b, P}, torch::kInt64);
+  batch.rewards = torch::zeros({t_max, b});
+  batch.lengths = torch::zeros({b}, torch::kInt64);
+  if (H > 0) batch.aux_targets = torch::full({t_max, b, P, H}, 3, torch::kInt64);
+  return batch;
+}
+
+// Writes episode `e` (already validated against `shape`) as column `b` of `batch`'s
+// time-major tensors.
+void WriteEpisode(const Environment& env, const GameShape& shape, const hanabi_sad::Episode& e,
+                  int64_t b, TrainingBatch* batch) {
+  const int64_t t_max = batch->obs.size(0), B = batch->obs.size(1);
   const int64_t P = shape.seats_per_sequence, O = shape.observation_size, A = shape.num_actions;
   const int64_t W = shape.packed_words, H = shape.aux_slots;
-  TrainingBatch batch;
-  // The two large tensors are written whole below (every step of an episode, zeros after its
-  // end), so they start uninitialized: zeroing them first was a quarter of the unpacking time.
-  batch.obs = torch::empty({t_max, B, P, O});
-  batch.legal = torch::empty({t_max, B, P, A});
-  batch.actions = torch::zeros({t_max, B, P}, torch::kInt64);
-  batch.rewards = torch::zeros({t_max, B});
-  batch.lengths = torch::zeros({B}, torch::kInt64);
-  batch.weights = torch::tensor(std::vector<float>(weights->begin(), weights->end()));
-  if (H > 0) batch.aux_targets = torch::full({t_max, B, P, H}, 3, torch::kInt64);
-  batch.keys.assign(keys.begin(), keys.end());
-
-  float* obs = batch.obs.data_ptr<float>();
-  float* legal = batch.legal.data_ptr<float>();
-  int64_t* actions = batch.actions.data_ptr<int64_t>();
-  float* rewards = batch.rewards.data_ptr<float>();
-  int64_t* aux = H > 0 ? batch.aux_targets.data_ptr<int64_t>() : nullptr;
-  for (int64_t b = 0; b < B; ++b) {
-    const hanabi_sad::Episode& e = *episodes[b];
-    const int64_t T = e.num_steps();
-    batch.lengths.data_ptr<int64_t>()[b] = T;
-    const auto* packed = reinterpret_cast<const uint64_t*>(e.observations().data().data());
-    const auto* masks = reinterpret_cast<const uint64_t*>(e.legal_masks().data().data());
-    const auto* acts = reinterpret_cast<const uint8_t*>(e.actions().data().data());
-    const auto* aux_in = reinterpret_cast<const uint8_t*>(e.aux_targets().data().data());
-    for (int64_t t = 0; t < T; ++t) {
-      float r;
-      std::memcpy(&r, e.rewards().data().data() + 4 * t, sizeof(r));
-      rewards[t * B + b] = r;
-      for (int64_t p = 0; p < P; ++p) {
-        const int64_t row = (t * B + b) * P + p;  // index into [T, B, P]
-        const int64_t in = t * P + p;             // index into the episode's [T, P]
-        env.UnpackObservation(absl::MakeConstSpan(packed + in * W, W),
-                              absl::MakeSpan(obs + row * O, O));
-        for (int64_t a = 0; a < A; ++a) legal[row * A + a] = (masks[in] >> a) & 1 ? 1.0f : 0.0f;
-        actions[row] = acts[in];
-        for (int64_t h = 0; h < H; ++h) aux[row * H + h] = aux_in[in * H + h];
-      }
-    }
-    for (int64_t t = T; t < t_max; ++t) {  // padding after the episode's end
-      const int64_t row = (t * B + b) * P;
-      std::fill(obs + row * O, obs + (row + P) * O, 0.0f);
-      std::fill(legal + row * A, legal + (row + P) * A, 0.0f);
+  float* obs = batch->obs.data_ptr<float>();
+  float* legal = batch->legal.data_ptr<float>();
+  int64_t* actions = batch->actions.data_ptr<int64_t>();
+  float* rewards = batch->rewards.data_ptr<float>();
+  int64_t* aux = H > 0 ? batch->aux_targets.data_ptr<int64_t>() : nullptr;
+  const int64_t T = e.num_steps();
+  batch->lengths.data_ptr<int64_t>()[b] = T;
+  const auto* packed = reinterpret_cast<const uint64_t*>(e.observations().data().data());
+  const auto* masks = reinterpret_cast<const uint64_t*>(e.legal_masks().data().data());
+  const auto* acts = reinterpret_cast<const uint8_t*>(e.actions().data().data());
+  const auto* aux_in = reinterpret_cast<const uint8_t*>(e.aux_targets().data().data());
+  for (int64_t t = 0; t < T; ++t) {
+    float r;
+    std::memcpy(&r, e.rewards().data().data() + 4 * t, sizeof(r));
+    rewards[t * B + b] = r;
+    for (int64_t p = 0; p < P; ++p) {
+      const int64_t row = (t * B + b) * P + p;  // index into [T, B, P]
+      const int64_t in = t * P + p;             // index into the episode's [T, P]
+      env.UnpackObservation(absl::MakeConstSpan(packed + in * W, W),
+                            absl::MakeSpan(obs + row * O, O));
+      for (int64_t a = 0; a < A; ++a) legal[row * A + a] = (masks[in] >> a) & 1 ? 1.0f : 0.0f;
+      actions[row] = acts[in];
+      for (int64_t h = 0; h < H; ++h) aux[row * H + h] = aux_in[in * H + h];
     }
   }
+  for (int64_t t = T; t < t_max; ++t) {  // padding after the episode's end
+    const int64_t row = (t * B + b) * P;
+    std::fill(obs + row * O, obs + (row + P) * O, 0.0f);
+    std::fill(legal + row * A, legal + (row + P) * A, 0.0f);
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<TrainingBatch> MakeTrainingBatch(
+    const Environment& env, const GameShape& shape,
+    absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
+    absl::Span<const double> probabilities, int64_t replay_size, double beta) {
+  ASSIGN_OR_RETURN(const int64_t t_max,
+                   LongestSampledEpisode(episodes, keys, probabilities, shape));
+  ASSIGN_OR_RETURN(auto weights, ImportanceWeights(probabilities, replay_size, beta));
+  const int64_t B = static_cast<int64_t>(episodes.size());
+  TrainingBatch batch = EmptyBatch(shape, t_max, B);
+  batch.weights = torch::tensor(std::vector<float>(weights.begin(), weights.end()));
+  batch.keys.assign(keys.begin(), keys.end());
+  for (int64_t b = 0; b < B; ++b) WriteEpisode(env, shape, *episodes[b], b, &batch);
   return batch;
 }
 

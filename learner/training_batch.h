@@ -9,8 +9,8 @@
 
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
-#include "common/environment.h"
-#include "common/run_config.h"
+#include "common/hanabi/environment.h"
+#include "common/wire/run_config.h"
 #include "proto/episode.pb.h"
 #include "torch/torch.h"
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <utility>
 
+#include "common/base/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
@@ -20,12 +21,10 @@ double CpuSeconds(clockid_t clock) {
 
 absl::StatusOr<std::unique_ptr<TrainingPipeline>> TrainingPipeline::Create(
     const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay) {
-  auto env = CreateEnvironment(config.game(), 1);
-  if (!env.ok()) return env.status();
-  auto shape = SequenceShapeOf(config);
-  if (!shape.ok()) return shape.status();
+  ASSIGN_OR_RETURN(auto env, CreateEnvironment(config.game(), 1));
+  ASSIGN_OR_RETURN(auto shape, SequenceShapeOf(config));
   return std::unique_ptr<TrainingPipeline>(
-      new TrainingPipeline(config, replay, *std::move(env), *shape));
+      new TrainingPipeline(config, replay, std::move(env), shape));
 }
 
 TrainingPipeline::TrainingPipeline(const hanabi_sad::RunConfig& config,

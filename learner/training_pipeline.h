@@ -18,9 +18,9 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/blocking_queue.h"
-#include "common/environment.h"
-#include "common/run_config.h"
+#include "common/hanabi/environment.h"
+#include "common/wire/run_config.h"
+#include "learner/blocking_queue.h"
 #include "learner/training_batch.h"
 #include "proto/replay_service.grpc.pb.h"
 

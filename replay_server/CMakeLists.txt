@@ -2,13 +2,14 @@
 add_project_library(hanabi_replay
   SOURCES priority_sum_tree.cc stored_episode.cc rate_limiter.cc replay_buffer.cc
           checksummed_file.cc write_ahead_log.cc replay_service.cc
-  DEPS hanabi_episode_format hanabi_run_config hanabi_proto hanabi_grpc_security absl::synchronization absl::flat_hash_map
+  HEADERS byte_io.h
+  DEPS hanabi_wire hanabi_proto hanabi_rpc absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time spdlog::spdlog
        ZLIB::ZLIB)
 
 add_project_test(write_ahead_log_test
   SOURCES write_ahead_log_test.cc
-  DEPS hanabi_replay
+  DEPS hanabi_replay hanabi_test_support
   LABELS unit sanitize)
 
 add_project_test(priority_sum_tree_test
@@ -19,7 +20,7 @@ add_project_test(priority_sum_tree_test
 add_project_test(replay_buffer_test
   SOURCES replay_buffer_test.cc checksummed_file_test.cc stored_episode_test.cc
           rate_limiter_test.cc
-  DEPS hanabi_replay
+  DEPS hanabi_replay hanabi_test_support
   LABELS unit sanitize)
 
 add_project_test(checksummed_file_large_test
@@ -37,11 +38,11 @@ add_project_executable(replay_server
 
 add_project_test(replay_service_test
   SOURCES replay_service_test.cc
-  DEPS hanabi_replay_server
+  DEPS hanabi_replay_server hanabi_test_support
   LABELS unit sanitize)
 
 add_project_executable(replay_bench
   SOURCES replay_bench_main.cc
-  DEPS hanabi_run_config hanabi_proto hanabi_test_support hanabi_episode_sender absl::flags
+  DEPS hanabi_wire hanabi_proto hanabi_test_support hanabi_episode_sender absl::flags
        absl::flags_parse absl::flags_usage)
 add_dependencies(replay_bench replay_server)

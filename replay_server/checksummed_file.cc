@@ -8,6 +8,7 @@
 #include <cerrno>
 
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 #include "replay_server/byte_io.h"
 
 namespace hanabi::replay {
@@ -38,7 +39,7 @@ ChecksummedFileWriter::~ChecksummedFileWriter() {
 absl::Status ChecksummedFileWriter::Append(absl::string_view bytes) {
   crc_ = Crc32(bytes, crc_);
   if (buffer_.size() + bytes.size() > kBufferBytes) {
-    if (absl::Status s = Flush(); !s.ok()) return s;
+    RETURN_IF_ERROR(Flush());
     // A piece larger than the buffer goes straight to the file.
     if (bytes.size() > kBufferBytes) return WriteFully(fd_, bytes, tmp_);
   }
@@ -54,7 +55,7 @@ absl::Status ChecksummedFileWriter::Flush() {
 
 absl::Status ChecksummedFileWriter::Commit() {
   PutValue<uint32_t>(&buffer_, crc_);
-  if (absl::Status s = Flush(); !s.ok()) return s;
+  RETURN_IF_ERROR(Flush());
   const int fd = fd_;
   fd_ = -1;
   if (::fsync(fd) != 0) {
@@ -87,12 +88,13 @@ absl::StatusOr<std::unique_ptr<ChecksummedFileReader>> ChecksummedFileReader::Op
   }
   const uint64_t size = static_cast<uint64_t>(st.st_size);
   const bool has_crc = size >= sizeof(uint32_t);
-  return std::unique_ptr<ChecksummedFileReader>(
-      new ChecksummedFileReader(fd, size, has_crc));
+  return std::unique_ptr<ChecksummedFileReader>(new ChecksummedFileReader(fd, size, has_crc));
 }
 
 ChecksummedFileReader::ChecksummedFileReader(int fd, uint64_t size, bool has_crc)
-    : fd_(fd), body_left_(has_crc ? size - sizeof(uint32_t) : 0), has_crc_(has_crc),
+    : fd_(fd),
+      body_left_(has_crc ? size - sizeof(uint32_t) : 0),
+      has_crc_(has_crc),
       unread_(size) {}
 
 ChecksummedFileReader::~ChecksummedFileReader() { ::close(fd_); }

@@ -37,12 +37,13 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "actor/episode_sender.h"
-#include "common/episode_recorder.h"
-#include "common/hanabi_env.h"
+#include "common/hanabi/hanabi_env.h"
+#include "common/rpc/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "spdlog/spdlog.h"
 #include "tests/child_process.h"
+#include "tests/episode_fixtures.h"
 
 ABSL_FLAG(std::string, server, "", "replay_server executable (default: next to replay_bench)");
 ABSL_FLAG(int64_t, capacity, 1 << 17, "Replay capacity; the buffer is filled to it for memory.");
@@ -211,6 +212,9 @@ double InsertRate(const std::string& address, const std::vector<Episode>& pool, 
       const int64_t mine = count / streams + (t < count % streams ? 1 : 0);
       hanabi::actor::EpisodeSenderOptions options;
       options.replay_address = address;
+      // The actor's channel: its message limit, no TLS (common/rpc/grpc_security.h).
+      options.channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(),
+                                                  hanabi::ClientChannelArguments(64 << 20));
       options.queue_episodes = static_cast<int>(std::max<int64_t>(1, mine));
       options.window = window;
       options.max_batch_episodes = absl::GetFlag(FLAGS_request_episodes);
@@ -277,7 +281,7 @@ int main(int argc, char** argv) {
   std::vector<Episode> pool;
   double steps = 0, bytes = 0;
   for (int i = 0; i < 512; ++i) {
-    pool.push_back(hanabi::RecordLongEpisode(env.get(), &rng, "bench", i));
+    pool.push_back(hanabi::test_support::RecordLongEpisode(env.get(), &rng, "bench", i));
     steps += pool.back().num_steps();
     bytes += static_cast<double>(pool.back().ByteSizeLong());
   }

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 #include "replay_server/byte_io.h"
 #include "replay_server/checksummed_file.h"
 
@@ -229,25 +230,24 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
       if (s.episode != nullptr) entries.push_back(s);
     }
   }
-  auto file = ChecksummedFileWriter::Create(path);
-  if (!file.ok()) return file.status();
+  ASSIGN_OR_RETURN(auto file, ChecksummedFileWriter::Create(path));
   std::string header(kMagic, sizeof(kMagic));
   PutValue<uint32_t>(&header, static_cast<uint32_t>(fingerprint.size()));
   header += fingerprint;
   PutValue<uint64_t>(&header, static_cast<uint64_t>(options_.capacity));
   PutValue<uint64_t>(&header, next_key);
   PutValue<uint64_t>(&header, entries.size());
-  if (absl::Status s = (*file)->Append(header); !s.ok()) return s;
+  RETURN_IF_ERROR(file->Append(header));
   for (const Slot& slot : entries) {
     const std::string bytes = slot.episode->Serialize();
     std::string head;
     PutValue<uint64_t>(&head, slot.key);
     PutValue<double>(&head, slot.priority);
     PutValue<uint32_t>(&head, static_cast<uint32_t>(bytes.size()));
-    if (absl::Status s = (*file)->Append(head); !s.ok()) return s;
-    if (absl::Status s = (*file)->Append(bytes); !s.ok()) return s;
+    RETURN_IF_ERROR(file->Append(head));
+    RETURN_IF_ERROR(file->Append(bytes));
   }
-  return (*file)->Commit();
+  return file->Commit();
 }
 
 bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,

@@ -8,11 +8,11 @@
 #include <random>
 #include <thread>
 
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "replay_server/byte_io.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {
 namespace {
@@ -28,7 +28,7 @@ class EpisodeSource {
   }
   std::shared_ptr<const StoredEpisode> Make(const std::string& actor, uint64_t seq,
                                             float priority) {
-    hanabi_sad::Episode e = RecordRandomEpisode(env_.get(), &rng_, actor, seq);
+    hanabi_sad::Episode e = test_support::RecordRandomEpisode(env_.get(), &rng_, actor, seq);
     e.set_initial_priority(priority);
     return StoredEpisode::Compact(std::move(e));
   }

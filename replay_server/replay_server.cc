@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "common/base/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {
@@ -79,26 +80,23 @@ absl::StatusOr<int64_t> ReplayServer::Restore(const hanabi_sad::RunConfig& confi
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
     const hanabi_sad::RunConfig& config, Security security) {
-  if (auto s = ValidateRunConfig(config); !s.ok()) return s;
-  auto shape = SequenceShapeOf(config);
-  if (!shape.ok()) return shape.status();
+  RETURN_IF_ERROR(ValidateRunConfig(config));
+  ASSIGN_OR_RETURN(auto shape, SequenceShapeOf(config));
   std::unique_ptr<ReplayServer> server(new ReplayServer(config, std::move(security)));
-  auto credentials =
-      server->security_.ServerCredentials("replay.listen_address", config.replay().listen_address(),
-                                          {Role::kActor, Role::kLearner, Role::kViewer});
-  if (!credentials.ok()) return credentials.status();
+  ASSIGN_OR_RETURN(auto credentials, server->security_.ServerCredentials(
+                                         "replay.listen_address", config.replay().listen_address(),
+                                         {Role::kActor, Role::kLearner, Role::kViewer}));
 
-  auto logged_segments = Restore(config, server->buffer_.get());
-  if (!logged_segments.ok()) return logged_segments.status();
+  ASSIGN_OR_RETURN(auto logged_segments, Restore(config, server->buffer_.get()));
   const std::string& path = config.replay().checkpoint_path();
   if (!path.empty() && config.replay().wal_sync_interval_ms() >= 0) {
-    auto wal = WriteAheadLog::Open(path + ".wal",
-                                   absl::Milliseconds(config.replay().wal_sync_interval_ms()));
-    if (!wal.ok()) return wal.status();
-    server->wal_ = *std::move(wal);
+    ASSIGN_OR_RETURN(
+        auto wal, WriteAheadLog::Open(path + ".wal",
+                                      absl::Milliseconds(config.replay().wal_sync_interval_ms())));
+    server->wal_ = std::move(wal);
     // Fold the log into a checkpoint, which trims it. Not fatal (a full disk): the log keeps
     // every segment until a later checkpoint succeeds.
-    if (*logged_segments > 0) {
+    if (logged_segments > 0) {
       if (auto s = server->Checkpoint(); !s.ok()) {
         spdlog::warn(
             "cannot fold the write-ahead log into a checkpoint ({}); serving on, the "
@@ -107,12 +105,12 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
       }
     }
   }
-  server->service_ = std::make_unique<ReplayServiceImpl>(config, *shape, server->buffer_.get(),
+  server->service_ = std::make_unique<ReplayServiceImpl>(config, shape, server->buffer_.get(),
                                                          &server->security_, server->wal_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.replay().listen_address(), *credentials, &server->port_);
+  builder.AddListeningPort(config.replay().listen_address(), credentials, &server->port_);
   builder.SetMaxReceiveMessageSize(config.replay().max_message_bytes());
   builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
   builder.RegisterService(server->service_.get());
@@ -149,13 +147,12 @@ absl::Status ReplayServer::Checkpoint() {
   // in this checkpoint, and they can go once it is written.
   int64_t segment = 0;
   if (wal_ != nullptr) {
-    auto rotated = wal_->Rotate();
-    if (!rotated.ok()) return rotated.status();
-    segment = *rotated;
+    ASSIGN_OR_RETURN(auto rotated, wal_->Rotate());
+    segment = rotated;
   }
-  if (auto s = buffer_->WriteCheckpoint(path, Fingerprint(config_)); !s.ok()) return s;
+  RETURN_IF_ERROR(buffer_->WriteCheckpoint(path, Fingerprint(config_)));
   if (wal_ != nullptr) {
-    if (auto s = wal_->DeleteBefore(segment); !s.ok()) return s;
+    RETURN_IF_ERROR(wal_->DeleteBefore(segment));
   }
   spdlog::info("checkpoint: {} episodes to {} in {:.2f} s", buffer_->size(), path,
                absl::ToDoubleSeconds(absl::Now() - start));

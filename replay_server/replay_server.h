@@ -12,7 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "common/grpc_security.h"
+#include "common/rpc/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/run_config.pb.h"
 #include "replay_server/replay_buffer.h"

@@ -5,8 +5,8 @@
 
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
-#include "common/episode_validator.h"
-#include "common/grpc_support.h"
+#include "common/rpc/grpc_support.h"
+#include "common/wire/episode_validator.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {

@@ -14,8 +14,8 @@
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/synchronization/mutex.h"
-#include "common/grpc_security.h"
-#include "common/run_config.h"
+#include "common/rpc/grpc_security.h"
+#include "common/wire/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "replay_server/replay_buffer.h"
 #include "replay_server/write_ahead_log.h"

@@ -12,14 +12,14 @@
 
 #include "absl/synchronization/barrier.h"
 #include "absl/synchronization/notification.h"
-#include "common/episode_recorder.h"
-#include "common/hanabi_env.h"
+#include "common/hanabi/hanabi_env.h"
 #include "gmock/gmock.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {
 namespace {
@@ -48,7 +48,7 @@ class ReplayServiceTest : public ::testing::Test {
   void SetUp() override { Start({}); }
 
   hanabi_sad::Episode Make(const std::string& actor, uint64_t seq) {
-    return RecordRandomEpisode(env_.get(), &rng_, actor, seq);
+    return test_support::RecordRandomEpisode(env_.get(), &rng_, actor, seq);
   }
 
   // Inserts over one stream, one request per call to `batches`, returning every result.
@@ -212,7 +212,8 @@ TEST_F(ReplayServiceTest, ABatchOverTheMessageLimitIsRefusedWhileBeingBuilt) {
   options.params.seed = 3;
   auto env = *HanabiEnv::Create(options);
   std::vector<hanabi_sad::Episode> batch;
-  for (uint64_t i = 0; i < 64; ++i) batch.push_back(RecordLongEpisode(env.get(), &rng_, "a", i));
+  for (uint64_t i = 0; i < 64; ++i)
+    batch.push_back(test_support::RecordLongEpisode(env.get(), &rng_, "a", i));
   Insert({std::vector<hanabi_sad::Episode>(batch.begin(), batch.begin() + 32),
           std::vector<hanabi_sad::Episode>(batch.begin() + 32, batch.end())});
   EXPECT_TRUE(SampleStatus(*stub_, 4).ok());

@@ -4,9 +4,9 @@
 #include <random>
 #include <vector>
 
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/wire/run_config.h"
 #include "gtest/gtest.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {
 namespace {
@@ -24,7 +24,8 @@ TEST(StoredEpisodeTest, ExpandsToTheOriginalForEveryGame) {
     ASSERT_TRUE(env.ok());
     std::mt19937_64 rng(3);
     for (int i = 0; i < 20; ++i) {
-      const hanabi_sad::Episode original = RecordRandomEpisode(env->get(), &rng, "a", i);
+      const hanabi_sad::Episode original =
+          test_support::RecordRandomEpisode(env->get(), &rng, "a", i);
       auto stored = StoredEpisode::Compact(original);
       hanabi_sad::Episode expanded;
       stored->Expand(&expanded);
@@ -46,7 +47,8 @@ TEST(StoredEpisodeTest, MalformedBytesAreDataLoss) {
   auto env = CreateEnvironment(config->game(), 2);
   std::mt19937_64 rng(3);
   const std::string good =
-      StoredEpisode::Compact(RecordRandomEpisode(env->get(), &rng, "a", 0))->Serialize();
+      StoredEpisode::Compact(test_support::RecordRandomEpisode(env->get(), &rng, "a", 0))
+          ->Serialize();
   EXPECT_EQ(StoredEpisode::Parse("ab").status().code(), absl::StatusCode::kDataLoss);
   EXPECT_EQ(StoredEpisode::Parse(good.substr(0, good.size() - 3)).status().code(),
             absl::StatusCode::kDataLoss);

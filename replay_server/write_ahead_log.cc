@@ -13,6 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
+#include "common/base/status_macros.h"
 #include "replay_server/byte_io.h"
 
 namespace hanabi::replay {
@@ -106,7 +107,7 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
                          " passes its checksum but does not parse: ", episode.status().message()));
       }
       record.episode = *std::move(episode);
-      if (auto s = each(std::move(record)); !s.ok()) return s;
+      RETURN_IF_ERROR(each(std::move(record)));
       ++stats.records;
       at += kHeaderBytes + length;
     }
@@ -207,7 +208,7 @@ absl::StatusOr<int64_t> WriteAheadLog::Rotate() {
   if (broken_)
     return absl::FailedPreconditionError(
         "the write-ahead log cannot rotate past a cut-short record");
-  if (auto s = OpenSegmentLocked(segment_ + 1); !s.ok()) return s;
+  RETURN_IF_ERROR(OpenSegmentLocked(segment_ + 1));
   return segment_;
 }
 

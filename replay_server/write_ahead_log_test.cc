@@ -4,10 +4,10 @@
 #include <fstream>
 #include <random>
 
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {
 namespace {
@@ -24,7 +24,8 @@ class WriteAheadLogTest : public ::testing::Test {
     prefix_ = (dir_ / "replay.ckpt.wal").string();
   }
   std::shared_ptr<const StoredEpisode> Episode(uint64_t sequence) {
-    return StoredEpisode::Compact(RecordRandomEpisode(env_.get(), &rng_, "wal", sequence));
+    return StoredEpisode::Compact(
+        test_support::RecordRandomEpisode(env_.get(), &rng_, "wal", sequence));
   }
   // Every record of the log, as (key, priority, sequence).
   std::vector<std::tuple<uint64_t, double, uint64_t>> ReadBack(WriteAheadLog::ReadStats* stats) {

@@ -7,14 +7,16 @@ add_subdirectory(conformance)
 add_subdirectory(reference)
 add_subdirectory(fuzz)
 
-# Shared fixtures for tests that run the real executables.
+# Shared fixtures: played episodes (episode_fixtures.h), the real executables run as children,
+# a replay client. GoogleTest-free, so that the benchmarks use them too; no production library
+# may link it (checked at the end of the top CMakeLists.txt).
 add_project_library(hanabi_test_support
-  SOURCES child_process.cc replay_test_client.cc
-  DEPS hanabi_proto absl::status absl::statusor absl::time absl::strings)
+  SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc
+  DEPS hanabi_wire hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
 add_project_test(replay_server_restart_test
   SOURCES integration/replay_server_restart_test.cc
-  DEPS hanabi_test_support hanabi_run_config hanabi_proto
+  DEPS hanabi_test_support hanabi_wire hanabi_proto
   LABELS integration
   TIMEOUT 120)
 target_compile_definitions(replay_server_restart_test PRIVATE
@@ -23,7 +25,7 @@ add_dependencies(replay_server_restart_test replay_server)
 
 add_project_test(learner_trains_from_replay_test
   SOURCES integration/learner_trains_from_replay_test.cc
-  DEPS hanabi_test_support hanabi_run_config hanabi_proto
+  DEPS hanabi_test_support hanabi_wire hanabi_proto
   LABELS integration
   TIMEOUT 300)
 target_compile_definitions(learner_trains_from_replay_test PRIVATE
@@ -79,16 +81,22 @@ add_test(NAME soak_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(soak_test PROPERTIES LABELS "integration;slow" TIMEOUT 1800 RUN_SERIAL TRUE)
 
+# The whole system as processes; its learning threshold (HanabiLearnsToBeatAnUntrainedNetwork)
+# runs as its own test, labelled slow.
 add_project_test(system_test
   SOURCES integration/system_test.cc
-  DEPS hanabi_test_support hanabi_learner hanabi_evaluation PkgConfig::httplib
+  DEPS hanabi_test_support hanabi_learner hanabi_model PkgConfig::httplib
   LABELS integration
-  TIMEOUT 900)
+  TIMEOUT 900
+  ARGS --gtest_filter=-SystemTest.HanabiLearnsToBeatAnUntrainedNetwork)
 target_compile_definitions(system_test PRIVATE
   REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>"
   ACTOR_BINARY="$<TARGET_FILE:actor>" EVALUATE_BINARY="$<TARGET_FILE:evaluate>"
   HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(system_test replay_server learner actor evaluate)
+add_test(NAME system_learning_test
+         COMMAND system_test --gtest_filter=SystemTest.HanabiLearnsToBeatAnUntrainedNetwork)
+set_tests_properties(system_learning_test PROPERTIES LABELS "integration;slow" TIMEOUT 900)
 
 # The matrix game through the whole system, 20 seeds of SAD and IQL (deploy/matrix_table.sh):
 # SAD's mean greedy score must reach 9.9 (the paper: 9.97 +/- 0.02). About 10 minutes.

@@ -11,6 +11,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 
 namespace hanabi::test_support {
 
@@ -78,11 +79,10 @@ absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration 
 }
 
 absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout) {
-  auto text = WaitForFile(path, timeout);
-  if (!text.ok()) return text.status();
+  ASSIGN_OR_RETURN(auto text, WaitForFile(path, timeout));
   int port = 0;
-  if (!absl::SimpleAtoi(absl::StripAsciiWhitespace(*text), &port) || port <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat(path, " does not hold a port: ", *text));
+  if (!absl::SimpleAtoi(absl::StripAsciiWhitespace(text), &port) || port <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(path, " does not hold a port: ", text));
   }
   return port;
 }

@@ -10,7 +10,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "common/hanabi_env.h"
+#include "common/base/status_macros.h"
+#include "common/hanabi/hanabi_env.h"
 #include "nlohmann/json.hpp"
 #include "tests/data_files.h"
 
@@ -20,9 +21,8 @@ namespace {
 using Json = nlohmann::json;
 
 absl::StatusOr<std::vector<std::string>> ReadLines(const std::string& path) {
-  auto data = ReadDataFile(path);
-  if (!data.ok()) return data.status();
-  std::vector<std::string> lines = absl::StrSplit(*data, '\n', absl::SkipWhitespace());
+  ASSIGN_OR_RETURN(auto data, ReadDataFile(path));
+  std::vector<std::string> lines = absl::StrSplit(data, '\n', absl::SkipWhitespace());
   return lines;
 }
 
@@ -142,7 +142,7 @@ class Replayer {
       if (auto s = env_->ResetWithDeals(start, deals); !s.ok()) return Error("deals", s.message());
     }
     for (const Json& step : steps) {
-      if (auto s = ReplayStep(step); !s.ok()) return s;
+      RETURN_IF_ERROR(ReplayStep(step));
     }
     step_ = -1;
     return CheckEnd(end);
@@ -214,7 +214,7 @@ class Replayer {
     if (legal != expected_legal) {
       return Mismatch("legal moves", Json(expected_legal).dump(), Json(legal).dump());
     }
-    if (auto st = CheckObservations(step.at("obs"), "observation"); !st.ok()) return st;
+    RETURN_IF_ERROR(CheckObservations(step.at("obs"), "observation"));
 
     const int move = step.at("move").get<int>();
     const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
@@ -260,7 +260,7 @@ class Replayer {
     if (end.at("status").get<std::string>() != StatusName(s.Status())) {
       return Mismatch("end status", end.at("status").get<std::string>(), StatusName(s.Status()));
     }
-    if (auto st = CheckCounters(end, "end "); !st.ok()) return st;
+    RETURN_IF_ERROR(CheckCounters(end, "end "));
     std::vector<int> fireworks;
     for (int c = 0; c < env_->game().num_colors(); ++c) fireworks.push_back(s.Firework(c));
     if (end.at("fireworks").get<std::vector<int>>() != fireworks) {
@@ -284,23 +284,22 @@ class Replayer {
 };
 
 absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
-  auto lines = ReadLines(path);
-  if (!lines.ok()) return lines.status();
-  if (lines->empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": empty trace"));
-  const Json config = Json::parse((*lines)[0]);
+  ASSIGN_OR_RETURN(auto lines, ReadLines(path));
+  if (lines.empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": empty trace"));
+  const Json config = Json::parse((lines)[0]);
   if (config.at("type") != "config") {
     return absl::InvalidArgumentError(absl::StrCat(path, ": the first line is not a config line"));
   }
   Replayer from_seed(path, config, /*from_seed=*/true);
   Replayer from_deals(path, config, /*from_seed=*/false);
   for (Replayer* r : {&from_seed, &from_deals}) {
-    if (auto s = r->Init(); !s.ok()) return s;
+    RETURN_IF_ERROR(r->Init());
   }
   ReplaySummary summary;
   Json game;
   std::vector<Json> steps;
-  for (size_t i = 1; i < lines->size(); ++i) {
-    Json line = Json::parse((*lines)[i]);
+  for (size_t i = 1; i < lines.size(); ++i) {
+    Json line = Json::parse((lines)[i]);
     const std::string type = line.at("type").get<std::string>();
     if (type == "game") {
       game = std::move(line);
@@ -313,7 +312,7 @@ absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
             absl::StrCat(path, " line ", i + 1, ": end without game"));
       }
       for (Replayer* r : {&from_seed, &from_deals}) {
-        if (auto s = r->ReplayGame(game, steps, line); !s.ok()) return s;
+        RETURN_IF_ERROR(r->ReplayGame(game, steps, line));
       }
       ++summary.games;
       summary.steps += static_cast<int>(steps.size());

@@ -98,7 +98,7 @@ for name, port, mount, command in (("hanabi-replay", 7100, "/data/replay", "depl
           sset["spec"]["template"]["metadata"]["labels"].items(), f"{name}: Service selects no pod")
     for probe in ("readinessProbe", "livenessProbe"):
         cmd = c.get(probe, {}).get("exec", {}).get("command", [])
-        check(cmd[:1] == ["build/common/health_probe"] and f"--address=127.0.0.1:{port}" in cmd
+        check(cmd[:1] == ["build/common/rpc/health_probe"] and f"--address=127.0.0.1:{port}" in cmd
               and "--secrets=/secrets" in cmd, f"{name}: {probe} is not the TLS health probe: {cmd}")
     check("cpu" in c.get("resources", {}).get("requests", {}) and
           "memory" in c.get("resources", {}).get("requests", {}), f"{name}: no resource requests")

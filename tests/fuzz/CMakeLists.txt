@@ -10,7 +10,7 @@
 # (regressions/NAME/) run once, so they stay regression tests in the default run.
 add_project_library(hanabi_fuzz_support
   SOURCES fuzz_support.cc
-  DEPS hanabi_run_config absl::status absl::strings)
+  DEPS hanabi_wire absl::status absl::strings)
 target_compile_definitions(hanabi_fuzz_support PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 set(HANABI_FUZZ_SECONDS 0 CACHE STRING
@@ -60,12 +60,12 @@ endfunction()
 add_fuzz_target(episode RUNS 500000 DEPS hanabi_training_batch hanabi_replay)
 add_fuzz_target(replay_checkpoint RUNS 150000 DEPS hanabi_replay)
 add_fuzz_target(write_ahead_log RUNS 150000 DEPS hanabi_replay)
-add_fuzz_target(run_config RUNS 100000 DEPS hanabi_model_weights CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
-add_fuzz_target(weights RUNS 500000 DEPS hanabi_model_weights)
+add_fuzz_target(run_config RUNS 100000 DEPS hanabi_model CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
+add_fuzz_target(weights RUNS 500000 DEPS hanabi_model)
 
 if(NOT HANABI_FUZZ)
   add_project_executable(make_fuzz_seeds
     SOURCES make_fuzz_seeds.cc
-    DEPS hanabi_fuzz_support hanabi_replay hanabi_model_weights)
+    DEPS hanabi_fuzz_support hanabi_replay hanabi_model hanabi_test_support)
   target_compile_definitions(make_fuzz_seeds PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()

@@ -5,7 +5,7 @@
 // the learner cannot use.
 #include <cstdint>
 
-#include "common/episode_validator.h"
+#include "common/wire/episode_validator.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learner/training_batch.h"
 #include "replay_server/stored_episode.h"

@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "common/environment.h"
-#include "common/run_config.h"
+#include "common/hanabi/environment.h"
+#include "common/wire/run_config.h"
 #include "proto/run_config.pb.h"
 
 namespace hanabi::fuzz {

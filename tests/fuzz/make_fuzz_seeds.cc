@@ -10,13 +10,14 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "common/episode_recorder.h"
-#include "common/episode_validator.h"
-#include "common/model_weights.h"
-#include "common/net_options.h"
+#include "common/model/model_weights.h"
+#include "common/model/net_options.h"
+#include "common/wire/episode_recorder.h"
+#include "common/wire/episode_validator.h"
 #include "replay_server/replay_buffer.h"
 #include "replay_server/stored_episode.h"
 #include "replay_server/write_ahead_log.h"
+#include "tests/episode_fixtures.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace hanabi::fuzz {
@@ -30,7 +31,8 @@ std::string ReadFile(const std::string& path) {
 // A short episode of `game` that its validator accepts.
 hanabi_sad::Episode ValidEpisode(const FuzzGame& game, uint64_t sequence) {
   std::mt19937_64 rng(sequence);
-  hanabi_sad::Episode episode = RecordRandomEpisode(game.env.get(), &rng, "seed-actor", sequence);
+  hanabi_sad::Episode episode =
+      test_support::RecordRandomEpisode(game.env.get(), &rng, "seed-actor", sequence);
   if (game.shape.seats_per_sequence == 1) episode = SeatSequence(episode, 0);
   std::string reason;
   CheckOk(ValidateEpisode(episode, game.shape, &reason), game.name + " seed episode");

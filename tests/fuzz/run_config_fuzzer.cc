@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "absl/strings/str_split.h"
-#include "common/net_options.h"
-#include "common/run_config.h"
+#include "common/model/net_options.h"
+#include "common/wire/run_config.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace hanabi::fuzz {

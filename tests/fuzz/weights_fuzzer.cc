@@ -7,8 +7,8 @@
 #include <map>
 #include <vector>
 
-#include "common/model_weights.h"
-#include "common/net_options.h"
+#include "common/model/model_weights.h"
+#include "common/model/net_options.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace hanabi::fuzz {

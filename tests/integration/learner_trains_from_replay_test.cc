@@ -13,13 +13,13 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
+#include "tests/episode_fixtures.h"
 #include "tests/replay_test_client.h"
 
 namespace hanabi {
@@ -83,7 +83,8 @@ class Services : public ::testing::Test {
     auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
         absl::StrCat("127.0.0.1:", replay_port), grpc::InsecureChannelCredentials()));
     std::vector<hanabi_sad::Episode> episodes;
-    for (int i = 0; i < n; ++i) episodes.push_back(RecordRandomEpisode(env.get(), &rng, "it", i));
+    for (int i = 0; i < n; ++i)
+      episodes.push_back(test_support::RecordRandomEpisode(env.get(), &rng, "it", i));
     ASSERT_TRUE(test_support::InsertAll(*stub, episodes).ok());
   }
 

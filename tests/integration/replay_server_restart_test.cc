@@ -18,14 +18,14 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
-#include "common/episode_recorder.h"
-#include "common/run_config.h"
+#include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
+#include "tests/episode_fixtures.h"
 #include "tests/replay_test_client.h"
 
 namespace hanabi {
@@ -141,7 +141,7 @@ TEST(ReplayServerRestartTest, EveryEpisodeAndPriorityIsRestoredAfterSigterm) {
   constexpr int kEpisodes = 40;
   std::vector<hanabi_sad::Episode> episodes;
   for (int i = 0; i < kEpisodes; ++i) {
-    episodes.push_back(RecordRandomEpisode(env->get(), &rng, "actor", i));
+    episodes.push_back(test_support::RecordRandomEpisode(env->get(), &rng, "actor", i));
   }
   ASSERT_TRUE(test_support::InsertAll(server.stub(), episodes).ok());
   auto priority_of = [](uint64_t key) { return 0.25 + static_cast<double>(key % 7); };
@@ -203,7 +203,7 @@ TEST(ReplayServerRestartTest, EveryAcknowledgedEpisodeSurvivesSigkill) {
   constexpr int kEpisodes = 60;
   std::vector<hanabi_sad::Episode> episodes;
   for (int i = 0; i < kEpisodes; ++i) {
-    episodes.push_back(RecordRandomEpisode(env->get(), &rng, "killed", i));
+    episodes.push_back(test_support::RecordRandomEpisode(env->get(), &rng, "killed", i));
   }
   // No checkpoint before the kill (the interval is 10 minutes): the log alone holds them.
   ASSERT_TRUE(test_support::InsertAll(server.stub(), episodes).ok());
@@ -276,7 +276,9 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
   auto env = CreateEnvironment(config->game(), 3);
   std::mt19937_64 rng(9);
   uint64_t sequence = 0;
-  auto next = [&] { return RecordRandomEpisode(env->get(), &rng, "full", sequence++); };
+  auto next = [&] {
+    return test_support::RecordRandomEpisode(env->get(), &rng, "full", sequence++);
+  };
   ReplayServerProcess server(dir, disk);
 
   // A first checkpoint, while there is room.

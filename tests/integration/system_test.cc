@@ -21,8 +21,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "common/evaluation.h"
-#include "common/net_options.h"
+#include "common/model/evaluation.h"
+#include "common/model/net_options.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "httplib.h"
@@ -162,16 +162,20 @@ TEST_F(MatrixSystemTest, SadAndIqlTrainToACheckpointThatEvaluates) {
   std::printf("matrix game, three processes, tabular IQL (seat sequences), seed 1: %.3f\n", iql);
 }
 
-TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
+// The run both Hanabi tests below train: Hanabi-Very-Small with a small network.
+const char kVerySmallHanabi[] =
+    "game.preset=Hanabi-Very-Small,model.hidden_size=64,replay.capacity=262144,"
+    "replay.min_size_to_sample=256,replay.samples_per_insert=0,replay.stats_log_interval_s=2,"
+    "learner.batch_size=32,learner.learning_rate=1e-3,learner.target_sync_interval=100,"
+    "learner.eval_interval=100,learner.eval_games=300,learner.log_interval_s=5,actor.log_"
+    "interval_s=2";
+
+// A learning threshold under a wall-clock limit: registered as its own test, labelled slow
+// (tests/CMakeLists.txt).
+TEST_F(SystemTest, HanabiLearnsToBeatAnUntrainedNetwork) {
   const std::string config = kConfigs + "sad_2p_cpu.textproto";
-  const std::string set =
-      "game.preset=Hanabi-Very-Small,model.hidden_size=64,replay.capacity=262144,"
-      "replay.min_size_to_sample=256,replay.samples_per_insert=0,replay.stats_log_interval_s=2,"
-      "learner.batch_size=32,learner.learning_rate=1e-3,learner.target_sync_interval=100,"
-      "learner.eval_interval=100,learner.eval_games=300,learner.log_interval_s=5,actor.log_"
-      "interval_s=2";
   // The untrained score: a fresh network of the same shape.
-  auto run_config = ResolveRunConfig(config, absl::StrSplit(set, ','));
+  auto run_config = ResolveRunConfig(config, absl::StrSplit(kVerySmallHanabi, ','));
   ASSERT_TRUE(run_config.ok()) << run_config.status();
   EvaluationOptions eval;
   eval.num_games = 300;
@@ -179,7 +183,29 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   torch::manual_seed(7);
   const double untrained =
       EvaluateGreedy(run_config->game(), {R2d2Net(*NetOptionsFor(*run_config))}, eval)->mean_score;
+  StartReplay(config, kVerySmallHanabi, "127.0.0.1:0");
+  StartLearner(config, kVerySmallHanabi);
+  StartActor("--games_per_thread=16");
+  // Training goes on until an evaluation beats the untrained score by a margin (the s.e.m.
+  // of 300 games is about 0.05 here). Measured on 2 cores: about 0.2 after 800 updates, 0.6
+  // after 1,300 (a few minutes).
+  constexpr double kMargin = 0.4;
+  double best = -1;
+  const absl::Time deadline = absl::Now() + absl::Seconds(420);
+  while (absl::Now() < deadline) {
+    const hanabi_sad::LearnerStatus status = LearnerStatus();
+    if (status.has_last_evaluation()) best = std::max(best, status.last_evaluation().mean_score());
+    if (best >= untrained + kMargin) break;
+    absl::SleepFor(absl::Seconds(2));
+  }
+  std::printf("Hanabi-Very-Small: untrained %.2f, best evaluation %.2f after %lld updates\n",
+              untrained, best, static_cast<long long>(LearnerStatus().updates()));
+  EXPECT_GE(best, untrained + kMargin) << Log("learner.log");
+}
 
+TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
+  const std::string config = kConfigs + "sad_2p_cpu.textproto";
+  const std::string set = kVerySmallHanabi;
   StartReplay(config, set, "127.0.0.1:0");
   StartLearner(config, set);
   StartActor("--games_per_thread=16");
@@ -206,21 +232,12 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   }
   EXPECT_GT(ReplayStats().inserted(), 0) << "the actor did not resume: " << Log("actor.log");
 
-  // Training goes on until an evaluation beats the untrained score by a margin (the s.e.m.
-  // of 300 games is about 0.05 here). Measured on 2 cores: about 0.2 after 800 updates, 0.6
-  // after 1,300 (a few minutes).
-  constexpr double kMargin = 0.4;
-  double best = -1;
-  deadline = absl::Now() + absl::Seconds(420);
-  while (absl::Now() < deadline) {
-    const hanabi_sad::LearnerStatus status = LearnerStatus();
-    if (status.has_last_evaluation()) best = std::max(best, status.last_evaluation().mean_score());
-    if (best >= untrained + kMargin) break;
-    absl::SleepFor(absl::Seconds(2));
+  // Training goes on to the learner's first evaluation (learner.eval_interval updates).
+  deadline = absl::Now() + absl::Seconds(300);
+  while (!LearnerStatus().has_last_evaluation() && absl::Now() < deadline) {
+    absl::SleepFor(absl::Seconds(1));
   }
-  std::printf("Hanabi-Very-Small: untrained %.2f, best evaluation %.2f after %lld updates\n",
-              untrained, best, static_cast<long long>(LearnerStatus().updates()));
-  EXPECT_GE(best, untrained + kMargin) << Log("learner.log");
+  ASSERT_TRUE(LearnerStatus().has_last_evaluation()) << Log("learner.log");
 
   // The actor picked up new weights versions; /status and /metrics answer.
   const hanabi_sad::LearnerStatus status = LearnerStatus();

@@ -2,7 +2,7 @@
 # own code, as a library, its command-line tool, and tests over every shared golden file.
 add_project_library(hanabi_sad_reference
   SOURCES sad_reference.cc
-  DEPS hanabi_learner hanabi_game_group hanabi_priority hanabi_data_files
+  DEPS hanabi_learner hanabi_model hanabi_data_files
        nlohmann_json::nlohmann_json absl::str_format)
 
 add_project_executable(sad_reference_check

@@ -8,9 +8,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "common/game_group.h"
-#include "common/priority.h"
-#include "common/r2d2_net.h"
+#include "common/base/status_macros.h"
+#include "common/model/game_group.h"
+#include "common/model/priority.h"
+#include "common/model/r2d2_net.h"
 #include "learner/trainer.h"
 #include "learner/training_batch.h"
 #include "tests/data_files.h"
@@ -108,9 +109,8 @@ class Checker {
     if (j.is_number()) {
       return Compare(key, ours, torch::tensor({j.get<double>()}, torch::kFloat32), tolerance);
     }
-    auto expected = TensorOf(j, key);
-    if (!expected.ok()) return expected.status();
-    return Compare(section == "outputs" ? key : absl::StrCat(section, ".", key), ours, *expected,
+    ASSIGN_OR_RETURN(auto expected, TensorOf(j, key));
+    return Compare(section == "outputs" ? key : absl::StrCat(section, ".", key), ours, expected,
                    tolerance);
   }
 
@@ -136,14 +136,13 @@ absl::Status LoadWeights(const Json& weights, R2d2Net& net) {
     if (!weights.contains(name)) {
       return absl::InvalidArgumentError(absl::StrCat("no weights for ", name));
     }
-    auto t = TensorOf(weights[name], name);
-    if (!t.ok()) return t.status();
-    if (t->sizes() != item.value().sizes()) {
+    ASSIGN_OR_RETURN(auto t, TensorOf(weights[name], name));
+    if (t.sizes() != item.value().sizes()) {
       return absl::InvalidArgumentError(
-          absl::StrCat("weights ", name, " have shape ", c10::str(t->sizes()),
+          absl::StrCat("weights ", name, " have shape ", c10::str(t.sizes()),
                        "; the project's network ", c10::str(item.value().sizes())));
     }
-    item.value().copy_(*t);
+    item.value().copy_(t);
   }
   return absl::OkStatus();
 }
@@ -218,9 +217,8 @@ absl::StatusOr<learner::TrainingBatch> BatchOf(const Json& j, const Case& k) {
   std::map<std::string, torch::Tensor> t;
   for (const char* key :
        {"priv_s", "legal_move", "a", "own_hand", "raw_reward", "seq_len", "weight"}) {
-    auto tensor = TensorOf(j[key], key);
-    if (!tensor.ok()) return tensor.status();
-    t[key] = *tensor;
+    ASSIGN_OR_RETURN(auto tensor, TensorOf(j[key], key));
+    t[key] = tensor;
   }
   const int64_t T = k.T, B = k.B, P = k.players;
   const int64_t entries = k.vdn ? B : B * P, seats = k.vdn ? P : 1;
@@ -241,17 +239,16 @@ absl::StatusOr<learner::TrainingBatch> BatchOf(const Json& j, const Case& k) {
 
 absl::Status CheckLearnerStep(const Json& golden, const Case& k, R2d2Net& online, R2d2Net& target,
                               Checker& check, const ReferenceTolerance& tol) {
-  auto batch = BatchOf(golden["batch"], k);
-  if (!batch.ok()) return batch.status();
-  auto step = learner::ComputeGradients(online, target, *batch, k.loss, torch::kCPU);
-  if (!step.ok()) return step.status();
-  const learner::LossResult& r = step->loss;
+  ASSIGN_OR_RETURN(auto batch, BatchOf(golden["batch"], k));
+  ASSIGN_OR_RETURN(auto step,
+                   learner::ComputeGradients(online, target, batch, k.loss, torch::kCPU));
+  const learner::LossResult& r = step.loss;
   const double v = tol.value;
   for (const auto& [key, ours] : std::vector<std::pair<std::string, torch::Tensor>>{
-           {"adv_online", step->online.advantage},
-           {"v_online", step->online.value},
-           {"q_online", step->online.q},
-           {"q_target", step->target.q},
+           {"adv_online", step.online.advantage},
+           {"v_online", step.online.value},
+           {"q_online", step.online.q},
+           {"q_target", step.target.q},
            {"qa_online", r.q_taken},
            {"greedy_a_online", r.greedy},
            {"qa_target", r.q_target_greedy},
@@ -263,28 +260,26 @@ absl::Status CheckLearnerStep(const Json& golden, const Case& k, R2d2Net& online
            {"loss_per_seq", r.loss_per_sequence},
            {"loss", r.loss},
            {"priority", torch::tensor(r.priorities)}}) {
-    if (auto s = check.CompareTo("outputs", key, ours, v); !s.ok()) return s;
+    RETURN_IF_ERROR(check.CompareTo("outputs", key, ours, v));
   }
   // The n-step reward and bootstrap the project derives from the raw rewards and lengths.
-  if (auto s = check.CompareTo("batch", "reward", r.n_step_reward, v); !s.ok()) return s;
-  if (auto s = check.CompareTo("batch", "bootstrap", r.bootstrap, v); !s.ok()) return s;
+  RETURN_IF_ERROR(check.CompareTo("batch", "reward", r.n_step_reward, v));
+  RETURN_IF_ERROR(check.CompareTo("batch", "bootstrap", r.bootstrap, v));
   if (k.loss.aux_weight > 0) {
-    if (auto s = check.CompareTo("outputs", "aux_logits", step->online.aux_logits, v); !s.ok()) {
+    if (auto s = check.CompareTo("outputs", "aux_logits", step.online.aux_logits, v); !s.ok()) {
       return s;
     }
-    if (auto s = check.CompareTo("outputs", "aux_xent_step", r.aux_step, v); !s.ok()) return s;
-    if (auto s = check.CompareTo("outputs", "aux_loss", r.aux_per_sequence, v); !s.ok()) return s;
+    RETURN_IF_ERROR(check.CompareTo("outputs", "aux_xent_step", r.aux_step, v));
+    RETURN_IF_ERROR(check.CompareTo("outputs", "aux_loss", r.aux_per_sequence, v));
   }
   // Gradients before clipping, the norm clipping reports, and the gradients it leaves.
   const Json& grads = golden["outputs"]["grads"];
   std::vector<torch::Tensor> expected;
   for (auto& item : online->named_parameters()) {
     const std::string name = ReferenceName(item.key());
-    auto grad = TensorOf(grads[name], name);
-    if (!grad.ok()) return grad.status();
-    expected.push_back(*grad);
-    if (auto s = check.Compare("grads." + name, item.value().grad(), *grad, tol.gradient);
-        !s.ok()) {
+    ASSIGN_OR_RETURN(auto grad, TensorOf(grads[name], name));
+    expected.push_back(grad);
+    if (auto s = check.Compare("grads." + name, item.value().grad(), grad, tol.gradient); !s.ok()) {
       return s;
     }
   }
@@ -307,9 +302,8 @@ absl::Status CheckLearnerStep(const Json& golden, const Case& k, R2d2Net& online
 absl::Status CheckActing(const Json& j, R2d2Net& online, Checker& check, double tol) {
   std::map<std::string, torch::Tensor> t;
   for (const char* key : {"priv_s", "legal_move", "h0", "c0"}) {
-    auto tensor = TensorOf(j[key], key);
-    if (!tensor.ok()) return tensor.status();
-    t[key] = *tensor;
+    ASSIGN_OR_RETURN(auto tensor, TensorOf(j[key], key));
+    t[key] = tensor;
   }
   torch::NoGradGuard no_grad;
   const R2d2Output out =
@@ -321,7 +315,7 @@ absl::Status CheckActing(const Json& j, R2d2Net& online, Checker& check, double 
                                                           {"a", greedy},  // epsilon 0
                                                           {"new_h0", out.hidden.h},
                                                           {"new_c0", out.hidden.c}}) {
-    if (auto s = check.CompareTo("acting", key, ours, tol); !s.ok()) return s;
+    RETURN_IF_ERROR(check.CompareTo("acting", key, ours, tol));
   }
   return absl::OkStatus();
 }
@@ -331,9 +325,8 @@ absl::Status CheckTransitionPriority(const Json& j, const Case& k, R2d2Net& onli
   std::map<std::string, torch::Tensor> t;
   for (const char* key : {"priv_s", "legal_move", "a", "next_priv_s", "next_legal_move", "h0", "c0",
                           "next_h0", "next_c0", "reward", "bootstrap"}) {
-    auto tensor = TensorOf(j[key], key);
-    if (!tensor.ok()) return tensor.status();
-    t[key] = *tensor;
+    ASSIGN_OR_RETURN(auto tensor, TensorOf(j[key], key));
+    t[key] = tensor;
   }
   torch::NoGradGuard no_grad;
   const torch::Tensor q =
@@ -367,25 +360,24 @@ absl::Status CheckTransitionPriority(const Json& j, const Case& k, R2d2Net& onli
 
 absl::StatusOr<ReferenceCheckResult> CheckReferenceCase(const Json& golden,
                                                         const ReferenceTolerance& tolerance) {
-  auto k = CaseOf(golden);
-  if (!k.ok()) return k.status();
+  ASSIGN_OR_RETURN(auto k, CaseOf(golden));
   Checker check(golden);
-  check.result().name = k->name;
+  check.result().name = k.name;
   try {
-    auto online = CreateR2d2Net(k->net);
-    auto target = CreateR2d2Net(k->net);
+    auto online = CreateR2d2Net(k.net);
+    auto target = CreateR2d2Net(k.net);
     if (!online.ok()) return online.status();
     if (!target.ok()) return target.status();
-    if (auto s = LoadWeights(golden["weights"]["online_net"], *online); !s.ok()) return s;
-    if (auto s = LoadWeights(golden["weights"]["target_net"], *target); !s.ok()) return s;
+    RETURN_IF_ERROR(LoadWeights(golden["weights"]["online_net"], *online));
+    RETURN_IF_ERROR(LoadWeights(golden["weights"]["target_net"], *target));
     for (auto& p : (*target)->parameters()) p.set_requires_grad(false);
-    if (auto s = CheckLearnerStep(golden, *k, *online, *target, check, tolerance); !s.ok()) {
+    if (auto s = CheckLearnerStep(golden, k, *online, *target, check, tolerance); !s.ok()) {
       return s;
     }
     if (auto s = CheckActing(golden["acting"], *online, check, tolerance.value); !s.ok()) {
       return s;
     }
-    if (auto s = CheckTransitionPriority(golden["compute_priority"], *k, *online, *target, check,
+    if (auto s = CheckTransitionPriority(golden["compute_priority"], k, *online, *target, check,
                                          tolerance.value);
         !s.ok()) {
       return s;
@@ -400,9 +392,8 @@ absl::StatusOr<ReferenceCheckResult> CheckReferenceCase(const Json& golden,
 
 absl::StatusOr<ReferenceCheckResult> CheckReferenceFile(const std::string& path,
                                                         const ReferenceTolerance& tolerance) {
-  auto text = ReadDataFile(path);
-  if (!text.ok()) return text.status();
-  Json golden = Json::parse(*text, nullptr, /*allow_exceptions=*/false);
+  ASSIGN_OR_RETURN(auto text, ReadDataFile(path));
+  Json golden = Json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (golden.is_discarded()) return absl::InvalidArgumentError(absl::StrCat(path, ": not JSON"));
   auto result = CheckReferenceCase(golden, tolerance);
   if (!result.ok()) {

@@ -53,11 +53,11 @@ spec:
               containerPort: 7280
           readinessProbe:
             exec:
-              command: ["build/common/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
             periodSeconds: 10
           livenessProbe:
             exec:
-              command: ["build/common/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
             initialDelaySeconds: 30
             periodSeconds: 30
             failureThreshold: 4

@@ -44,16 +44,16 @@ spec:
           # grpc.health.v1 service over TLS. Restoring a large checkpoint takes minutes.
           startupProbe:
             exec:
-              command: ["build/common/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
             periodSeconds: 10
             failureThreshold: 60
           readinessProbe:
             exec:
-              command: ["build/common/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
             periodSeconds: 10
           livenessProbe:
             exec:
-              command: ["build/common/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
             periodSeconds: 30
             failureThreshold: 4
           resources:

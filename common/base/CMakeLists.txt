@@ -1,0 +1,10 @@
+# What every library of the project may use, Abseil only: status_macros.h (RETURN_IF_ERROR,
+# ASSIGN_OR_RETURN). Header-only.
+add_project_interface_library(hanabi_base
+  HEADERS status_macros.h
+  DEPS absl::status absl::statusor)
+
+add_project_test(status_macros_test
+  SOURCES status_macros_test.cc
+  DEPS hanabi_base
+  LABELS unit)

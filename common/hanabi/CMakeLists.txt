@@ -1,0 +1,29 @@
+# The game engine: HLE-exact Hanabi (parameters, presets, moves, rules, HLE's random draws,
+# observation encodings) and the paper's two-step matrix game, both behind the `Environment`
+# interface of environment.h. Depends on Abseil only.
+add_project_library(hanabi_engine
+  SOURCES
+    hanabi_game.cc
+    hanabi_state.cc
+    hle_random.cc
+    bit_fields.cc
+    hanabi_encoding.cc
+    hanabi_env.cc
+    matrix_game.cc
+  HEADERS environment.h
+  DEPS
+    hanabi_base absl::status absl::statusor absl::strings absl::span)
+
+add_project_test(hanabi_engine_test
+  SOURCES hanabi_game_test.cc hanabi_state_test.cc hle_random_test.cc hanabi_encoding_test.cc
+          hanabi_env_test.cc matrix_game_test.cc
+  DEPS hanabi_engine
+  LABELS unit sanitize)
+
+add_project_executable(hanabi_benchmark
+  SOURCES hanabi_benchmark.cc
+  DEPS hanabi_engine benchmark::benchmark)
+
+add_project_executable(hanabi_sample_game
+  SOURCES hanabi_sample_game_main.cc
+  DEPS hanabi_engine)

@@ -1,0 +1,104 @@
+// Hanabi as a learning environment: HLE's game and dealing stream (one Mersenne Twister,
+// std::mt19937's sequence, per environment, seeded once and consumed across resets, as HLE's game
+// object does), the chosen observation encoding, legal masks with the no-op, rewards, and the
+// episode-length cut-off.
+#ifndef HANABI_SAD_COMMON_HANABI_HANABI_ENV_H_
+#define HANABI_SAD_COMMON_HANABI_HANABI_ENV_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/hanabi/environment.h"
+#include "common/hanabi/hanabi_encoding.h"
+#include "common/hanabi/hanabi_game.h"
+#include "common/hanabi/hanabi_state.h"
+#include "common/hanabi/hle_random.h"
+
+namespace hanabi {
+
+enum class ObservationKind {
+  kCanonical,  // HLE's canonical encoding
+  kBelief,     // SAD's encoding without the greedy-action block (the paper's IQL and VDN)
+  kSad,        // SAD's encoding with the greedy-action block
+};
+
+struct HanabiEnvOptions {
+  GameParameters params;
+  ObservationKind observation = ObservationKind::kSad;
+  int max_episode_length = 80;  // the paper's cut-off; 0: none
+
+  absl::Status Validate() const;
+};
+
+class HanabiEnv final : public Environment {
+ public:
+  static absl::StatusOr<std::unique_ptr<HanabiEnv>> Create(const HanabiEnvOptions& options);
+
+  int NumPlayers() const override { return game_->num_players(); }
+  int ObservationSize() const override;
+  int NumActions() const override { return game_->max_moves() + 1; }
+  int PackedObservationWords() const override { return encoder_.layout().packed_words; }
+  int AuxTargetSize() const override { return 3 * game_->hand_size(); }
+  int MaxEpisodeLength() const override { return options_.max_episode_length; }
+  int MaxScore() const override { return game_->max_score(); }
+
+  void Reset() override;
+  // Starts an episode with the given first mover whose cards come from `deals` in order (the
+  // initial deal first, player 0's hand first) instead of the random stream, for replays and
+  // tests; the stream is not touched. INVALID_ARGUMENT when the start player is out of range or
+  // the list is not a possible deal; a later Step fails when the list runs out.
+  absl::Status ResetWithDeals(int start_player, absl::Span<const int> deals);
+  absl::Status Step(int action, int greedy_action) override;
+
+  int CurrentPlayer() const override { return state_.CurrentPlayer(); }
+  float Reward() const override { return reward_; }
+  bool Terminal() const override { return cut_off_ || state_.IsTerminal(); }
+  int Score() const override { return cut_off_ ? 0 : state_.Score(); }
+  int StepCount() const override { return state_.MoveCount(); }
+  bool CutOff() const override { return cut_off_; }
+
+  void WriteObservation(int player, absl::Span<float> out) const override;
+  void WriteAllObservations(absl::Span<float> out) const override;
+  uint64_t LegalActions(int player) const override;
+  void WritePackedObservation(int player, absl::Span<uint64_t> out) const override;
+  void UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const override;
+  void WriteAuxTargets(int player, absl::Span<float> out) const override;
+
+  const Game& game() const { return *game_; }
+  const State& state() const { return state_; }
+  const ObservationEncoder& encoder() const { return encoder_; }
+  // The greedy move record that the next observation's greedy-action block shows (player -1
+  // before the first step).
+  const MoveRecord& greedy_record() const { return greedy_record_; }
+  int start_player() const { return start_player_; }
+  // The card dealt after the last step, -1 if none.
+  int last_dealt() const { return last_dealt_; }
+  // Every card dealt this episode, in order.
+  const std::vector<int>& deals() const { return deals_; }
+
+ private:
+  HanabiEnv(const HanabiEnvOptions& options, std::shared_ptr<const Game> game);
+  int DealOne();
+  void StartEpisode(int start_player);
+
+  HanabiEnvOptions options_;
+  std::shared_ptr<const Game> game_;
+  ObservationEncoder encoder_;
+  Mt19937 rng_;
+  State state_;
+  MoveRecord greedy_record_;
+  int start_player_ = 0;
+  float reward_ = 0.0f;
+  bool cut_off_ = false;
+  int last_dealt_ = -1;
+  std::vector<int> deals_;
+  // Explicit deal list of ResetWithDeals, empty for random deals.
+  std::vector<int> scripted_deals_;
+  bool scripted_ = false;
+};
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_HANABI_HANABI_ENV_H_

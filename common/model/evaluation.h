@@ -1,0 +1,61 @@
+// Greedy evaluation: play games with epsilon 0 (the executed action, which is then the greedy
+// one, fills SAD's greedy-action slot, as at test time in the paper) and summarise the scores.
+// Used by the learner's periodic evaluation and by the `evaluate` tool.
+#ifndef HANABI_SAD_COMMON_MODEL_EVALUATION_H_
+#define HANABI_SAD_COMMON_MODEL_EVALUATION_H_
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/hanabi/environment.h"
+#include "common/model/r2d2_net.h"
+#include "proto/run_config.pb.h"
+
+namespace hanabi {
+
+struct EvaluationOptions {
+  int num_games = 1000;
+  // Game g of the parallel ones deals from seed + g, so a run is reproducible for the same
+  // seed and parallel_games.
+  uint32_t seed = 1;
+  // Games stepped in lockstep (one forward pass per seat and step covers all of them).
+  int parallel_games = 100;
+  // Moves after which a game is cut off and scored 0 (the training cut-off); 0: none, the
+  // paper's protocol (the reference's eval.py plays with max_len = -1). The game config's own
+  // max_episode_length is for training and is not used here.
+  int max_steps = 0;
+  // Recorder hooks (see GameGroupOptions): called for every move and (re)set.
+  std::function<void(int, const Environment&, int)> on_move;
+  std::function<void(int, const Environment&)> on_reset;
+  std::function<void(int, const Environment&)> on_end;
+  // When set and true, the evaluation stops early with CANCELLED (shutdown).
+  const std::atomic<bool>* cancel = nullptr;
+};
+
+struct EvaluationResult {
+  int games = 0;
+  double mean_score = 0;
+  double sem = 0;           // standard error of the mean
+  double perfect_rate = 0;  // share of games at the maximum score
+  int max_score = 0;
+  std::vector<int> histogram;  // games per score 0..max_score
+};
+
+// Plays options.num_games greedy games of `game`. `seat_nets` holds one network for every seat
+// (cross-play) or a single one that plays all seats; each must fit the game's observations
+// and actions (FAILED_PRECONDITION naming the seat otherwise). The networks are used on their
+// own device, under no-grad, by this thread only while the call runs.
+absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& game,
+                                                const std::vector<R2d2Net>& seat_nets,
+                                                const EvaluationOptions& options);
+
+// Summary statistics of a list of scores.
+EvaluationResult SummariseScores(const std::vector<int>& scores, int max_score);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_MODEL_EVALUATION_H_

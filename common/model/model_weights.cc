@@ -1,0 +1,128 @@
+#include "common/model/model_weights.h"
+
+#include <cstring>
+
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/base/status_macros.h"
+#include "common/rpc/grpc_support.h"
+#include "grpcpp/grpcpp.h"
+
+namespace hanabi {
+namespace {
+
+std::string ShapeString(absl::Span<const int64_t> shape) {
+  return absl::StrCat("[", absl::StrJoin(shape, ", "), "]");
+}
+
+}  // namespace
+
+std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net) {
+  torch::NoGradGuard no_grad;
+  std::vector<hanabi_sad::NamedTensor> out;
+  for (const auto& item : net->named_parameters()) {
+    const torch::Tensor t = item.value().detach().to(torch::kCPU, torch::kFloat32).contiguous();
+    hanabi_sad::NamedTensor named;
+    named.set_name(item.key());
+    hanabi_sad::Tensor* wire = named.mutable_tensor();
+    wire->set_dtype(hanabi_sad::DTYPE_FLOAT32);
+    for (int64_t d : t.sizes()) wire->add_shape(d);
+    wire->set_data(t.data_ptr<float>(), t.numel() * sizeof(float));
+    out.push_back(std::move(named));
+  }
+  return out;
+}
+
+absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net) {
+  auto params = net->named_parameters();
+  if (weights.size() != params.size()) {
+    return absl::FailedPreconditionError(absl::StrCat("the weights hold ", weights.size(),
+                                                      " tensors, this network has ", params.size(),
+                                                      " (another architecture or game?)"));
+  }
+  // Check everything before changing anything. As many tensors as parameters, each known and
+  // none twice, means every parameter is set.
+  absl::flat_hash_set<std::string> seen;
+  for (const hanabi_sad::NamedTensor& w : weights) {
+    const torch::Tensor* p = params.find(w.name());
+    if (p == nullptr) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("the weights hold tensor '", w.name(), "', which this network lacks"));
+    }
+    if (!seen.insert(w.name()).second) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("the weights hold tensor '", w.name(), "' twice"));
+    }
+    const std::vector<int64_t> shape(w.tensor().shape().begin(), w.tensor().shape().end());
+    const std::vector<int64_t> mine(p->sizes().begin(), p->sizes().end());
+    if (shape != mine || w.tensor().dtype() != hanabi_sad::DTYPE_FLOAT32 ||
+        static_cast<int64_t>(w.tensor().data().size()) != p->numel() * 4) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("tensor '", w.name(), "' is ", ShapeString(shape), " in the weights but ",
+                       ShapeString(mine), " in this network (another architecture or game?)"));
+    }
+  }
+  torch::NoGradGuard no_grad;
+  for (const hanabi_sad::NamedTensor& w : weights) {
+    torch::Tensor* p = params.find(w.name());
+    const torch::Tensor cpu =
+        torch::from_blob(const_cast<char*>(w.tensor().data().data()), p->sizes(), torch::kFloat32);
+    p->copy_(cpu);
+  }
+  return absl::OkStatus();
+}
+
+std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version, int64_t updates,
+                                                   std::vector<hanabi_sad::NamedTensor> weights,
+                                                   int64_t max_chunk_bytes) {
+  std::vector<hanabi_sad::WeightsChunk> chunks(1);
+  chunks[0].set_version(version);
+  chunks[0].set_updates(updates);
+  chunks[0].set_num_tensors(static_cast<int32_t>(weights.size()));
+  int64_t bytes = 0;
+  for (hanabi_sad::NamedTensor& w : weights) {
+    const int64_t size = static_cast<int64_t>(w.tensor().data().size());
+    if (bytes > 0 && bytes + size > max_chunk_bytes) {
+      chunks.emplace_back();
+      bytes = 0;
+    }
+    *chunks.back().add_tensors() = std::move(w);
+    bytes += size;
+  }
+  return chunks;
+}
+
+absl::StatusOr<VersionedWeights> AssembleWeights(
+    absl::Span<const hanabi_sad::WeightsChunk> chunks) {
+  if (chunks.empty()) return absl::InvalidArgumentError("no weight chunks");
+  VersionedWeights out;
+  out.version = chunks[0].version();
+  out.updates = chunks[0].updates();
+  out.incarnation = chunks[0].incarnation();
+  for (const auto& chunk : chunks) {
+    for (const auto& t : chunk.tensors()) out.tensors.push_back(t);
+  }
+  if (static_cast<int>(out.tensors.size()) != chunks[0].num_tensors()) {
+    return absl::InvalidArgumentError(absl::StrCat("weights of version ", out.version, " announce ",
+                                                   chunks[0].num_tensors(), " tensors but ",
+                                                   out.tensors.size(), " arrived"));
+  }
+  return out;
+}
+
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto reader = stub.GetWeights(&context, request);
+  std::vector<hanabi_sad::WeightsChunk> chunks;
+  hanabi_sad::WeightsChunk chunk;
+  while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
+  if (const grpc::Status s = reader->Finish(); !s.ok()) return FromGrpcStatus(s, "GetWeights");
+  if (chunks.empty()) return std::nullopt;
+  ASSIGN_OR_RETURN(auto weights, AssembleWeights(chunks));
+  return std::optional<VersionedWeights>(std::move(weights));
+}
+
+}  // namespace hanabi

@@ -1,0 +1,55 @@
+// Network weights on the wire: every named parameter of an R2d2Net as a float32 tensor,
+// versioned and split into chunks under a byte limit (the paper's network is about 18 MB).
+// The learner exports and the actor imports; a mismatch in names or shapes (weights of another
+// game or architecture) is refused, naming the first difference.
+#ifndef HANABI_SAD_COMMON_MODEL_MODEL_WEIGHTS_H_
+#define HANABI_SAD_COMMON_MODEL_MODEL_WEIGHTS_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "common/model/r2d2_net.h"
+#include "proto/learner_service.grpc.pb.h"
+
+namespace hanabi {
+
+// The network's parameters, copied to the CPU.
+std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net);
+
+// Loads `weights` into `net` (on its device). FAILED_PRECONDITION naming the tensor when a
+// name is missing or unknown or a shape or dtype differs; nothing is changed then.
+absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net);
+
+// Splits versioned weights into chunks of at most about `max_chunk_bytes` (a tensor larger than
+// that gets a chunk of its own). The first chunk carries the version, the learner's update
+// count and the tensor count.
+std::vector<hanabi_sad::WeightsChunk> ChunkWeights(int64_t version, int64_t updates,
+                                                   std::vector<hanabi_sad::NamedTensor> weights,
+                                                   int64_t max_chunk_bytes);
+
+struct VersionedWeights {
+  int64_t version = -1;
+  int64_t updates = 0;  // the learner's update count when it published them
+  std::vector<hanabi_sad::NamedTensor> tensors;
+  uint64_t incarnation = 0;  // the publishing learner process's random id
+};
+
+// Joins the chunks of one GetWeights stream. INVALID_ARGUMENT when the count in the first
+// chunk does not match what arrived.
+absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
+
+// Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
+// (or any, from a learner of another incarnation): nullopt when there is nothing newer.
+// A failed call keeps gRPC's code and message (common/grpc_support.h: IsRetryable tells a
+// learner that is away from one that refuses the call); INVALID_ARGUMENT for a broken chunk
+// stream.
+absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_MODEL_MODEL_WEIGHTS_H_

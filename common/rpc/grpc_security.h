@@ -1,0 +1,93 @@
+// Who may talk to the run's services, and over what: server TLS and bearer tokens, read from
+// one secrets directory (deploy/make_certs.sh makes one):
+//   ca.pem                    the CA clients verify the servers' certificates with
+//   server.pem, server.key    the certificate (and key) the replay server and learner serve
+//   actor.token               actors: insert episodes, lease slots, read weights and config
+//   learner.token             the learner: sample and update priorities (nobody else may)
+//   viewer.token              people and scrapers: status, metrics, the dashboard
+// A process reads only the files its role needs, so an actor's copy may hold just ca.pem and
+// actor.token. Without a directory there is neither TLS nor a token, which is allowed only on
+// loopback addresses unless the process is started with --insecure.
+#ifndef HANABI_SAD_COMMON_RPC_GRPC_SECURITY_H_
+#define HANABI_SAD_COMMON_RPC_GRPC_SECURITY_H_
+
+#include <initializer_list>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "grpcpp/grpcpp.h"
+
+namespace hanabi {
+
+enum class Role { kActor, kLearner, kViewer };
+
+// "actor", "learner", "viewer".
+absl::string_view RoleName(Role role);
+
+// True for 127.0.0.0/8, ::1, localhost and unix sockets: "host:port" or "[v6]:port".
+bool IsLoopbackAddress(absl::string_view address);
+
+class Security {
+ public:
+  // No TLS, no tokens, refusing non-loopback addresses.
+  Security() = default;
+
+  // `secrets_dir` empty: off. NOT_FOUND when the directory does not exist. The files are read
+  // by the calls below, each naming the file it lacks.
+  static absl::StatusOr<Security> Create(const std::string& secrets_dir, bool insecure);
+
+  bool enabled() const { return !dir_.empty(); }
+  const std::string& dir() const { return dir_; }
+  // The path of one of the directory's files.
+  std::string File(absl::string_view name) const;
+
+  // For a server about to listen on `address` for `what` (the flag or field that set it):
+  // TLS with server.pem and server.key, having read the tokens of `roles` (it accepts those).
+  // FAILED_PRECONDITION when security is off and `address` is not loopback without --insecure;
+  // NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentials(
+      absl::string_view what, const std::string& address, std::initializer_list<Role> roles);
+  // The same check for a plain listener (the learner's HTTP endpoints, served over TLS by
+  // cpp-httplib from the same files): OK or FAILED_PRECONDITION.
+  absl::Status CheckListen(absl::string_view what, const std::string& address) const;
+
+  // OK when the call carries the token of one of `roles` (always OK when off);
+  // UNAUTHENTICATED without a token or with one no role in `roles` holds.
+  grpc::Status Authorize(const grpc::ServerContext& context,
+                         std::initializer_list<Role> roles) const;
+  // The same for an HTTP Authorization header's value ("Bearer TOKEN"), any role.
+  bool AuthorizeHeader(absl::string_view authorization) const;
+
+  // For a client acting as `as`: TLS verified against ca.pem with `as`'s token on every call;
+  // plain when off. NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
+  absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentials(Role as) const;
+
+ private:
+  absl::StatusOr<std::string> Read(absl::string_view name) const;
+  absl::StatusOr<std::string> Token(Role role) const;
+
+  std::string dir_;
+  bool insecure_ = false;
+  std::map<Role, std::string> accepted_;  // tokens a server accepts, by role
+};
+
+// True for the refusals retrying cannot mend (UNAUTHENTICATED, PERMISSION_DENIED): a loop
+// waiting for a service stops on them with the error.
+bool IsPermanentRefusal(const grpc::Status& status);
+
+// The arguments of every client channel: the run's message limit both ways, and reconnect
+// attempts at least every 5 s (gRPC's back-off grows to 2 minutes, so a client started before
+// its server would wait that long after the server came up).
+grpc::ChannelArguments ClientChannelArguments(int max_message_bytes);
+
+// A client channel to `address` with ClientChannelArguments and `security`'s credentials.
+absl::StatusOr<std::shared_ptr<grpc::Channel>> OpenChannel(const std::string& address,
+                                                           const Security& security, Role as,
+                                                           int max_message_bytes);
+
+}  // namespace hanabi
+
+#endif  // HANABI_SAD_COMMON_RPC_GRPC_SECURITY_H_

@@ -1,0 +1,433 @@
+#include "common/wire/run_config.h"
+
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "common/base/status_macros.h"
+#include "common/hanabi/hanabi_env.h"
+#include "common/hanabi/matrix_game.h"
+#include "common/wire/model_limits.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+
+namespace hanabi {
+namespace {
+
+using google::protobuf::FieldDescriptor;
+using google::protobuf::Message;
+using hanabi_sad::GameConfig;
+using hanabi_sad::RunConfig;
+
+// Collects the parser's first error with its position.
+class ErrorCollector : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, int column, const std::string& message) override {
+    if (error_.empty())
+      error_ = absl::StrCat("line ", line + 1, ", column ", column + 1, ": ", message);
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
+absl::Status SetScalar(Message* message, const FieldDescriptor* field, const std::string& value,
+                       const std::string& path) {
+  const auto* reflection = message->GetReflection();
+  auto bad = [&](absl::string_view expected) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("config field '", path, "': '", value, "' is not ", expected));
+  };
+  switch (field->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_INT32: {
+      int32_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("an integer");
+      reflection->SetInt32(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_INT64: {
+      int64_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("an integer");
+      reflection->SetInt64(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_UINT32: {
+      uint32_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("a non-negative integer");
+      reflection->SetUInt32(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_UINT64: {
+      uint64_t v;
+      if (!absl::SimpleAtoi(value, &v)) return bad("a non-negative integer");
+      reflection->SetUInt64(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_DOUBLE: {
+      double v;
+      if (!absl::SimpleAtod(value, &v)) return bad("a number");
+      reflection->SetDouble(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_FLOAT: {
+      float v;
+      if (!absl::SimpleAtof(value, &v)) return bad("a number");
+      reflection->SetFloat(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_BOOL: {
+      bool v;
+      if (!absl::SimpleAtob(value, &v)) return bad("true or false");
+      reflection->SetBool(message, field, v);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_STRING:
+      reflection->SetString(message, field, value);
+      return absl::OkStatus();
+    case FieldDescriptor::CPPTYPE_ENUM: {
+      const auto* enum_value = field->enum_type()->FindValueByName(value);
+      if (enum_value == nullptr) {
+        std::string names;
+        for (int i = 0; i < field->enum_type()->value_count(); ++i) {
+          absl::StrAppend(&names, i ? ", " : "", field->enum_type()->value(i)->name());
+        }
+        return bad(absl::StrCat("one of ", names));
+      }
+      reflection->SetEnum(message, field, enum_value);
+      return absl::OkStatus();
+    }
+    case FieldDescriptor::CPPTYPE_MESSAGE:
+      break;
+  }
+  return absl::InvalidArgumentError(absl::StrCat("config field '", path, "' is a message"));
+}
+
+absl::Status FieldError(absl::string_view field, absl::string_view problem) {
+  return absl::InvalidArgumentError(absl::StrCat("config field '", field, "' ", problem));
+}
+
+absl::StatusOr<GameParameters> HanabiParameters(const GameConfig& game) {
+  // The preset alone first, so an unknown name is not confused with a bad player count.
+  auto params = GameParameters::FromPreset(game.preset(), kMinPlayers);
+  if (!params.ok()) return FieldError("game.preset", params.status().message());
+  params->players = game.players();
+  if (game.has_colors()) params->colors = game.colors();
+  if (game.has_ranks()) params->ranks = game.ranks();
+  if (game.has_hand_size()) params->hand_size = game.hand_size();
+  if (game.has_max_information_tokens()) {
+    params->max_information_tokens = game.max_information_tokens();
+  }
+  if (game.has_max_life_tokens()) params->max_life_tokens = game.max_life_tokens();
+  params->random_start_player = game.random_start_player();
+  if (auto s = params->Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("config section 'game': ", s.message()));
+  }
+  return params;
+}
+
+}  // namespace
+
+absl::StatusOr<RunConfig> ParseRunConfig(const std::string& text, const std::string& source) {
+  RunConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  ErrorCollector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &config)) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", errors.error()));
+  }
+  return config;
+}
+
+absl::StatusOr<RunConfig> LoadRunConfig(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  return ParseRunConfig(text.str(), absl::StrCat("config file ", path));
+}
+
+absl::Status ApplyOverride(const std::string& assignment, RunConfig* config) {
+  const size_t eq = assignment.find('=');
+  if (eq == std::string::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("config override '", assignment, "' is not of the form field=value"));
+  }
+  const std::string path = assignment.substr(0, eq);
+  const std::string value = assignment.substr(eq + 1);
+  Message* message = config;
+  const std::vector<std::string> parts = absl::StrSplit(path, '.');
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const FieldDescriptor* field = message->GetDescriptor()->FindFieldByName(parts[i]);
+    if (field == nullptr || field->is_repeated()) {
+      return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+    }
+    if (i + 1 < parts.size()) {
+      if (field->cpp_type() != FieldDescriptor::CPPTYPE_MESSAGE) {
+        return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+      }
+      message = message->GetReflection()->MutableMessage(message, field);
+      continue;
+    }
+    return SetScalar(message, field, value, path);
+  }
+  return absl::InvalidArgumentError(absl::StrCat("config override: no field '", path, "'"));
+}
+
+namespace {
+
+absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
+  if (actor.threads() < 0) return FieldError("actor.threads", "must be >= 0 (0: one per core)");
+  if (actor.games_per_thread() < 1) {
+    return FieldError("actor.games_per_thread", "must be at least 1");
+  }
+  if (actor.device() != "cpu" && actor.device().rfind("cuda", 0) != 0) {
+    return FieldError("actor.device", "must be cpu, cuda or cuda:N");
+  }
+  if (!(actor.base_epsilon() >= 0 && actor.base_epsilon() <= 1)) {
+    return FieldError("actor.base_epsilon", "must be in [0, 1]");
+  }
+  if (!(actor.epsilon_alpha() >= 0)) return FieldError("actor.epsilon_alpha", "must be >= 0");
+  if (actor.epsilon_anneal_updates() < 0) {
+    return FieldError("actor.epsilon_anneal_updates", "must be >= 0");
+  }
+  if (actor.send_queue_episodes() < 1) {
+    return FieldError("actor.send_queue_episodes", "must be at least 1");
+  }
+  if (!(actor.weights_poll_s() > 0)) return FieldError("actor.weights_poll_s", "must be > 0");
+  if (actor.log_interval_s() < 1) return FieldError("actor.log_interval_s", "must be >= 1");
+  if (actor.num_actors() < 1 || actor.num_actors() > 100000) {
+    return FieldError("actor.num_actors", "must be in [1, 100000]");
+  }
+  if (!(actor.lease_s() >= 1)) return FieldError("actor.lease_s", "must be at least 1");
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ValidateRunConfig(const RunConfig& config) {
+  const GameConfig& game = config.game();
+  if (game.kind() == GameConfig::KIND_UNSPECIFIED) return FieldError("game.kind", "must be set");
+  if (game.max_episode_length() < 1 || game.max_episode_length() > 1000) {
+    return FieldError("game.max_episode_length", "must be in [1, 1000]");
+  }
+  if (game.kind() == GameConfig::MATRIX && game.players() != 2) {
+    return FieldError("game.players", "must be 2 for the matrix game");
+  }
+  if (game.kind() == GameConfig::HANABI) {
+    if (game.observation() == GameConfig::OBSERVATION_UNSPECIFIED) {
+      return FieldError("game.observation", "must be set");
+    }
+    if (auto params = HanabiParameters(game); !params.ok()) return params.status();
+  }
+  const hanabi_sad::ReplayConfig& replay = config.replay();
+  // The sum tree indexes slots with int; 2^26 episodes is far beyond any machine's memory.
+  if (replay.capacity() < 1 || replay.capacity() > (int64_t{1} << 26)) {
+    return FieldError("replay.capacity", "must be in [1, 2^26]");
+  }
+  if (!(replay.alpha() >= 0 && replay.alpha() <= 1)) {
+    return FieldError("replay.alpha", "must be in [0, 1]");
+  }
+  if (!(replay.beta() >= 0 && replay.beta() <= 1)) {
+    return FieldError("replay.beta", "must be in [0, 1]");
+  }
+  if (replay.min_size_to_sample() < 1 || replay.min_size_to_sample() > replay.capacity()) {
+    return FieldError("replay.min_size_to_sample", "must be in [1, replay.capacity]");
+  }
+  if (!(replay.samples_per_insert() >= 0)) {
+    return FieldError("replay.samples_per_insert", "must be >= 0 (0: no rate limiter)");
+  }
+  if (replay.checkpoint_interval_s() < 1) {
+    return FieldError("replay.checkpoint_interval_s", "must be at least 1");
+  }
+  if (replay.stats_log_interval_s() < 1) {
+    return FieldError("replay.stats_log_interval_s", "must be at least 1");
+  }
+  if (replay.max_message_bytes() < (1 << 20)) {
+    return FieldError("replay.max_message_bytes", "must be at least 1 MiB");
+  }
+  if (replay.listen_address().empty()) return FieldError("replay.listen_address", "must be set");
+  if (replay.wal_sync_interval_ms() < -1) {
+    return FieldError("replay.wal_sync_interval_ms", "must be >= -1 (-1: no write-ahead log)");
+  }
+  if (replay.max_sample_batch() < 1) {
+    return FieldError("replay.max_sample_batch", "must be at least 1");
+  }
+  if (replay.max_streams() < 2) return FieldError("replay.max_streams", "must be at least 2");
+
+  const hanabi_sad::LearnerConfig& learner = config.learner();
+  if (learner.method() == hanabi_sad::LearnerConfig::METHOD_UNSPECIFIED) {
+    return FieldError("learner.method", "must be set");
+  }
+  if (game.kind() == GameConfig::HANABI) {
+    // IQL takes either: with SAD it is independent learners with the greedy-action input (the
+    // reference's IQL + SAD); VDN with the greedy-action input is the SAD method.
+    const auto method = learner.method();
+    const bool sad_observation = game.observation() == GameConfig::SAD;
+    if ((method == hanabi_sad::LearnerConfig::SAD ||
+         method == hanabi_sad::LearnerConfig::SAD_AUX) &&
+        !sad_observation) {
+      return FieldError("game.observation",
+                        "must be SAD for the SAD methods (they need the greedy-action input)");
+    }
+    if (method == hanabi_sad::LearnerConfig::VDN && sad_observation) {
+      return FieldError("game.observation",
+                        "must not be SAD for VDN (use BELIEF or CANONICAL; VDN with the "
+                        "greedy-action input is the method SAD)");
+    }
+  }
+  if (learner.method() == hanabi_sad::LearnerConfig::SAD_AUX && game.kind() != GameConfig::HANABI) {
+    return FieldError("learner.method",
+                      "SAD_AUX needs a Hanabi game (the matrix game has no cards)");
+  }
+  if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
+  if (learner.batch_size() > replay.capacity()) {
+    return FieldError("learner.batch_size", "must not exceed replay.capacity");
+  }
+  if (learner.batch_size() > replay.max_sample_batch()) {
+    return FieldError("learner.batch_size", "must not exceed replay.max_sample_batch");
+  }
+  if (replay.samples_per_insert() > 0 && !(replay.samples_per_insert_tolerance() >=
+                                           learner.batch_size() + replay.samples_per_insert())) {
+    return FieldError("replay.samples_per_insert_tolerance",
+                      absl::StrCat("must be at least learner.batch_size + samples_per_insert (",
+                                   learner.batch_size() + replay.samples_per_insert(),
+                                   "), or a batch and the next insert could wait for each other"));
+  }
+  if (learner.td_loss() == hanabi_sad::LearnerConfig::TD_LOSS_UNSPECIFIED) {
+    return FieldError("learner.td_loss", "must be set (HUBER or SQUARED)");
+  }
+  if (learner.optimizer() == hanabi_sad::LearnerConfig::OPTIMIZER_UNSPECIFIED) {
+    return FieldError("learner.optimizer", "must be set (ADAM or SGD)");
+  }
+  if (!(learner.learning_rate() > 0)) return FieldError("learner.learning_rate", "must be > 0");
+  if (!(learner.adam_eps() > 0)) return FieldError("learner.adam_eps", "must be > 0");
+  if (!(learner.gamma() > 0 && learner.gamma() <= 1)) {
+    return FieldError("learner.gamma", "must be in (0, 1]");
+  }
+  if (learner.n_step() < 1) return FieldError("learner.n_step", "must be at least 1");
+  if (learner.target_sync_interval() < 1) {
+    return FieldError("learner.target_sync_interval", "must be at least 1");
+  }
+  if (!(learner.max_grad_norm() > 0)) return FieldError("learner.max_grad_norm", "must be > 0");
+  if (!(learner.aux_weight() >= 0)) return FieldError("learner.aux_weight", "must be >= 0");
+  if (learner.device() != "cpu" && learner.device().rfind("cuda", 0) != 0) {
+    return FieldError("learner.device", "must be cpu, cuda or cuda:N");
+  }
+  if (learner.publish_interval() < 1) {
+    return FieldError("learner.publish_interval", "must be at least 1");
+  }
+  if (learner.log_interval_s() < 1) return FieldError("learner.log_interval_s", "must be >= 1");
+  if (learner.checkpoint_interval_s() < 0) {
+    return FieldError("learner.checkpoint_interval_s", "must be >= 0 (0: no time limit)");
+  }
+  if (learner.checkpoint_interval() < 1) {
+    return FieldError("learner.checkpoint_interval", "must be at least 1");
+  }
+  if (learner.max_updates() < 0) return FieldError("learner.max_updates", "must be >= 0");
+  if (learner.keep_checkpoints() < 1) {
+    return FieldError("learner.keep_checkpoints", "must be at least 1");
+  }
+  if (learner.listen_address().empty()) return FieldError("learner.listen_address", "must be set");
+  if (learner.eval_interval() < 0) return FieldError("learner.eval_interval", "must be >= 0");
+  if (learner.eval_games() < 1) return FieldError("learner.eval_games", "must be at least 1");
+  if (learner.eval_max_steps() < 0) {
+    return FieldError("learner.eval_max_steps", "must be >= 0 (0: no step cap)");
+  }
+  if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
+  if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
+  if (config.model().tabular()) {
+    ASSIGN_OR_RETURN(auto shape, ShapeOf(game));
+    if (shape.observation_size > kMaxTabularObservation) {
+      return FieldError("model.tabular",
+                        absl::StrCat("needs observations of at most ", kMaxTabularObservation,
+                                     " values; this game's have ", shape.observation_size));
+    }
+  }
+  return ValidateActorConfig(config.actor());
+}
+
+absl::StatusOr<RunConfig> ResolveRunConfig(const std::string& path,
+                                           const std::vector<std::string>& overrides) {
+  RunConfig config;
+  if (!path.empty()) {
+    ASSIGN_OR_RETURN(auto loaded, LoadRunConfig(path));
+    config = std::move(loaded);
+  }
+  for (const std::string& o : overrides) {
+    RETURN_IF_ERROR(ApplyOverride(o, &config));
+  }
+  RETURN_IF_ERROR(ValidateRunConfig(config));
+  return config;
+}
+
+absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig& game,
+                                                               uint32_t seed) {
+  if (game.kind() == GameConfig::MATRIX) {
+    MatrixGameOptions options;
+    options.seed = seed;
+    options.greedy_action_input = game.observation() == GameConfig::SAD;
+    return std::unique_ptr<Environment>(new MatrixGameEnv(options));
+  }
+  ASSIGN_OR_RETURN(auto params, HanabiParameters(game));
+  HanabiEnvOptions options;
+  options.params = params;
+  options.params.seed = seed;
+  options.max_episode_length = game.max_episode_length();
+  switch (game.observation()) {
+    case GameConfig::CANONICAL:
+      options.observation = ObservationKind::kCanonical;
+      break;
+    case GameConfig::BELIEF:
+      options.observation = ObservationKind::kBelief;
+      break;
+    default:
+      options.observation = ObservationKind::kSad;
+      break;
+  }
+  ASSIGN_OR_RETURN(auto env, HanabiEnv::Create(options));
+  return std::unique_ptr<Environment>(env.release());
+}
+
+absl::StatusOr<GameShape> ShapeOf(const GameConfig& game) {
+  ASSIGN_OR_RETURN(auto env, CreateEnvironment(game, 1));
+  GameShape shape;
+  shape.num_players = env->NumPlayers();
+  shape.num_actions = env->NumActions();
+  shape.observation_size = env->ObservationSize();
+  shape.packed_words = env->PackedObservationWords();
+  shape.aux_slots = env->AuxTargetSize() / 3;
+  shape.max_score = env->MaxScore();
+  shape.max_episode_length =
+      game.kind() == GameConfig::MATRIX ? env->MaxEpisodeLength() : game.max_episode_length();
+  shape.seats_per_sequence = shape.num_players;
+  return shape;
+}
+
+std::string GameIdentity(const GameConfig& game) {
+  const char* observation = game.observation() == GameConfig::CANONICAL ? "canonical"
+                            : game.observation() == GameConfig::BELIEF  ? "belief"
+                                                                        : "sad";
+  if (game.kind() == GameConfig::MATRIX) {
+    // CreateEnvironment: the matrix game reads nothing but whether it has the greedy input.
+    return absl::StrCat("matrix game, greedy-action input ",
+                        game.observation() == GameConfig::SAD ? "yes" : "no");
+  }
+  auto params = HanabiParameters(game);
+  if (!params.ok()) return absl::StrCat("invalid game: ", params.status().message());
+  return absl::StrCat("hanabi players ", params->players, " colors ", params->colors, " ranks ",
+                      params->ranks, " hand ", params->EffectiveHandSize(), " information tokens ",
+                      params->max_information_tokens, " life tokens ", params->max_life_tokens,
+                      " start player ", params->random_start_player ? "random" : "0",
+                      ", observation ", observation, ", cut-off ", game.max_episode_length());
+}
+
+absl::StatusOr<GameShape> SequenceShapeOf(const RunConfig& config) {
+  ASSIGN_OR_RETURN(auto shape, ShapeOf(config.game()));
+  if (config.learner().method() == hanabi_sad::LearnerConfig::IQL) shape.seats_per_sequence = 1;
+  return shape;
+}
+
+}  // namespace hanabi
