@@ -156,6 +156,48 @@ void EpisodeSender::WriteRequests(Stream& stream, grpc::ClientContext& context) 
   stream.WritesDone();
 }
 
+std::string EpisodeSender::Mismatch(const hanabi_sad::InsertEpisodesResponse& response) const {
+  // One response per request, in order, one result per episode of it, in order.
+  if (in_flight_.empty() || response.results_size() != in_flight_.front()) {
+    return absl::StrCat(response.results_size(), " results for a request of ",
+                        in_flight_.empty() ? 0 : in_flight_.front(), " episodes");
+  }
+  for (int i = 0; i < response.results_size(); ++i) {
+    const hanabi_sad::InsertResult& result = response.results(i);
+    const hanabi_sad::Episode& oldest = queue_[i];
+    if (result.actor_id() != oldest.actor_id() || result.sequence() != oldest.sequence()) {
+      return absl::StrCat("result for ", result.actor_id(), "/", result.sequence(), " where ",
+                          oldest.actor_id(), "/", oldest.sequence(), " was expected");
+    }
+  }
+  return "";
+}
+
+void EpisodeSender::Acknowledge(const hanabi_sad::InsertEpisodesResponse& response) {
+  std::string acknowledged;
+  for (const auto& result : response.results()) {
+    if (result.error_code() != 0) {
+      ++stats_.rejected;
+      spdlog::error("replay server rejected episode {}/{}: {}", result.actor_id(),
+                    result.sequence(), result.error());
+    } else {
+      ++stats_.acknowledged;
+      if (options_.acknowledged_log_fd >= 0) {
+        absl::StrAppend(&acknowledged, result.actor_id(), " ", result.sequence(), "\n");
+      }
+    }
+    queue_.pop_front();
+    --sent_;
+  }
+  if (!acknowledged.empty() &&
+      ::write(options_.acknowledged_log_fd, acknowledged.data(), acknowledged.size()) !=
+          static_cast<ssize_t>(acknowledged.size())) {
+    spdlog::warn("cannot append to the acknowledged-episodes log: {}", strerror(errno));
+  }
+  in_flight_.pop_front();
+  stats_.queued = static_cast<int64_t>(queue_.size());
+}
+
 void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& context) {
   bool announced = false;
   hanabi_sad::InsertEpisodesResponse response;
@@ -167,49 +209,14 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
     }
     absl::MutexLock lock(&mu_);
     stats_.connected = true;
-    // One response per request, in order, one result per episode of it, in order.
-    std::string mismatch;
-    if (in_flight_.empty() || response.results_size() != in_flight_.front()) {
-      mismatch = absl::StrCat(response.results_size(), " results for a request of ",
-                              in_flight_.empty() ? 0 : in_flight_.front(), " episodes");
-    }
-    for (int i = 0; mismatch.empty() && i < response.results_size(); ++i) {
-      const hanabi_sad::InsertResult& result = response.results(i);
-      const hanabi_sad::Episode& oldest = queue_[i];
-      if (result.actor_id() != oldest.actor_id() || result.sequence() != oldest.sequence()) {
-        mismatch = absl::StrCat("result for ", result.actor_id(), "/", result.sequence(), " where ",
-                                oldest.actor_id(), "/", oldest.sequence(), " was expected");
-      }
-    }
-    if (!mismatch.empty()) {
+    if (const std::string mismatch = Mismatch(response); !mismatch.empty()) {
       spdlog::error("replay server at {} answered out of order ({}); reconnecting",
                     options_.replay_address, mismatch);
       broken_ = true;
       context.TryCancel();
       return;
     }
-    std::string acknowledged;
-    for (const auto& result : response.results()) {
-      if (result.error_code() != 0) {
-        ++stats_.rejected;
-        spdlog::error("replay server rejected episode {}/{}: {}", result.actor_id(),
-                      result.sequence(), result.error());
-      } else {
-        ++stats_.acknowledged;
-        if (options_.acknowledged_log_fd >= 0) {
-          absl::StrAppend(&acknowledged, result.actor_id(), " ", result.sequence(), "\n");
-        }
-      }
-      queue_.pop_front();
-      --sent_;
-    }
-    if (!acknowledged.empty() &&
-        ::write(options_.acknowledged_log_fd, acknowledged.data(), acknowledged.size()) !=
-            static_cast<ssize_t>(acknowledged.size())) {
-      spdlog::warn("cannot append to the acknowledged-episodes log: {}", strerror(errno));
-    }
-    in_flight_.pop_front();
-    stats_.queued = static_cast<int64_t>(queue_.size());
+    Acknowledge(response);
   }
   absl::MutexLock lock(&mu_);
   if (sent_ > 0 || (!stopping_ && !abandon_)) {

@@ -79,6 +79,13 @@ class EpisodeSender {
   // the stream for the other (`broken_`, TryCancel) when it fails.
   void WriteRequests(Stream& stream, grpc::ClientContext& context);
   void ReadAcknowledgements(Stream& stream, grpc::ClientContext& context);
+  // Why `response` does not answer the oldest request in flight, episode by episode; empty
+  // when it does.
+  std::string Mismatch(const hanabi_sad::InsertEpisodesResponse& response) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Takes the answered request's episodes off the queue, counting and logging each result.
+  void Acknowledge(const hanabi_sad::InsertEpisodesResponse& response)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const EpisodeSenderOptions options_;
   mutable absl::Mutex mu_;
