@@ -186,12 +186,22 @@ in_ns actor2 timeout 60 "$build_dir/actor/actor" --learner "$server:7200" --repl
 ((rc != 0 && rc != 124)) || fail "an actor with a wrong token did not stop with an error (rc $rc)"
 grep -q "refuses this actor: wrong token" "$tmp/wrong-token.log" ||
   fail "the wrong token's error is unclear: $(tail -n 3 "$tmp/wrong-token.log")"
-rc=0
-in_ns actor2 timeout 15 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
-  >"$tmp/plain.log" 2>&1 || rc=$?
-((rc == 124)) || fail "a plain actor did not keep waiting (rc $rc)"
+# A plain actor keeps waiting, and its waiting line names --secrets: waited for (45 s at most,
+# for a loaded machine; it comes after the first failed call, within seconds here), then the
+# actor is stopped.
+in_ns_bg actor2 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
+  >"$tmp/plain.log" 2>&1
+plain=$!
+pids+=("$plain")
+for _ in $(seq 90); do
+  grep -q "needs --secrets" "$tmp/plain.log" && break
+  kill -0 "$plain" 2>/dev/null || break
+  sleep 0.5
+done
+kill -0 "$plain" 2>/dev/null || fail "a plain actor did not keep waiting: $(tail -n 3 "$tmp/plain.log")"
 grep -q "needs --secrets" "$tmp/plain.log" ||
   fail "a plain actor's waiting line does not name --secrets: $(tail -n 2 "$tmp/plain.log")"
+kill -TERM -- "-$plain" 2>/dev/null || true
 
 # A learner holding another role's token as its own may not sample: it stops, saying so.
 mkdir "$tmp/not-learner"
