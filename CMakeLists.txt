@@ -83,9 +83,9 @@ add_subdirectory(tests)
 # learner; the learner and the actor reach the replay server only over gRPC; no production
 # library links the test fixtures. And no file includes a header of a library its target does
 # not link.
-set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire hanabi_model
-    hanabi_replay hanabi_replay_server hanabi_learner_status hanabi_training_batch hanabi_learner
-    hanabi_evaluate_tool hanabi_episode_sender hanabi_actor)
+set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire
+    hanabi_model hanabi_replay hanabi_replay_server hanabi_learner_status hanabi_training_batch
+    hanabi_learner hanabi_evaluate_tool hanabi_episode_sender hanabi_actor)
 foreach(library IN LISTS HANABI_PRODUCTION_LIBRARIES)
   project_forbid_links(${library} hanabi_test_support hanabi_data_files)
 endforeach()
