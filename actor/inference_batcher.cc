@@ -149,21 +149,26 @@ void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
     R2d2Output out = net_->Forward(x, in, mask);
     const torch::Tensor q = out.q.squeeze(0).to(torch::kCPU).contiguous();
     const int64_t pass_ns = absl::ToInt64Nanoseconds(absl::Now() - start);
+    std::vector<InferenceReply> replies(batch.size());
     int64_t offset = 0;
-    for (; answered < batch.size(); ++answered) {
-      const int64_t n = rows[answered];
-      InferenceReply reply;
-      reply.q = q.narrow(0, offset, n);
-      reply.hidden = {out.hidden.h.narrow(1, offset, n), out.hidden.c.narrow(1, offset, n)};
-      reply.weights_version = version;
+    for (size_t i = 0; i < batch.size(); ++i) {
+      const int64_t n = rows[i];
+      replies[i].q = q.narrow(0, offset, n);
+      replies[i].hidden = {out.hidden.h.narrow(1, offset, n), out.hidden.c.narrow(1, offset, n)};
+      replies[i].weights_version = version;
       offset += n;
-      batch[answered].reply.set_value(std::move(reply));
     }
-    absl::MutexLock lock(&mu_);
-    ++stats_.passes;
-    stats_.pass_ns += pass_ns;
-    stats_.rows += offset;
-    stats_.requests += static_cast<int64_t>(batch.size());
+    {
+      absl::MutexLock lock(&mu_);
+      ++stats_.passes;
+      stats_.pass_ns += pass_ns;
+      stats_.rows += offset;
+      stats_.requests += static_cast<int64_t>(batch.size());
+    }
+    // Counted before answered: a client holding its reply finds its pass in stats().
+    for (; answered < batch.size(); ++answered) {
+      batch[answered].reply.set_value(std::move(replies[answered]));
+    }
   } catch (const std::exception& e) {
     const absl::Status error = TorchError("forward pass", e);
     for (; answered < batch.size(); ++answered) batch[answered].reply.set_value(error);

@@ -81,6 +81,7 @@ class InferenceBatcher {
     // wall-clock interval divided by the interval, the device's busy share, is at most 1.
     int64_t pass_ns = 0;
   };
+  // A pass is counted before its replies are given.
   Stats stats() const;
 
  private:
