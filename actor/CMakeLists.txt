@@ -26,7 +26,7 @@ add_project_test(actor_test
   ARGS --gtest_filter=-EpisodeSenderTcpTest.*)
 add_test(NAME episode_sender_tcp_test
          COMMAND actor_test --gtest_filter=EpisodeSenderTcpTest.*)
-set_tests_properties(episode_sender_tcp_test PROPERTIES LABELS integration TIMEOUT 120)
+set_tests_properties(episode_sender_tcp_test PROPERTIES LABELS integration TIMEOUT 60)
 
 add_project_test(actor_run_test
   SOURCES actor_test.cc

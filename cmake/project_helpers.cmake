@@ -40,6 +40,8 @@ endfunction()
 # add_project_test(name SOURCES ... DEPS ... LABELS ... [TIMEOUT s] [ARGS ...]): a GoogleTest
 # binary registered with ctest under the given labels (unit, integration, slow; sanitize: also
 # run under AddressSanitizer and UndefinedBehaviorSanitizer by deploy/sanitize.sh; fuzz).
+# TIMEOUT defaults to 60 s: a unit test runs in seconds (under 10 s here, sanitizers included);
+# a test that may take minutes says so with its own TIMEOUT, and is `integration` or `slow`.
 function(add_project_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;LABELS;ARGS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
@@ -49,7 +51,7 @@ function(add_project_test name)
   project_register_target(${name} ${ARG_SOURCES})
   add_test(NAME ${name} COMMAND ${name} ${ARG_ARGS})
   if(NOT ARG_TIMEOUT)
-    set(ARG_TIMEOUT 300)
+    set(ARG_TIMEOUT 60)
   endif()
   set_tests_properties(${name} PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT})
 endfunction()
