@@ -26,8 +26,7 @@ absl::StatusOr<int64_t> LongestSampledEpisode(absl::Span<const hanabi_sad::Episo
   }
   int64_t t_max = 0;
   for (size_t i = 0; i < episodes.size(); ++i) {
-    std::string reason;
-    if (absl::Status s = ValidateEpisode(*episodes[i], shape, &reason); !s.ok()) {
+    if (absl::Status s = ValidateEpisode(*episodes[i], shape, /*reason=*/nullptr); !s.ok()) {
       return absl::FailedPreconditionError(
           absl::StrCat("sampled episode ", i, " does not fit this learner's game: ", s.message()));
     }
