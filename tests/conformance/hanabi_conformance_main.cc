@@ -43,7 +43,7 @@ int main(int argc, char** argv) {
     std::fputs(kUsage, stderr);
     return 2;
   }
-  int files = 0;
+  int files = 0, colour_shuffled = 0;
   long games = 0, steps = 0, observations = 0;
   for (const std::string& input : inputs) {
     auto list = hanabi::ListTraceFiles(input);
@@ -62,15 +62,27 @@ int main(int argc, char** argv) {
                      std::string(summary.status().message()).c_str());
         return 1;
       }
-      std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(), summary->games,
-                  summary->steps, summary->observations);
+      if (summary->colour_shuffled) {
+        std::printf(
+            "ok %s: %d games, %d steps in real colours; observations not compared (colour-shuffled "
+            "Other-Play views, which the engine does not encode yet)\n",
+            file.c_str(), summary->games, summary->steps);
+      } else {
+        std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(),
+                    summary->games, summary->steps, summary->observations);
+      }
       ++files;
+      colour_shuffled += summary->colour_shuffled ? 1 : 0;
       games += summary->games;
       steps += summary->steps;
       observations += summary->observations;
     }
   }
-  std::printf("all %d trace files replay exactly: %ld games, %ld steps, %ld observations\n", files,
+  std::printf("all %d trace files replay exactly: %ld games, %ld steps, %ld observations", files,
               games, steps, observations);
+  if (colour_shuffled > 0) {
+    std::printf(" (%d colour-shuffled files without their observations)", colour_shuffled);
+  }
+  std::printf("\n");
   return 0;
 }

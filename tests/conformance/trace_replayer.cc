@@ -99,6 +99,7 @@ class Replayer {
     auto game_params = GameParameters::FromMap(params);
     if (!game_params.ok()) return Error("config", game_params.status().message());
     sad_ = config_.at("encoding").get<std::string>() == "sad";
+    colour_shuffled_ = config_.value("shuffle_color", false);
     HanabiEnvOptions options;
     options.params = *game_params;
     options.observation = sad_ ? ObservationKind::kSad : ObservationKind::kCanonical;
@@ -149,6 +150,7 @@ class Replayer {
   }
 
   long observations() const { return observations_; }
+  bool colour_shuffled() const { return colour_shuffled_; }
 
  private:
   absl::Status Error(absl::string_view what, absl::string_view message) const {
@@ -214,7 +216,7 @@ class Replayer {
     if (legal != expected_legal) {
       return Mismatch("legal moves", Json(expected_legal).dump(), Json(legal).dump());
     }
-    RETURN_IF_ERROR(CheckObservations(step.at("obs"), "observation"));
+    if (!colour_shuffled_) RETURN_IF_ERROR(CheckObservations(step.at("obs"), "observation"));
 
     const int move = step.at("move").get<int>();
     const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
@@ -269,6 +271,7 @@ class Replayer {
     if (end.at("deals").get<std::vector<int>>() != env_->deals()) {
       return Mismatch("deals", end.at("deals").dump(), Json(env_->deals()).dump());
     }
+    if (colour_shuffled_) return absl::OkStatus();
     return CheckObservations(end.at("final_obs"), "final observation");
   }
 
@@ -276,6 +279,10 @@ class Replayer {
   const Json& config_;
   bool from_seed_;
   bool sad_ = false;
+  // Other-Play traces (config "shuffle_color"): every player sees the game through a colour
+  // permutation, which the engine does not encode yet. Their games are checked in real colours
+  // (moves, deals, rewards, tokens, ends); their observations are not compared.
+  bool colour_shuffled_ = false;
   int obs_len_ = 0;
   int game_ = -1;
   int step_ = -1;
@@ -328,6 +335,7 @@ absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
   }
   if (summary.games == 0) return absl::InvalidArgumentError(absl::StrCat(path, ": no games"));
   summary.observations = from_seed.observations() + from_deals.observations();
+  summary.colour_shuffled = from_seed.colour_shuffled();
   return summary;
 }
 

@@ -16,6 +16,9 @@ struct ReplaySummary {
   int games = 0;
   int steps = 0;
   long observations = 0;  // observations compared, over both replay modes
+  // An Other-Play trace (colour-shuffled views): its games were checked in real colours, its
+  // observations not compared (the engine has no colour-shuffled encoding yet).
+  bool colour_shuffled = false;
 };
 
 // Replays one .jsonl or .jsonl.gz trace twice: once dealing from the seeded random stream

@@ -68,6 +68,21 @@ TEST_F(TraceReplayerTest, ReplaysARecordedTrace) {
   EXPECT_EQ(summary->observations, 2L * 2 * (summary->steps + summary->games));
 }
 
+TEST_F(TraceReplayerTest, ChecksAColourShuffledTraceInRealColours) {
+  auto summary = ReplayTraceFile(kTraces + "/sad_op_full_p2_policy2.jsonl.gz");
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_TRUE(summary->colour_shuffled);
+  EXPECT_GT(summary->steps, 0);
+  EXPECT_EQ(summary->observations, 0);
+  // The real-colour game is still checked: a wrong dealt card is a mismatch.
+  const std::string path = Corrupt("sad_op_full_p2_policy2.jsonl.gz", 2, [](Json& step) {
+    step["dealt"] = step["dealt"].get<int>() == 0 ? 1 : 0;
+  });
+  auto result = ReplayTraceFile(path);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kFailedPrecondition) << result.status();
+  EXPECT_THAT(result.status().message(), HasSubstr("dealt card"));
+}
+
 TEST_F(TraceReplayerTest, NamesTheElementAndSectionOfACanonicalMismatch) {
   // Line 2 is game 0's step 0: flip the first bit of observer 1's observation (a card of
   // player 0's hand, as observer 1 sees it).
