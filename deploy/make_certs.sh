@@ -3,13 +3,18 @@
 # replay server and the learner, and three bearer tokens. Every service and client takes it as
 # --secrets DIR (the run scripts pass --secrets through; compose and Kubernetes mount it).
 #
-#   deploy/make_certs.sh DIR [--host NAME_OR_IP]... [--days N]
+#   deploy/make_certs.sh DIR [--host NAME_OR_IP]... [--days N] [--in_build_context]
 #
-#   DIR                  created if missing; refuses to overwrite an existing ca.pem
+#   DIR                  created if missing; refuses to overwrite an existing ca.pem, and
+#                        refuses a DIR inside this repository, the build context of
+#                        deploy/docker/Dockerfile, unless --in_build_context is given
 #   --host NAME_OR_IP    a name or address clients reach the servers by (repeatable); always
 #                        included: localhost, 127.0.0.1, ::1 and the compose and Kubernetes
 #                        service names (replay, learner, hanabi-replay, hanabi-learner)
 #   --days N             validity of the certificates (default 365)
+#   --in_build_context   allow a DIR inside the repository, when .dockerignore leaves it out
+#                        of every image (checked): deploy/k8s/base/secrets, which kustomize
+#                        needs beside its kustomization; prefer a directory outside otherwise
 #   -h, --help           print this and exit
 #
 # DIR then holds:
@@ -29,6 +34,7 @@ done
 
 dir=
 days=365
+in_context=0
 hosts=(localhost 127.0.0.1 ::1 replay learner hanabi-replay hanabi-learner)
 while (($#)); do
   case $1 in
@@ -37,6 +43,7 @@ while (($#)); do
     --host=?*) hosts+=("${1#*=}"); shift ;;
     --days) (($# >= 2)) || die "--days needs a number"; days=$2; shift 2 ;;
     --days=*) days=${1#*=}; shift ;;
+    --in_build_context) in_context=1; shift ;;
     -*) die "unknown option $1 (see --help)" ;;
     *) [[ -z $dir ]] || die "one DIR only (got $dir and $1)"; dir=$1; shift ;;
   esac
@@ -45,6 +52,23 @@ done
 [[ $days =~ ^[1-9][0-9]*$ ]] || die "--days must be a positive number, not '$days'"
 command -v openssl >/dev/null || die "openssl is missing (apt-get install openssl)"
 [[ ! -e $dir/ca.pem ]] || die "$dir/ca.pem exists; use a new directory"
+
+# Keys and tokens inside the build context would be copied into any image built from it
+# (the Dockerfile's COPY . .), unless .dockerignore leaves them out.
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+target=$(realpath -m "$dir")
+if [[ $target == "$repo" || $target == "$repo"/* ]]; then
+  if ((!in_context)); then
+    die "$dir is inside $repo, the build context of deploy/docker/Dockerfile, so an image" \
+      "built from it could carry the keys: write the secrets outside (e.g. ~/hanabi-secrets)," \
+      "or give --in_build_context for a directory that .dockerignore leaves out" \
+      "(deploy/k8s/base/secrets, deploy/docker/secrets)"
+  fi
+  command -v python3 >/dev/null || die "--in_build_context needs python3 to check .dockerignore"
+  python3 "$repo/deploy/docker/build_context.py" --excludes "$target" "$repo" ||
+    die "$dir is inside the build context and .dockerignore does not leave it out; add it" \
+      "there first, or write the secrets outside $repo"
+fi
 mkdir -p "$dir"
 umask 077
 

@@ -38,6 +38,12 @@ add_test(NAME deploy_files_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_files_test.sh" "${PROJECT_SOURCE_DIR}")
 set_tests_properties(deploy_files_test PROPERTIES LABELS unit TIMEOUT 120 SKIP_RETURN_CODE 77)
 
+# Secrets never enter an image: the build context that .dockerignore admits, with secrets made
+# wherever the docs say, holds no key or token; make_certs.sh refuses the build context.
+add_test(NAME docker_context_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/docker_context_test.sh" "${PROJECT_SOURCE_DIR}")
+set_tests_properties(docker_context_test PROPERTIES LABELS unit TIMEOUT 60)
+
 # The dashboard in headless Chromium and deploy/plot.sh, on a small run of deploy/local.sh.
 add_test(NAME dashboard_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/dashboard_test.sh" "${PROJECT_SOURCE_DIR}"

@@ -1,13 +1,14 @@
 # A whole hanabi-sad run in containers: the replay server, the learner and any number of
 # actors, from one image (deploy/docker/Dockerfile). From the repository root:
 #
-#   deploy/make_certs.sh deploy/docker/secrets    # once: TLS certificates and tokens, then
-#   chgrp -R 10001 deploy/docker/secrets && chmod g+r deploy/docker/secrets/*
-#                                                 # the image's user (gid 10001) reads them
+#   deploy/make_certs.sh ~/hanabi-secrets         # once: TLS certificates and tokens, outside
+#   chgrp -R 10001 ~/hanabi-secrets && chmod g+r ~/hanabi-secrets/*   # the build context; the
+#                                                 # image's user (gid 10001) reads them
+#   export HANABI_SECRETS=~/hanabi-secrets
 #   HANABI_ACTORS=4 docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
 #   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
-#   curl --cacert deploy/docker/secrets/ca.pem \
-#     -H "Authorization: Bearer $(cat deploy/docker/secrets/viewer.token)" \
+#   curl --cacert ~/hanabi-secrets/ca.pem \
+#     -H "Authorization: Bearer $(cat ~/hanabi-secrets/viewer.token)" \
 #     https://localhost:7280/status               # the dashboard: https://localhost:7280/#token=...
 #   docker-compose -f deploy/docker/docker-compose.yml stop   # SIGTERM: final checkpoints
 #
@@ -21,9 +22,12 @@
 #   HANABI_HTTP_BIND    host address it is published on (default 127.0.0.1: this machine only)
 #   HANABI_ACTORS       the run's actor slots (actor.num_actors, default 1): give it the
 #                       --scale count, and the actors lease the slots of one Ape-X schedule
-#   HANABI_SECRETS      the secrets directory (default ./secrets beside this file, made by
-#                       deploy/make_certs.sh); mounted read-only at /secrets in every service,
-#                       which then serve TLS and check tokens on every call
+#   HANABI_SECRETS      the secrets directory (deploy/make_certs.sh); mounted read-only at
+#                       /secrets in every service, which then serve TLS and check tokens on
+#                       every call. Default ./secrets beside this file: inside the build
+#                       context, which .dockerignore keeps out of the image, but make_certs.sh
+#                       writes there only with --in_build_context; a directory outside the
+#                       repository is safer.
 #
 # State lives in named volumes: replay-data (the replay checkpoint) and learner-data (run dir
 # with metrics and TensorBoard files, and the learner's checkpoints); `up` again resumes from

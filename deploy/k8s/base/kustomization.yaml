@@ -2,7 +2,8 @@
 # persistent volumes, the actors as a Deployment whose replicas scale, TLS and tokens on
 # every connection. Render or apply from the repository root:
 #
-#   deploy/make_certs.sh deploy/k8s/base/secrets       # once: CA, certificate, tokens
+#   deploy/make_certs.sh deploy/k8s/base/secrets --in_build_context
+#                                                      # once: CA, certificate, tokens
 #   kubectl kustomize deploy/k8s/base                  # look
 #   kubectl apply -k deploy/k8s/base                   # run (overlays/gpu: the learner on a GPU)
 #
@@ -23,7 +24,10 @@ configMapGenerator:
   - name: hanabi-config
     files:
       - run.textproto
-# From deploy/make_certs.sh. The servers get the certificate, its key and the tokens they check;
+# From deploy/make_certs.sh. kustomize reads files only beside the kustomization, inside the
+# repository and so inside deploy/docker/Dockerfile's build context: .dockerignore leaves this
+# directory (and every *.key and *.token) out of images, which make_certs.sh checks before it
+# writes here. The servers get the certificate, its key and the tokens they check;
 # actors get only the CA and their own token. ca.key stays with whoever made the directory.
 secretGenerator:
   - name: hanabi-server-secrets
