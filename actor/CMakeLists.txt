@@ -3,12 +3,12 @@
 # The episode stream to the replay server, torch-free (replay_bench measures it).
 add_project_library(hanabi_episode_sender
   SOURCES episode_sender.cc
-  DEPS hanabi_proto hanabi_rpc absl::strings absl::synchronization absl::time
+  DEPS hanabi_proto hanabi_rpc hanabi_wire absl::strings absl::synchronization absl::time
        spdlog::spdlog)
 
 add_project_library(hanabi_actor
   SOURCES inference_batcher.cc actor.cc
-  DEPS hanabi_episode_sender hanabi_model hanabi_proto
+  DEPS hanabi_base hanabi_episode_sender hanabi_model hanabi_proto hanabi_wire
        hanabi_rpc torch absl::status absl::statusor absl::strings
        absl::synchronization absl::time spdlog::spdlog)
 

@@ -16,10 +16,12 @@
 #include "actor/episode_sender.h"
 #include "actor/inference_batcher.h"
 #include "common/base/status_macros.h"
+#include "common/base/tokens.h"
 #include "common/model/game_group.h"
 #include "common/model/model_weights.h"
 #include "common/model/net_options.h"
 #include "common/rpc/grpc_support.h"
+#include "common/wire/episode_validator.h"
 #include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/learner_service.grpc.pb.h"
@@ -35,23 +37,29 @@ absl::Status Refused(const std::string& what, const grpc::Status& status) {
       absl::StrCat(what, " refuses this actor: ", status.error_message()));
 }
 
-// Leases a slot from the learner (renewing `want` when set), waiting while every slot is leased
-// or the learner is unreachable; a renewal does not wait (UNAVAILABLE: retry later). CANCELLED
-// when stopped; FAILED_PRECONDITION when refused.
+// Leases a slot from the learner (renewing `want` with `token` when set), waiting while every
+// slot is leased or the learner is unreachable; a renewal does not wait (UNAVAILABLE: retry
+// later), and its call's deadline is `renewal_deadline`. CANCELLED when stopped;
+// FAILED_PRECONDITION when refused.
 absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
     hanabi_sad::LearnerService::Stub& learner, const std::string& actor_id, std::optional<int> want,
-    const std::atomic<bool>& stop) {
+    const std::string& token, absl::Duration renewal_deadline, const std::atomic<bool>& stop) {
   hanabi_sad::RegisterActorRequest request;
   request.set_actor_id(actor_id);
-  if (want) request.set_want_index(*want);
+  if (want) {
+    request.set_want_index(*want);
+    request.set_lease_token(token);
+  }
   absl::Time next_note = absl::Now();
   while (!stop) {
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    context.set_deadline(absl::ToChronoTime(
+        absl::Now() + (want ? renewal_deadline : absl::Seconds(5))));
     hanabi_sad::RegisterActorResponse response;
     const grpc::Status status = learner.RegisterActor(&context, request, &response);
     if (status.ok()) return response;
     if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
+        status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
         IsPermanentRefusal(status)) {
       return Refused("the learner", status);
     }
@@ -65,10 +73,20 @@ absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
   return absl::CancelledError("stopped");
 }
 
+// Whether a failed weights request can never succeed as it is: the learner refuses the
+// actor's token, or calls the request itself bad. Anything else (the learner away or
+// restarting, a transient INTERNAL or RESOURCE_EXHAUSTED, a chunk stream cut short) is tried
+// again.
+bool IsPermanentWeightsFailure(const absl::Status& status) {
+  return absl::IsUnauthenticated(status) || absl::IsPermissionDenied(status) ||
+         absl::IsInvalidArgument(status);
+}
+
 std::string DefaultActorId() {
   char host[256] = "actor";
   gethostname(host, sizeof(host) - 1);
-  // The start time keeps a restarted process's (actor_id, sequence) pairs new.
+  // Readable in the learner's status; what keeps a restarted process's episodes new is the
+  // incarnation every episode carries.
   return absl::StrCat(host, ":", getpid(), ":", absl::ToUnixSeconds(absl::Now()));
 }
 
@@ -83,6 +101,11 @@ absl::Status ActorOptions::Validate() const {
   if (actor_index < -1 || actor_index >= num_actors) {
     return absl::InvalidArgumentError(absl::StrCat("--actor_index is ", actor_index,
                                                    "; it must be in [0, --num_actors) or lease"));
+  }
+  // Each thread's episodes carry the id with "/tN" appended, within the replay's bound.
+  if (actor_id.size() + 8 > kMaxActorIdBytes) {
+    return absl::InvalidArgumentError(absl::StrCat("--actor_id has ", actor_id.size(),
+                                                   " bytes; at most ", kMaxActorIdBytes - 8));
   }
   return absl::OkStatus();
 }
@@ -122,6 +145,7 @@ Actor::Actor(const ActorOptions& options, const hanabi_sad::RunConfig& config, R
     : options_(options),
       config_(config),
       actor_id_(options.actor_id.empty() ? DefaultActorId() : options.actor_id),
+      incarnation_(RandomIncarnation()),
       net_(std::move(net)),
       device_(device) {}
 
@@ -179,10 +203,12 @@ absl::Status Actor::Connect(const std::atomic<bool>& stop) {
 }
 
 absl::Status Actor::LeaseSlot(const std::atomic<bool>& stop) {
-  slot_ = {options_.actor_index, options_.num_actors, absl::InfiniteDuration()};
+  slot_ = {options_.actor_index, options_.num_actors, absl::InfiniteDuration(), ""};
   if (options_.actor_index >= 0) return absl::OkStatus();  // given by hand
-  ASSIGN_OR_RETURN(auto leased, LeaseSlotFrom(*learner_, actor_id_, std::nullopt, stop));
-  slot_ = {leased.actor_index(), leased.num_actors(), absl::Seconds(leased.lease_s())};
+  ASSIGN_OR_RETURN(auto leased, LeaseSlotFrom(*learner_, actor_id_, std::nullopt, "",
+                                              absl::ZeroDuration(), stop));
+  slot_ = {leased.actor_index(), leased.num_actors(), absl::Seconds(leased.lease_s()),
+           leased.lease_token()};
   spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot_.index,
                slot_.of, absl::FormatDuration(slot_.lease / 4));
   return absl::OkStatus();
@@ -195,7 +221,7 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
   while (!stop) {
     auto pulled = PullWeights(*learner_, weights_request_);
     if (!pulled.ok()) {
-      if (!IsRetryable(pulled.status())) return RefusedWeights(pulled.status());
+      if (IsPermanentWeightsFailure(pulled.status())) return RefusedWeights(pulled.status());
       spdlog::info("waiting for weights from the learner ({})",
                    std::string(pulled.status().message()));
       absl::SleepFor(absl::Seconds(1));
@@ -205,7 +231,7 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
       RETURN_IF_ERROR(ImportWeights((*pulled)->tensors, net_));
       first_version_ = (*pulled)->version;
       first_updates_ = (*pulled)->updates;
-      incarnation_ = (*pulled)->incarnation;
+      learner_incarnation_ = (*pulled)->incarnation;
       return absl::OkStatus();
     }
   }
@@ -276,6 +302,9 @@ void Actor::Start() {
 
   started_ = true;
   weights_thread_ = std::thread([this] { FollowWeights(); });
+  if (slot_.lease != absl::InfiniteDuration()) {
+    lease_thread_ = std::thread([this] { KeepLease(); });
+  }
   for (const auto& group : groups_) {
     workers_.emplace_back([this, g = group.get()] { Act(*g); });
   }
@@ -286,9 +315,10 @@ absl::Status Actor::Run(const std::atomic<bool>& stop) {
   const int games = config_.actor().games_per_thread();
   const int here = static_cast<int>(groups_.size()) * games;
   spdlog::info(
-      "actor {}: {} threads x {} games of {} (exploration slots {}..{} of {}), "
-      "learner {}, replay {}",
-      actor_id_, groups_.size(), games, config_.game().ShortDebugString(), first_game_slot_,
+      "actor {} (incarnation {:x}): {} threads x {} games of {} (exploration slots {}..{} of "
+      "{}), learner {}, replay {}",
+      actor_id_, incarnation_, groups_.size(), games, config_.game().ShortDebugString(),
+      first_game_slot_,
       first_game_slot_ + here - 1, slot_.of * here, options_.learner_address,
       options_.replay_address);
   const absl::Duration log_every = absl::Seconds(config_.actor().log_interval_s());
@@ -313,8 +343,9 @@ void Actor::Shutdown() {
   batcher_->Close();
   const int64_t unsent = sender_->Stop(options_.flush_deadline);
   for (std::thread& w : workers_) w.join();
-  stop_weights_.Notify();
+  stop_background_.Notify();
   weights_thread_.join();
+  if (lease_thread_.joinable()) lease_thread_.join();
   spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sender_->stats().acknowledged,
                unsent);
 }
@@ -361,6 +392,7 @@ absl::Status Actor::ActUntilStopped(GameGroup& group) {
       counters_.episodes += 1;
       counters_.score_sum += f.score;
       for (hanabi_sad::Episode& e : f.episodes) {
+        e.set_incarnation(incarnation_);
         if (!sender_->Send(std::move(e))) return absl::OkStatus();  // the sender stopped
       }
     }
@@ -371,15 +403,8 @@ absl::Status Actor::ActUntilStopped(GameGroup& group) {
 
 void Actor::FollowWeights() {
   const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
-  next_renewal_ = absl::Now() + slot_.lease / 4;
   last_poll_ = absl::Now();
-  while (!stop_weights_.WaitForNotificationWithTimeout(poll)) {
-    if (absl::Now() >= next_renewal_) {
-      if (absl::Status s = RenewLease(); !s.ok()) {
-        Fail(std::move(s));
-        return;
-      }
-    }
+  while (!stop_background_.WaitForNotificationWithTimeout(poll)) {
     PullNewerWeights();
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
@@ -390,16 +415,38 @@ void Actor::FollowWeights() {
   }
 }
 
-absl::Status Actor::RenewLease() {
-  const std::atomic<bool> never{false};  // a renewal makes one call, it does not wait
-  auto renewed = LeaseSlotFrom(*learner_, actor_id_, slot_.index, never);
-  if (renewed.ok()) {
-    next_renewal_ = absl::Now() + slot_.lease / 4;
-    return absl::OkStatus();
+void Actor::KeepLease() {
+  // Every lease_s / 4, on this thread alone, so a slow weights pull never delays a renewal; a
+  // renewal the learner did not answer is tried again each second until the lease would end.
+  const absl::Duration every = slot_.lease / 4;
+  const absl::Duration retry = std::min(absl::Seconds(1), every);
+  absl::Time renewed = absl::Now();
+  absl::Time next = renewed + every;
+  bool warned = false;
+  while (!stop_background_.WaitForNotificationWithDeadline(next)) {
+    const std::atomic<bool> never{false};  // a renewal makes one call, it does not wait
+    auto result = LeaseSlotFrom(*learner_, actor_id_, slot_.index, slot_.token,
+                                std::min(absl::Seconds(5), every), never);
+    if (result.ok()) {
+      if (warned) spdlog::info("renewed the lease on actor slot {} again", slot_.index);
+      warned = false;
+      renewed = absl::Now();
+      next = renewed + every;
+      continue;
+    }
+    if (!absl::IsUnavailable(result.status())) {  // another actor holds the slot now
+      Fail(result.status());
+      return;
+    }
+    if (!warned) {
+      spdlog::warn("cannot renew the lease on actor slot {} ({}); retrying (it lasts {} from {})",
+                   slot_.index, std::string(result.status().message()),
+                   absl::FormatDuration(slot_.lease), absl::FormatTime("%T", renewed,
+                                                                        absl::LocalTimeZone()));
+      warned = true;
+    }
+    next = absl::Now() + retry;
   }
-  // Unreachable: try again at the next poll; the learner keeps the slot for lease_s.
-  if (absl::IsUnavailable(renewed.status())) return absl::OkStatus();
-  return renewed.status();  // another actor holds the slot now
 }
 
 void Actor::PullNewerWeights() {
@@ -407,38 +454,49 @@ void Actor::PullNewerWeights() {
   const absl::Time now = absl::Now();
   const int64_t steps = counters_.steps;
   weights_request_.set_have_version(fetched_version_);
-  weights_request_.set_have_incarnation(incarnation_);
+  weights_request_.set_have_incarnation(learner_incarnation_);
   weights_request_.set_steps_per_s(static_cast<double>(steps - last_poll_steps_) /
                                    std::max(1e-3, absl::ToDoubleSeconds(now - last_poll_)));
   last_poll_ = now;
   last_poll_steps_ = steps;
-  auto pulled = PullWeights(*learner_, weights_request_);
-  if (!pulled.ok() && !IsRetryable(pulled.status())) {
-    Fail(RefusedWeights(pulled.status()));
-    return;
-  }
-  if (!pulled.ok()) {
-    if (absl::Now() >= next_warning_) {  // acting goes on with the weights it has
-      spdlog::warn("no new weights from the learner at {}: {}", options_.learner_address,
-                   std::string(pulled.status().message()));
-      next_warning_ = absl::Now() + absl::Seconds(30);
+  // A failed pull or import is tried again at once, a few times, so that a transient failure
+  // costs milliseconds rather than a publish interval; then at the next poll.
+  absl::Status failure;
+  for (int attempt = 0; attempt < kWeightsAttempts; ++attempt) {
+    if (attempt > 0 && stop_background_.WaitForNotificationWithTimeout(kWeightsRetry)) return;
+    auto pulled = PullWeights(*learner_, weights_request_);
+    if (!pulled.ok()) {
+      if (IsPermanentWeightsFailure(pulled.status())) {
+        Fail(RefusedWeights(pulled.status()));
+        return;
+      }
+      failure = pulled.status();
+      continue;
     }
+    if (!pulled->has_value()) {  // nothing newer
+      next_warning_ = absl::InfinitePast();
+      return;
+    }
+    const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
+    const uint64_t from = (*pulled)->incarnation;
+    if (absl::Status s = batcher_->SetWeights(**std::move(pulled)); !s.ok()) {
+      failure = s;
+      continue;
+    }
+    if (from != learner_incarnation_) {
+      spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
+    }
+    fetched_version_ = version;
+    learner_updates_ = updates;
+    learner_incarnation_ = from;
+    next_warning_ = absl::InfinitePast();
     return;
   }
-  next_warning_ = absl::InfinitePast();
-  if (!pulled->has_value()) return;  // nothing newer
-  const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
-  const uint64_t from = (*pulled)->incarnation;
-  if (auto s = batcher_->SetWeights(**std::move(pulled)); !s.ok()) {
-    spdlog::error("{}", std::string(s.message()));
-    return;
+  if (absl::Now() >= next_warning_) {  // acting goes on with the weights it has
+    spdlog::warn("no new weights from the learner at {} ({} tries): {}", options_.learner_address,
+                 kWeightsAttempts, std::string(failure.message()));
+    next_warning_ = absl::Now() + absl::Seconds(30);
   }
-  if (from != incarnation_) {
-    spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
-  }
-  fetched_version_ = version;
-  learner_updates_ = updates;
-  incarnation_ = from;
 }
 
 absl::Status Actor::RefusedWeights(const absl::Status& status) const {

@@ -95,8 +95,12 @@ class Actor {
   struct Slot {
     int index = 0;
     int of = 1;
-    absl::Duration lease = absl::InfiniteDuration();
+    absl::Duration lease = absl::InfiniteDuration();  // infinite: given by hand
+    std::string token;                                // what renewals present
   };
+  // A weights pull or import that failed is tried this many times per poll, this far apart.
+  static constexpr int kWeightsAttempts = 3;
+  static constexpr absl::Duration kWeightsRetry = absl::Milliseconds(200);
   // What the acting threads count, read by the log line.
   struct Counters {
     std::atomic<int64_t> steps{0};  // environment steps over all games
@@ -131,12 +135,14 @@ class Actor {
   // One acting thread: its games' steps until stopped, or failed (exceptions caught here).
   void Act(GameGroup& group);
   absl::Status ActUntilStopped(GameGroup& group);
-  // The weights thread: newer weights to the batcher, lease renewals, the learner's version.
+  // The weights thread: newer weights to the batcher, the learner's version.
   void FollowWeights();
-  absl::Status RenewLease();
   void PullNewerWeights();
-  // A weights request that failed for good (a refused token, a broken chunk stream; not a
-  // learner that is away), as FAILED_PRECONDITION.
+  // The lease thread (a leased slot only): renewals every lease_s / 4; a slot lost to another
+  // actor fails Run.
+  void KeepLease();
+  // A weights request that failed for good (a refused token, a request the learner calls bad;
+  // not a learner that is away or a transient error), as FAILED_PRECONDITION.
   absl::Status RefusedWeights(const absl::Status& status) const;
   Snapshot TakeSnapshot() const;
   void LogProgress(const Snapshot& last, const Snapshot& now) const;
@@ -144,6 +150,9 @@ class Actor {
   const ActorOptions options_;
   const hanabi_sad::RunConfig config_;
   const std::string actor_id_;
+  // Random, new in every process: with actor_id and the sequence, an episode's identity, so a
+  // process started again under the same actor_id never resends its predecessor's sequences.
+  const uint64_t incarnation_;
   R2d2Net net_;
   const torch::Device device_;
   std::unique_ptr<hanabi_sad::ReplayService::Stub> replay_;
@@ -164,14 +173,13 @@ class Actor {
   std::atomic<int64_t> fetched_version_{-1};       // the newest this actor pulled
   std::atomic<int64_t> learner_updates_{0};        // behind the newest weights (epsilon anneal)
   hanabi_sad::GetWeightsRequest weights_request_;  // the weights thread's
-  // The weights thread's, after Start (incarnation_ set first by TakeFirstWeights).
-  uint64_t incarnation_ = 0;  // the learner process whose weights the actor holds
+  // The weights thread's, after Start (learner_incarnation_ set first by TakeFirstWeights).
+  uint64_t learner_incarnation_ = 0;  // the learner process whose weights the actor holds
   absl::Time last_poll_;
   int64_t last_poll_steps_ = 0;
-  absl::Time next_renewal_;
   absl::Time next_warning_ = absl::InfinitePast();
   std::atomic<bool> acting_stop_{false};
-  absl::Notification stop_weights_;
+  absl::Notification stop_background_;  // the weights and lease threads
   std::atomic<bool> failed_{false};
   absl::Mutex mu_;
   absl::Status error_ ABSL_GUARDED_BY(mu_);
@@ -179,6 +187,7 @@ class Actor {
   bool shut_down_ = false;
   std::vector<std::thread> workers_;
   std::thread weights_thread_;
+  std::thread lease_thread_;
 };
 
 // Create, then Run; OK when stopped before acting began.

@@ -5,7 +5,9 @@
 
 #include <atomic>
 #include <memory>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
@@ -22,11 +24,15 @@ namespace {
 
 class ActorTest : public ::testing::Test {
  protected:
+  // Overrides of the run config after the fixture's own.
+  virtual std::vector<std::string> MoreConfig() const { return {}; }
   void SetUp() override {
-    auto config = ResolveRunConfig(
-        "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "replay.capacity=1000",
-             "replay.min_size_to_sample=1", "replay.listen_address=127.0.0.1:0", "actor.threads=2",
-             "actor.games_per_thread=2", "actor.log_interval_s=1", "actor.weights_poll_s=1"});
+    std::vector<std::string> overrides = {
+        "game.preset=Hanabi-Very-Small", "model.hidden_size=16",      "replay.capacity=1000",
+        "replay.min_size_to_sample=1",   "replay.listen_address=127.0.0.1:0", "actor.threads=2",
+        "actor.games_per_thread=2",      "actor.log_interval_s=1",    "actor.weights_poll_s=1"};
+    for (const std::string& more : MoreConfig()) overrides.push_back(more);
+    auto config = ResolveRunConfig("", overrides);
     ASSERT_TRUE(config.ok()) << config.status();
     config_ = *config;
     auto replay = replay::ReplayServer::Create(config_);
@@ -105,6 +111,123 @@ TEST_F(ActorTest, CreateEndsWithCancelledWhenStoppedWhileWaiting) {
   stopper.join();
   EXPECT_EQ(actor.status().code(), absl::StatusCode::kCancelled);
   EXPECT_TRUE(RunActor(options_, config_, stop).ok()) << "stopped before acting is a clean end";
+}
+
+// The learner's service behind a front that a test makes misbehave: GetWeights answers with an
+// injected error, or is slow, while the rest passes through.
+class FlakyLearner final : public hanabi_sad::LearnerService::Service {
+ public:
+  explicit FlakyLearner(learner::LearnerServiceImpl* real) : real_(real) {}
+  grpc::Status GetWeights(grpc::ServerContext* context,
+                          const hanabi_sad::GetWeightsRequest* request,
+                          grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) override {
+    const int failures = failures_left_.fetch_sub(1);
+    if (failures > 0) {
+      // Alternately the transient errors a loaded or restarting server gives.
+      return grpc::Status(failures % 2 == 0 ? grpc::StatusCode::INTERNAL
+                                            : grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          "injected");
+    }
+    if (slow_.load()) absl::SleepFor(absl::Seconds(3));
+    return real_->GetWeights(context, request, writer);
+  }
+  grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
+                         hanabi_sad::GetConfigResponse* response) override {
+    return real_->GetConfig(context, request, response);
+  }
+  grpc::Status GetStatus(grpc::ServerContext* context, const hanabi_sad::GetStatusRequest* request,
+                         hanabi_sad::GetStatusResponse* response) override {
+    return real_->GetStatus(context, request, response);
+  }
+  grpc::Status RegisterActor(grpc::ServerContext* context,
+                             const hanabi_sad::RegisterActorRequest* request,
+                             hanabi_sad::RegisterActorResponse* response) override {
+    if (request->has_want_index()) ++renewals_;
+    return real_->RegisterActor(context, request, response);
+  }
+  std::atomic<int> failures_left_{0};
+  std::atomic<bool> slow_{false};
+  std::atomic<int> renewals_{0};
+
+ private:
+  learner::LearnerServiceImpl* const real_;
+};
+
+class FlakyLearnerTest : public ActorTest {
+ protected:
+  void SetUp() override {
+    ActorTest::SetUp();
+    flaky_ = std::make_unique<FlakyLearner>(learner_.get());
+    grpc::ServerBuilder builder;
+    builder.RegisterService(flaky_.get());
+    flaky_server_ = builder.BuildAndStart();
+    options_.learner_channel = flaky_server_->InProcessChannel(
+        ClientChannelArguments(config_.replay().max_message_bytes()));
+  }
+  void TearDown() override {
+    flaky_server_->Shutdown();
+    ActorTest::TearDown();
+  }
+  // The weights version the learner's status says the actor holds; -1 before its first poll.
+  int64_t HeldVersion() {
+    const hanabi_sad::LearnerStatus status = learner_->Status();
+    return status.actors_size() == 0 ? -1 : status.actors(0).weights_version();
+  }
+  std::unique_ptr<FlakyLearner> flaky_;
+  std::unique_ptr<grpc::Server> flaky_server_;
+};
+
+TEST_F(FlakyLearnerTest, TransientWeightsErrorsAreRetriedNotFatal) {
+  std::atomic<bool> stop{false};
+  auto actor = Actor::Create(options_, config_, stop);
+  ASSERT_TRUE(actor.ok()) << actor.status();
+  absl::Status result;
+  std::thread run([&] { result = (*actor)->Run(stop); });
+  // INTERNAL and RESOURCE_EXHAUSTED, then newer weights: the actor takes them and acts on.
+  flaky_->failures_left_ = 5;
+  R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
+  learner_->Publish(net, 10);
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (HeldVersion() != 10 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(50));
+  EXPECT_EQ(HeldVersion(), 10);
+  EXPECT_LE(flaky_->failures_left_, 0);
+  stop = true;
+  run.join();
+  EXPECT_TRUE(result.ok()) << result;
+}
+
+class LeaseTest : public FlakyLearnerTest {
+ protected:
+  // A lease of 2 s, renewed every 0.5 s.
+  std::vector<std::string> MoreConfig() const override {
+    return {"actor.weights_poll_s=0.2", "actor.lease_s=2", "actor.threads=1"};
+  }
+};
+
+TEST_F(LeaseTest, LeasesAreRenewedWhileAWeightsPullIsSlow) {
+  options_.actor_index = -1;  // lease a slot
+  std::atomic<bool> stop{false};
+  auto actor = Actor::Create(options_, config_, stop);
+  ASSERT_TRUE(actor.ok()) << actor.status();
+  absl::Status result;
+  std::thread run([&] { result = (*actor)->Run(stop); });
+  // Every weights pull now takes 3 s, longer than the lease's first half.
+  flaky_->slow_ = true;
+  const int before = flaky_->renewals_;
+  absl::SleepFor(absl::Seconds(4));
+  EXPECT_GE(flaky_->renewals_ - before, 4) << "renewals waited behind the weights pull";
+  // The slot is still leased: a newcomer finds none free.
+  auto stub = hanabi_sad::LearnerService::NewStub(options_.learner_channel);
+  grpc::ClientContext context;
+  hanabi_sad::RegisterActorRequest request;
+  request.set_actor_id("newcomer");
+  hanabi_sad::RegisterActorResponse response;
+  EXPECT_EQ(stub->RegisterActor(&context, request, &response).error_code(),
+            grpc::StatusCode::RESOURCE_EXHAUSTED);
+  flaky_->slow_ = false;
+  stop = true;
+  run.join();
+  EXPECT_TRUE(result.ok()) << result;
 }
 
 TEST_F(ActorTest, AReplayServingAnotherGameIsRefused) {

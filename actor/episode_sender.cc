@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/wire/episode_digest.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {
@@ -165,9 +166,12 @@ std::string EpisodeSender::Mismatch(const hanabi_sad::InsertEpisodesResponse& re
   for (int i = 0; i < response.results_size(); ++i) {
     const hanabi_sad::InsertResult& result = response.results(i);
     const hanabi_sad::Episode& oldest = queue_[i];
-    if (result.actor_id() != oldest.actor_id() || result.sequence() != oldest.sequence()) {
-      return absl::StrCat("result for ", result.actor_id(), "/", result.sequence(), " where ",
-                          oldest.actor_id(), "/", oldest.sequence(), " was expected");
+    if (result.actor_id() != oldest.actor_id() || result.incarnation() != oldest.incarnation() ||
+        result.sequence() != oldest.sequence()) {
+      return absl::StrCat("result for ", result.actor_id(), "/", absl::Hex(result.incarnation()),
+                          "/", result.sequence(), " where ", oldest.actor_id(), "/",
+                          absl::Hex(oldest.incarnation()), "/", oldest.sequence(),
+                          " was expected");
     }
   }
   return "";
@@ -178,12 +182,13 @@ void EpisodeSender::Acknowledge(const hanabi_sad::InsertEpisodesResponse& respon
   for (const auto& result : response.results()) {
     if (result.error_code() != 0) {
       ++stats_.rejected;
-      spdlog::error("replay server rejected episode {}/{}: {}", result.actor_id(),
-                    result.sequence(), result.error());
+      spdlog::error("replay server rejected episode {}/{:x}/{}: {}", result.actor_id(),
+                    result.incarnation(), result.sequence(), result.error());
     } else {
       ++stats_.acknowledged;
       if (options_.acknowledged_log_fd >= 0) {
-        absl::StrAppend(&acknowledged, result.actor_id(), " ", result.sequence(), "\n");
+        absl::StrAppend(&acknowledged, result.actor_id(), " ", absl::Hex(result.incarnation()),
+                        " ", result.sequence(), " ", EpisodeDigestHex(queue_.front()), "\n");
       }
     }
     queue_.pop_front();

@@ -2,10 +2,10 @@
 // pipelined: up to `window` requests are in flight unacknowledged (a writer runs ahead of the
 // reader of acknowledgements), so over a network the rate is not one request per round trip.
 // Episodes wait in a bounded queue until the server acknowledges them; each acknowledgement is
-// matched to the oldest unacknowledged episode by (actor_id, sequence) (the server answers in
-// order; a mismatch breaks the stream). Whatever was not acknowledged when a stream broke is
+// matched to the oldest unacknowledged episode by (actor_id, incarnation, sequence) (the server
+// answers in order; a mismatch breaks the stream). Whatever was not acknowledged when a stream broke is
 // resent, from the first unacknowledged on, after reconnecting (the server stores a resent
-// (actor_id, sequence) once). While the server is unreachable the sender backs off
+// episode once). While the server is unreachable the sender backs off
 // (exponentially, capped), says so in the log, and Send() blocks once the queue is full, which
 // pauses acting until the server is back.
 #ifndef HANABI_SAD_ACTOR_EPISODE_SENDER_H_
@@ -36,7 +36,8 @@ struct EpisodeSenderOptions {
   // Requests in flight without an acknowledgement at most; 1 is stop-and-wait.
   int window = 8;
   int64_t max_message_bytes = 64 << 20;
-  // When >= 0, a file (opened O_APPEND; the caller owns it) to which "actor_id sequence" is
+  // When >= 0, a file (opened O_APPEND; the caller owns it) to which "actor_id incarnation
+  // sequence digest" (the incarnation and common/wire/episode_digest.h's digest in hex) is
   // appended for every acknowledged episode, one write(2) per response: an audit of what the
   // replay server has promised to keep (actor.acknowledged_log).
   int acknowledged_log_fd = -1;

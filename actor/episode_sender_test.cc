@@ -13,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/rpc/grpc_security.h"
 #include "common/wire/run_config.h"
+#include "common/wire/episode_digest.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
@@ -32,7 +33,11 @@ hanabi_sad::RunConfig Config(int port) {
 class EpisodeSenderTest : public ::testing::Test {
  protected:
   hanabi_sad::Episode Next() {
-    return test_support::RecordRandomEpisode(env_.get(), &rng_, "sender-test", sequence_++);
+    hanabi_sad::Episode e =
+        test_support::RecordRandomEpisode(env_.get(), &rng_, "sender-test", sequence_++);
+    e.set_incarnation(0xabc);
+    digests_.push_back(EpisodeDigestHex(e));
+    return e;
   }
   // Waits (up to 20 s) for `n` acknowledgements.
   bool WaitAcknowledged(const EpisodeSender& sender, int64_t n) {
@@ -44,6 +49,7 @@ class EpisodeSenderTest : public ::testing::Test {
   std::unique_ptr<Environment> env_ = *CreateEnvironment(Config(0).game(), 3);
   std::mt19937_64 rng_{5};
   uint64_t sequence_ = 0;
+  std::vector<std::string> digests_;  // of every episode Next made
 };
 
 TEST_F(EpisodeSenderTest, DeliversEveryEpisode) {
@@ -78,7 +84,8 @@ TEST_F(EpisodeSenderTest, LogsEveryAcknowledgedEpisode) {
   std::string line;
   int n = 0;
   while (std::getline(in, line)) {
-    EXPECT_EQ(line, absl::StrCat("sender-test ", n)) << "in the order acknowledged";
+    // The identity and the digest of the content, in the order acknowledged.
+    EXPECT_EQ(line, absl::StrCat("sender-test abc ", n, " ", digests_.at(n)));
     ++n;
   }
   EXPECT_EQ(n, 30);
@@ -210,6 +217,7 @@ class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
       for (const auto& e : request.episodes()) {
         hanabi_sad::InsertResult* r = response.add_results();
         r->set_actor_id(e.actor_id());
+        r->set_incarnation(e.incarnation());
         r->set_sequence(misorder ? e.sequence() + 1 : e.sequence());
         if (!misorder) received_.push_back(e.sequence());
       }

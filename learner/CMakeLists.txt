@@ -23,7 +23,7 @@ add_project_library(hanabi_learner
   SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc training_pipeline.cc learner.cc
           periodic_evaluator.cc
   HEADERS blocking_queue.h
-  DEPS hanabi_training_batch hanabi_model hanabi_learner_status hanabi_rpc torch
+  DEPS hanabi_base hanabi_training_batch hanabi_model hanabi_learner_status hanabi_rpc torch
        absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
 
 add_project_test(blocking_queue_test

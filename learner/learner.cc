@@ -179,6 +179,10 @@ absl::StatusOr<std::unique_ptr<hanabi_sad::ReplayService::Stub>> Learner::Connec
                      GameIdentity(response.config().game()), "); this learner trains ",
                      GameIdentity(config_.game())));
   }
+  if (absl::Status s = CheckReplayAgreement(config_, response.config()); !s.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the replay server at ", address, ": ", s.message()));
+  }
   // Sampling and priorities take the learner's token, which GetConfig does not check: an empty
   // priority update asks whether this one is it.
   grpc::ClientContext probe;

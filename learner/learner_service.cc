@@ -1,9 +1,9 @@
 #include "learner/learner_service.h"
 
-#include <random>
-
 #include "absl/strings/str_cat.h"
+#include "common/base/tokens.h"
 #include "common/model/model_weights.h"
+#include "common/wire/episode_validator.h"
 
 namespace hanabi::learner {
 namespace {
@@ -12,21 +12,14 @@ namespace {
 // (actors ask every actor.weights_poll_s, 1 s by default).
 constexpr absl::Duration kActiveActor = absl::Seconds(30);
 
-uint64_t NewIncarnation() {
-  std::random_device random;
-  uint64_t id = 0;
-  while (id == 0) id = (static_cast<uint64_t>(random()) << 32) ^ random();  // 0 means none
-  return id;
-}
-
 grpc::Status CheckActorId(const std::string& actor_id, bool required) {
   if (required && actor_id.empty()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "actor_id must be set");
   }
-  if (actor_id.size() > LearnerServiceImpl::kMaxActorId) {
+  if (actor_id.size() > kMaxActorIdBytes) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         absl::StrCat("actor_id has ", actor_id.size(), " bytes; at most ",
-                                     LearnerServiceImpl::kMaxActorId, " are accepted"));
+                                     kMaxActorIdBytes, " are accepted"));
   }
   return grpc::Status::OK;
 }
@@ -38,7 +31,7 @@ LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int6
     : config_(config),
       max_chunk_bytes_(max_chunk_bytes),
       security_(security),
-      incarnation_(NewIncarnation()) {}
+      incarnation_(RandomIncarnation()) {}
 
 void LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
   std::vector<hanabi_sad::NamedTensor> weights = ExportWeights(net);
@@ -122,47 +115,60 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
   const int slots = config_.actor().num_actors();
   const absl::Duration lease = absl::Seconds(config_.actor().lease_s());
   const absl::Time now = absl::Now();
+  if (!request->lease_token().empty() && !request->has_want_index()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "a lease_token renews a slot: want_index must name it");
+  }
+  if (request->has_want_index() && request->lease_token().empty()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "a renewal (want_index) needs the lease_token its lease was granted with");
+  }
   absl::MutexLock lock(&mu_);
   ExpireLeases(now);
   int index = -1;
-  for (const auto& [slot, held] : leases_) {
-    if (held.actor_id == request->actor_id()) index = slot;  // a renewal
-  }
-  if (index < 0 && request->has_want_index()) {
+  std::string token;
+  if (request->has_want_index()) {  // a renewal: the token holds the lease, not the actor_id
     const int want = request->want_index();
     if (want < 0 || want >= slots) {
       return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
                           absl::StrCat("slot ", want, " is not one of the run's ", slots,
                                        " actor slots (actor.num_actors)"));
     }
-    if (leases_.count(want) > 0) {
+    if (auto held = leases_.find(want);
+        held != leases_.end() && !SameSecret(request->lease_token(), held->second.token)) {
       return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                          absl::StrCat("slot ", want, " is leased to ", leases_[want].actor_id,
-                                       " (this actor's lease expired)"));
+                          absl::StrCat("slot ", want, " is leased to another actor (",
+                                       held->second.actor_id,
+                                       "); this actor's lease expired or was never its own"));
     }
+    // Held under this token, or free (expired, or a restarted learner that never saw it).
     index = want;
+    token = request->lease_token();
+  } else {
+    if (now < renewals_only_until_) {
+      return grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat(
+              "the learner resumed a run; its slots wait for their actors' renewals for ",
+              absl::FormatDuration(absl::Trunc(renewals_only_until_ - now, absl::Seconds(1))),
+              " more"));
+    }
+    for (int slot = 0; index < 0 && slot < slots; ++slot) {
+      if (leases_.count(slot) == 0) index = slot;
+    }
+    if (index < 0) {
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          absl::StrCat("all ", slots,
+                                       " actor slots are leased (raise actor.num_actors to run "
+                                       "more actors)"));
+    }
+    token = RandomToken();
   }
-  if (index < 0 && now < renewals_only_until_) {
-    return grpc::Status(
-        grpc::StatusCode::RESOURCE_EXHAUSTED,
-        absl::StrCat(
-            "the learner resumed a run; its slots wait for their actors' renewals for ",
-            absl::FormatDuration(absl::Trunc(renewals_only_until_ - now, absl::Seconds(1))),
-            " more"));
-  }
-  for (int slot = 0; index < 0 && slot < slots; ++slot) {
-    if (leases_.count(slot) == 0) index = slot;
-  }
-  if (index < 0) {
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                        absl::StrCat("all ", slots,
-                                     " actor slots are leased (raise actor.num_actors to run "
-                                     "more actors)"));
-  }
-  leases_[index] = {request->actor_id(), now + lease};
+  leases_[index] = {request->actor_id(), token, now + lease};
   response->set_actor_index(index);
   response->set_num_actors(slots);
   response->set_lease_s(config_.actor().lease_s());
+  response->set_lease_token(token);
   return grpc::Status::OK;
 }
 

@@ -64,8 +64,6 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // at most this many are kept (the oldest goes first), so no client grows the map unbounded.
   static constexpr absl::Duration kForgetActor = absl::Minutes(10);
   static constexpr size_t kMaxActors = 10000;
-  // Longest actor_id accepted.
-  static constexpr size_t kMaxActorId = 256;
 
  private:
   using Chunks = std::vector<hanabi_sad::WeightsChunk>;
@@ -75,7 +73,8 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
     int64_t weights_version = -1;
   };
   struct Lease {
-    std::string actor_id;
+    std::string actor_id;  // for messages and the status
+    std::string token;     // what renewals must present
     absl::Time expires;
   };
   // Records that `actor_id` called now, forgetting stale records.

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/model/model_weights.h"
+#include "common/wire/episode_validator.h"
 #include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
@@ -19,7 +20,8 @@ class LearnerServiceTest : public ::testing::Test {
   void SetUp() override {
     config_ = *ResolveRunConfig(
         "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "replay.capacity=100",
-             "replay.min_size_to_sample=1", "actor.num_actors=2", "actor.lease_s=1"});
+             "replay.min_size_to_sample=1", "actor.num_actors=2", "actor.lease_s=1",
+             "actor.weights_poll_s=0.5"});
     R2d2Options o;
     o.observation_size = ShapeOf(config_.game())->observation_size;
     o.num_actions = ShapeOf(config_.game())->num_actions;
@@ -57,17 +59,23 @@ class LearnerServiceTest : public ::testing::Test {
   R2d2Net net_{nullptr};
   std::unique_ptr<LearnerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
-  grpc::Status Register(const std::string& actor, std::optional<int> want, int* index) {
+  // A new lease (no `want`), or a renewal of slot `want` with `*token`. On success `*index`
+  // is the slot and `*token` (when given) the lease's token.
+  grpc::Status Register(const std::string& actor, std::optional<int> want, int* index,
+                        std::string* token = nullptr) {
     grpc::ClientContext context;
     hanabi_sad::RegisterActorRequest request;
     request.set_actor_id(actor);
     if (want) request.set_want_index(*want);
+    if (token != nullptr) request.set_lease_token(*token);
     hanabi_sad::RegisterActorResponse response;
     const grpc::Status status = stub_->RegisterActor(&context, request, &response);
     if (status.ok()) {
       EXPECT_EQ(response.num_actors(), 2);
       EXPECT_DOUBLE_EQ(response.lease_s(), 1);
+      EXPECT_EQ(response.lease_token().size(), want ? request.lease_token().size() : 32u);
       *index = response.actor_index();
+      if (token != nullptr) *token = response.lease_token();
     }
     return status;
   }
@@ -123,41 +131,73 @@ TEST_F(LearnerServiceTest, WeightsOfAnEarlierLearnerAreReplacedWhateverTheirVers
 
 TEST_F(LearnerServiceTest, LeasesDistinctSlotsRenewsThemAndFreesExpiredOnes) {
   int a = -1, b = -1, c = -1;
-  ASSERT_TRUE(Register("actor-a", std::nullopt, &a).ok());
-  ASSERT_TRUE(Register("actor-b", std::nullopt, &b).ok());
+  std::string token_a, token_b, token_c;
+  ASSERT_TRUE(Register("actor-a", std::nullopt, &a, &token_a).ok());
+  ASSERT_TRUE(Register("actor-b", std::nullopt, &b, &token_b).ok());
   EXPECT_EQ(a, 0);
   EXPECT_EQ(b, 1);
-  grpc::Status full = Register("actor-c", std::nullopt, &c);
+  EXPECT_NE(token_a, token_b);
+  grpc::Status full = Register("actor-c", std::nullopt, &c, &token_c);
   EXPECT_EQ(full.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(full.error_message(), ::testing::HasSubstr("actor.num_actors"));
-  // Asking again renews the same slot.
+  // Asking again with the lease's token renews the same slot.
   int again = -1;
-  ASSERT_TRUE(Register("actor-a", 0, &again).ok());
+  ASSERT_TRUE(Register("actor-a", 0, &again, &token_a).ok());
   EXPECT_EQ(again, 0);
   EXPECT_EQ(Register("", std::nullopt, &c).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   // Renewing only a: b's lease (1 s) runs out and its slot goes to c.
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
   grpc::Status got;
   while (absl::Now() < deadline) {
-    ASSERT_TRUE(Register("actor-a", 0, &again).ok());
-    got = Register("actor-c", std::nullopt, &c);
+    ASSERT_TRUE(Register("actor-a", 0, &again, &token_a).ok());
+    got = Register("actor-c", std::nullopt, &c, &token_c);
     if (got.ok()) break;
     absl::SleepFor(absl::Milliseconds(100));
   }
   ASSERT_TRUE(got.ok()) << got.error_message();
   EXPECT_EQ(c, 1);
   // b, back late, cannot take its old slot from c.
-  const grpc::Status lost = Register("actor-b", 1, &b);
+  const grpc::Status lost = Register("actor-b", 1, &b, &token_b);
   EXPECT_EQ(lost.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_THAT(lost.error_message(), ::testing::HasSubstr("leased to actor-c"));
-  EXPECT_EQ(Register("actor-d", 7, &c).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(lost.error_message(), ::testing::HasSubstr("leased to another actor (actor-c)"));
+  EXPECT_EQ(Register("actor-d", 7, &c, &token_c).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
+}
+
+TEST_F(LearnerServiceTest, ALeaseIsHeldByItsTokenNotByTheActorId) {
+  int index = -1;
+  std::string token;
+  ASSERT_TRUE(Register("pod-0", std::nullopt, &index, &token).ok());
+  ASSERT_EQ(index, 0);
+  // Another process with the same actor_id (a pod started again, or anyone holding the actor
+  // token) gets a lease of its own, not slot 0's.
+  int other = -1;
+  std::string other_token;
+  ASSERT_TRUE(Register("pod-0", std::nullopt, &other, &other_token).ok());
+  EXPECT_EQ(other, 1);
+  EXPECT_NE(other_token, token);
+  // Nor can it renew or take slot 0, with a guessed token or with none.
+  std::string guessed(token.size(), '0');
+  const grpc::Status stolen = Register("pod-0", 0, &other, &guessed);
+  EXPECT_EQ(stolen.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(stolen.error_message(), ::testing::HasSubstr("leased to another actor"));
+  EXPECT_EQ(Register("pod-0", 0, &other).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  std::string stray = token;
+  EXPECT_EQ(Register("pod-0", std::nullopt, &other, &stray).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  // The holder renews as before.
+  ASSERT_TRUE(Register("pod-0", 0, &index, &token).ok());
+  EXPECT_EQ(index, 0);
 }
 
 TEST_F(LearnerServiceTest, AfterARestartActorsRenewIntoTheirOldSlots) {
-  // A new learner process has no leases; an actor renewing slot 1 gets slot 1, not the lowest.
+  // A new learner process has no leases; an actor renewing slot 1 with its token gets slot 1,
+  // not the lowest, and keeps its token.
   int index = -1;
-  ASSERT_TRUE(Register("actor-b", 1, &index).ok());
+  std::string token = "token-from-the-previous-learner";
+  ASSERT_TRUE(Register("actor-b", 1, &index, &token).ok());
   EXPECT_EQ(index, 1);
+  EXPECT_EQ(token, "token-from-the-previous-learner");
   ASSERT_TRUE(Register("actor-a", std::nullopt, &index).ok());
   EXPECT_EQ(index, 0);
 }
@@ -168,7 +208,8 @@ TEST_F(LearnerServiceTest, AResumedLearnerHoldsSlotsForRenewalsFirst) {
   const grpc::Status held = Register("newcomer", std::nullopt, &index);
   EXPECT_EQ(held.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(held.error_message(), ::testing::HasSubstr("renewals"));
-  ASSERT_TRUE(Register("actor-b", 0, &index).ok()) << "a renewal gets its slot at once";
+  std::string token = "token-from-the-previous-learner";
+  ASSERT_TRUE(Register("actor-b", 0, &index, &token).ok()) << "a renewal gets its slot at once";
   EXPECT_EQ(index, 0);
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
   grpc::Status later;
@@ -190,7 +231,7 @@ TEST_F(LearnerServiceTest, KeepsABoundedListOfActors) {
   EXPECT_EQ(s.actors(0).actor_id(), "actor-1");
   grpc::ClientContext context;
   hanabi_sad::GetWeightsRequest request;
-  request.set_actor_id(std::string(LearnerServiceImpl::kMaxActorId + 1, 'x'));
+  request.set_actor_id(std::string(kMaxActorIdBytes + 1, 'x'));
   auto reader = stub_->GetWeights(&context, request);
   hanabi_sad::WeightsChunk chunk;
   while (reader->Read(&chunk)) {

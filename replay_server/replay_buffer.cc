@@ -12,7 +12,10 @@
 namespace hanabi::replay {
 namespace {
 
-constexpr char kMagic[8] = {'H', 'S', 'A', 'D', 'R', 'P', 'L', 1};
+// The last byte is the format's version: 2 adds the rate limiter's counters (inserted,
+// sampled) after the entry count; version 1 files are still read (counters from zero).
+constexpr char kMagic[8] = {'H', 'S', 'A', 'D', 'R', 'P', 'L', 2};
+constexpr char kMagicV1 = 1;
 // Keeps every episode sampleable: a priority of 0 would make an all-zero buffer unsampleable.
 constexpr double kMinPriority = 1e-8;
 constexpr absl::Duration kRateWindow = absl::Seconds(10);
@@ -23,28 +26,59 @@ ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
     : options_(options),
       limiter_({options.samples_per_insert, options.samples_per_insert_tolerance,
                 options.min_size_to_sample}),
+      start_(options_.now()),
       tree_(static_cast<int>(options.capacity)),
       slots_(options.capacity),
-      rng_(options.seed) {}
+      rng_(options.seed) {
+  rate_history_.push_back({start_, 0, 0});
+}
 
 std::string ReplayBuffer::IdentityOf(const hanabi_sad::Episode& e) {
-  return absl::StrCat(e.actor_id(), "#", e.sequence());
+  // The actor_id's length first: an id may hold any character.
+  return absl::StrCat(e.actor_id().size(), ":", e.actor_id(), "#", e.incarnation(), "#",
+                      e.sequence());
 }
 
 double ReplayBuffer::Weight(double priority) const {
   return std::pow(std::max(priority, kMinPriority), options_.alpha);
 }
 
+void ReplayBuffer::EvictLocked(int slot) {
+  Slot& s = slots_[slot];
+  index_.erase(IdentityOf(s.episode->rest));
+  bytes_held_ -= s.bytes;
+  s.episode = nullptr;
+  s.bytes = 0;
+  ++evicted_;
+  --size_;
+  (void)tree_.Set(slot, 0);
+}
+
+bool ReplayBuffer::EvictOldestLocked() {
+  // Keys are given in order and slots hold key % capacity, so the oldest is the first stored
+  // key from oldest_key_ on (keys can be missing: a log's gaps, a restore).
+  for (; size_ > 0 && oldest_key_ < next_key_; ++oldest_key_) {
+    const int slot = static_cast<int>(oldest_key_ % options_.capacity);
+    if (slots_[slot].episode != nullptr && slots_[slot].key == oldest_key_) {
+      EvictLocked(slot);
+      ++oldest_key_;
+      return true;
+    }
+  }
+  return false;
+}
+
 void ReplayBuffer::StoreLocked(uint64_t key, double priority,
                                std::shared_ptr<const StoredEpisode> e) {
   const int slot = static_cast<int>(key % options_.capacity);
   Slot& s = slots_[slot];
-  if (s.episode != nullptr) {
-    index_.erase(IdentityOf(s.episode->rest));
-    bytes_held_ -= s.bytes;
-    ++evicted_;
-    --size_;
+  if (s.episode != nullptr) EvictLocked(slot);
+  // The byte budget: the oldest go first (which may include what the slot held).
+  while (options_.max_bytes > 0 && size_ > 0 && bytes_held_ + e->bytes > options_.max_bytes &&
+         EvictOldestLocked()) {
   }
+  if (size_ == 0) oldest_key_ = key;
+  oldest_key_ = std::min(oldest_key_, key);
   s.key = key;
   s.priority = priority;
   s.bytes = e->bytes;
@@ -180,18 +214,18 @@ void ReplayBuffer::ForEachEpisode(
 
 hanabi_sad::ReplayStats ReplayBuffer::Stats() const {
   hanabi_sad::ReplayStats stats;
-  const absl::Time now = absl::Now();
+  const absl::Time now = options_.now();
   absl::MutexLock lock(&mu_);
-  const double window = absl::ToDoubleSeconds(now - rate_time_);
-  if (window > 0) {
-    insert_rate_ = (inserted_ - rate_inserted_) / window;
-    sample_rate_ = (sampled_ - rate_sampled_) / window;
+  if (now - rate_history_.back().at >= absl::Seconds(1)) {
+    rate_history_.push_back({now, inserted_, sampled_});
   }
-  if (now - rate_time_ >= kRateWindow) {
-    rate_time_ = now;
-    rate_inserted_ = inserted_;
-    rate_sampled_ = sampled_;
+  while (rate_history_.size() > 1 && now - rate_history_[1].at >= kRateWindow) {
+    rate_history_.pop_front();
   }
+  const RateSnapshot& base = rate_history_.front();
+  const double window = absl::ToDoubleSeconds(now - base.at);
+  stats.set_insert_rate(window > 0 ? (inserted_ - base.inserted) / window : 0.0);
+  stats.set_sample_rate(window > 0 ? (sampled_ - base.sampled) / window : 0.0);
   stats.set_size(size_);
   stats.set_capacity(options_.capacity);
   stats.set_inserted(inserted_);
@@ -201,8 +235,6 @@ hanabi_sad::ReplayStats ReplayBuffer::Stats() const {
   for (const auto& [reason, count] : rejected_) (*stats.mutable_rejected())[reason] = count;
   stats.set_priority_updates(priority_updates_);
   stats.set_ignored_priority_updates(ignored_updates_);
-  stats.set_insert_rate(insert_rate_);
-  stats.set_sample_rate(sample_rate_);
   stats.set_bytes_held(bytes_held_);
   stats.set_samples_per_insert(inserted_ > 0 ? static_cast<double>(sampled_) / inserted_ : 0.0);
   stats.set_uptime_s(absl::ToDoubleSeconds(now - start_));
@@ -222,9 +254,12 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
   // episode at a time.
   std::vector<Slot> entries;
   uint64_t next_key;
+  int64_t inserted, sampled;
   {
     absl::MutexLock lock(&mu_);
     next_key = next_key_;
+    inserted = inserted_;
+    sampled = sampled_;
     entries.reserve(size_);
     for (const Slot& s : slots_) {
       if (s.episode != nullptr) entries.push_back(s);
@@ -237,6 +272,8 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
   PutValue<uint64_t>(&header, static_cast<uint64_t>(options_.capacity));
   PutValue<uint64_t>(&header, next_key);
   PutValue<uint64_t>(&header, entries.size());
+  PutValue<int64_t>(&header, inserted);
+  PutValue<int64_t>(&header, sampled);
   RETURN_IF_ERROR(file->Append(header));
   for (const Slot& slot : entries) {
     const std::string bytes = slot.episode->Serialize();
@@ -258,11 +295,13 @@ bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
   if (index_.contains(IdentityOf(episode->rest))) return false;
   StoreLocked(key, priority, std::move(episode));
   next_key_ = std::max(next_key_, key + 1);
+  ++inserted_;
   return true;
 }
 
-absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
-                                             const std::string& fingerprint) {
+absl::Status ReplayBuffer::RestoreCheckpoint(
+    const std::string& path, const std::string& fingerprint,
+    const std::function<absl::Status(const StoredEpisode&)>& check) {
   auto opened = ChecksummedFileReader::Open(path);
   if (!opened.ok()) {
     if (absl::IsNotFound(opened.status()))
@@ -279,15 +318,20 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
         " is corrupt: ", in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
   };
   std::string magic;
-  if (!in.Take(sizeof(kMagic), &magic) || std::memcmp(magic.data(), kMagic, sizeof(kMagic)) != 0) {
+  if (!in.Take(sizeof(kMagic), &magic) ||
+      std::memcmp(magic.data(), kMagic, sizeof(kMagic) - 1) != 0 ||
+      (magic.back() != kMagic[sizeof(kMagic) - 1] && magic.back() != kMagicV1)) {
     return absl::DataLossError(absl::StrCat("replay checkpoint ", path,
                                             " is corrupt: not a replay checkpoint (bad magic)"));
   }
+  const bool has_counters = magic.back() != kMagicV1;
   uint32_t fp_len;
   std::string stored_fp;
   if (!in.TakeValue(&fp_len) || !in.Take(fp_len, &stored_fp)) return corrupt("short header");
   uint64_t capacity, next_key, count;
-  if (!in.TakeValue(&capacity) || !in.TakeValue(&next_key) || !in.TakeValue(&count)) {
+  int64_t inserted = 0, sampled = 0;
+  if (!in.TakeValue(&capacity) || !in.TakeValue(&next_key) || !in.TakeValue(&count) ||
+      (has_counters && (!in.TakeValue(&inserted) || !in.TakeValue(&sampled)))) {
     return corrupt("short header");
   }
   // A damaged header must not pass for another game's or capacity's checkpoint.
@@ -327,6 +371,13 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
     auto parsed = StoredEpisode::Parse(bytes);
     if (!parsed.ok()) return corrupt(absl::StrCat("entry ", i, ": ", parsed.status().message()));
     e.episode = *std::move(parsed);
+    if (check) {
+      if (absl::Status s = check(*e.episode); !s.ok()) {
+        if (!in.Intact()) return corrupt("");
+        return absl::Status(s.code(), absl::StrCat("replay checkpoint ", path, ", entry ", i,
+                                                   " (key ", e.key, "): ", s.message()));
+      }
+    }
     if (e.key >= next_key || !std::isfinite(e.priority) || e.priority < 0) {
       return corrupt(absl::StrCat("entry ", i, " has an impossible key or priority"));
     }
@@ -334,12 +385,22 @@ absl::Status ReplayBuffer::RestoreCheckpoint(const std::string& path,
   }
   if (in.remaining() > 0) return corrupt("trailing bytes");
   if (!in.Intact()) return corrupt("");
+  if (inserted < 0 || sampled < 0) return corrupt("negative rate limiter counters");
 
   absl::MutexLock lock(&mu_);
   if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");
   for (Entry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
   next_key_ = next_key;
+  // A version 1 file has no counters: inserted as many as it holds, none sampled.
+  inserted_ = has_counters ? inserted : size_;
+  sampled_ = has_counters ? sampled : 0;
+  rate_history_.assign(1, {options_.now(), inserted_, sampled_});
   return absl::OkStatus();
+}
+
+void ReplayBuffer::RestartRateWindow() {
+  absl::MutexLock lock(&mu_);
+  rate_history_.assign(1, {options_.now(), inserted_, sampled_});
 }
 
 }  // namespace hanabi::replay

@@ -1,9 +1,10 @@
 // The prioritized store of whole episodes behind the replay service.
 //
 // Episodes get increasing keys; key k lives in slot k % capacity, so a full buffer evicts the
-// oldest episode (FIFO). Sampling draws episodes with probability proportional to
-// priority^alpha (a PrioritySumTree), stratified over the batch. An episode is identified by
-// (actor_id, sequence) as well, so a resent episode is stored once.
+// oldest episode (FIFO), and so does one whose bytes would pass max_bytes. Sampling draws
+// episodes with probability proportional to priority^alpha (a PrioritySumTree), stratified
+// over the batch. An episode is identified by (actor_id, incarnation, sequence) as well, so a
+// resent episode is stored once.
 //
 // Thread-safe: any number of inserting, sampling and updating threads. The lock covers only
 // the tree and index updates; episodes are immutable and shared, so copying them for a
@@ -12,6 +13,7 @@
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_BUFFER_H_
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <random>
@@ -38,7 +40,11 @@ struct ReplayBufferOptions {
   // The rate limiter (rate_limiter.h): 0 off.
   double samples_per_insert = 0;
   double samples_per_insert_tolerance = 1024;
+  // Bytes held at most (StoredEpisode::bytes summed); 0: only the capacity bounds it.
+  int64_t max_bytes = 0;
   uint64_t seed = 1;
+  // The clock of the windowed rates (tests give a fake one).
+  std::function<absl::Time()> now = [] { return absl::Now(); };
 };
 
 struct SampledEpisode {
@@ -89,18 +95,27 @@ class ReplayBuffer {
   // Wakes every waiting Insert and Sample with CANCELLED; later ones fail at once.
   void Close();
 
-  // Writes every stored episode, key and priority to `path` atomically (a temporary file,
-  // fsync, rename), tagged with `fingerprint` (what the episodes must match to be restored).
+  // Writes every stored episode, key and priority, and the rate limiter's counters (inserted,
+  // sampled), to `path` atomically (a temporary file, fsync, rename, directory fsync), tagged
+  // with `fingerprint` (what the episodes must match to be restored).
   absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint) const;
   // Stores an episode read back from the write-ahead log under its logged key and priority,
   // unless its slot already holds that key or a newer one (the checkpoint had it, or it was
-  // evicted since). Not counted as an insert. True when stored.
+  // evicted since). Counted as an insert (it was one, after the checkpoint), so the rate
+  // limiter's counters go on from where they were. True when stored.
   bool RestoreLogged(uint64_t key, double priority, std::shared_ptr<const StoredEpisode> episode);
 
-  // Loads a checkpoint into an empty buffer. NOT_FOUND if there is none; FAILED_PRECONDITION
-  // when it was written for another fingerprint or capacity; DATA_LOSS when it is truncated
-  // or corrupt. On error the buffer stays empty.
-  absl::Status RestoreCheckpoint(const std::string& path, const std::string& fingerprint);
+  // Measures the windowed rates from now on (after a restore, whose inserts are not a rate).
+  void RestartRateWindow();
+
+  // Loads a checkpoint into an empty buffer, with the rate limiter's counters (so a restarted
+  // replay with a full buffer samples at once, as before its restart). NOT_FOUND if there is
+  // none; FAILED_PRECONDITION when it was written for another fingerprint or capacity;
+  // DATA_LOSS when it is truncated or corrupt; what `check` (when set) returns for an episode
+  // (the episode validation of a restore). On error the buffer stays empty.
+  absl::Status RestoreCheckpoint(
+      const std::string& path, const std::string& fingerprint,
+      const std::function<absl::Status(const StoredEpisode&)>& check = nullptr);
 
  private:
   struct Slot {
@@ -113,17 +128,22 @@ class ReplayBuffer {
   double Weight(double priority) const;
   void StoreLocked(uint64_t key, double priority, std::shared_ptr<const StoredEpisode> e)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Empties slot `slot` (which holds an episode), counting an eviction.
+  void EvictLocked(int slot) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Evicts the oldest stored episode (the lowest key); false when empty.
+  bool EvictOldestLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool ReadyLocked(int batch) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const ReplayBufferOptions options_;
   const RateLimiter limiter_;
-  const absl::Time start_ = absl::Now();
+  const absl::Time start_;
   mutable absl::Mutex mu_;
   PrioritySumTree tree_ ABSL_GUARDED_BY(mu_);
   std::vector<Slot> slots_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, uint64_t> index_ ABSL_GUARDED_BY(mu_);
   std::mt19937_64 rng_ ABSL_GUARDED_BY(mu_);
   uint64_t next_key_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t oldest_key_ ABSL_GUARDED_BY(mu_) = 0;  // no stored key is lower
   int64_t size_ ABSL_GUARDED_BY(mu_) = 0;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   // Counters for Stats().
@@ -137,12 +157,15 @@ class ReplayBuffer {
   absl::Duration insert_wait_ ABSL_GUARDED_BY(mu_);  // on the rate limiter
   absl::Duration sample_wait_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> rejected_ ABSL_GUARDED_BY(mu_);
-  // Rates are measured against the last snapshot older than kRateWindow.
-  mutable absl::Time rate_time_ ABSL_GUARDED_BY(mu_) = start_;
-  mutable int64_t rate_inserted_ ABSL_GUARDED_BY(mu_) = 0;
-  mutable int64_t rate_sampled_ ABSL_GUARDED_BY(mu_) = 0;
-  mutable double insert_rate_ ABSL_GUARDED_BY(mu_) = 0;
-  mutable double sample_rate_ ABSL_GUARDED_BY(mu_) = 0;
+  // The windowed rates: counter snapshots at least a second apart, the oldest the newest one
+  // at least kRateWindow old. Every caller measures against that one, so every caller gets a
+  // window of at least kRateWindow (once the replay is that old), however often others ask.
+  struct RateSnapshot {
+    absl::Time at;
+    int64_t inserted = 0;
+    int64_t sampled = 0;
+  };
+  mutable std::deque<RateSnapshot> rate_history_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace hanabi::replay

@@ -27,9 +27,10 @@ class EpisodeSource {
     env_ = *CreateEnvironment(config->game(), 5);
   }
   std::shared_ptr<const StoredEpisode> Make(const std::string& actor, uint64_t seq,
-                                            float priority) {
+                                            float priority, uint64_t incarnation = 1) {
     hanabi_sad::Episode e = test_support::RecordRandomEpisode(env_.get(), &rng_, actor, seq);
     e.set_initial_priority(priority);
+    e.set_incarnation(incarnation);
     return StoredEpisode::Compact(std::move(e));
   }
 
@@ -60,6 +61,79 @@ TEST(ReplayBufferTest, InsertGivesIncreasingKeysAndStoresResendsOnce) {
   EXPECT_EQ(stats.inserted(), 3);
   EXPECT_EQ(stats.duplicates(), 1);
   EXPECT_GT(stats.bytes_held(), 0);
+}
+
+TEST(ReplayBufferTest, AnActorIdStartedAgainSendsNewEpisodesNotDuplicates) {
+  // A process restarted under the same actor_id (a pod's name) counts its sequences from 0
+  // again; its incarnation is new, so nothing of it is taken for its predecessor's.
+  EpisodeSource source;
+  ReplayBuffer buffer(Options(8));
+  for (uint64_t i = 0; i < 3; ++i) {
+    ASSERT_FALSE(buffer.Insert(source.Make("pod-0", i, 1, /*incarnation=*/0x111))->duplicate);
+  }
+  for (uint64_t i = 0; i < 3; ++i) {
+    EXPECT_FALSE(buffer.Insert(source.Make("pod-0", i, 1, /*incarnation=*/0x222))->duplicate);
+  }
+  EXPECT_EQ(buffer.size(), 6);
+  EXPECT_EQ(buffer.Stats().duplicates(), 0);
+  // A resend from either process is still stored once.
+  EXPECT_TRUE(buffer.Insert(source.Make("pod-0", 1, 1, 0x111))->duplicate);
+  EXPECT_TRUE(buffer.Insert(source.Make("pod-0", 1, 1, 0x222))->duplicate);
+}
+
+TEST(ReplayBufferTest, TheByteBudgetEvictsTheOldestFirst) {
+  EpisodeSource source;
+  std::vector<std::shared_ptr<const StoredEpisode>> episodes;
+  int64_t largest = 0;
+  for (uint64_t i = 0; i < 40; ++i) {
+    episodes.push_back(source.Make("a", i, 1));
+    largest = std::max(largest, episodes.back()->bytes);
+  }
+  ReplayBufferOptions o = Options(64);
+  o.max_bytes = 5 * largest;  // room for 5 episodes at least, and never for 64
+  ReplayBuffer buffer(o);
+  for (const auto& e : episodes) ASSERT_TRUE(buffer.Insert(e).ok());
+  const hanabi_sad::ReplayStats stats = buffer.Stats();
+  EXPECT_LE(stats.bytes_held(), o.max_bytes);
+  EXPECT_GE(stats.size(), 5);
+  EXPECT_LT(stats.size(), 40);
+  EXPECT_EQ(stats.evicted(), 40 - stats.size());
+  // What is left is the newest: the keys 40 - size .. 39.
+  int64_t updated = 0, ignored = 0;
+  std::vector<uint64_t> keys;
+  for (uint64_t k = 0; k < 40; ++k) keys.push_back(k);
+  ASSERT_TRUE(buffer.UpdatePriorities(keys, std::vector<double>(40, 2.0), &updated, &ignored).ok());
+  EXPECT_EQ(updated, stats.size());
+  int64_t size = 0;
+  auto sample = buffer.Sample(100, absl::Seconds(1), &size);
+  ASSERT_TRUE(sample.ok());
+  for (const SampledEpisode& s : *sample) {
+    EXPECT_GE(s.key, static_cast<uint64_t>(40 - stats.size()));
+  }
+}
+
+TEST(ReplayBufferTest, EveryCallerGetsAWindowOfAtLeastTenSeconds) {
+  // The rates used to be measured since the last caller's snapshot, so one caller right after
+  // another got a window of milliseconds: a rate of 0 or of thousands.
+  EpisodeSource source;
+  absl::Time now = absl::FromUnixSeconds(1000);
+  ReplayBufferOptions o = Options(1000);
+  o.now = [&now] { return now; };
+  ReplayBuffer buffer(o);
+  for (int second = 0; second < 30; ++second) {
+    for (uint64_t i = 0; i < 10; ++i) ASSERT_TRUE(buffer.Insert(source.Make("a", second * 10 + i, 1)).ok());
+    now += absl::Seconds(1);
+    if (second % 5 == 4) {
+      // Two callers, a millisecond apart: both see about 10 inserts per second.
+      const double first = buffer.Stats().insert_rate();
+      now += absl::Milliseconds(1);
+      const double second_caller = buffer.Stats().insert_rate();
+      if (second >= 10) {
+        EXPECT_NEAR(first, 10, 1.5) << "at second " << second;
+        EXPECT_NEAR(second_caller, 10, 1.5) << "at second " << second;
+      }
+    }
+  }
 }
 
 TEST(ReplayBufferTest, EvictsTheOldestFirst) {
@@ -194,6 +268,30 @@ TEST(ReplayBufferTest, TheRateLimiterHoldsEachSideBackAndCloseWakesBoth) {
   buffer.Close();
   sampler.join();
   blocked.join();
+}
+
+TEST(ReplayBufferTest, TheRateLimiterGoesOnFromItsCheckpointedCounters) {
+  // A replay restarted with a full buffer used to start the limiter from zero: sampling waited
+  // for as many inserts as the buffer held, while the actors waited for the learner.
+  EpisodeSource source;
+  ReplayBufferOptions o = Options(8, /*min_size=*/4);
+  o.samples_per_insert = 1;
+  o.samples_per_insert_tolerance = 3;  // band for inserted - sampled: [1, 7]
+  ReplayBuffer buffer(o);
+  for (uint64_t i = 0; i < 7; ++i) ASSERT_TRUE(buffer.Insert(source.Make("a", i, 1)).ok());
+  ASSERT_TRUE(buffer.Sample(2, absl::Seconds(1), nullptr).ok());  // 7 - 2 = 5
+  const std::string path = ::testing::TempDir() + "/replay_limiter.ckpt";
+  ASSERT_TRUE(buffer.WriteCheckpoint(path, "game-A").ok());
+  ReplayBuffer restored(o);
+  ASSERT_TRUE(restored.RestoreCheckpoint(path, "game-A").ok());
+  EXPECT_EQ(restored.Stats().inserted(), 7);
+  EXPECT_EQ(restored.Stats().sampled(), 2);
+  EXPECT_TRUE(restored.Sample(2, absl::Milliseconds(100), nullptr).ok())
+      << "sampling goes on at once";  // 3
+  // And the other side too: inserts pass up to the band's top (7), and then wait.
+  for (uint64_t i = 7; i < 11; ++i) ASSERT_TRUE(restored.Insert(source.Make("a", i, 1)).ok());
+  EXPECT_EQ(restored.Insert(source.Make("a", 11, 1), absl::Milliseconds(20)).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
 }
 
 TEST(ReplayBufferTest, RejectionsAreCountedByReason) {

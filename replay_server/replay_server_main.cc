@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/rpc/port_file.h"
 #include "common/rpc/security_flags.h"
+#include "common/wire/episode_digest.h"
 #include "common/wire/run_config.h"
 #include "replay_server/replay_server.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
@@ -24,8 +25,9 @@ ABSL_FLAG(std::string, port_file, "",
           "Write the port actually bound here once serving (for listen addresses with port 0).");
 ABSL_FLAG(bool, list_episodes, false,
           "Print what a starting server would hold (the checkpoint with the write-ahead log over "
-          "it), one line per episode: key, actor_id, sequence, priority; then exit without "
-          "serving. For audits; run it only while no server uses the checkpoint.");
+          "it), one line per episode: key, actor_id, incarnation (hex), sequence, priority and "
+          "the digest of the episode's content (hex, as actor.acknowledged_log writes it); then "
+          "exit without serving. For audits; run it only while no server uses the checkpoint.");
 
 namespace {
 
@@ -38,10 +40,13 @@ int ListEpisodes(const hanabi_sad::RunConfig& config) {
     spdlog::error("{}", std::string(restored.status().message()));
     return 1;
   }
-  buffer.ForEachEpisode([](uint64_t key, double priority, const hanabi::replay::StoredEpisode& e) {
-    std::printf("%llu %s %llu %.9g\n", static_cast<unsigned long long>(key),
-                e.rest.actor_id().c_str(), static_cast<unsigned long long>(e.rest.sequence()),
-                priority);
+  hanabi_sad::Episode expanded;
+  buffer.ForEachEpisode([&](uint64_t key, double priority, const hanabi::replay::StoredEpisode& e) {
+    e.Expand(&expanded);
+    std::printf("%llu %s %llx %llu %.9g %s\n", static_cast<unsigned long long>(key),
+                e.rest.actor_id().c_str(), static_cast<unsigned long long>(e.rest.incarnation()),
+                static_cast<unsigned long long>(e.rest.sequence()), priority,
+                hanabi::EpisodeDigestHex(expanded).c_str());
   });
   return std::fflush(stdout) == 0 ? 0 : 1;
 }

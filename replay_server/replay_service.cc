@@ -34,24 +34,34 @@ ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const 
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
   shutting_down_ = true;
-  for (grpc::ServerContext* context : streams_) context->TryCancel();
+  for (const auto& [context, kind] : streams_) context->TryCancel();
 }
 
-grpc::Status ReplayServiceImpl::Track(grpc::ServerContext* context) {
+grpc::Status ReplayServiceImpl::Track(grpc::ServerContext* context, StreamKind kind) {
+  const bool insert = kind == StreamKind::kInsert;
+  const int quota =
+      insert ? config_.replay().max_insert_streams() : config_.replay().max_sample_streams();
   absl::MutexLock lock(&streams_mu_);
   if (shutting_down_) return kShuttingDown;
-  if (static_cast<int64_t>(streams_.size()) >= config_.replay().max_streams()) {
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                        absl::StrCat("the replay server has its ", config_.replay().max_streams(),
-                                     " streams open (replay.max_streams); try again later"));
+  int& open = open_[static_cast<int>(kind)];
+  if (open >= quota) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("the replay server has its ", quota, " ", insert ? "insert" : "sample",
+                     " streams open (replay.", insert ? "max_insert_streams" : "max_sample_streams",
+                     "); try again later"));
   }
-  streams_.insert(context);
+  streams_[context] = kind;
+  ++open;
   return grpc::Status::OK;
 }
 
 void ReplayServiceImpl::Untrack(grpc::ServerContext* context) {
   absl::MutexLock lock(&streams_mu_);
-  streams_.erase(context);
+  if (auto it = streams_.find(context); it != streams_.end()) {
+    --open_[static_cast<int>(it->second)];
+    streams_.erase(it);
+  }
 }
 
 grpc::Status ReplayServiceImpl::InsertEpisodes(
@@ -59,7 +69,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
     grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
         stream) {
   if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner}); !s.ok()) return s;
-  if (auto s = Track(context); !s.ok()) return s;
+  if (auto s = Track(context, StreamKind::kInsert); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
   hanabi_sad::InsertEpisodesRequest request;
   hanabi_sad::InsertEpisodesResponse response;
@@ -68,6 +78,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
     for (hanabi_sad::Episode& episode : *request.mutable_episodes()) {
       hanabi_sad::InsertResult* result = response.add_results();
       result->set_actor_id(episode.actor_id());
+      result->set_incarnation(episode.incarnation());
       result->set_sequence(episode.sequence());
       std::string reason;
       if (absl::Status s = ValidateEpisode(episode, shape_, &reason); !s.ok()) {
@@ -131,7 +142,20 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
         absl::StrCat("batch_size ", request->batch_size(), " exceeds ",
                      config_.replay().max_sample_batch(), " (replay.max_sample_batch)"));
   }
-  if (auto s = Track(context); !s.ok()) return s;
+  // The rate limiter's rule: a batch larger than the band could wait for inserts that wait
+  // for it (a deadlock), so it is refused rather than served never.
+  const hanabi_sad::ReplayConfig& replay = config_.replay();
+  if (replay.samples_per_insert() > 0 &&
+      request->batch_size() + replay.samples_per_insert() > replay.samples_per_insert_tolerance()) {
+    return grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        absl::StrCat("batch_size ", request->batch_size(), " with replay.samples_per_insert ",
+                     replay.samples_per_insert(), " needs replay.samples_per_insert_tolerance >= ",
+                     request->batch_size() + replay.samples_per_insert(), " (it is ",
+                     replay.samples_per_insert_tolerance(),
+                     "): such a batch and the next insert would each wait for the other"));
+  }
+  if (auto s = Track(context, StreamKind::kSample); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
   int64_t sent = 0;
   hanabi_sad::SampleEpisodesResponse response;

@@ -5,14 +5,15 @@
 // Who may do what (tokens, common/grpc_security.h): actors and the learner insert; only the
 // learner samples and updates priorities; anyone with a token reads stats and the config.
 // Limits against a hostile or broken client: batches of at most replay.max_sample_batch
-// episodes and replay.max_message_bytes; at most replay.max_streams open streams
-// (RESOURCE_EXHAUSTED beyond); priorities finite and within [0, kMaxPriority].
+// episodes and replay.max_message_bytes; at most replay.max_insert_streams open insert streams
+// and, apart from them, replay.max_sample_streams sample streams (RESOURCE_EXHAUSTED beyond),
+// so actors can never lock the learner out; priorities finite and within [0, kMaxPriority].
 #ifndef HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
 
 #include <atomic>
 
-#include "absl/container/flat_hash_set.h"
+#include "absl/container/flat_hash_map.h"
 #include "absl/synchronization/mutex.h"
 #include "common/rpc/grpc_security.h"
 #include "common/wire/run_config.h"
@@ -55,9 +56,11 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   void BeginShutdown();
 
  private:
+  enum class StreamKind { kInsert, kSample };
   // Registers a streaming call so BeginShutdown can cancel it: CANCELLED when shutting down,
-  // RESOURCE_EXHAUSTED when replay.max_streams are open.
-  grpc::Status Track(grpc::ServerContext* context);
+  // RESOURCE_EXHAUSTED when the kind's quota (replay.max_insert_streams,
+  // replay.max_sample_streams) is open.
+  grpc::Status Track(grpc::ServerContext* context, StreamKind kind);
   void Untrack(grpc::ServerContext* context);
 
   const hanabi_sad::RunConfig config_;
@@ -67,7 +70,8 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   WriteAheadLog* const wal_;
   std::atomic<bool> shutting_down_{false};
   absl::Mutex streams_mu_;
-  absl::flat_hash_set<grpc::ServerContext*> streams_ ABSL_GUARDED_BY(streams_mu_);
+  absl::flat_hash_map<grpc::ServerContext*, StreamKind> streams_ ABSL_GUARDED_BY(streams_mu_);
+  int open_[2] ABSL_GUARDED_BY(streams_mu_) = {0, 0};  // by StreamKind
 };
 
 }  // namespace hanabi::replay

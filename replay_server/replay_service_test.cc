@@ -203,6 +203,19 @@ TEST_F(ReplayServiceTest, BatchesAboveTheCapAreRefusedBeforeAnythingIsBuilt) {
   EXPECT_EQ(Stats().sampled(), 8) << "the refused batch drew nothing";
 }
 
+TEST_F(ReplayServiceTest, ABatchThatBreaksTheRateLimitersRuleIsRefusedNotLeftWaiting) {
+  // A batch larger than the band (tolerance < batch + samples per insert) and the next insert
+  // would each wait for the other forever.
+  Start({"replay.samples_per_insert=1", "replay.samples_per_insert_tolerance=10",
+         "learner.batch_size=4"});
+  Insert({{Make("a", 0), Make("a", 1), Make("a", 2), Make("a", 3), Make("a", 4)}});
+  const grpc::Status refused = SampleStatus(*stub_, 10);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.error_message(), HasSubstr("batch_size 10 with replay.samples_per_insert 1"));
+  EXPECT_THAT(refused.error_message(), HasSubstr("replay.samples_per_insert_tolerance >= 11"));
+  EXPECT_TRUE(SampleStatus(*stub_, 4).ok());
+}
+
 TEST_F(ReplayServiceTest, ABatchOverTheMessageLimitIsRefusedWhileBeingBuilt) {
   // Hanabi-Full episodes of about 60 moves are about 20 KB: 64 of them pass 1 MiB.
   Start({"game.preset=Hanabi-Full", "replay.max_message_bytes=1048576",
@@ -222,8 +235,8 @@ TEST_F(ReplayServiceTest, ABatchOverTheMessageLimitIsRefusedWhileBeingBuilt) {
   EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_message_bytes"));
 }
 
-TEST_F(ReplayServiceTest, StreamsBeyondTheLimitAreRefusedAndTheirPlaceFreesOnClose) {
-  Start({"replay.max_streams=2"});
+TEST_F(ReplayServiceTest, InsertStreamsBeyondTheirQuotaNeverLockTheLearnerOut) {
+  Start({"replay.max_insert_streams=2", "replay.max_sample_streams=1"});
   Insert({{Make("a", 0), Make("a", 1), Make("a", 2), Make("a", 3)}});  // enough to sample
   // Two open insert streams, each with one exchange done so the server holds them.
   grpc::ClientContext c1, c2, c3;
@@ -240,17 +253,31 @@ TEST_F(ReplayServiceTest, StreamsBeyondTheLimitAreRefusedAndTheirPlaceFreesOnClo
   EXPECT_FALSE(s3->Read(&response));
   const grpc::Status refused = s3->Finish();
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_streams"));
-  EXPECT_EQ(SampleStatus(*stub_, 1).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  // Closing one makes room again (the server untracks it when its handler returns).
+  EXPECT_THAT(refused.error_message(), HasSubstr("replay.max_insert_streams"));
+  // The learner's stream has a quota of its own: actors holding every insert stream (as after
+  // a replay restart, when they reconnect first) cannot keep it out.
+  EXPECT_TRUE(SampleStatus(*stub_, 1).ok());
+  // A second sample stream while one is open is beyond its quota.
+  grpc::ClientContext held;
+  hanabi_sad::SampleEpisodesRequest forever;
+  forever.set_batch_size(1);
+  auto reader = stub_->SampleEpisodes(&held, forever);
+  hanabi_sad::SampleEpisodesResponse batch;
+  ASSERT_TRUE(reader->Read(&batch));
+  const grpc::Status second = SampleStatus(*stub_, 1);
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(second.error_message(), HasSubstr("replay.max_sample_streams"));
+  held.TryCancel();
+  while (reader->Read(&batch)) {
+  }
+  (void)reader->Finish();
+  // Closing an insert stream makes room for another (the server untracks it when its handler
+  // returns, before the client sees the stream's status).
   s1->WritesDone();
   ASSERT_TRUE(s1->Finish().ok());
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  grpc::Status again;
-  do {
-    again = SampleStatus(*stub_, 1);
-  } while (again.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED && absl::Now() < deadline);
-  EXPECT_TRUE(again.ok()) << again.error_message();
+  const std::vector<hanabi_sad::InsertResult> results = Insert({{Make("after", 0)}});
+  ASSERT_EQ(results.size(), 1u);
+  EXPECT_EQ(results[0].error_code(), 0);
   s2->WritesDone();
   EXPECT_TRUE(s2->Finish().ok());
 }

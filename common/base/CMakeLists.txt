@@ -1,10 +1,15 @@
 # What every library of the project may use, Abseil only: status_macros.h (RETURN_IF_ERROR,
-# ASSIGN_OR_RETURN). Header-only.
+# ASSIGN_OR_RETURN), tokens.h (incarnations, secret tokens and their comparison). Header-only.
 add_project_interface_library(hanabi_base
-  HEADERS status_macros.h
-  DEPS absl::status absl::statusor)
+  HEADERS status_macros.h tokens.h
+  DEPS absl::status absl::statusor absl::strings)
 
 add_project_test(status_macros_test
   SOURCES status_macros_test.cc
+  DEPS hanabi_base
+  LABELS unit)
+
+add_project_test(tokens_test
+  SOURCES tokens_test.cc
   DEPS hanabi_base
   LABELS unit)

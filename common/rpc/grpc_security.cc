@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
+#include "common/base/tokens.h"
 
 namespace hanabi {
 namespace {
@@ -18,15 +19,6 @@ constexpr absl::string_view kBearer = "Bearer ";
 constexpr size_t kMinTokenLength = 16;
 
 std::string TokenFile(Role role) { return absl::StrCat(RoleName(role), ".token"); }
-
-// Compares in time that depends on the lengths only, so a caller cannot guess a token byte by
-// byte from how fast it is refused.
-bool SameToken(absl::string_view a, absl::string_view b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
 
 }  // namespace
 
@@ -134,7 +126,7 @@ grpc::Status Security::Authorize(const grpc::ServerContext& context,
   if (absl::ConsumePrefix(&value, kBearer)) {
     for (Role role : roles) {
       const auto token = accepted_.find(role);
-      if (token != accepted_.end() && SameToken(value, token->second)) return grpc::Status::OK;
+      if (token != accepted_.end() && SameSecret(value, token->second)) return grpc::Status::OK;
     }
   }
   std::string allowed;
@@ -147,7 +139,7 @@ bool Security::AuthorizeHeader(absl::string_view authorization) const {
   if (!enabled()) return true;
   if (!absl::ConsumePrefix(&authorization, kBearer)) return false;
   bool ok = false;
-  for (const auto& [role, token] : accepted_) ok |= SameToken(authorization, token);
+  for (const auto& [role, token] : accepted_) ok |= SameSecret(authorization, token);
   return ok;
 }
 

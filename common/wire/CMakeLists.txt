@@ -4,7 +4,7 @@
 # replay server runs before storing an episode and the learner before training on one. Depends
 # on the engine and the protos; no LibTorch, and neither service's code.
 add_project_library(hanabi_wire
-  SOURCES run_config.cc episode_recorder.cc episode_validator.cc
+  SOURCES run_config.cc episode_recorder.cc episode_validator.cc episode_digest.cc
   HEADERS model_limits.h
   DEPS hanabi_engine hanabi_proto absl::status absl::strings)
 

@@ -6,6 +6,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "google/protobuf/message.h"
+#include "google/protobuf/unknown_field_set.h"
 
 namespace hanabi {
 namespace {
@@ -54,11 +56,61 @@ absl::Status CheckTensor(const Tensor& t, absl::string_view name, DType dtype,
   return absl::OkStatus();
 }
 
+bool Unknown(const google::protobuf::Message& m) {
+  return !m.GetReflection()->GetUnknownFields(m).empty();
+}
+
+// Whether the episode or a tensor in it holds fields this build does not know; names the first.
+bool HasUnknownFields(const hanabi_sad::Episode& e, std::string* where) {
+  if (Unknown(e)) {
+    *where = "the episode";
+    return true;
+  }
+  for (const auto& [name, tensor] :
+       {std::pair<const char*, const Tensor*>{"observations", &e.observations()},
+        {"legal_masks", &e.legal_masks()},
+        {"actions", &e.actions()},
+        {"greedy_actions", &e.greedy_actions()},
+        {"aux_targets", &e.aux_targets()},
+        {"rewards", &e.rewards()}}) {
+    if (Unknown(*tensor)) {
+      *where = name;
+      return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace
+
+int64_t MaxEpisodeBytes(const GameShape& shape) {
+  const int64_t cells = int64_t{shape.max_episode_length} * shape.seats_per_sequence;
+  const int64_t data = cells * (8 * int64_t{shape.packed_words} + 8 + 1 + 1 + shape.aux_slots) +
+                       4 * int64_t{shape.max_episode_length};
+  // Each tensor's tag, length, dtype and shape, the scalars and the id: far less than this.
+  return data + static_cast<int64_t>(kMaxActorIdBytes) + 4096;
+}
 
 absl::Status ValidateEpisode(const hanabi_sad::Episode& e, const GameShape& shape,
                              std::string* reason) {
+  // The cheap bounds first: size, unknown fields, the id.
+  if (const int64_t bytes = static_cast<int64_t>(e.ByteSizeLong());
+      bytes > MaxEpisodeBytes(shape)) {
+    return Reject(reason, "episode_bytes",
+                  absl::StrCat(bytes, " bytes; an episode of this run's game takes at most ",
+                               MaxEpisodeBytes(shape)));
+  }
+  if (std::string where; HasUnknownFields(e, &where)) {
+    return Reject(reason, "unknown_fields",
+                  absl::StrCat(where,
+                               " holds fields this replay server does not know (a client built "
+                               "from another version of proto/episode.proto?)"));
+  }
   if (e.actor_id().empty()) return Reject(reason, "actor_id", "must be set");
+  if (e.actor_id().size() > kMaxActorIdBytes) {
+    return Reject(reason, "actor_id",
+                  absl::StrCat(e.actor_id().size(), " bytes; at most ", kMaxActorIdBytes));
+  }
   if (e.num_players() != shape.seats_per_sequence) {
     return Reject(
         reason, "num_players",

@@ -6,6 +6,7 @@
 
 #include "common/wire/episode_recorder.h"
 #include "gmock/gmock.h"
+#include "google/protobuf/unknown_field_set.h"
 #include "gtest/gtest.h"
 #include "tests/episode_fixtures.h"
 
@@ -79,6 +80,21 @@ TEST_F(EpisodeValidatorTest, RejectsEachMismatchNamingIt) {
        },
        "rewards", "not finite"},
       {[](E& e) { e.set_initial_priority(-1); }, "initial_priority", "must be finite and >= 0"},
+      // The bounds checked before anything else.
+      {[](E& e) { e.set_actor_id(std::string(kMaxActorIdBytes + 1, 'a')); }, "actor_id",
+       "257 bytes; at most 256"},
+      {[](E& e) {
+         // A field number this build does not know, as a newer or broken client sends it.
+         e.GetReflection()->MutableUnknownFields(&e)->AddVarint(999, 7);
+       },
+       "unknown_fields", "the episode holds fields this replay server does not know"},
+      {[](E& e) {
+         e.mutable_rewards()->GetReflection()->MutableUnknownFields(e.mutable_rewards())
+             ->AddLengthDelimited(77, "x");
+       },
+       "unknown_fields", "rewards holds fields"},
+      {[](E& e) { e.mutable_aux_targets()->mutable_data()->append(1 << 20, '\0'); },
+       "episode_bytes", "bytes; an episode of this run's game takes at most"},
   };
   for (const Case& c : cases) {
     const auto [message, reason] = ErrorAfter(c.edit);

@@ -2,9 +2,12 @@
 
 #include <fstream>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "common/base/status_macros.h"
 #include "common/hanabi/hanabi_env.h"
@@ -202,6 +205,15 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
     return FieldError("actor.num_actors", "must be in [1, 100000]");
   }
   if (!(actor.lease_s() >= 1)) return FieldError("actor.lease_s", "must be at least 1");
+  // Leases renew on their own schedule (every lease_s / 4), but the learner's status knows an
+  // actor by its weights requests: one that polls less often than its lease lasts would hold
+  // a slot while the status shows it gone.
+  if (!(actor.weights_poll_s() < actor.lease_s())) {
+    return FieldError("actor.weights_poll_s",
+                      absl::StrCat("must be less than actor.lease_s (", actor.lease_s(),
+                                   " s): an actor polling weights less often than its lease "
+                                   "lasts looks gone to the learner while it holds its slot"));
+  }
   return absl::OkStatus();
 }
 
@@ -255,7 +267,13 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (replay.max_sample_batch() < 1) {
     return FieldError("replay.max_sample_batch", "must be at least 1");
   }
-  if (replay.max_streams() < 2) return FieldError("replay.max_streams", "must be at least 2");
+  if (replay.max_insert_streams() < 1) {
+    return FieldError("replay.max_insert_streams", "must be at least 1");
+  }
+  if (replay.max_sample_streams() < 1) {
+    return FieldError("replay.max_sample_streams", "must be at least 1");
+  }
+  if (replay.max_bytes() < 0) return FieldError("replay.max_bytes", "must be >= 0 (0: no bound)");
 
   const hanabi_sad::LearnerConfig& learner = config.learner();
   if (learner.method() == hanabi_sad::LearnerConfig::METHOD_UNSPECIFIED) {
@@ -428,6 +446,33 @@ absl::StatusOr<GameShape> SequenceShapeOf(const RunConfig& config) {
   ASSIGN_OR_RETURN(auto shape, ShapeOf(config.game()));
   if (config.learner().method() == hanabi_sad::LearnerConfig::IQL) shape.seats_per_sequence = 1;
   return shape;
+}
+
+absl::Status CheckReplayAgreement(const RunConfig& learner, const RunConfig& replay) {
+  const hanabi_sad::ReplayConfig& ours = learner.replay();
+  const hanabi_sad::ReplayConfig& theirs = replay.replay();
+  std::vector<std::string> differ;
+  auto compare = [&](absl::string_view field, double a, double b) {
+    if (a != b) differ.push_back(absl::StrCat("replay.", field, " ", b, " (this learner's: ", a, ")"));
+  };
+  compare("capacity", ours.capacity(), theirs.capacity());
+  compare("min_size_to_sample", ours.min_size_to_sample(), theirs.min_size_to_sample());
+  compare("samples_per_insert", ours.samples_per_insert(), theirs.samples_per_insert());
+  compare("samples_per_insert_tolerance", ours.samples_per_insert_tolerance(),
+          theirs.samples_per_insert_tolerance());
+  if (theirs.samples_per_insert() > 0 &&
+      learner.learner().batch_size() + theirs.samples_per_insert() >
+          theirs.samples_per_insert_tolerance()) {
+    differ.push_back(absl::StrCat("replay.samples_per_insert_tolerance ",
+                                  theirs.samples_per_insert_tolerance(),
+                                  " is below learner.batch_size + samples_per_insert (",
+                                  learner.learner().batch_size() + theirs.samples_per_insert(),
+                                  "): such a batch and the next insert would wait for each other"));
+  }
+  if (differ.empty()) return absl::OkStatus();
+  return absl::FailedPreconditionError(
+      absl::StrCat("the replay server runs with ", absl::StrJoin(differ, "; "),
+                   "; start both with the same run config"));
 }
 
 }  // namespace hanabi

@@ -62,6 +62,15 @@ inline bool SameGame(const hanabi_sad::GameConfig& a, const hanabi_sad::GameConf
   return GameIdentity(a) == GameIdentity(b);
 }
 
+// What a learner with config `learner` checks of the replay server it connects to, whose config
+// is `replay` (beside the game, SameGame): the same capacity, warm-up and rate limiter
+// (replay.capacity, min_size_to_sample, samples_per_insert, samples_per_insert_tolerance), and
+// a tolerance the learner's batch fits (batch + samples_per_insert, or a batch and the next
+// insert could each wait for the other). FAILED_PRECONDITION naming each differing field with
+// both values.
+absl::Status CheckReplayAgreement(const hanabi_sad::RunConfig& learner,
+                                  const hanabi_sad::RunConfig& replay);
+
 // The shape of the run's replay entries: the game's, with one seat per sequence for IQL.
 absl::StatusOr<GameShape> SequenceShapeOf(const hanabi_sad::RunConfig& config);
 

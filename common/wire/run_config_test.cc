@@ -86,6 +86,12 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"replay.samples_per_insert=-1", "'replay.samples_per_insert'"},
       {"actor.epsilon_anneal_updates=-1", "'actor.epsilon_anneal_updates'"},
       {"model.hidden_size=0", "'model.hidden_size'"},
+      {"replay.max_insert_streams=0", "'replay.max_insert_streams'"},
+      {"replay.max_sample_streams=0", "'replay.max_sample_streams'"},
+      {"replay.max_bytes=-1", "'replay.max_bytes'"},
+      // A lease renewed on its own schedule, but an actor polling less often than its lease
+      // lasts would look gone while it holds a slot.
+      {"actor.weights_poll_s=30", "'actor.weights_poll_s' must be less than actor.lease_s"},
   };
   for (const auto& [assignment, field] : cases) {
     auto config = ResolveRunConfig("", {assignment});
@@ -105,6 +111,27 @@ TEST(RunConfigTest, ValidationNamesTheField) {
   matrix.mutable_game()->set_kind(hanabi_sad::GameConfig::MATRIX);
   matrix.mutable_game()->set_players(3);
   EXPECT_THAT(ValidateRunConfig(matrix).message(), HasSubstr("'game.players'"));
+}
+
+TEST(RunConfigTest, ALearnerRefusesAReplayWithOtherCapacityOrLimiterSettings) {
+  const auto learner = *ResolveRunConfig("", {"replay.samples_per_insert=1"});
+  EXPECT_TRUE(CheckReplayAgreement(learner, learner).ok());
+  const auto other = *ResolveRunConfig(
+      "", {"replay.capacity=4096", "replay.min_size_to_sample=100", "replay.samples_per_insert=2"});
+  const absl::Status s = CheckReplayAgreement(learner, other);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr("replay.capacity 4096 (this learner's: 131072)"));
+  EXPECT_THAT(s.message(), HasSubstr("replay.min_size_to_sample 100"));
+  EXPECT_THAT(s.message(), HasSubstr("replay.samples_per_insert 2 (this learner's: 1)"));
+  // A learner's batch that the replay's band cannot hold (a config edited on one side).
+  auto big_batch = learner;
+  big_batch.mutable_learner()->set_batch_size(1024);
+  EXPECT_THAT(CheckReplayAgreement(big_batch, learner).message(),
+              HasSubstr("below learner.batch_size + samples_per_insert (1025)"));
+  // Settings the learner does not depend on may differ.
+  auto checkpoint_elsewhere = learner;
+  checkpoint_elsewhere.mutable_replay()->set_checkpoint_path("/elsewhere");
+  EXPECT_TRUE(CheckReplayAgreement(learner, checkpoint_elsewhere).ok());
 }
 
 TEST(RunConfigTest, ShippedConfigsAreValid) {

@@ -16,8 +16,11 @@
 # beside this file, all optional:
 #   HANABI_CONFIG       run config inside the image (default deploy/configs/sad_2p.textproto;
 #                       the image holds deploy/configs/, rebuild after editing one)
-#   HANABI_REPLAY_SET   extra --set overrides for the replay server, e.g. replay.capacity=131072
+#   HANABI_REPLAY_SET   extra --set overrides for the replay server, e.g.
+#                       replay.checkpoint_interval_s=300
 #   HANABI_LEARNER_SET  extra --set overrides for the learner, e.g. learner.max_updates=100000
+#                       (replay.capacity, min_size_to_sample and the rate limiter must be the
+#                       same on both: the learner refuses a replay whose values differ)
 #   HANABI_HTTP_PORT    host port of the learner's HTTP endpoints (default 7280)
 #   HANABI_HTTP_BIND    host address it is published on (default 127.0.0.1: this machine only)
 #   HANABI_ACTORS       the run's actor slots (actor.num_actors, default 1): give it the

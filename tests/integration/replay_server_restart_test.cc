@@ -67,7 +67,9 @@ class ReplayServerProcess {
   struct Listed {
     uint64_t key = 0;
     std::string actor_id;
+    std::string incarnation;
     double priority = 0;
+    std::string digest;
   };
   // What `replay_server --list_episodes` prints (the server must not be running), by the
   // episodes' sequence numbers.
@@ -87,7 +89,9 @@ class ReplayServerProcess {
       std::istringstream fields(line);
       uint64_t sequence;
       Listed l;
-      EXPECT_TRUE(fields >> l.key >> l.actor_id >> sequence >> l.priority) << line;
+      EXPECT_TRUE(fields >> l.key >> l.actor_id >> l.incarnation >> sequence >> l.priority >>
+                  l.digest)
+          << line;
       listed[sequence] = l;
     }
     return listed;

@@ -243,12 +243,20 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const hanabi_sad::LearnerStatus status = LearnerStatus();
   EXPECT_GT(status.weights_version(), 5);
   ASSERT_EQ(status.actors_size(), 1);
-  const std::string actor_log = Log("actor.log");
+  // The actor's progress lines name the weights its forward passes use; they change between
+  // passes, and acting pauses while the replay is away, so a line with a new version may come
+  // a log interval after the restart: waited for.
   const std::regex version_pattern("weights v(\\d+)");
   int64_t newest = -1;
-  for (std::sregex_iterator it(actor_log.begin(), actor_log.end(), version_pattern);
-       it != std::sregex_iterator(); ++it) {
-    newest = std::max<int64_t>(newest, std::stoll((*it)[1]));
+  std::string actor_log;
+  deadline = absl::Now() + absl::Seconds(60);
+  while (newest <= 0 && absl::Now() < deadline) {
+    actor_log = Log("actor.log");
+    for (std::sregex_iterator it(actor_log.begin(), actor_log.end(), version_pattern);
+         it != std::sregex_iterator(); ++it) {
+      newest = std::max<int64_t>(newest, std::stoll((*it)[1]));
+    }
+    if (newest <= 0) absl::SleepFor(absl::Milliseconds(500));
   }
   EXPECT_GT(newest, 0) << actor_log;
   httplib::Client http("127.0.0.1", http_port_);
