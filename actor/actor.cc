@@ -325,6 +325,10 @@ absl::Status Actor::Run(const std::atomic<bool>& stop) {
   Snapshot last = TakeSnapshot();
   while (!stop && !failed_) {
     absl::SleepFor(absl::Milliseconds(200));
+    if (absl::Status refused = sender_->failure(); !refused.ok()) {
+      Fail(std::move(refused));
+      break;
+    }
     if (absl::Now() - last.at < log_every) continue;
     const Snapshot now = TakeSnapshot();
     LogProgress(last, now);

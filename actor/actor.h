@@ -86,8 +86,9 @@ class Actor {
   // Acts until `stop` is set, then sends what is queued (within options.flush_deadline) and
   // returns OK; or until a thread fails: INTERNAL with the error (a forward pass or another
   // LibTorch call that threw), FAILED_PRECONDITION when the slot's lease was given to another
-  // actor or the learner refuses a weights request (its token, say) rather than being away. Every
-  // thread is joined before it returns. Call once.
+  // actor, the learner refuses a weights request (its token, say) rather than being away, or the
+  // replay server refuses the actor's episodes (its token). Every thread is joined before it
+  // returns. Call once.
   absl::Status Run(const std::atomic<bool>& stop);
 
  private:

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/rpc/grpc_security.h"
 #include "common/wire/episode_digest.h"
 #include "spdlog/spdlog.h"
 
@@ -27,14 +28,14 @@ EpisodeSender::~EpisodeSender() {
 bool EpisodeSender::Send(hanabi_sad::Episode episode) {
   absl::MutexLock lock(&mu_);
   auto room = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
-    return stopping_ || static_cast<int>(queue_.size()) < options_.queue_episodes;
+    return stopping_ || abandon_ || static_cast<int>(queue_.size()) < options_.queue_episodes;
   };
   if (!room()) {
     ++stats_.waiting_senders;
     mu_.Await(absl::Condition(&room));
     --stats_.waiting_senders;
   }
-  if (stopping_) return false;
+  if (stopping_ || abandon_) return false;
   queue_.push_back(std::move(episode));
   stats_.queued = static_cast<int64_t>(queue_.size());
   return true;
@@ -52,6 +53,11 @@ int64_t EpisodeSender::Stop(absl::Duration deadline) {
   thread_.join();
   absl::MutexLock lock(&mu_);
   return static_cast<int64_t>(queue_.size());
+}
+
+absl::Status EpisodeSender::failure() const {
+  absl::MutexLock lock(&mu_);
+  return failure_;
 }
 
 EpisodeSender::Stats EpisodeSender::stats() const {
@@ -98,7 +104,7 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   }
   std::unique_ptr<Stream> stream = stub.InsertEpisodes(&context);
   std::thread reader([&] { ReadAcknowledgements(*stream, context); });
-  WriteRequests(*stream, context);
+  WriteRequests(*stream);
   reader.join();
   const grpc::Status status = stream->Finish();
   absl::MutexLock lock(&mu_);
@@ -108,6 +114,16 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   sent_ = 0;
   in_flight_.clear();
   const bool done = !broken_ && queue_.empty();
+  if (IsPermanentRefusal(status) && !abandon_) {
+    // The token is refused (revoked, rotated, another role's): stop for good, say why.
+    failure_ = absl::FailedPreconditionError(
+        absl::StrCat("the replay server at ", options_.replay_address,
+                     " refuses this actor's episodes (retrying cannot mend it): ",
+                     status.error_message()));
+    spdlog::error("{}; {} episodes unsent", std::string(failure_.message()), queue_.size());
+    abandon_ = true;
+    return true;
+  }
   if (!done && !abandon_) {
     spdlog::warn("insert stream to {} broke: {}", options_.replay_address,
                  status.ok() ? "it ended with episodes unacknowledged" : status.error_message());
@@ -115,7 +131,7 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   return done || abandon_;
 }
 
-void EpisodeSender::WriteRequests(Stream& stream, grpc::ClientContext& context) {
+void EpisodeSender::WriteRequests(Stream& stream) {
   std::vector<const hanabi_sad::Episode*> batch;
   while (true) {
     hanabi_sad::InsertEpisodesRequest request;
@@ -148,9 +164,10 @@ void EpisodeSender::WriteRequests(Stream& stream, grpc::ClientContext& context) 
     // popped only once acknowledged, after this request is written.
     for (const hanabi_sad::Episode* e : batch) *request.add_episodes() = *e;
     if (!stream.Write(request)) {
+      // The call is over (the server ended it, or the connection broke): the reader's Read
+      // ends by itself. No TryCancel, which would hide the server's status.
       absl::MutexLock lock(&mu_);
       broken_ = true;
-      context.TryCancel();  // wakes the reader
       return;
     }
   }
@@ -223,11 +240,11 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
     }
     Acknowledge(response);
   }
+  // The stream ended before everything written was acknowledged. No TryCancel: the call is
+  // over, so a write fails by itself, and cancelling would hide the server's status (a refused
+  // token must reach RunStream as what it is, not as CANCELLED). The writer wakes on broken_.
   absl::MutexLock lock(&mu_);
-  if (sent_ > 0 || (!stopping_ && !abandon_)) {
-    broken_ = true;  // the stream ended before everything written was acknowledged
-    context.TryCancel();
-  }
+  if (sent_ > 0 || (!stopping_ && !abandon_)) broken_ = true;
 }
 
 }  // namespace hanabi::actor

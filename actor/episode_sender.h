@@ -7,7 +7,9 @@
 // resent, from the first unacknowledged on, after reconnecting (the server stores a resent
 // episode once). While the server is unreachable the sender backs off
 // (exponentially, capped), says so in the log, and Send() blocks once the queue is full, which
-// pauses acting until the server is back.
+// pauses acting until the server is back. A server that refuses the actor's token
+// (UNAUTHENTICATED, PERMISSION_DENIED: retrying cannot mend it) stops the sender for good:
+// Send() returns false and failure() says why.
 #ifndef HANABI_SAD_ACTOR_EPISODE_SENDER_H_
 #define HANABI_SAD_ACTOR_EPISODE_SENDER_H_
 
@@ -17,6 +19,7 @@
 #include <string>
 #include <thread>
 
+#include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "grpcpp/grpcpp.h"
@@ -50,8 +53,11 @@ class EpisodeSender {
   explicit EpisodeSender(const EpisodeSenderOptions& options);
   ~EpisodeSender();  // Stop(absl::ZeroDuration()) if not stopped
 
-  // Queues an episode; blocks while the queue is full. False once stopping.
+  // Queues an episode; blocks while the queue is full. False once stopping or failed.
   bool Send(hanabi_sad::Episode episode);
+
+  // OK, or FAILED_PRECONDITION with the server's refusal once it refused the token.
+  absl::Status failure() const;
 
   // Stops accepting, sends what is queued for up to `deadline`, then cancels and joins.
   // Returns the number of episodes left unsent.
@@ -76,9 +82,11 @@ class EpisodeSender {
   // One stream's life: sends batches until it breaks or stopping is done. True if it ended
   // because there is nothing left to do.
   bool RunStream(hanabi_sad::ReplayService::Stub& stub);
-  // The stream's writer (on the calling thread) and its reader of acknowledgements; each ends
-  // the stream for the other (`broken_`, TryCancel) when it fails.
-  void WriteRequests(Stream& stream, grpc::ClientContext& context);
+  // The stream's writer (on the calling thread) and its reader of acknowledgements. A failed
+  // write or read means the call is over, which the other sees by itself (`broken_` wakes a
+  // waiting writer); only an answer out of order cancels the call (TryCancel), which would
+  // otherwise go on.
+  void WriteRequests(Stream& stream);
   void ReadAcknowledgements(Stream& stream, grpc::ClientContext& context);
   // Why `response` does not answer the oldest request in flight, episode by episode; empty
   // when it does.
@@ -97,7 +105,8 @@ class EpisodeSender {
   std::deque<int> in_flight_ ABSL_GUARDED_BY(mu_);
   bool broken_ ABSL_GUARDED_BY(mu_) = false;  // the current stream failed
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
-  bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed
+  bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed, or refused
+  absl::Status failure_ ABSL_GUARDED_BY(mu_);
   grpc::ClientContext* context_ ABSL_GUARDED_BY(mu_) = nullptr;
   Stats stats_ ABSL_GUARDED_BY(mu_);
   std::thread thread_;

@@ -249,5 +249,42 @@ TEST_F(EpisodeSenderTest, AcknowledgementsThatDoNotMatchBreakTheStreamAndEveryth
   EXPECT_EQ(service.received_, (std::vector<uint64_t>{0, 1, 2, 3, 4}));
 }
 
+// Refuses every insert stream as a server refuses a revoked token.
+class RefusingReplay final : public hanabi_sad::ReplayService::Service {
+ public:
+  grpc::Status InsertEpisodes(
+      grpc::ServerContext*,
+      grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
+                               hanabi_sad::InsertEpisodesRequest>*) override {
+    ++streams_;
+    return grpc::Status(grpc::StatusCode::PERMISSION_DENIED, "injected: not the actor token");
+  }
+  std::atomic<int> streams_{0};
+};
+
+TEST_F(EpisodeSenderTest, ARefusedTokenStopsTheSenderForGood) {
+  RefusingReplay service;
+  grpc::ServerBuilder builder;
+  builder.RegisterService(&service);
+  auto server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  EpisodeSenderOptions options;
+  options.channel = server->InProcessChannel(grpc::ChannelArguments());
+  options.replay_address = "the refusing replay";
+  options.min_backoff = absl::Milliseconds(10);
+  EpisodeSender sender(options);
+  ASSERT_TRUE(sender.Send(Next()));
+  const absl::Time deadline = absl::Now() + absl::Seconds(20);
+  while (sender.failure().ok() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_EQ(sender.failure().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(sender.failure().message().find("not the actor token"), std::string::npos)
+      << sender.failure();
+  EXPECT_FALSE(sender.Send(Next())) << "a refused sender takes no more episodes";
+  absl::SleepFor(absl::Milliseconds(200));
+  EXPECT_EQ(service.streams_, 1) << "it did not retry";
+  EXPECT_EQ(sender.Stop(absl::Seconds(1)), 1);
+  server->Shutdown();
+}
+
 }  // namespace
 }  // namespace hanabi::actor

@@ -6,8 +6,9 @@
 # dashboard's URL (live charts, served by the learner) and a progress line; a service that dies
 # is restarted on its ports (back-off 1 s doubling to 30 s; five deaths within 10 minutes end
 # the run with a message) and its log is appended to, never truncated; Ctrl-C stops every
-# process cleanly (actors send what they hold, the learner and the replay server write their
-# checkpoints). deploy/plot.sh RUN_DIR draws the curves of a run into a PNG.
+# process cleanly, in order (actors first, sending what they hold, then the learner and the
+# replay server, writing their checkpoints). deploy/plot.sh RUN_DIR draws the curves of a run
+# into a PNG.
 #
 #   deploy/local.sh [--config FILE] [--paper] [--run_dir DIR] [--actors N] [--set k=v,...]
 #
@@ -17,7 +18,7 @@
 #   --run_dir DIR   default: runs/<config name>
 #   --actors N      actor processes (default 1)
 #   --set k=v,...   overrides of the config for the learner and replay server (the actors
-#                   get the learner's config)
+#                   get the learner's config); repeated --set flags add up
 #   -h, --help      print this and exit
 #
 # Environment: SKIP_SETUP=1 skips deploy/setup.sh; BUILD_DIR (default build/) as for setup.sh.
@@ -41,8 +42,8 @@ while (($#)); do
     --paper) config=$repo/deploy/configs/sad_2p.textproto; shift ;;
     --run_dir) run_dir=$2; shift 2 ;;
     --actors) actors=$2; shift 2 ;;
-    --set) overrides=$2; shift 2 ;;
-    --set=*) overrides=${1#--set=}; shift ;;
+    --set) overrides+=${overrides:+,}$2; shift 2 ;;
+    --set=*) overrides+=${overrides:+,}${1#--set=}; shift ;;
     *) echo "local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -67,7 +68,7 @@ replay_port=0 learner_port=0 http_port=0
 
 stop() {
   local code=${1:-0}
-  trap - INT TERM
+  trap - INT TERM HUP
   echo
   echo "local.sh: stopping (actors first, then the learner and the replay server checkpoint)"
   for ((j = ${#names[@]} - 1; j >= 0; j--)); do
@@ -79,7 +80,13 @@ stop() {
   echo "local.sh: stopped; run directory $run_dir (start again with --run_dir to resume)"
   exit "$code"
 }
-trap stop INT TERM
+# Ctrl-C in a terminal signals its whole foreground process group at once: had the services
+# been in it, the replay server would stop while the actors still flush their queues. Each
+# service runs in a session of its own (setsid: a background job of a script is no group
+# leader, so setsid does not fork and $! stays the service's pid), so only this script gets
+# the terminal's signals, and stop() ends the services in order. A closed terminal (SIGHUP)
+# stops them too, as they no longer get its hang-up themselves.
+trap stop INT TERM HUP
 
 # The actors lease their exploration slots (of actor.num_actors) from the learner.
 common_set="replay.checkpoint_path=$run_dir/replay.ckpt,actor.num_actors=$actors"
@@ -95,17 +102,17 @@ start() {
   case $name in
     replay)
       rm -f "$run_dir/replay.port"
-      "$build_dir/replay_server/replay_server" --config "$config" \
+      setsid "$build_dir/replay_server/replay_server" --config "$config" \
         --listen "127.0.0.1:$replay_port" --port_file "$run_dir/replay.port" \
         --set "$common_set" >>"$log" 2>&1 & ;;
     learner)
       rm -f "$run_dir/learner.port" "$run_dir/http.port"
-      "$build_dir/learner/learner" --config "$config" --port_file "$run_dir/learner.port" \
+      setsid "$build_dir/learner/learner" --config "$config" --port_file "$run_dir/learner.port" \
         --http_port_file "$run_dir/http.port" \
         --set "$common_set,learner.listen_address=127.0.0.1:$learner_port,learner.http_address=127.0.0.1:$http_port,learner.replay_address=127.0.0.1:$replay_port,learner.run_dir=$run_dir,learner.checkpoint_dir=$run_dir/checkpoints" \
         >>"$log" 2>&1 & ;;
     actor-*)
-      "$build_dir/actor/actor" --learner "127.0.0.1:$learner_port" \
+      setsid "$build_dir/actor/actor" --learner "127.0.0.1:$learner_port" \
         --replay "127.0.0.1:$replay_port" >>"$log" 2>&1 & ;;
   esac
   pid[$name]=$!

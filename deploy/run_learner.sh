@@ -23,7 +23,7 @@
 #   --checkpoint_dir DIR   checkpoints (learner.checkpoint_dir); a learner started on a
 #                          directory with checkpoints resumes from the newest
 #   ARGS                   passed on to the learner, e.g. --set learner.device=cuda or
-#                          --port_file PATH (several --set are merged into one)
+#                          --port_file PATH (several --set add up)
 #   -h, --help             print this and exit
 #
 # Without --run_dir / --checkpoint_dir the config's values hold (empty: none written).
@@ -43,7 +43,7 @@ done
 config=$repo/deploy/configs/sad_2p.textproto
 run_dir=
 checkpoint_dir=
-overrides=()  # --set values, merged: the learner keeps only the last --set it is given
+overrides=()  # --set values and the flags that set config fields, passed on as one --set
 args=()
 while (($#)); do
   case $1 in

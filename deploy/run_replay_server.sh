@@ -15,7 +15,7 @@
 #   --checkpoint PATH   checkpoint file (default: the config's replay.checkpoint_path; a
 #                       relative path is relative to the current directory)
 #   ARGS                passed on to replay_server, e.g. --set replay.capacity=131072 or
-#                       --port_file PATH (several --set are merged into one)
+#                       --port_file PATH (several --set add up)
 #   -h, --help          print this and exit
 #
 # Environment: SKIP_SETUP=1 skips deploy/setup.sh; BUILD_DIR (default build/) as for setup.sh.
@@ -31,7 +31,7 @@ for arg in "$@"; do
 done
 
 config=$repo/deploy/configs/sad_2p.textproto
-overrides=()  # --set values, merged: the server keeps only the last --set it is given
+overrides=()  # --set values and the flags that set config fields, passed on as one --set
 args=()
 while (($#)); do
   case $1 in

@@ -26,6 +26,11 @@ add_project_library(hanabi_learner
   DEPS hanabi_base hanabi_training_batch hanabi_model hanabi_learner_status hanabi_rpc torch
        absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
 
+add_project_test(training_pipeline_test
+  SOURCES training_pipeline_test.cc
+  DEPS hanabi_learner GTest::gmock
+  LABELS unit)
+
 add_project_test(blocking_queue_test
   SOURCES blocking_queue_test.cc
   DEPS hanabi_learner

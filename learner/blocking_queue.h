@@ -45,6 +45,12 @@ class BlockingQueue {
     closed_ = true;
   }
 
+  // Whether Close() was called (a Pop that returned nullopt: drained, rather than timed out).
+  bool closed() const {
+    absl::MutexLock lock(&mu_);
+    return closed_;
+  }
+
   size_t size() const {
     absl::MutexLock lock(&mu_);
     return items_.size();

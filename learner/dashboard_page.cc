@@ -29,8 +29,8 @@ constexpr char kPage[] = R"html(<!doctype html>
 <div id="summary">waiting for /status</div>
 <div>x axis: <select id="xaxis"><option value="step">updates</option>
 <option value="minutes">minutes of training</option></select>
-&nbsp; <a href="/status">/status</a> <a href="/metrics">/metrics</a>
-<a href="/history">/history</a></div>
+&nbsp; <a href="/status" data-endpoint>/status</a> <a href="/metrics" data-endpoint>/metrics</a>
+<a href="/history" data-endpoint>/history</a> <span id="auth"></span></div>
 <div id="error"></div>
 <div class="grid" id="grid"></div>
 <script>
@@ -122,9 +122,37 @@ function summary(s) {
 }
 
 // A learner started with --secrets wants a token; the page takes it from its address's fragment
-// (http...:7280/#token=T), which browsers never send to the server or put in its logs.
-const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token");
+// (https...:7280/#token=T), which browsers never send to the server or put in its logs. It then
+// takes the token out of the address, so that it is not left in the history, a bookmark, a
+// shared link or a screenshot, and keeps it in this tab's sessionStorage for reloads.
+const TOKEN_KEY = "hanabi-sad-token";
+const fromAddress = new URLSearchParams(location.hash.slice(1)).get("token");
+if (fromAddress) {
+  sessionStorage.setItem(TOKEN_KEY, fromAddress);
+  history.replaceState(null, "", location.pathname + location.search);
+}
+const TOKEN = sessionStorage.getItem(TOKEN_KEY);
 const AUTH = TOKEN ? {headers: {"Authorization": "Bearer " + TOKEN}} : {};
+if (TOKEN) {
+  document.getElementById("auth").textContent =
+      location.hash === "" ? "(with a token, kept out of the address)" : "(with a token)";
+}
+// A plain link cannot send the token: with one, the links fetch their endpoint with it and
+// show the answer in a new tab.
+for (const link of document.querySelectorAll("a[data-endpoint]")) {
+  link.addEventListener("click", async (event) => {
+    if (!TOKEN) return;
+    event.preventDefault();
+    const view = window.open("", "_blank");  // now, while the click allows a new tab
+    const response = await fetch(link.getAttribute("href"), AUTH);
+    const text = (response.ok ? "" : response.status + " ") + await response.text();
+    if (!view) { setError("the browser blocked the new tab for " + link.textContent); return; }
+    view.document.title = link.textContent;
+    const pre = view.document.createElement("pre");
+    pre.textContent = text;
+    view.document.body.appendChild(pre);
+  });
+}
 
 async function poll() {
   try {

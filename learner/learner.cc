@@ -49,7 +49,8 @@ absl::Status Learner::StartService() {
   ASSIGN_OR_RETURN(
       auto credentials,
       security_.ServerCredentials("learner.listen_address", config_.learner().listen_address(),
-                                  {Role::kActor, Role::kLearner, Role::kViewer}));
+                                  {Role::kActor, Role::kLearner, Role::kViewer},
+                                  LearnerServiceImpl::Roles()));
   if (const std::string& http = config_.learner().http_address(); !http.empty()) {
     RETURN_IF_ERROR(security_.CheckListen("learner.http_address", http));
   }
@@ -58,6 +59,7 @@ absl::Status Learner::StartService() {
   grpc::ServerBuilder builder;
   builder.AddListeningPort(config_.learner().listen_address(), credentials, &port_);
   builder.SetMaxSendMessageSize(config_.replay().max_message_bytes());
+  SetServerKeepalive(builder);
   builder.RegisterService(service_.get());
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port_ == 0) {
@@ -94,8 +96,10 @@ absl::Status Learner::StartHttp() {
   if (security_.enabled()) {
     http_security.cert_file = security_.File("server.pem");
     http_security.key_file = security_.File("server.key");
+    // The status, metrics and history: people (the viewer token) and the learner's own
+    // tooling; an actor's token, which every actor machine holds, reads nothing here.
     http_security.authorize = [this](const std::string& authorization) {
-      return security_.AuthorizeHeader(authorization);
+      return security_.AuthorizeHeader(authorization, {Role::kViewer, Role::kLearner});
     };
   }
   auto http = StatusHttpServer::Create(
@@ -232,7 +236,10 @@ absl::Status Learner::Train(const std::atomic<bool>& stop, TrainingPipeline& pip
     auto next = pipeline.Next(absl::Milliseconds(200));
     p.waiting += absl::Now() - wait_start;
     if (!next.ok()) return next.status();
-    if (!next->has_value()) continue;
+    if (!next->has_value()) {
+      WarmingUp(pipeline, p);
+      continue;
+    }
     RETURN_IF_ERROR(Step(**next, pipeline, p));
   }
   return absl::OkStatus();
@@ -262,6 +269,21 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   }
   if (absl::Now() >= p.next_log) LogProgress(p);
   return absl::OkStatus();
+}
+
+void Learner::WarmingUp(TrainingPipeline& pipeline, Progress& p) {
+  // Only before the first batch: later, a gap in the batches is the replay's rate limiter or a
+  // reconnect, which the replay's and the sampler's own lines tell.
+  if (trainer_->updates() > p.updates_at_start) return;
+  const hanabi_sad::ReplayStats replay = pipeline.replay_stats();
+  p.replay_size = replay.size();
+  service_->UpdateStatus(StatusOf(p, replay));
+  if (absl::Now() < p.next_log) return;
+  spdlog::info(
+      "learner: waiting for the replay to fill: {} of {} episodes (replay.min_size_to_sample), "
+      "inserts {:.1f}/s",
+      replay.size(), config_.replay().min_size_to_sample(), replay.insert_rate());
+  p.next_log = absl::Now() + absl::Seconds(config_.learner().log_interval_s());
 }
 
 hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,

@@ -98,6 +98,9 @@ class Learner {
   // One update on `next`, then what follows it: status, priorities, publishing, evaluation,
   // checkpoint, log line.
   absl::Status Step(TrainingPipeline::Prepared& next, TrainingPipeline& pipeline, Progress& p);
+  // While no batch has come yet: the replay's size in the status, and a progress line saying
+  // how far the warm-up is.
+  void WarmingUp(TrainingPipeline& pipeline, Progress& p);
   hanabi_sad::LearnerStatus StatusOf(const Progress& p,
                                      const hanabi_sad::ReplayStats& replay) const;
   void LogProgress(Progress& p);

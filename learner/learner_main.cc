@@ -17,7 +17,7 @@
 ABSL_FLAG(std::string, config, "", "Run config file (text format, proto/run_config.proto).");
 ABSL_FLAG(std::vector<std::string>, set, {},
           "Comma-separated field=value overrides of the config, e.g. "
-          "--set=learner.batch_size=32,learner.device=cuda");
+          "--set=learner.batch_size=32,learner.device=cuda; repeated --set flags add up.");
 ABSL_FLAG(std::string, port_file, "",
           "Write the port actually bound here once serving (for listen addresses with port 0).");
 ABSL_FLAG(std::string, http_port_file, "",
@@ -34,7 +34,9 @@ int main(int argc, char** argv) {
       "learner.checkpoint_dir (and resumes from them). Waits for the replay server while it is\n"
       "unreachable; stops cleanly (final checkpoint) on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
-  auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), absl::GetFlag(FLAGS_set));
+  // Every --set adds up (absl would keep only the last): read from argv itself.
+  auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config),
+                                         hanabi::ConfigOverridesFromArgs(argc, argv));
   if (!config.ok()) {
     spdlog::error("{}", std::string(config.status().message()));
     return 2;

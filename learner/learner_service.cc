@@ -26,6 +26,28 @@ grpc::Status CheckActorId(const std::string& actor_id, bool required) {
 
 }  // namespace
 
+const MethodRoles& LearnerServiceImpl::Roles() {
+  static const MethodRoles* const roles = [] {
+    const std::string service =
+        absl::StrCat("/", hanabi_sad::LearnerService::service_full_name());
+    const std::vector<Role> all = {Role::kActor, Role::kLearner, Role::kViewer};
+    return new MethodRoles{
+        {service + "/GetWeights", {Role::kActor, Role::kLearner}},
+        {service + "/RegisterActor", {Role::kActor}},
+        {service + "/GetConfig", all},
+        {service + "/GetStatus", all},
+    };
+  }();
+  return *roles;
+}
+
+grpc::Status LearnerServiceImpl::Authorize(const grpc::ServerContext& context,
+                                           absl::string_view method) const {
+  const auto it = Roles().find(
+      absl::StrCat("/", hanabi_sad::LearnerService::service_full_name(), "/", method));
+  return security_->Authorize(context, it->second);
+}
+
 LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes,
                                        const Security* security)
     : config_(config),
@@ -51,7 +73,7 @@ int64_t LearnerServiceImpl::version() const {
 grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
                                             const hanabi_sad::GetWeightsRequest* request,
                                             grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner}); !s.ok()) return s;
+  if (auto s = Authorize(*context, "GetWeights"); !s.ok()) return s;
   if (auto s = CheckActorId(request->actor_id(), false); !s.ok()) return s;
   const bool same_learner = request->have_incarnation() == incarnation_;
   std::shared_ptr<const Chunks> chunks;
@@ -110,7 +132,7 @@ void LearnerServiceImpl::HoldSlotsForRenewals() {
 grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
                                                const hanabi_sad::RegisterActorRequest* request,
                                                hanabi_sad::RegisterActorResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kActor}); !s.ok()) return s;
+  if (auto s = Authorize(*context, "RegisterActor"); !s.ok()) return s;
   if (auto s = CheckActorId(request->actor_id(), true); !s.ok()) return s;
   const int slots = config_.actor().num_actors();
   const absl::Duration lease = absl::Seconds(config_.actor().lease_s());
@@ -175,10 +197,7 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
 grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext* context,
                                            const hanabi_sad::GetConfigRequest*,
                                            hanabi_sad::GetConfigResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
-      !s.ok()) {
-    return s;
-  }
+  if (auto s = Authorize(*context, "GetConfig"); !s.ok()) return s;
   *response->mutable_config() = config_;
   return grpc::Status::OK;
 }
@@ -225,10 +244,7 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
 grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext* context,
                                            const hanabi_sad::GetStatusRequest*,
                                            hanabi_sad::GetStatusResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
-      !s.ok()) {
-    return s;
-  }
+  if (auto s = Authorize(*context, "GetStatus"); !s.ok()) return s;
   *response->mutable_status() = Status();
   return grpc::Status::OK;
 }

@@ -60,6 +60,10 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
                              const hanabi_sad::RegisterActorRequest* request,
                              hanabi_sad::RegisterActorResponse* response) override;
 
+  // Who may call each method (common/rpc/grpc_security.h): the server's credentials refuse
+  // other roles before a request is read, and each handler checks again.
+  static const MethodRoles& Roles();
+
   // An actor's record (the status's list) is forgotten after this long without a request, and
   // at most this many are kept (the oldest goes first), so no client grows the map unbounded.
   static constexpr absl::Duration kForgetActor = absl::Minutes(10);
@@ -80,6 +84,8 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   // Records that `actor_id` called now, forgetting stale records.
   ActorRecord& Seen(const std::string& actor_id, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void ExpireLeases(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Security::Authorize with the roles Roles() gives `method`.
+  grpc::Status Authorize(const grpc::ServerContext& context, absl::string_view method) const;
 
   const hanabi_sad::RunConfig config_;
   const int64_t max_chunk_bytes_;

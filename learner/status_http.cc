@@ -25,8 +25,6 @@
 namespace hanabi::learner {
 namespace {
 
-// Two workers are plenty for a status page and a scrape every few seconds.
-constexpr int kWorkers = 2;
 // Bound how long a slow or idle client holds a worker, and so how long the destructor waits.
 constexpr time_t kIoTimeoutSeconds = 2;
 constexpr time_t kKeepAliveSeconds = 1;
@@ -142,7 +140,8 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
     int yes = 1;
     setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
   });
-  server_->new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
+  server_->new_task_queue = [] { return new httplib::ThreadPool(StatusHttpServer::kWorkers); };
+  server_->set_payload_max_length(StatusHttpServer::kMaxPayloadBytes);
   server_->set_read_timeout(kIoTimeoutSeconds);
   server_->set_write_timeout(kIoTimeoutSeconds);
   server_->set_keep_alive_timeout(kKeepAliveSeconds);
@@ -154,14 +153,19 @@ httplib::Server::HandlerResponse StatusHttpServer::Serving::Authorize(
       request.path == "/dygraph.min.css") {
     return httplib::Server::HandlerResponse::Unhandled;
   }
-  if (security_.authorize(request.get_header_value("Authorization"))) {
-    return httplib::Server::HandlerResponse::Unhandled;
+  const absl::Status allowed = security_.authorize(request.get_header_value("Authorization"));
+  if (allowed.ok()) return httplib::Server::HandlerResponse::Unhandled;
+  if (absl::IsPermissionDenied(allowed)) {
+    response.status = 403;
+    response.set_content(absl::StrCat(allowed.message(), "\n"), "text/plain");
+    return httplib::Server::HandlerResponse::Handled;
   }
   response.status = 401;
   response.set_header("WWW-Authenticate", "Bearer");
   response.set_content(
-      "a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
-      "/#token=TOKEN)\n",
+      absl::StrCat(allowed.message(),
+                   ": a token is needed: send 'Authorization: Bearer TOKEN' (the dashboard: open "
+                   "/#token=TOKEN)\n"),
       "text/plain");
   return httplib::Server::HandlerResponse::Handled;
 }

@@ -8,9 +8,11 @@
 //   GET /dygraph.min.js, /dygraph.min.css   the charting library, read from Debian's
 //                         libjs-dygraphs (kDygraphsDir); 404 naming the package when missing
 // and 404 for anything else. With HttpSecurity it serves HTTPS, and /status, /metrics and
-// /history answer 401 without an accepted "Authorization: Bearer TOKEN" header (the page and
-// the charting library hold no data and stay open). The listening thread and a small pool of
-// cpp-httplib workers are owned by the object; the destructor stops and joins them.
+// /history answer 401 without an accepted "Authorization: Bearer TOKEN" header and 403 for a
+// token whose role may not read them (the page and the charting library hold no data and stay
+// open). A request with a body over kMaxPayloadBytes gets 413 (the server takes only GETs).
+// The listening thread and a pool of kWorkers cpp-httplib workers are owned by the object; the
+// destructor stops and joins them.
 #ifndef HANABI_SAD_LEARNER_STATUS_HTTP_H_
 #define HANABI_SAD_LEARNER_STATUS_HTTP_H_
 
@@ -31,12 +33,19 @@ struct HttpSecurity {
   // Both set: HTTPS with these PEM files.
   std::string cert_file;
   std::string key_file;
-  // Set: whether an Authorization header's value may read the data (thread-safe).
-  std::function<bool(const std::string& authorization)> authorize;
+  // Set: whether an Authorization header's value may read the data (thread-safe): OK,
+  // UNAUTHENTICATED (401) or PERMISSION_DENIED (403), with a message for the body.
+  std::function<absl::Status(const std::string& authorization)> authorize;
 };
 
 class StatusHttpServer {
  public:
+  // Workers serving connections at once: a slow client holds one for as long as it trickles
+  // bytes within the read timeout, so a few of them must not take every worker.
+  static constexpr int kWorkers = 8;
+  // Bytes of request body accepted (413 beyond): the endpoints take no body at all.
+  static constexpr size_t kMaxPayloadBytes = 64 * 1024;
+
   // Binds `address`, "host:port" ("[::1]:port" for IPv6; port 0 picks a free one), and starts
   // serving. `status` is called on a worker thread for each request, from several at once, so it
   // must be thread-safe (LearnerServiceImpl::Status() is), and what it refers to must outlive

@@ -1,14 +1,22 @@
 // StatusHttpServer on 127.0.0.1 with a port picked at run time, queried with httplib's client.
 #include "learner/status_http.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <fstream>
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "httplib.h"
@@ -107,9 +115,13 @@ TEST(StatusHttpServerHistoryTest, AnswersHistoryWith404WithoutARunDir) {
   EXPECT_THAT(result->body, HasSubstr("learner.run_dir"));
 }
 
-TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenThePageDoesNot) {
+TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenOfARoleThatMayReadIt) {
   HttpSecurity security;
-  security.authorize = [](const std::string& header) { return header == "Bearer right"; };
+  security.authorize = [](const std::string& header) {
+    if (header == "Bearer viewer") return absl::OkStatus();
+    if (header == "Bearer actor") return absl::PermissionDeniedError("not the actor token");
+    return absl::UnauthenticatedError(header.empty() ? "no token" : "wrong token");
+  };
   auto server = StatusHttpServer::Create(
       "127.0.0.1:0", [] { return hanabi_sad::LearnerStatus(); },
       [](int64_t) { return std::string("{}"); }, security);
@@ -122,7 +134,10 @@ TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenThePageDoesNot) {
     EXPECT_NE(refused->body.find("Authorization: Bearer"), std::string::npos) << path;
     auto wrong = client.Get(path, {{"Authorization", "Bearer wrong"}});
     EXPECT_EQ(wrong->status, 401) << path;
-    auto right = client.Get(path, {{"Authorization", "Bearer right"}});
+    auto other_role = client.Get(path, {{"Authorization", "Bearer actor"}});
+    EXPECT_EQ(other_role->status, 403) << path;
+    EXPECT_THAT(other_role->body, HasSubstr("not the actor token")) << path;
+    auto right = client.Get(path, {{"Authorization", "Bearer viewer"}});
     EXPECT_EQ(right->status, 200) << path;
   }
   auto page = client.Get("/");
@@ -130,6 +145,59 @@ TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenThePageDoesNot) {
   EXPECT_EQ(page->status, 200) << "the page holds no data";
   // It sends the token it finds in its address's fragment.
   EXPECT_THAT(page->body, HasSubstr("\"Authorization\": \"Bearer \" + TOKEN"));
+}
+
+// A client that connects and then sends its request a byte at a time, each within the read
+// timeout, holds a worker as long as it likes.
+class SlowClient {
+ public:
+  explicit SlowClient(int port) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(static_cast<uint16_t>(port));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0;
+    thread_ = std::thread([this] {
+      const std::string request = "GET /status HTTP/1.1\r\nHost: x\r\nX-Padding: ";
+      for (size_t i = 0; !stop_.HasBeenNotified(); ++i) {
+        const char c = i < request.size() ? request[i] : 'a';
+        if (::send(fd_, &c, 1, MSG_NOSIGNAL) != 1) break;
+        stop_.WaitForNotificationWithTimeout(absl::Milliseconds(300));
+      }
+    });
+  }
+  ~SlowClient() {
+    stop_.Notify();
+    thread_.join();
+    ::close(fd_);
+  }
+  bool connected() const { return connected_; }
+
+ private:
+  int fd_ = -1;
+  bool connected_ = false;
+  absl::Notification stop_;
+  std::thread thread_;
+};
+
+TEST_F(StatusHttpServerTest, TwoSlowClientsDoNotStarveIt) {
+  SlowClient first(server_->port());
+  SlowClient second(server_->port());
+  ASSERT_TRUE(first.connected() && second.connected());
+  absl::SleepFor(absl::Milliseconds(500));  // both hold a worker by now
+  const absl::Time start = absl::Now();
+  httplib::Result result = Get("/status");
+  ASSERT_TRUE(result) << "starved by two slow clients";
+  EXPECT_EQ(result->status, 200);
+  EXPECT_LT(absl::Now() - start, absl::Seconds(4));
+}
+
+TEST_F(StatusHttpServerTest, RefusesALargeRequestBody) {
+  const std::string body(StatusHttpServer::kMaxPayloadBytes + 1, 'x');
+  httplib::Result result = client_->Post("/status", body, "text/plain");
+  ASSERT_TRUE(result) << httplib::to_string(result.error());
+  EXPECT_EQ(result->status, 413);
 }
 
 TEST_F(StatusHttpServerTest, ServesTheChartingLibraryFromDebiansPackage) {

@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "common/base/status_macros.h"
+#include "common/rpc/grpc_security.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
@@ -59,11 +60,23 @@ TrainingPipeline::CpuTimes TrainingPipeline::Stop() {
 
 absl::StatusOr<std::optional<TrainingPipeline::Prepared>> TrainingPipeline::Next(
     absl::Duration timeout) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (!error_.ok()) return error_;
+  }
   std::optional<Prepared> next = prepared_.Pop(timeout);
   if (next) return next;
   absl::MutexLock lock(&mu_);
-  if (!unpack_error_.ok()) return unpack_error_;
+  if (!error_.ok()) return error_;
   return std::nullopt;
+}
+
+void TrainingPipeline::Refused(absl::string_view what, const grpc::Status& status) {
+  absl::MutexLock lock(&mu_);
+  if (!error_.ok()) return;
+  error_ = absl::FailedPreconditionError(
+      absl::StrCat("the replay server refuses this learner's ", what,
+                   " (retrying cannot mend it): ", status.error_message()));
 }
 
 void TrainingPipeline::Update(std::vector<uint64_t> keys, std::vector<double> priorities) {
@@ -98,6 +111,10 @@ void TrainingPipeline::Sample() {
     }
     const grpc::Status status = reader->Finish();
     if (SetSampleContext(nullptr)) break;
+    if (IsPermanentRefusal(status)) {  // a revoked or rotated token: retrying cannot mend it
+      Refused("sampling", status);
+      break;
+    }
     if (got) backoff = absl::Milliseconds(200);
     spdlog::warn("sample stream ended ({}); reconnecting in {}", status.error_message(),
                  absl::FormatDuration(backoff));
@@ -124,7 +141,7 @@ void TrainingPipeline::Unpack() {
                                    response->replay_size(), config_.replay().beta());
     if (!batch.ok()) {
       absl::MutexLock lock(&mu_);
-      unpack_error_ = batch.status();
+      if (error_.ok()) error_ = batch.status();
       break;
     }
     const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
@@ -137,17 +154,24 @@ void TrainingPipeline::Unpack() {
 
 void TrainingPipeline::SendUpdates() {
   absl::Time next_stats = absl::Now();
-  while (auto u = updates_.Pop()) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-    hanabi_sad::UpdatePrioritiesRequest request;
-    for (size_t i = 0; i < u->keys.size(); ++i) {
-      request.add_keys(u->keys[i]);
-      request.add_priorities(u->priorities[i]);
+  while (true) {
+    // Waits at most a stats period, so the replay's stats are polled during the warm-up too,
+    // when there is nothing to send.
+    std::optional<PriorityUpdate> u = updates_.Pop(kReplayStatsEvery);
+    if (!u.has_value() && updates_.closed()) break;  // closed and drained
+    if (u.has_value()) {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+      hanabi_sad::UpdatePrioritiesRequest request;
+      for (size_t i = 0; i < u->keys.size(); ++i) {
+        request.add_keys(u->keys[i]);
+        request.add_priorities(u->priorities[i]);
+      }
+      hanabi_sad::UpdatePrioritiesResponse response;
+      const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
+      if (IsPermanentRefusal(s)) Refused("priority updates", s);
+      if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
     }
-    hanabi_sad::UpdatePrioritiesResponse response;
-    const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
-    if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
     // Here, so that the training thread never waits on this call.
     if (absl::Now() >= next_stats) {
       PollReplayStats();

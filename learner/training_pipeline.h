@@ -53,7 +53,9 @@ class TrainingPipeline {
   TrainingPipeline& operator=(const TrainingPipeline&) = delete;
 
   // The next prepared batch, waiting at most `timeout`: nullopt when none is ready yet; the
-  // unpacker's error (FAILED_PRECONDITION for episodes that do not fit the run) once it failed.
+  // unpacker's error (FAILED_PRECONDITION for episodes that do not fit the run) once it failed;
+  // FAILED_PRECONDITION once the replay server refused the learner's token for sampling or for
+  // priority updates (a revoked or rotated token: the sampler stops rather than retry).
   absl::StatusOr<std::optional<Prepared>> Next(absl::Duration timeout);
   // Queues the priorities of the keys of a trained batch for the replay server.
   void Update(std::vector<uint64_t> keys, std::vector<double> priorities);
@@ -76,6 +78,8 @@ class TrainingPipeline {
   void PollReplayStats();
   // Whether the sampler is cancelled; sets the stream's context to cancel it by, or clears it.
   bool SetSampleContext(grpc::ClientContext* context);
+  // Records the first refusal of the learner's token, which Next then returns.
+  void Refused(absl::string_view what, const grpc::Status& status);
 
   const hanabi_sad::RunConfig config_;
   hanabi_sad::ReplayService::Stub* const replay_;
@@ -87,7 +91,7 @@ class TrainingPipeline {
   mutable absl::Mutex mu_;
   grpc::ClientContext* sample_context_ ABSL_GUARDED_BY(mu_) = nullptr;
   bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
-  absl::Status unpack_error_ ABSL_GUARDED_BY(mu_);
+  absl::Status error_ ABSL_GUARDED_BY(mu_);  // the unpacker's, or a refused token
   hanabi_sad::ReplayStats replay_stats_ ABSL_GUARDED_BY(mu_);
   CpuTimes cpu_ ABSL_GUARDED_BY(mu_);
   bool stopped_ = false;  // the caller's thread only

@@ -85,7 +85,8 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   std::unique_ptr<ReplayServer> server(new ReplayServer(config, std::move(security)));
   ASSIGN_OR_RETURN(auto credentials, server->security_.ServerCredentials(
                                          "replay.listen_address", config.replay().listen_address(),
-                                         {Role::kActor, Role::kLearner, Role::kViewer}));
+                                         {Role::kActor, Role::kLearner, Role::kViewer},
+                                         ReplayServiceImpl::Roles()));
 
   ASSIGN_OR_RETURN(auto logged_segments, Restore(config, server->buffer_.get()));
   const std::string& path = config.replay().checkpoint_path();
@@ -113,6 +114,7 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   builder.AddListeningPort(config.replay().listen_address(), credentials, &server->port_);
   builder.SetMaxReceiveMessageSize(config.replay().max_message_bytes());
   builder.SetMaxSendMessageSize(config.replay().max_message_bytes());
+  SetServerKeepalive(builder);
   builder.RegisterService(server->service_.get());
   server->server_ = builder.BuildAndStart();
   if (server->server_ == nullptr || server->port_ == 0) {

@@ -19,7 +19,8 @@
 ABSL_FLAG(std::string, config, "", "Run config file (text format, proto/run_config.proto).");
 ABSL_FLAG(std::vector<std::string>, set, {},
           "Comma-separated field=value overrides of the config, e.g. "
-          "--set=replay.capacity=65536,replay.min_size_to_sample=1000");
+          "--set=replay.capacity=65536,replay.min_size_to_sample=1000; repeated --set flags add "
+          "up.");
 ABSL_FLAG(std::string, listen, "", "Address to listen on (overrides replay.listen_address).");
 ABSL_FLAG(std::string, port_file, "",
           "Write the port actually bound here once serving (for listen addresses with port 0).");
@@ -63,7 +64,8 @@ int main(int argc, char** argv) {
       "SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
-  std::vector<std::string> overrides = absl::GetFlag(FLAGS_set);
+  // Every --set adds up (absl would keep only the last): read from argv itself.
+  std::vector<std::string> overrides = hanabi::ConfigOverridesFromArgs(argc, argv);
   if (!absl::GetFlag(FLAGS_listen).empty()) {
     overrides.push_back(absl::StrCat("replay.listen_address=", absl::GetFlag(FLAGS_listen)));
   }

@@ -26,6 +26,28 @@ constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 
 }  // namespace
 
+const MethodRoles& ReplayServiceImpl::Roles() {
+  static const MethodRoles* const roles = [] {
+    const std::string service = absl::StrCat("/", hanabi_sad::ReplayService::service_full_name());
+    const std::vector<Role> all = {Role::kActor, Role::kLearner, Role::kViewer};
+    return new MethodRoles{
+        {service + "/InsertEpisodes", {Role::kActor, Role::kLearner}},
+        {service + "/SampleEpisodes", {Role::kLearner}},
+        {service + "/UpdatePriorities", {Role::kLearner}},
+        {service + "/GetStats", all},
+        {service + "/GetConfig", all},
+    };
+  }();
+  return *roles;
+}
+
+grpc::Status ReplayServiceImpl::Authorize(const grpc::ServerContext& context,
+                                          absl::string_view method) const {
+  const auto it = Roles().find(
+      absl::StrCat("/", hanabi_sad::ReplayService::service_full_name(), "/", method));
+  return security_->Authorize(context, it->second);
+}
+
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
                                      ReplayBuffer* buffer, const Security* security,
                                      WriteAheadLog* wal)
@@ -68,7 +90,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
         stream) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner}); !s.ok()) return s;
+  if (auto s = Authorize(*context, "InsertEpisodes"); !s.ok()) return s;
   if (auto s = Track(context, StreamKind::kInsert); !s.ok()) return s;
   absl::Cleanup untrack = [this, context] { Untrack(context); };
   hanabi_sad::InsertEpisodesRequest request;
@@ -127,7 +149,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
 grpc::Status ReplayServiceImpl::SampleEpisodes(
     grpc::ServerContext* context, const hanabi_sad::SampleEpisodesRequest* request,
     grpc::ServerWriter<hanabi_sad::SampleEpisodesResponse>* writer) {
-  if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
+  if (auto s = Authorize(*context, "SampleEpisodes"); !s.ok()) return s;
   if (request->batch_size() < 1) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "batch_size must be at least 1");
   }
@@ -197,7 +219,7 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
 grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext* context,
                                                  const hanabi_sad::UpdatePrioritiesRequest* request,
                                                  hanabi_sad::UpdatePrioritiesResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
+  if (auto s = Authorize(*context, "UpdatePriorities"); !s.ok()) return s;
   if (shutting_down_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "shutting down");
   for (int i = 0; i < request->priorities_size(); ++i) {
     if (request->priorities(i) > kMaxPriority) {  // NaN and < 0: the buffer refuses them
@@ -220,10 +242,7 @@ grpc::Status ReplayServiceImpl::UpdatePriorities(grpc::ServerContext* context,
 grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext* context,
                                          const hanabi_sad::GetStatsRequest*,
                                          hanabi_sad::GetStatsResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
-      !s.ok()) {
-    return s;
-  }
+  if (auto s = Authorize(*context, "GetStats"); !s.ok()) return s;
   *response->mutable_stats() = buffer_->Stats();
   return grpc::Status::OK;
 }
@@ -231,10 +250,7 @@ grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext* context,
 grpc::Status ReplayServiceImpl::GetConfig(grpc::ServerContext* context,
                                           const hanabi_sad::GetConfigRequest*,
                                           hanabi_sad::GetConfigResponse* response) {
-  if (auto s = security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
-      !s.ok()) {
-    return s;
-  }
+  if (auto s = Authorize(*context, "GetConfig"); !s.ok()) return s;
   *response->mutable_config() = config_;
   return grpc::Status::OK;
 }

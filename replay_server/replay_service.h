@@ -36,6 +36,10 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   // broken or hostile client, and one would take over the sampling.
   static constexpr double kMaxPriority = 1e4;
 
+  // Who may call each method (common/rpc/grpc_security.h): the server's credentials refuse
+  // other roles before a request is read, and each handler checks again.
+  static const MethodRoles& Roles();
+
   grpc::Status InsertEpisodes(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
@@ -62,6 +66,8 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   // replay.max_sample_streams) is open.
   grpc::Status Track(grpc::ServerContext* context, StreamKind kind);
   void Untrack(grpc::ServerContext* context);
+  // Security::Authorize with the roles Roles() gives `method`.
+  grpc::Status Authorize(const grpc::ServerContext& context, absl::string_view method) const;
 
   const hanabi_sad::RunConfig config_;
   const GameShape shape_;

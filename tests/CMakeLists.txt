@@ -14,6 +14,12 @@ add_project_library(hanabi_test_support
   SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc
   DEPS hanabi_wire hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
+# The fixture of the tests that run the whole system as processes (GoogleTest's, so apart from
+# hanabi_test_support).
+add_project_interface_library(hanabi_system_fixture
+  HEADERS integration/system_fixture.h
+  DEPS hanabi_test_support hanabi_rpc hanabi_proto GTest::gtest)
+
 add_project_test(replay_server_restart_test
   SOURCES integration/replay_server_restart_test.cc
   DEPS hanabi_test_support hanabi_wire hanabi_proto
@@ -91,7 +97,7 @@ set_tests_properties(soak_test PROPERTIES LABELS "integration;slow" TIMEOUT 1800
 # runs as its own test, labelled slow.
 add_project_test(system_test
   SOURCES integration/system_test.cc
-  DEPS hanabi_test_support hanabi_learner hanabi_model PkgConfig::httplib
+  DEPS hanabi_system_fixture hanabi_test_support hanabi_learner hanabi_model PkgConfig::httplib
   LABELS integration
   TIMEOUT 900
   ARGS --gtest_filter=-SystemTest.HanabiLearnsToBeatAnUntrainedNetwork)
@@ -100,6 +106,18 @@ target_compile_definitions(system_test PRIVATE
   ACTOR_BINARY="$<TARGET_FILE:actor>" EVALUATE_BINARY="$<TARGET_FILE:evaluate>"
   HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(system_test replay_server learner actor evaluate)
+# 64 unauthenticated 60 MB calls against the whole system with TLS: refused from their headers,
+# the replay's memory unmoved, training on (about 30 s).
+add_project_test(hostile_client_test
+  SOURCES integration/hostile_client_test.cc
+  DEPS hanabi_system_fixture
+  LABELS integration
+  TIMEOUT 300)
+target_compile_definitions(hostile_client_test PRIVATE
+  REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>"
+  ACTOR_BINARY="$<TARGET_FILE:actor>" HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(hostile_client_test replay_server learner actor)
+
 add_test(NAME system_learning_test
          COMMAND system_test --gtest_filter=SystemTest.HanabiLearnsToBeatAnUntrainedNetwork)
 set_tests_properties(system_learning_test PROPERTIES LABELS "integration;slow" TIMEOUT 900)

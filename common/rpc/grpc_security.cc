@@ -1,5 +1,8 @@
 #include "common/rpc/grpc_security.h"
 
+#include <arpa/inet.h>
+
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -19,6 +22,67 @@ constexpr absl::string_view kBearer = "Bearer ";
 constexpr size_t kMinTokenLength = 16;
 
 std::string TokenFile(Role role) { return absl::StrCat(RoleName(role), ".token"); }
+
+// The AuthContext property in which the processor leaves a call's role.
+constexpr char kRoleProperty[] = "hanabi-role";
+
+// The role whose token `authorization` ("Bearer TOKEN") is, if any. Every accepted token is
+// compared (SameSecret), whichever matches, so how long a refusal takes says nothing.
+const Role* RoleOf(absl::string_view authorization, const std::map<Role, std::string>& tokens) {
+  if (!absl::ConsumePrefix(&authorization, kBearer)) return nullptr;
+  const Role* found = nullptr;
+  for (const auto& [role, token] : tokens) {
+    if (SameSecret(authorization, token)) found = &role;
+  }
+  return found;
+}
+
+// Checks each call's token from its headers, before gRPC reads the request: a refused call
+// costs the server its headers only, however large the message it was about to send.
+class TokenProcessor final : public grpc::AuthMetadataProcessor {
+ public:
+  TokenProcessor(std::map<Role, std::string> tokens, MethodRoles methods)
+      : tokens_(std::move(tokens)), methods_(std::move(methods)) {}
+
+  // A map lookup and a few comparisons: no need for a thread of its own.
+  bool IsBlocking() const override { return false; }
+
+  grpc::Status Process(const InputMetadata& metadata, grpc::AuthContext* context,
+                       OutputMetadata* consumed, OutputMetadata*) override {
+    const auto authorization = metadata.find("authorization");
+    if (authorization == metadata.end()) {
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                          "no token: this server needs 'authorization: Bearer TOKEN'");
+    }
+    const absl::string_view value(authorization->second.data(), authorization->second.size());
+    const Role* role = RoleOf(value, tokens_);
+    if (role == nullptr) {
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                          "wrong token: it is none of the tokens this server accepts");
+    }
+    if (const auto path = metadata.find(":path"); path != metadata.end()) {
+      const auto method = methods_.find(absl::string_view(path->second.data(), path->second.size()));
+      if (method != methods_.end() &&
+          std::find(method->second.begin(), method->second.end(), *role) == method->second.end()) {
+        std::string needed;
+        for (Role r : method->second) {
+          absl::StrAppend(&needed, needed.empty() ? "" : " or ", RoleName(r));
+        }
+        return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                            absl::StrCat("this call (", method->first, ") needs the ", needed,
+                                         " token, not the ", RoleName(*role), " token"));
+      }
+    }
+    context->AddProperty(kRoleProperty, std::string(RoleName(*role)));
+    // The handlers need the role only; the token goes no further.
+    consumed->insert({"authorization", std::string(value)});
+    return grpc::Status::OK;
+  }
+
+ private:
+  const std::map<Role, std::string> tokens_;
+  const MethodRoles methods_;
+};
 
 }  // namespace
 
@@ -40,13 +104,16 @@ bool IsLoopbackAddress(absl::string_view address) {
   if (absl::ConsumePrefix(&host, "[")) {
     const size_t end = host.find(']');
     if (end == absl::string_view::npos) return false;
-    host = host.substr(0, end);
-    return host == "::1";
+    in6_addr v6;
+    return inet_pton(AF_INET6, std::string(host.substr(0, end)).c_str(), &v6) == 1 &&
+           IN6_IS_ADDR_LOOPBACK(&v6);
   }
   const size_t colon = host.rfind(':');
   if (colon != absl::string_view::npos) host = host.substr(0, colon);
-  if (absl::AsciiStrToLower(host) == "localhost") return true;
-  return absl::StartsWith(host, "127.");
+  // A dotted-quad literal only (inet_pton takes no names and no shorthand like "127.1").
+  in_addr v4;
+  return inet_pton(AF_INET, std::string(host).c_str(), &v4) == 1 &&
+         (ntohl(v4.s_addr) >> 24) == 127;
 }
 
 absl::StatusOr<Security> Security::Create(const std::string& secrets_dir, bool insecure) {
@@ -99,7 +166,8 @@ absl::Status Security::CheckListen(absl::string_view what, const std::string& ad
 }
 
 absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Security::ServerCredentials(
-    absl::string_view what, const std::string& address, std::initializer_list<Role> roles) {
+    absl::string_view what, const std::string& address, std::initializer_list<Role> roles,
+    MethodRoles methods) {
   RETURN_IF_ERROR(CheckListen(what, address));
   if (!enabled()) return grpc::InsecureServerCredentials();
   for (Role role : roles) {
@@ -110,37 +178,49 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Security::ServerCredent
   ASSIGN_OR_RETURN(auto key, Read("server.key"));
   grpc::SslServerCredentialsOptions options(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
   options.pem_key_cert_pairs.push_back({key, cert});
-  return grpc::SslServerCredentials(options);
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::SslServerCredentials(options);
+  credentials->SetAuthMetadataProcessor(
+      std::make_shared<TokenProcessor>(accepted_, std::move(methods)));
+  return credentials;
+}
+
+std::string TokensNamed(absl::Span<const Role> roles) {
+  std::string names;
+  for (Role role : roles) absl::StrAppend(&names, names.empty() ? "" : " or ", RoleName(role));
+  return absl::StrCat("the ", names, " token");
 }
 
 grpc::Status Security::Authorize(const grpc::ServerContext& context,
-                                 std::initializer_list<Role> roles) const {
+                                 absl::Span<const Role> roles) const {
   if (!enabled()) return grpc::Status::OK;
-  const auto& metadata = context.client_metadata();
-  const auto it = metadata.find("authorization");
-  if (it == metadata.end()) {
+  const std::shared_ptr<const grpc::AuthContext> auth = context.auth_context();
+  const std::vector<grpc::string_ref> held =
+      auth == nullptr ? std::vector<grpc::string_ref>() : auth->FindPropertyValues(kRoleProperty);
+  if (held.empty()) {
     return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
                         "no token: this server needs 'authorization: Bearer TOKEN'");
   }
-  absl::string_view value(it->second.data(), it->second.size());
-  if (absl::ConsumePrefix(&value, kBearer)) {
-    for (Role role : roles) {
-      const auto token = accepted_.find(role);
-      if (token != accepted_.end() && SameSecret(value, token->second)) return grpc::Status::OK;
-    }
+  const absl::string_view role(held.back().data(), held.back().size());
+  for (Role r : roles) {
+    if (role == RoleName(r)) return grpc::Status::OK;
   }
-  std::string allowed;
-  for (Role role : roles) absl::StrAppend(&allowed, allowed.empty() ? "" : " or ", RoleName(role));
-  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                      absl::StrCat("wrong token: this call needs the ", allowed, " token"));
+  return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                      absl::StrCat("this call needs ", TokensNamed(roles), ", not the ", role,
+                                   " token"));
 }
 
-bool Security::AuthorizeHeader(absl::string_view authorization) const {
-  if (!enabled()) return true;
-  if (!absl::ConsumePrefix(&authorization, kBearer)) return false;
-  bool ok = false;
-  for (const auto& [role, token] : accepted_) ok |= SameSecret(authorization, token);
-  return ok;
+absl::Status Security::AuthorizeHeader(absl::string_view authorization,
+                                       absl::Span<const Role> roles) const {
+  if (!enabled()) return absl::OkStatus();
+  const Role* role = RoleOf(authorization, accepted_);
+  if (role == nullptr) {
+    return absl::UnauthenticatedError(authorization.empty() ? "no token" : "wrong token");
+  }
+  if (std::find(roles.begin(), roles.end(), *role) == roles.end()) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("this needs ", TokensNamed(roles), ", not the ", RoleName(*role), " token"));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> Security::ChannelCredentials(
@@ -159,7 +239,24 @@ grpc::ChannelArguments ClientChannelArguments(int max_message_bytes) {
   args.SetMaxReceiveMessageSize(max_message_bytes);
   args.SetMaxSendMessageSize(max_message_bytes);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, kKeepaliveMs);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kKeepaliveTimeoutMs);
+  // Also on a connection with no call open (an actor between weight polls), and without a
+  // limit on pings between data frames (a stream can be idle longer than a ping period).
+  args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   return args;
+}
+
+void SetServerKeepalive(grpc::ServerBuilder& builder) {
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, kKeepaliveMs);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kKeepaliveTimeoutMs);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  // Clients ping every kKeepaliveMs; a server refuses (GOAWAY, "too many pings") clients that
+  // ping more often than this, so it must allow at least that rate.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                             kKeepaliveMs / 2);
 }
 
 bool IsPermanentRefusal(const grpc::Status& status) {

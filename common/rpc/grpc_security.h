@@ -11,13 +11,16 @@
 #ifndef HANABI_SAD_COMMON_RPC_GRPC_SECURITY_H_
 #define HANABI_SAD_COMMON_RPC_GRPC_SECURITY_H_
 
+#include <functional>
 #include <initializer_list>
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "grpcpp/grpcpp.h"
 
 namespace hanabi {
@@ -27,8 +30,15 @@ enum class Role { kActor, kLearner, kViewer };
 // "actor", "learner", "viewer".
 absl::string_view RoleName(Role role);
 
-// True for 127.0.0.0/8, ::1, localhost and unix sockets: "host:port" or "[v6]:port".
+// True for literal loopback addresses only: an IPv4 address in 127.0.0.0/8 ("127.0.0.1:7100"),
+// "[::1]:port", and unix sockets. A name, "localhost" included, is not: what it resolves to is
+// up to the machine's resolver, and "127.example.com" is no loopback at all.
 bool IsLoopbackAddress(absl::string_view address);
+
+// Which roles may call each method of a service, by the method's full path
+// ("/hanabi_sad.ReplayService/SampleEpisodes"). A method not listed (the health service) takes
+// any accepted token.
+using MethodRoles = std::map<std::string, std::vector<Role>, std::less<>>;
 
 class Security {
  public:
@@ -46,20 +56,28 @@ class Security {
 
   // For a server about to listen on `address` for `what` (the flag or field that set it):
   // TLS with server.pem and server.key, having read the tokens of `roles` (it accepts those).
+  // Every call's token is checked from its headers, before its request is read or parsed (an
+  // AuthMetadataProcessor on the credentials): a call without an accepted token is refused
+  // with UNAUTHENTICATED, and one whose token's role may not call the method (`methods`) with
+  // PERMISSION_DENIED, having cost the server only its headers. The caller's role is then in
+  // the call's AuthContext for Authorize.
   // FAILED_PRECONDITION when security is off and `address` is not loopback without --insecure;
   // NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentials(
-      absl::string_view what, const std::string& address, std::initializer_list<Role> roles);
+      absl::string_view what, const std::string& address, std::initializer_list<Role> roles,
+      MethodRoles methods = {});
   // The same check for a plain listener (the learner's HTTP endpoints, served over TLS by
   // cpp-httplib from the same files): OK or FAILED_PRECONDITION.
   absl::Status CheckListen(absl::string_view what, const std::string& address) const;
 
-  // OK when the call carries the token of one of `roles` (always OK when off);
-  // UNAUTHENTICATED without a token or with one no role in `roles` holds.
-  grpc::Status Authorize(const grpc::ServerContext& context,
-                         std::initializer_list<Role> roles) const;
-  // The same for an HTTP Authorization header's value ("Bearer TOKEN"), any role.
-  bool AuthorizeHeader(absl::string_view authorization) const;
+  // OK when the call's token (checked by ServerCredentials' processor) is of one of `roles`
+  // (always OK when off); PERMISSION_DENIED naming the tokens it needs when it is another
+  // role's; UNAUTHENTICATED when the call carries no checked token.
+  grpc::Status Authorize(const grpc::ServerContext& context, absl::Span<const Role> roles) const;
+  // The same for an HTTP Authorization header's value ("Bearer TOKEN"): OK (always when off),
+  // UNAUTHENTICATED without an accepted token, PERMISSION_DENIED for another role's.
+  absl::Status AuthorizeHeader(absl::string_view authorization,
+                               absl::Span<const Role> roles) const;
 
   // For a client acting as `as`: TLS verified against ca.pem with `as`'s token on every call;
   // plain when off. NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
@@ -74,14 +92,29 @@ class Security {
   std::map<Role, std::string> accepted_;  // tokens a server accepts, by role
 };
 
+// "the actor or learner token".
+std::string TokensNamed(absl::Span<const Role> roles);
+
 // True for the refusals retrying cannot mend (UNAUTHENTICATED, PERMISSION_DENIED): a loop
 // waiting for a service stops on them with the error.
 bool IsPermanentRefusal(const grpc::Status& status);
 
-// The arguments of every client channel: the run's message limit both ways, and reconnect
-// attempts at least every 5 s (gRPC's back-off grows to 2 minutes, so a client started before
-// its server would wait that long after the server came up).
+// The arguments of every client channel: the run's message limit both ways, reconnect attempts
+// at least every 5 s (gRPC's back-off grows to 2 minutes, so a client started before its
+// server would wait that long after the server came up), and keepalive pings (kKeepalive):
+// a server that vanished without closing (a partition, a machine gone) is noticed within
+// kKeepalive + kKeepaliveTimeout and the calls on it fail UNAVAILABLE, instead of waiting on
+// a half-open connection forever.
 grpc::ChannelArguments ClientChannelArguments(int max_message_bytes);
+
+// Keepalive on both sides of every connection: a ping after kKeepalive without traffic, the
+// connection dropped when it is not answered within kKeepaliveTimeout.
+inline constexpr int kKeepaliveMs = 10000;
+inline constexpr int kKeepaliveTimeoutMs = 10000;
+
+// The same for a server: pings to its clients on idle connections, and clients' pings allowed
+// as often as ClientChannelArguments sends them.
+void SetServerKeepalive(grpc::ServerBuilder& builder);
 
 // A client channel to `address` with ClientChannelArguments and `security`'s credentials.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> OpenChannel(const std::string& address,

@@ -2,9 +2,11 @@
 // deploy/make_certs.sh, called by clients with the right and the wrong credentials.
 #include "common/rpc/grpc_security.h"
 
+#include <atomic>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
@@ -18,9 +20,22 @@ namespace {
 using ::testing::HasSubstr;
 
 // GetStats needs the learner's token, GetConfig any token: enough to see every path.
+// UpdatePriorities checks nothing itself: only the credentials' processor guards it, which the
+// calls that reach it count.
 class GuardedService final : public hanabi_sad::ReplayService::Service {
  public:
   explicit GuardedService(const Security* security) : security_(security) {}
+  static MethodRoles Roles() {
+    return {{"/hanabi_sad.ReplayService/GetStats", {Role::kLearner}},
+            {"/hanabi_sad.ReplayService/UpdatePriorities", {Role::kLearner}},
+            {"/hanabi_sad.ReplayService/GetConfig", {Role::kActor, Role::kLearner}}};
+  }
+  grpc::Status UpdatePriorities(grpc::ServerContext*, const hanabi_sad::UpdatePrioritiesRequest*,
+                                hanabi_sad::UpdatePrioritiesResponse*) override {
+    ++reached_;
+    return grpc::Status::OK;
+  }
+  std::atomic<int> reached_{0};
   grpc::Status GetStats(grpc::ServerContext* context, const hanabi_sad::GetStatsRequest*,
                         hanabi_sad::GetStatsResponse* response) override {
     if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
@@ -59,8 +74,9 @@ class GrpcSecurityTest : public ::testing::Test {
 
   void SetUp() override {
     security_ = *Security::Create(*secrets_, false);
-    auto credentials =
-        security_.ServerCredentials("test", "127.0.0.1:0", {Role::kActor, Role::kLearner});
+    auto credentials = security_.ServerCredentials("test", "127.0.0.1:0",
+                                                   {Role::kActor, Role::kLearner},
+                                                   GuardedService::Roles());
     ASSERT_TRUE(credentials.ok()) << credentials.status();
     service_ = std::make_unique<GuardedService>(&security_);
     grpc::ServerBuilder builder;
@@ -108,12 +124,63 @@ TEST_F(GrpcSecurityTest, TheRightCaAndTokenWork) {
   EXPECT_TRUE(actor->GetConfig(&context, {}, &config).ok());
 }
 
-TEST_F(GrpcSecurityTest, AnotherRolesTokenIsRefusedNamingTheRoleNeeded) {
+TEST_F(GrpcSecurityTest, AnotherRolesTokenIsPermissionDeniedNamingTheTokenNeeded) {
   auto actor = Client(*secrets_, Role::kActor);
   const grpc::Status s = Stats(*actor);
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED);
-  EXPECT_THAT(s.error_message(), HasSubstr("needs the learner token"));
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_THAT(s.error_message(), HasSubstr("needs the learner token, not the actor token"));
   EXPECT_TRUE(IsPermanentRefusal(s));
+}
+
+TEST_F(GrpcSecurityTest, RefusedCallsNeverReachTheirHandler) {
+  // Checked from the headers by the credentials' processor: neither a call without a token
+  // nor one with another role's reaches the handler (whose request gRPC would have read and
+  // parsed first, however large).
+  grpc::SslCredentialsOptions tls;
+  std::ifstream ca(*secrets_ + "/ca.pem");
+  tls.pem_root_certs.assign(std::istreambuf_iterator<char>(ca), {});
+  hanabi_sad::UpdatePrioritiesRequest large;
+  for (int i = 0; i < 1000000; ++i) large.add_keys(i);
+  for (auto* stub : {Client(grpc::SslCredentials(tls)).release(),
+                     Client(*secrets_, Role::kActor).release()}) {
+    std::unique_ptr<hanabi_sad::ReplayService::Stub> owned(stub);
+    grpc::ClientContext context;
+    hanabi_sad::UpdatePrioritiesResponse response;
+    const grpc::Status s = owned->UpdatePriorities(&context, large, &response);
+    EXPECT_TRUE(s.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
+                s.error_code() == grpc::StatusCode::PERMISSION_DENIED)
+        << s.error_message();
+  }
+  EXPECT_EQ(service_->reached_, 0);
+  auto learner = Client(*secrets_, Role::kLearner);
+  grpc::ClientContext context;
+  hanabi_sad::UpdatePrioritiesResponse response;
+  EXPECT_TRUE(learner->UpdatePriorities(&context, large, &response).ok());
+  EXPECT_EQ(service_->reached_, 1);
+}
+
+TEST_F(GrpcSecurityTest, TheRoleIsEachCallsNotTheConnections) {
+  // One connection, each call with a token of its own: a connection once authenticated as the
+  // learner does not make a later call with the actor's token the learner's.
+  grpc::SslCredentialsOptions tls;
+  std::ifstream ca(*secrets_ + "/ca.pem");
+  tls.pem_root_certs.assign(std::istreambuf_iterator<char>(ca), {});
+  auto stub = Client(grpc::SslCredentials(tls));
+  auto token = [](const std::string& file) {
+    std::ifstream in(*secrets_ + "/" + file);
+    std::string t;
+    in >> t;
+    return t;
+  };
+  auto stats_as = [&](const std::string& file) {
+    grpc::ClientContext context;
+    context.set_credentials(grpc::AccessTokenCredentials(token(file)));
+    hanabi_sad::GetStatsResponse response;
+    return stub->GetStats(&context, {}, &response).error_code();
+  };
+  EXPECT_EQ(stats_as("learner.token"), grpc::StatusCode::OK);
+  EXPECT_EQ(stats_as("actor.token"), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(stats_as("learner.token"), grpc::StatusCode::OK);
 }
 
 TEST_F(GrpcSecurityTest, NoTokenAndAWrongTokenAreRefused) {
@@ -141,14 +208,19 @@ TEST_F(GrpcSecurityTest, APlainClientAndAnotherCaCannotConnect) {
   EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
 }
 
-TEST_F(GrpcSecurityTest, AuthorizesHttpHeadersOfAnyAcceptedRole) {
+TEST_F(GrpcSecurityTest, AuthorizesHttpHeadersByRole) {
   std::ifstream in(*secrets_ + "/actor.token");
   std::string token;
   in >> token;
-  EXPECT_TRUE(security_.AuthorizeHeader("Bearer " + token));
-  EXPECT_FALSE(security_.AuthorizeHeader(token));
-  EXPECT_FALSE(security_.AuthorizeHeader("Bearer " + token + "x"));
-  EXPECT_FALSE(security_.AuthorizeHeader(""));
+  const std::vector<Role> actors = {Role::kActor};
+  const std::vector<Role> readers = {Role::kViewer, Role::kLearner};
+  EXPECT_TRUE(security_.AuthorizeHeader("Bearer " + token, actors).ok());
+  const absl::Status other_role = security_.AuthorizeHeader("Bearer " + token, readers);
+  EXPECT_EQ(other_role.code(), absl::StatusCode::kPermissionDenied);
+  EXPECT_THAT(other_role.message(), HasSubstr("not the actor token"));
+  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader(token, actors)));
+  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader("Bearer " + token + "x", actors)));
+  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader("", actors)));
 }
 
 TEST(SecurityTest, RefusesNonLoopbackWithoutSecretsUnlessInsecure) {
@@ -183,11 +255,15 @@ TEST(SecurityTest, NamesWhatIsMissing) {
 
 TEST(SecurityTest, KnowsLoopbackAddresses) {
   for (const char* address :
-       {"127.0.0.1:1", "127.1.2.3:80", "localhost:7100", "[::1]:7100", "unix:/tmp/socket"}) {
+       {"127.0.0.1:1", "127.1.2.3:80", "[::1]:7100", "[0:0:0:0:0:0:0:1]:7100",
+        "unix:/tmp/socket"}) {
     EXPECT_TRUE(IsLoopbackAddress(address)) << address;
   }
+  // Only literal addresses: a name resolves to whatever the machine says, and a name that
+  // starts like one is no loopback at all.
   for (const char* address :
-       {"0.0.0.0:7100", "[::]:7100", "198.18.0.1:7100", "learner:7200", "10.0.0.1:1"}) {
+       {"0.0.0.0:7100", "[::]:7100", "198.18.0.1:7100", "learner:7200", "10.0.0.1:1",
+        "localhost:7100", "127.example.com:80", "127.0.0.1.nip.io:80", "127.1:80", "[::1"}) {
     EXPECT_FALSE(IsLoopbackAddress(address)) << address;
   }
 }

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -446,6 +447,27 @@ absl::StatusOr<GameShape> SequenceShapeOf(const RunConfig& config) {
   ASSIGN_OR_RETURN(auto shape, ShapeOf(config.game()));
   if (config.learner().method() == hanabi_sad::LearnerConfig::IQL) shape.seats_per_sequence = 1;
   return shape;
+}
+
+std::vector<std::string> ConfigOverridesFromArgs(int argc, char** argv) {
+  std::vector<std::string> overrides;
+  auto add = [&](absl::string_view value) {
+    for (absl::string_view piece : absl::StrSplit(value, ',', absl::SkipEmpty())) {
+      overrides.emplace_back(piece);
+    }
+  };
+  for (int i = 1; i < argc; ++i) {
+    const absl::string_view arg = argv[i];
+    if (arg == "--") break;
+    if (arg == "--set" || arg == "-set") {
+      if (i + 1 < argc) add(argv[++i]);
+    } else if (absl::StartsWith(arg, "--set=")) {
+      add(arg.substr(6));
+    } else if (absl::StartsWith(arg, "-set=")) {
+      add(arg.substr(5));
+    }
+  }
+  return overrides;
 }
 
 absl::Status CheckReplayAgreement(const RunConfig& learner, const RunConfig& replay) {

@@ -28,6 +28,11 @@ absl::Status ApplyOverride(const std::string& assignment, hanabi_sad::RunConfig*
 // Checks every field the services rely on; the error names the first bad field.
 absl::Status ValidateRunConfig(const hanabi_sad::RunConfig& config);
 
+// Every --set value on a command line (`--set=V`, `--set V`, `-set=V`, `-set V`; none after
+// "--"), in order, split at commas: absl keeps only the last of a repeated flag, and each --set
+// is meant to add its overrides to the others'. What the mains pass to ResolveRunConfig.
+std::vector<std::string> ConfigOverridesFromArgs(int argc, char** argv);
+
 // --config FILE then each --set override, then validation: what each main does.
 absl::StatusOr<hanabi_sad::RunConfig> ResolveRunConfig(const std::string& path,
                                                        const std::vector<std::string>& overrides);

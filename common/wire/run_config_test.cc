@@ -134,6 +134,16 @@ TEST(RunConfigTest, ALearnerRefusesAReplayWithOtherCapacityOrLimiterSettings) {
   EXPECT_TRUE(CheckReplayAgreement(learner, checkpoint_elsewhere).ok());
 }
 
+TEST(RunConfigTest, RepeatedSetFlagsAddUp) {
+  std::vector<std::string> args = {"learner",       "--config=x",  "--set=a=1,b=2", "--set",
+                                   "c=3",           "-set=d=4",    "-set",          "e=5,,f=6",
+                                   "--setx=no",     "--",          "--set=g=7"};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  EXPECT_EQ(ConfigOverridesFromArgs(static_cast<int>(argv.size()), argv.data()),
+            (std::vector<std::string>{"a=1", "b=2", "c=3", "d=4", "e=5", "f=6"}));
+}
+
 TEST(RunConfigTest, ShippedConfigsAreValid) {
   const std::string dir = std::string(HANABI_SOURCE_DIR) + "/deploy/configs";
   int files = 0;

@@ -2,8 +2,10 @@
 # deploy/local.sh keeps a run going without a person: on a small game it kills the replay
 # server, the learner and the actor with SIGKILL, one after the other, and checks that
 # local.sh restarts each on its ports, that the learner resumes from its checkpoint and goes on
-# training, and that every log was appended to (two start marks), not truncated. Then SIGTERM
-# stops local.sh cleanly. Last, local.sh gives up on an actor that keeps dying.
+# training, and that every log was appended to (two start marks), not truncated. Then Ctrl-C,
+# as a terminal sends it (SIGINT to local.sh's whole process group), stops local.sh cleanly
+# and in order: the actor sends everything it holds before the replay server even hears of
+# the stop. Last, local.sh gives up on an actor that keeps dying.
 #
 #   tests/deploy/local_restart_test.sh REPO BUILD_DIR
 set -euo pipefail
@@ -43,9 +45,15 @@ kill_and_wait() {
 small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=2000"
 small+=",replay.min_size_to_sample=100,learner.batch_size=16,learner.eval_interval=0"
 small+=",learner.log_interval_s=1,learner.checkpoint_interval=20,actor.games_per_thread=16"
-SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" --set "$small" \
-  >"$tmp/local.out" 2>&1 &
+# In a process group of its own whose id is its pid, as a terminal's foreground job is: started
+# with job control on (without it, a script's background job ignores SIGINT, and a Ctrl-C
+# could not be sent it). The overrides in two --set flags, which add up: the learner's
+# checkpoint interval, in the second, is what lets it resume below.
+set -m
+SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" \
+  --set "${small%%,learner.*}" --set "learner.${small#*,learner.}" >"$tmp/local.out" 2>&1 &
 local_pid=$!
+set +m
 for _ in $(seq 1 300); do [[ -s $run/http.port ]] && break; sleep 0.1; done
 http_port=$(cat "$run/http.port" 2>/dev/null) || fail "no HTTP port"
 
@@ -63,20 +71,41 @@ for log in replay_server learner actor-0; do
   marks=$(grep -c "==== local.sh: starting" "$run/logs/$log.log")
   ((marks == 2)) || fail "$log.log has $marks start marks, want 2 (appended, not truncated)"
 done
-sleep 2
-kill -TERM "$local_pid"
+# The restarted actor acts again (once the resumed learner's slots take newcomers) and has
+# episodes acknowledged: what the stop must not lose.
+since_restart() { awk '/==== local.sh: starting/ { n = 0; delete kept } { kept[n++] = $0 }
+                        END { for (i = 0; i < n; i++) print kept[i] }' "$1"; }
+for _ in $(seq 1 600); do
+  since_restart "$run/logs/actor-0.log" | grep -q "sending episodes to the replay server" && break
+  sleep 0.1
+done
+since_restart "$run/logs/actor-0.log" | grep -q "sending episodes to the replay server" ||
+  fail "the restarted actor sent no episodes"
+sleep 1
+# Ctrl-C: SIGINT to the whole foreground process group at once.
+kill -INT -- "-$local_pid"
 rc=0
 wait "$local_pid" || rc=$?
 local_pid=
-((rc == 0)) || fail "local.sh exited $rc after SIGTERM"
+((rc == 0)) || fail "local.sh exited $rc after Ctrl-C"
 grep -q "local.sh: stopped" "$tmp/local.out" || fail "local.sh did not say it stopped"
+stopped=$(grep "actor stopped: " "$run/logs/actor-0.log" | tail -1 || true)
+[[ $stopped == *", 0 unsent"* ]] || fail "the actor did not send everything it held: $stopped"
+# The replay server heard of the stop only after the actor had finished (log timestamps).
+actor_done=$(sed -n 's/^\[\([^]]*\)\].*actor stopped: .*/\1/p' "$run/logs/actor-0.log" | tail -1)
+replay_told=$(sed -n 's/^\[\([^]]*\)\].*signal received.*/\1/p' "$run/logs/replay_server.log" |
+  tail -1)
+[[ -n $actor_done && -n $replay_told ]] || fail "no stop lines in the actor's or replay's log"
+[[ ! $replay_told < $actor_done ]] ||
+  fail "the replay server stopped at $replay_told, before the actor finished at $actor_done"
 
 # An actor that cannot start (its acknowledged-episodes log lies in a missing directory) dies
 # at once every time: after its fifth exit within 10 minutes local.sh gives up, stops the
 # others and exits non-zero, naming the log.
 rm -rf "$run"
 SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" \
-  --set "$small,actor.acknowledged_log=$tmp/no/such/dir/acknowledged.log" >"$tmp/local.out" 2>&1 &
+  --set "$small" --set "actor.acknowledged_log=$tmp/no/such/dir/acknowledged.log" \
+  >"$tmp/local.out" 2>&1 &
 local_pid=$!
 for _ in $(seq 1 600); do kill -0 "$local_pid" 2>/dev/null || break; sleep 0.2; done
 kill -0 "$local_pid" 2>/dev/null && fail "local.sh did not give up on an actor that keeps dying"

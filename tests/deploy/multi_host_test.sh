@@ -170,10 +170,17 @@ for h in actor1 actor2; do
   echo "$h: ${acked} episodes acknowledged"
 done
 
-# Refusals: no token (401), a plain HTTP client, a plain gRPC actor, a wrong token.
+# Refusals: no token (401), the actor's token (403: actors read no status), a plain HTTP
+# client, a plain gRPC actor, a wrong token.
 code=$(in_ns actor2 curl -s -o /dev/null -w '%{http_code}' --max-time 5 \
   --cacert "$tmp/secrets/ca.pem" "https://$server:7280/status" || true)
 [[ $code == 401 ]] || fail "/status without a token answered $code, want 401"
+for path in status metrics history; do
+  code=$(in_ns actor2 curl -s -o /dev/null -w '%{http_code}' --max-time 5 \
+    --cacert "$tmp/secrets/ca.pem" -H "Authorization: Bearer $(cat "$tmp/secrets/actor.token")" \
+    "https://$server:7280/$path" || true)
+  [[ $code == 403 ]] || fail "/$path with the actor's token answered $code, want 403"
+done
 if in_ns actor2 curl -sf --max-time 5 "http://$server:7280/status" >/dev/null 2>&1; then
   fail "/status answered plain HTTP"
 fi
@@ -212,7 +219,23 @@ in_ns server timeout 60 "$repo/deploy/run_learner.sh" --config "$config" --liste
   --http "$server:7281" --replay "$server:7100" --secrets "$tmp/not-learner" --set "$set" \
   >"$tmp/not-learner.log" 2>&1 || rc=$?
 ((rc != 0 && rc != 124)) || fail "a learner with the actor's token did not stop (rc $rc)"
-grep -q "refuses this learner: wrong token: this call needs the learner token" \
+grep -q "refuses this learner: .*needs the learner token, not the actor token" \
   "$tmp/not-learner.log" || fail "the learner's refusal is unclear: $(tail -n 2 "$tmp/not-learner.log")"
+
+# The dashboard over HTTPS with the viewer token in its address: it loads the data with it,
+# then takes it out of the address (the page says so only once location.hash is empty).
+browser=$(command -v chromium || command -v chromium-browser || true)
+if [[ -n $browser ]]; then
+  in_ns actor1 timeout 120 "$browser" --headless=new --no-sandbox --disable-gpu \
+    --disable-dev-shm-usage --no-first-run --user-data-dir="$tmp/profile" \
+    --ignore-certificate-errors --virtual-time-budget=10000 \
+    --dump-dom "https://$server:7280/#token=$viewer" >"$tmp/dom.html" 2>"$tmp/chromium.err" ||
+    fail "chromium --dump-dom of the dashboard failed: $(tail -n 3 "$tmp/chromium.err")"
+  grep -q 'updates: ' "$tmp/dom.html" || fail "the dashboard shows no status with the token"
+  grep -q 'with a token, kept out of the address' "$tmp/dom.html" ||
+    fail "the dashboard did not take the token out of its address"
+elif [[ ${CI:-} == true ]]; then
+  fail "no chromium (deploy/setup.sh installs it)"
+fi
 
 echo "multi-host: all checks passed"

@@ -9,6 +9,7 @@
 #include <optional>
 #include <random>
 #include <sstream>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -51,14 +52,17 @@ class Services : public ::testing::Test {
     return ReadPort(dir_ + "/replay.port");
   }
 
-  void StartLearner(const std::string& game, int replay_port, const std::string& extra = "") {
-    auto child = ChildProcess::Start(
-        {LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
-         absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
-                      "learner.http_address=127.0.0.1:0,learner.eval_interval=0,",
-                      "learner.checkpoint_dir=", dir_, "/checkpoints,",
-                      "learner.replay_address=127.0.0.1:", replay_port, extra)},
-        dir_ + "/learner.log");
+  // `extra` is appended to the --set; `flags` follow it.
+  void StartLearner(const std::string& game, int replay_port, const std::string& extra = "",
+                    const std::vector<std::string>& flags = {}) {
+    std::vector<std::string> argv = {
+        LEARNER_BINARY, "--port_file=" + dir_ + "/learner.port",
+        absl::StrCat("--set=", game, ",", kSmall, ",learner.listen_address=127.0.0.1:0,",
+                     "learner.http_address=127.0.0.1:0,learner.eval_interval=0,",
+                     "learner.checkpoint_dir=", dir_, "/checkpoints,",
+                     "learner.replay_address=127.0.0.1:", replay_port, extra)};
+    argv.insert(argv.end(), flags.begin(), flags.end());
+    auto child = ChildProcess::Start(argv, dir_ + "/learner.log");
     EXPECT_TRUE(child.ok());
     learner_.emplace(*std::move(child));
   }
@@ -168,6 +172,37 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
   learner_->Signal(SIGTERM);
   EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
+}
+
+// Before the replay holds replay.min_size_to_sample episodes there is nothing to train on: the
+// learner says how far the warm-up is, and its status gives the replay's size.
+TEST_F(Services, ALearnerReportsTheWarmUp) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  InsertEpisodes(replay_port, 8);  // of the 16 sampling waits for
+  // A second --set adds to the first (before, it replaced it: the learner lost its game and
+  // refused the replay).
+  StartLearner(kGame, replay_port, "", {"--set", "learner.log_interval_s=1"});
+  const int learner_port = ReadPort(dir_ + "/learner.port");
+  ASSERT_GT(learner_port, 0);
+  auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
+  const std::string line = "waiting for the replay to fill: 8 of 16 episodes";
+  int64_t replay_size = 0;
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while ((replay_size != 8 || Log("learner.log").find(line) == std::string::npos) &&
+         absl::Now() < deadline) {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatusResponse status;
+    if (stub->GetStatus(&context, {}, &status).ok()) replay_size = status.status().replay_size();
+    absl::SleepFor(absl::Milliseconds(200));
+  }
+  EXPECT_EQ(replay_size, 8);
+  EXPECT_NE(Log("learner.log").find(line), std::string::npos) << Log("learner.log");
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
 
 // learner.checkpoint_interval_s: a learner killed with SIGKILL (no final checkpoint) before it

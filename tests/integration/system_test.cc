@@ -30,102 +30,10 @@
 #include "proto/learner_service.grpc.pb.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
+#include "tests/integration/system_fixture.h"
 
 namespace hanabi {
 namespace {
-
-using test_support::ChildProcess;
-
-class SystemTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = ::testing::TempDir() + "/system_" +
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { StopAll(); }
-  void StopAll() {
-    for (auto* p : {&actor_, &learner_, &replay_}) {
-      if (p->has_value() && (*p)->running()) {
-        (*p)->Signal(SIGTERM);
-        (void)(*p)->Wait(absl::Seconds(30));
-      }
-      p->reset();
-    }
-  }
-
-  std::string Log(const std::string& name) {
-    std::ifstream in(dir_ + "/" + name);
-    std::stringstream text;
-    text << in.rdbuf();
-    return text.str();
-  }
-  int Port(const std::string& name) {
-    auto port = test_support::WaitForPort(dir_ + "/" + name, absl::Seconds(60));
-    EXPECT_TRUE(port.ok()) << port.status() << " (logs in " << dir_ << ")";
-    return port.ok() ? *port : 0;
-  }
-
-  // The replay server on `listen` (port 0: any), checkpointing into the test directory.
-  void StartReplay(const std::string& config, const std::string& set, const std::string& listen) {
-    std::filesystem::remove(dir_ + "/replay.port");
-    auto child = ChildProcess::Start(
-        {REPLAY_SERVER_BINARY, "--config=" + config, "--listen=" + listen,
-         "--port_file=" + dir_ + "/replay.port",
-         absl::StrCat("--set=", set, ",replay.checkpoint_path=", dir_, "/replay.ckpt")},
-        dir_ + "/replay.log");
-    ASSERT_TRUE(child.ok()) << child.status();
-    replay_.emplace(*std::move(child));
-    replay_port_ = Port("replay.port");
-  }
-  // The learner on 127.0.0.1:`port` (0: any).
-  void StartLearner(const std::string& config, const std::string& set, int port = 0) {
-    auto child = ChildProcess::Start(
-        {LEARNER_BINARY, "--config=" + config, "--port_file=" + dir_ + "/learner.port",
-         "--http_port_file=" + dir_ + "/http.port",
-         absl::StrCat(
-             "--set=", set, ",learner.listen_address=127.0.0.1:", port, ",",
-             "learner.http_address=127.0.0.1:0,learner.replay_address=127.0.0.1:", replay_port_,
-             ",learner.run_dir=", dir_, "/run,learner.checkpoint_dir=", dir_, "/checkpoints")},
-        dir_ + "/learner.log");
-    ASSERT_TRUE(child.ok()) << child.status();
-    learner_.emplace(*std::move(child));
-    learner_port_ = Port("learner.port");
-    http_port_ = Port("http.port");
-  }
-  void StartActor(const std::string& extra) {
-    auto child =
-        ChildProcess::Start({ACTOR_BINARY, absl::StrCat("--learner=127.0.0.1:", learner_port_),
-                             absl::StrCat("--replay=127.0.0.1:", replay_port_), extra},
-                            dir_ + "/actor.log");
-    ASSERT_TRUE(child.ok()) << child.status();
-    actor_.emplace(*std::move(child));
-  }
-
-  hanabi_sad::LearnerStatus LearnerStatus() {
-    auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
-        absl::StrCat("127.0.0.1:", learner_port_), grpc::InsecureChannelCredentials()));
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-    hanabi_sad::GetStatusResponse response;
-    (void)stub->GetStatus(&context, {}, &response);
-    return response.status();
-  }
-  hanabi_sad::ReplayStats ReplayStats() {
-    auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateChannel(
-        absl::StrCat("127.0.0.1:", replay_port_), grpc::InsecureChannelCredentials()));
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-    hanabi_sad::GetStatsResponse response;
-    (void)stub->GetStats(&context, {}, &response);
-    return response.stats();
-  }
-
-  std::string dir_;
-  int replay_port_ = 0, learner_port_ = 0, http_port_ = 0;
-  std::optional<ChildProcess> replay_, learner_, actor_;
-};
 
 const std::string kConfigs = std::string(HANABI_SOURCE_DIR) + "/deploy/configs/";
 
