@@ -1,6 +1,11 @@
 #include "learner/checkpoints.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <utility>
 #include <vector>
@@ -11,6 +16,7 @@
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
 #include "common/model/net_options.h"
+#include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
 namespace {
@@ -32,6 +38,17 @@ std::vector<std::pair<int64_t, std::string>> List(const std::string& dir) {
   return out;
 }
 
+// fsync of a file (`directory`: of a directory's entries). INTERNAL naming it when it fails.
+absl::Status Fsync(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | (directory ? O_DIRECTORY : 0));
+  if (fd < 0) return absl::InternalError(absl::StrCat("cannot open ", path, ": ", strerror(errno)));
+  const int synced = ::fsync(fd);
+  const int error = errno;
+  ::close(fd);
+  if (synced != 0) return absl::InternalError(absl::StrCat("fsync of ", path, ": ", strerror(error)));
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string& fingerprint,
@@ -42,8 +59,15 @@ absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string
   const std::string path = absl::StrCat(dir, "/checkpoint-", trainer->updates(), ".pt");
   const std::string tmp = path + ".tmp";
   RETURN_IF_ERROR(trainer->Save(tmp, fingerprint));
+  // Durable before it counts: the file's data, then its name. Only then may older checkpoints
+  // go, so a crash at any point leaves at least one whole checkpoint.
+  if (absl::Status s = Fsync(tmp, /*directory=*/false); !s.ok()) {
+    std::filesystem::remove(tmp, ec);
+    return s;
+  }
   std::filesystem::rename(tmp, path, ec);
   if (ec) return absl::InternalError(absl::StrCat("renaming ", tmp, ": ", ec.message()));
+  RETURN_IF_ERROR(Fsync(dir, /*directory=*/true));
   auto all = List(dir);
   for (size_t i = 0; i + keep < all.size(); ++i) std::filesystem::remove(all[i].second, ec);
   return absl::OkStatus();
@@ -53,20 +77,31 @@ absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::
                                              Trainer* trainer) {
   const auto all = List(dir);
   if (all.empty()) return false;
-  RETURN_IF_ERROR(trainer->Load(all.back().second, fingerprint));
-  return true;
+  // The newest that can be read: a newest one damaged (a disk's fault, a copy cut short) falls
+  // back to the one before it, which is why it is kept until the next is durable. A checkpoint
+  // of another run (FAILED_PRECONDITION) is no damage, and stays an error.
+  absl::Status newest;
+  for (auto it = all.rbegin(); it != all.rend(); ++it) {
+    const absl::Status loaded = trainer->Load(it->second, fingerprint);
+    if (loaded.ok()) {
+      if (!newest.ok()) {
+        spdlog::warn("resuming from the previous checkpoint {}: the newer one is unreadable ({})",
+                     it->second, std::string(newest.message()));
+      }
+      return true;
+    }
+    if (!absl::IsDataLoss(loaded)) return loaded;
+    if (newest.ok()) newest = loaded;
+  }
+  return newest;
 }
 
-absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
+namespace {
+
+// The policy in one checkpoint file. DATA_LOSS when it cannot be read.
+absl::StatusOr<CheckpointPolicy> ReadPolicyFile(const std::string& path) {
   CheckpointPolicy policy;
   policy.path = path;
-  if (std::filesystem::is_directory(path)) {
-    const auto all = List(path);
-    if (all.empty()) return absl::NotFoundError(absl::StrCat("no checkpoint-*.pt in ", path));
-    policy.path = all.back().second;
-  } else if (!std::filesystem::exists(path)) {
-    return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
-  }
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(policy.path, torch::kCPU);
@@ -88,6 +123,34 @@ absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
         absl::StrCat("checkpoint ", policy.path, " cannot be read: ", e.what_without_backtrace()));
   }
   return policy;
+}
+
+}  // namespace
+
+absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
+  if (!std::filesystem::is_directory(path)) {
+    if (!std::filesystem::exists(path)) {
+      return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));
+    }
+    return ReadPolicyFile(path);
+  }
+  const auto all = List(path);
+  if (all.empty()) return absl::NotFoundError(absl::StrCat("no checkpoint-*.pt in ", path));
+  // The newest readable, as the learner resumes.
+  absl::Status newest;
+  for (auto it = all.rbegin(); it != all.rend(); ++it) {
+    auto policy = ReadPolicyFile(it->second);
+    if (policy.ok()) {
+      if (!newest.ok()) {
+        spdlog::warn("reading the previous checkpoint {}: the newer one is unreadable ({})",
+                     it->second, std::string(newest.message()));
+      }
+      return policy;
+    }
+    if (!absl::IsDataLoss(policy.status())) return policy.status();
+    if (newest.ok()) newest = policy.status();
+  }
+  return newest;
 }
 
 }  // namespace hanabi::learner

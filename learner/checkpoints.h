@@ -1,5 +1,6 @@
-// The learner's checkpoint directory: checkpoint-<updates>.pt files written atomically (a
-// temporary file renamed into place), the newest few kept.
+// The learner's checkpoint directory: checkpoint-<updates>.pt files written atomically and
+// durably (a temporary file fsynced, renamed into place, the directory fsynced), the newest few
+// kept: an older one is deleted only once a newer one is durable.
 #ifndef HANABI_SAD_LEARNER_CHECKPOINTS_H_
 #define HANABI_SAD_LEARNER_CHECKPOINTS_H_
 
@@ -14,7 +15,9 @@ namespace hanabi::learner {
 absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string& fingerprint,
                              Trainer* trainer);
 
-// Loads the newest checkpoint in `dir`: false when there is none. Errors as Trainer::Load.
+// Loads the newest readable checkpoint in `dir`: false when there is none. A newest one that
+// cannot be read (DATA_LOSS) falls back to the one before it, saying so in the log; DATA_LOSS
+// when none can be read. Other errors as Trainer::Load (FAILED_PRECONDITION for another run's).
 absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::string& fingerprint,
                                              Trainer* trainer);
 

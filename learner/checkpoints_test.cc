@@ -117,9 +117,28 @@ TEST_F(CheckpointsTest, AnotherArchitectureOrDamagedFileIsAClearError) {
   EXPECT_THAT(mismatch.status().message(), HasSubstr(" -> 32 x "));
   EXPECT_EQ(other->updates(), 0);
 
+  std::filesystem::remove_all(dir_);
+  std::filesystem::create_directories(dir_);
   std::ofstream(dir_ + "/checkpoint-9.pt") << "not a checkpoint";
   auto damaged = RestoreNewestCheckpoint(dir_, Trainer::Fingerprint(config_), t.get());
   EXPECT_EQ(damaged.status().code(), absl::StatusCode::kDataLoss);
+}
+
+TEST_F(CheckpointsTest, AnUnreadableNewestCheckpointFallsBackToThePrevious) {
+  const std::string fp = Trainer::Fingerprint(config_);
+  auto t = *Trainer::Create(config_);
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_TRUE(t->Step(batch_).ok());
+    ASSERT_TRUE(WriteCheckpoint(dir_, 2, fp, t.get()).ok());
+  }
+  // The newest is cut short (a disk's fault, a copy interrupted).
+  const std::string newest = dir_ + "/checkpoint-2.pt";
+  std::filesystem::resize_file(newest, std::filesystem::file_size(newest) / 2);
+  auto resumed = *Trainer::Create(config_);
+  auto restored = RestoreNewestCheckpoint(dir_, fp, resumed.get());
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_TRUE(*restored);
+  EXPECT_EQ(resumed->updates(), 1) << "the previous checkpoint, kept for this";
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 # The replay server: prioritized replay of whole episodes over gRPC.
 add_project_library(hanabi_replay
-  SOURCES priority_sum_tree.cc stored_episode.cc rate_limiter.cc replay_buffer.cc
-          checksummed_file.cc write_ahead_log.cc replay_service.cc
+  SOURCES priority_sum_tree.cc stored_episode.cc rate_limiter.cc replay_buffer.cc file_system.cc
+          checksummed_file.cc write_ahead_log.cc replay_store.cc replay_service.cc
   HEADERS byte_io.h
   DEPS hanabi_wire hanabi_proto hanabi_rpc absl::synchronization absl::flat_hash_map
        absl::flat_hash_set absl::cleanup absl::time spdlog::spdlog
@@ -35,6 +35,13 @@ add_project_library(hanabi_replay_server
 add_project_executable(replay_server
   SOURCES replay_server_main.cc
   DEPS hanabi_replay_server absl::flags absl::flags_parse absl::flags_usage)
+
+# The store: on disk (its lock, its audit, what it restores), and under simulated crashes at
+# every write boundary (an in-memory file layer).
+add_project_test(replay_store_test
+  SOURCES replay_store_test.cc replay_store_crash_test.cc
+  DEPS hanabi_replay_server hanabi_test_support
+  LABELS unit sanitize)
 
 add_project_test(replay_service_test
   SOURCES replay_service_test.cc

@@ -1,11 +1,6 @@
 #include "replay_server/checksummed_file.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
@@ -20,20 +15,19 @@ constexpr size_t kBufferBytes = size_t{1} << 20;
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<ChecksummedFileWriter>> ChecksummedFileWriter::Create(
-    const std::string& path) {
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0)
-    return absl::InternalError(absl::StrCat("cannot create ", tmp, ": ", strerror(errno)));
-  return std::unique_ptr<ChecksummedFileWriter>(new ChecksummedFileWriter(path, fd));
+    const std::string& path, FileSystem* fs) {
+  ASSIGN_OR_RETURN(auto file, fs->OpenForAppend(path + ".tmp", /*truncate=*/true));
+  return std::unique_ptr<ChecksummedFileWriter>(
+      new ChecksummedFileWriter(path, fs, std::move(file)));
 }
 
-ChecksummedFileWriter::ChecksummedFileWriter(std::string path, int fd)
-    : path_(std::move(path)), tmp_(path_ + ".tmp"), fd_(fd) {}
+ChecksummedFileWriter::ChecksummedFileWriter(std::string path, FileSystem* fs,
+                                             std::unique_ptr<WritableFile> file)
+    : path_(std::move(path)), tmp_(path_ + ".tmp"), fs_(fs), file_(std::move(file)) {}
 
 ChecksummedFileWriter::~ChecksummedFileWriter() {
-  if (fd_ >= 0) ::close(fd_);
-  if (!committed_) ::unlink(tmp_.c_str());
+  file_.reset();
+  if (!committed_) (void)fs_->Remove(tmp_);
 }
 
 absl::Status ChecksummedFileWriter::Append(absl::string_view bytes) {
@@ -41,14 +35,14 @@ absl::Status ChecksummedFileWriter::Append(absl::string_view bytes) {
   if (buffer_.size() + bytes.size() > kBufferBytes) {
     RETURN_IF_ERROR(Flush());
     // A piece larger than the buffer goes straight to the file.
-    if (bytes.size() > kBufferBytes) return WriteFully(fd_, bytes, tmp_);
+    if (bytes.size() > kBufferBytes) return file_->Append(bytes);
   }
   buffer_.append(bytes.data(), bytes.size());
   return absl::OkStatus();
 }
 
 absl::Status ChecksummedFileWriter::Flush() {
-  absl::Status s = WriteFully(fd_, buffer_, tmp_);
+  absl::Status s = file_->Append(buffer_);
   buffer_.clear();
   return s;
 }
@@ -56,61 +50,42 @@ absl::Status ChecksummedFileWriter::Flush() {
 absl::Status ChecksummedFileWriter::Commit() {
   PutValue<uint32_t>(&buffer_, crc_);
   RETURN_IF_ERROR(Flush());
-  const int fd = fd_;
-  fd_ = -1;
-  if (::fsync(fd) != 0) {
-    const int error = errno;
-    ::close(fd);
-    return absl::InternalError(absl::StrCat("flushing ", tmp_, ": ", strerror(error)));
-  }
-  if (::close(fd) != 0)
-    return absl::InternalError(absl::StrCat("closing ", tmp_, ": ", strerror(errno)));
-  if (::rename(tmp_.c_str(), path_.c_str()) != 0) {
-    return absl::InternalError(
-        absl::StrCat("renaming ", tmp_, " to ", path_, ": ", strerror(errno)));
-  }
+  RETURN_IF_ERROR(file_->Sync());
+  file_.reset();
+  RETURN_IF_ERROR(fs_->Rename(tmp_, path_));
   committed_ = true;
-  return absl::OkStatus();
+  // The rename must be durable before anything it replaces (the log's older segments, an older
+  // checkpoint) is deleted: without it a crash could bring back the old file after they are
+  // gone.
+  return fs_->SyncDir(DirOf(path_));
 }
 
 absl::StatusOr<std::unique_ptr<ChecksummedFileReader>> ChecksummedFileReader::Open(
-    const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) {
-    if (errno == ENOENT) return absl::NotFoundError(absl::StrCat("no file at ", path));
-    return absl::InternalError(absl::StrCat("cannot open ", path, ": ", strerror(errno)));
-  }
-  struct stat st;
-  if (::fstat(fd, &st) != 0) {
-    const int error = errno;
-    ::close(fd);
-    return absl::InternalError(absl::StrCat("cannot stat ", path, ": ", strerror(error)));
-  }
-  const uint64_t size = static_cast<uint64_t>(st.st_size);
+    const std::string& path, FileSystem* fs) {
+  ASSIGN_OR_RETURN(auto file, fs->OpenForRead(path));
+  const uint64_t size = file->size();
   const bool has_crc = size >= sizeof(uint32_t);
-  return std::unique_ptr<ChecksummedFileReader>(new ChecksummedFileReader(fd, size, has_crc));
+  return std::unique_ptr<ChecksummedFileReader>(
+      new ChecksummedFileReader(std::move(file), size, has_crc));
 }
 
-ChecksummedFileReader::ChecksummedFileReader(int fd, uint64_t size, bool has_crc)
-    : fd_(fd),
+ChecksummedFileReader::ChecksummedFileReader(std::unique_ptr<ReadableFile> file, uint64_t size,
+                                             bool has_crc)
+    : file_(std::move(file)),
       body_left_(has_crc ? size - sizeof(uint32_t) : 0),
       has_crc_(has_crc),
       unread_(size) {}
-
-ChecksummedFileReader::~ChecksummedFileReader() { ::close(fd_); }
 
 bool ChecksummedFileReader::Read(char* out, uint64_t n) {
   while (n > 0 && !failed_) {
     if (buffered_at_ == buffer_.size()) {
       // No larger than what is left of the file: a small file takes a small buffer.
       buffer_.resize(std::max<uint64_t>(1, std::min<uint64_t>(kBufferBytes, unread_)));
-      ssize_t got;
-      do {
-        got = ::read(fd_, buffer_.data(), buffer_.size());
-      } while (got < 0 && errno == EINTR);
+      const absl::StatusOr<size_t> read = file_->Read(buffer_.data(), buffer_.size());
+      const size_t got = read.ok() ? *read : 0;
       // A file that shrank under the reader fails like an unreadable one.
-      if (got <= 0) failed_ = true;
-      buffer_.resize(got > 0 ? static_cast<size_t>(got) : 0);
+      if (got == 0) failed_ = true;
+      buffer_.resize(got);
       unread_ -= std::min<uint64_t>(unread_, buffer_.size());
       buffered_at_ = 0;
       continue;

@@ -1,7 +1,9 @@
 // The replay checkpoint's file: a body written and read front to back through a buffer, then
 // the body's CRC-32 (4 bytes). Neither side holds the whole file: a checkpoint of 2^17
-// episodes passes a gigabyte. The writer writes PATH.tmp and renames it over PATH once it is
-// complete and on disk, so a crash leaves the old file or the new, never a part.
+// episodes passes a gigabyte. The writer writes PATH.tmp, fsyncs it, renames it over PATH and
+// fsyncs the directory, so a crash leaves the old file or the new, never a part, and once
+// Commit returned the new one stays (what it replaces may then be deleted). Both go through a
+// FileSystem (file_system.h).
 #ifndef HANABI_SAD_REPLAY_SERVER_CHECKSUMMED_FILE_H_
 #define HANABI_SAD_REPLAY_SERVER_CHECKSUMMED_FILE_H_
 
@@ -14,13 +16,16 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "replay_server/file_system.h"
 
 namespace hanabi::replay {
 
 class ChecksummedFileWriter {
  public:
-  // Creates PATH.tmp. INTERNAL naming the file and errno's text when it cannot.
-  static absl::StatusOr<std::unique_ptr<ChecksummedFileWriter>> Create(const std::string& path);
+  // Creates PATH.tmp on `fs` (which must outlive the writer). INTERNAL naming the file and
+  // errno's text when it cannot.
+  static absl::StatusOr<std::unique_ptr<ChecksummedFileWriter>> Create(
+      const std::string& path, FileSystem* fs = FileSystem::Posix());
   // Removes PATH.tmp unless committed.
   ~ChecksummedFileWriter();
   ChecksummedFileWriter(const ChecksummedFileWriter&) = delete;
@@ -28,17 +33,19 @@ class ChecksummedFileWriter {
 
   // Adds bytes to the body. INTERNAL when a write fails (a full disk).
   absl::Status Append(absl::string_view bytes);
-  // Appends the body's CRC-32, writes, fsyncs and renames PATH.tmp over PATH. INTERNAL when
-  // any step fails; PATH is then left as it was.
+  // Appends the body's CRC-32, writes, fsyncs and renames PATH.tmp over PATH, then fsyncs the
+  // directory. INTERNAL when any step fails; PATH is then left as it was, or (a failed
+  // directory fsync) holds the new file but may not after a crash.
   absl::Status Commit();
 
  private:
-  ChecksummedFileWriter(std::string path, int fd);
+  ChecksummedFileWriter(std::string path, FileSystem* fs, std::unique_ptr<WritableFile> file);
   absl::Status Flush();
 
   const std::string path_;
   const std::string tmp_;
-  int fd_;
+  FileSystem* const fs_;
+  std::unique_ptr<WritableFile> file_;
   bool committed_ = false;
   uint32_t crc_ = 0;
   std::string buffer_;
@@ -47,8 +54,8 @@ class ChecksummedFileWriter {
 class ChecksummedFileReader {
  public:
   // NOT_FOUND when there is no file at `path`; INTERNAL when it cannot be read.
-  static absl::StatusOr<std::unique_ptr<ChecksummedFileReader>> Open(const std::string& path);
-  ~ChecksummedFileReader();
+  static absl::StatusOr<std::unique_ptr<ChecksummedFileReader>> Open(
+      const std::string& path, FileSystem* fs = FileSystem::Posix());
   ChecksummedFileReader(const ChecksummedFileReader&) = delete;
   ChecksummedFileReader& operator=(const ChecksummedFileReader&) = delete;
 
@@ -70,11 +77,11 @@ class ChecksummedFileReader {
   bool Intact();
 
  private:
-  ChecksummedFileReader(int fd, uint64_t size, bool has_crc);
+  ChecksummedFileReader(std::unique_ptr<ReadableFile> file, uint64_t size, bool has_crc);
   // Copies the file's next `n` bytes to `out` through buffer_; false at a read error.
   bool Read(char* out, uint64_t n);
 
-  const int fd_;
+  const std::unique_ptr<ReadableFile> file_;
   uint64_t body_left_;
   const bool has_crc_;
   bool failed_ = false;

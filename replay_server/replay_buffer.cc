@@ -249,7 +249,8 @@ void ReplayBuffer::Close() {
 }
 
 absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
-                                           const std::string& fingerprint) const {
+                                           const std::string& fingerprint,
+                                           FileSystem* fs) const {
   // Take the entries under the lock (shared pointers: cheap), write them outside it, one
   // episode at a time.
   std::vector<Slot> entries;
@@ -265,7 +266,7 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
       if (s.episode != nullptr) entries.push_back(s);
     }
   }
-  ASSIGN_OR_RETURN(auto file, ChecksummedFileWriter::Create(path));
+  ASSIGN_OR_RETURN(auto file, ChecksummedFileWriter::Create(path, fs));
   std::string header(kMagic, sizeof(kMagic));
   PutValue<uint32_t>(&header, static_cast<uint32_t>(fingerprint.size()));
   header += fingerprint;
@@ -301,8 +302,8 @@ bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
 
 absl::Status ReplayBuffer::RestoreCheckpoint(
     const std::string& path, const std::string& fingerprint,
-    const std::function<absl::Status(const StoredEpisode&)>& check) {
-  auto opened = ChecksummedFileReader::Open(path);
+    const std::function<absl::Status(const StoredEpisode&)>& check, FileSystem* fs) {
+  auto opened = ChecksummedFileReader::Open(path, fs);
   if (!opened.ok()) {
     if (absl::IsNotFound(opened.status()))
       return absl::NotFoundError(absl::StrCat("no checkpoint at ", path));

@@ -27,6 +27,7 @@
 #include "absl/types/span.h"
 #include "proto/episode.pb.h"
 #include "proto/replay_service.pb.h"
+#include "replay_server/file_system.h"
 #include "replay_server/priority_sum_tree.h"
 #include "replay_server/rate_limiter.h"
 #include "replay_server/stored_episode.h"
@@ -98,7 +99,8 @@ class ReplayBuffer {
   // Writes every stored episode, key and priority, and the rate limiter's counters (inserted,
   // sampled), to `path` atomically (a temporary file, fsync, rename, directory fsync), tagged
   // with `fingerprint` (what the episodes must match to be restored).
-  absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint) const;
+  absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint,
+                               FileSystem* fs = FileSystem::Posix()) const;
   // Stores an episode read back from the write-ahead log under its logged key and priority,
   // unless its slot already holds that key or a newer one (the checkpoint had it, or it was
   // evicted since). Counted as an insert (it was one, after the checkpoint), so the rate
@@ -115,7 +117,8 @@ class ReplayBuffer {
   // (the episode validation of a restore). On error the buffer stays empty.
   absl::Status RestoreCheckpoint(
       const std::string& path, const std::string& fingerprint,
-      const std::function<absl::Status(const StoredEpisode&)>& check = nullptr);
+      const std::function<absl::Status(const StoredEpisode&)>& check = nullptr,
+      FileSystem* fs = FileSystem::Posix());
 
  private:
   struct Slot {

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
+#include "common/wire/episode_validator.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::replay {
@@ -35,6 +36,7 @@ ReplayBufferOptions ReplayServer::BufferOptions(const hanabi_sad::RunConfig& con
   options.min_size_to_sample = config.replay().min_size_to_sample();
   options.samples_per_insert = config.replay().samples_per_insert();
   options.samples_per_insert_tolerance = config.replay().samples_per_insert_tolerance();
+  options.max_bytes = config.replay().max_bytes();
   return options;
 }
 
@@ -43,39 +45,50 @@ ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, Security securit
       security_(std::move(security)),
       buffer_(std::make_unique<ReplayBuffer>(BufferOptions(config))) {}
 
-absl::StatusOr<int64_t> ReplayServer::Restore(const hanabi_sad::RunConfig& config,
-                                              ReplayBuffer* buffer) {
-  const std::string& path = config.replay().checkpoint_path();
-  if (path.empty()) return 0;
-  const absl::Status restored = buffer->RestoreCheckpoint(path, Fingerprint(config));
-  if (restored.ok()) {
-    spdlog::info("restored {} episodes from {}", buffer->size(), path);
-  } else if (absl::IsNotFound(restored)) {
-    spdlog::info("no checkpoint at {} yet; starting empty", path);
+absl::StatusOr<ReplayStoreOptions> ReplayServer::StoreOptions(
+    const hanabi_sad::RunConfig& config, bool read_only) {
+  ASSIGN_OR_RETURN(const GameShape shape, SequenceShapeOf(config));
+  ReplayStoreOptions options;
+  options.path = config.replay().checkpoint_path();
+  options.fingerprint = Fingerprint(config);
+  options.shape = shape;
+  options.wal_sync_interval_ms = config.replay().wal_sync_interval_ms();
+  options.read_only = read_only;
+  return options;
+}
+
+absl::Status ReplayServer::Restore(ReplayStore& store, ReplayBuffer* buffer,
+                                   const std::string& path) {
+  ASSIGN_OR_RETURN(const ReplayStore::Restored restored, store.Restore(buffer));
+  if (restored.from_checkpoint > 0) {
+    spdlog::info("restored {} episodes from {}", restored.from_checkpoint, path);
   } else {
-    return restored;
+    spdlog::info("no checkpoint at {} yet{}", path, restored.log.records > 0 ? "" : "; starting empty");
   }
-  if (config.replay().wal_sync_interval_ms() < 0) return 0;
-  // The write-ahead log over the checkpoint: what was acknowledged after it.
-  const std::string prefix = path + ".wal";
-  int64_t logged = 0;
-  auto read = WriteAheadLog::ReadAll(prefix, [&](WriteAheadLog::Record r) {
-    logged += buffer->RestoreLogged(r.key, r.priority, std::move(r.episode));
-    return absl::OkStatus();
-  });
-  if (!read.ok()) return read.status();
-  if (read->torn_bytes > 0) {
+  if (restored.log.torn_bytes > 0) {
     spdlog::warn(
-        "write-ahead log {}: dropped a torn tail of {} bytes (a write cut off by a crash, never "
-        "acknowledged)",
-        prefix, read->torn_bytes);
+        "write-ahead log {}.wal: dropped a torn tail of {} bytes (a write cut off by a crash, "
+        "never acknowledged)",
+        path, restored.log.torn_bytes);
   }
-  if (read->segments > 0) {
+  if (restored.log.segments > 0) {
     spdlog::info(
-        "write-ahead log {}: {} records in {} segments, {} episodes restored over the checkpoint",
-        prefix, read->records, read->segments, logged);
+        "write-ahead log {}.wal: {} records in {} segments, {} episodes restored over the "
+        "checkpoint",
+        path, restored.log.records, restored.log.segments, restored.from_log);
   }
-  return read->segments;
+  return absl::OkStatus();
+}
+
+absl::Status ReplayServer::List(const hanabi_sad::RunConfig& config, ReplayBuffer* buffer) {
+  if (config.replay().checkpoint_path().empty()) return absl::OkStatus();
+  ASSIGN_OR_RETURN(const ReplayStoreOptions options, StoreOptions(config, /*read_only=*/true));
+  ASSIGN_OR_RETURN(auto store, ReplayStore::Open(options));
+  return Restore(*store, buffer, options.path);
+}
+
+absl::Status ReplayServer::failure() const {
+  return store_ == nullptr ? absl::OkStatus() : store_->broken();
 }
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
@@ -88,26 +101,18 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
                                          {Role::kActor, Role::kLearner, Role::kViewer},
                                          ReplayServiceImpl::Roles()));
 
-  ASSIGN_OR_RETURN(auto logged_segments, Restore(config, server->buffer_.get()));
-  const std::string& path = config.replay().checkpoint_path();
-  if (!path.empty() && config.replay().wal_sync_interval_ms() >= 0) {
-    ASSIGN_OR_RETURN(
-        auto wal, WriteAheadLog::Open(path + ".wal",
-                                      absl::Milliseconds(config.replay().wal_sync_interval_ms())));
-    server->wal_ = std::move(wal);
-    // Fold the log into a checkpoint, which trims it. Not fatal (a full disk): the log keeps
-    // every segment until a later checkpoint succeeds.
-    if (logged_segments > 0) {
-      if (auto s = server->Checkpoint(); !s.ok()) {
-        spdlog::warn(
-            "cannot fold the write-ahead log into a checkpoint ({}); serving on, the "
-            "log keeps everything",
-            std::string(s.message()));
-      }
-    }
+  if (config.replay().max_bytes() > 0 && config.replay().max_bytes() < MaxEpisodeBytes(shape)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "replay.max_bytes ", config.replay().max_bytes(), " is below the largest episode of the run's game (",
+        MaxEpisodeBytes(shape), " bytes)"));
+  }
+  if (!config.replay().checkpoint_path().empty()) {
+    ASSIGN_OR_RETURN(const ReplayStoreOptions options, StoreOptions(config, /*read_only=*/false));
+    ASSIGN_OR_RETURN(server->store_, ReplayStore::Open(options));
+    RETURN_IF_ERROR(Restore(*server->store_, server->buffer_.get(), options.path));
   }
   server->service_ = std::make_unique<ReplayServiceImpl>(config, shape, server->buffer_.get(),
-                                                         &server->security_, server->wal_.get());
+                                                         &server->security_, server->store_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
@@ -139,25 +144,11 @@ ReplayServer::~ReplayServer() {
 }
 
 absl::Status ReplayServer::Checkpoint() {
-  const std::string& path = config_.replay().checkpoint_path();
-  if (path.empty()) return absl::OkStatus();
-  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
-  std::error_code ec;
-  if (!dir.empty()) std::filesystem::create_directories(dir, ec);
+  if (store_ == nullptr) return absl::OkStatus();
   const absl::Time start = absl::Now();
-  // A new log segment first: everything logged in the older ones is in the buffer by now, so
-  // in this checkpoint, and they can go once it is written.
-  int64_t segment = 0;
-  if (wal_ != nullptr) {
-    ASSIGN_OR_RETURN(auto rotated, wal_->Rotate());
-    segment = rotated;
-  }
-  RETURN_IF_ERROR(buffer_->WriteCheckpoint(path, Fingerprint(config_)));
-  if (wal_ != nullptr) {
-    RETURN_IF_ERROR(wal_->DeleteBefore(segment));
-  }
-  spdlog::info("checkpoint: {} episodes to {} in {:.2f} s", buffer_->size(), path,
-               absl::ToDoubleSeconds(absl::Now() - start));
+  RETURN_IF_ERROR(store_->Checkpoint(*buffer_));
+  spdlog::info("checkpoint: {} episodes to {} in {:.2f} s", buffer_->size(),
+               config_.replay().checkpoint_path(), absl::ToDoubleSeconds(absl::Now() - start));
   return absl::OkStatus();
 }
 
@@ -168,7 +159,7 @@ void ReplayServer::BackgroundLoop() {
   absl::Time next_checkpoint = absl::Now() + checkpoint_every;
   // With an fsync interval the log is also flushed when inserts stop.
   const absl::Duration sync_every =
-      wal_ != nullptr && config_.replay().wal_sync_interval_ms() > 0
+      store_ != nullptr && store_->logging() && config_.replay().wal_sync_interval_ms() > 0
           ? absl::Milliseconds(config_.replay().wal_sync_interval_ms())
           : absl::InfiniteDuration();
   absl::Time next_sync = absl::Now() + sync_every;
@@ -199,7 +190,7 @@ void ReplayServer::BackgroundLoop() {
       next_trim = now + kTrimInterval;
     }
     if (now >= next_sync) {
-      if (auto st = wal_->Sync(); !st.ok()) spdlog::error("{}", std::string(st.message()));
+      if (auto st = store_->Sync(); !st.ok()) spdlog::error("{}", std::string(st.message()));
       next_sync = now + sync_every;
     }
     if (now >= next_checkpoint) {

@@ -28,7 +28,8 @@ ABSL_FLAG(bool, list_episodes, false,
           "Print what a starting server would hold (the checkpoint with the write-ahead log over "
           "it), one line per episode: key, actor_id, incarnation (hex), sequence, priority and "
           "the digest of the episode's content (hex, as actor.acknowledged_log writes it); then "
-          "exit without serving. For audits; run it only while no server uses the checkpoint.");
+          "exit without serving. For audits: it opens the store read-only (a torn tail is left "
+          "for the server to cut) and refuses a store a running server holds.");
 
 namespace {
 
@@ -37,8 +38,9 @@ int ListEpisodes(const hanabi_sad::RunConfig& config) {
   // The listing is stdout's; the log goes to stderr.
   spdlog::set_default_logger(spdlog::stderr_color_mt("replay_server"));
   hanabi::replay::ReplayBuffer buffer(ReplayServer::BufferOptions(config));
-  if (auto restored = ReplayServer::Restore(config, &buffer); !restored.ok()) {
-    spdlog::error("{}", std::string(restored.status().message()));
+  // Read-only: a torn tail is left as it is, and a server holding the store refuses the audit.
+  if (absl::Status s = ReplayServer::List(config, &buffer); !s.ok()) {
+    spdlog::error("{}", std::string(s.message()));
     return 1;
   }
   hanabi_sad::Episode expanded;
@@ -92,7 +94,16 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  while (!stop) absl::SleepFor(absl::Milliseconds(100));
+  // A broken store (the write-ahead log's fsync failed) acknowledges nothing more: the server
+  // stops with an error, so that its supervisor restarts it and the restart reads back what is
+  // on disk (everything acknowledged was fsynced before its acknowledgement).
+  absl::Status failure;
+  while (!stop && (failure = (*server)->failure()).ok()) absl::SleepFor(absl::Milliseconds(100));
+  if (!failure.ok()) {
+    spdlog::error("stopping: the store failed: {}", std::string(failure.message()));
+    (void)(*server)->Shutdown();
+    return 1;
+  }
   spdlog::info("signal received");
   const absl::Status s = (*server)->Shutdown();
   if (!s.ok()) {

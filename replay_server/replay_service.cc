@@ -50,8 +50,8 @@ grpc::Status ReplayServiceImpl::Authorize(const grpc::ServerContext& context,
 
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
                                      ReplayBuffer* buffer, const Security* security,
-                                     WriteAheadLog* wal)
-    : config_(config), shape_(shape), buffer_(buffer), security_(security), wal_(wal) {}
+                                     ReplayStore* store)
+    : config_(config), shape_(shape), buffer_(buffer), security_(security), store_(store) {}
 
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
@@ -126,8 +126,8 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
       // Logged even when a duplicate: the first copy may be in the buffer unlogged, its log
       // write having failed (a full disk), and this acknowledgement promises it. The log's
       // reader stores a key once.
-      if (wal_ != nullptr) {
-        if (absl::Status s = wal_->Append(outcome->key, stored->rest.initial_priority(), *stored);
+      if (store_ != nullptr) {
+        if (absl::Status s = store_->Log(outcome->key, stored->rest.initial_priority(), *stored);
             !s.ok()) {
           return LogFailed(s);
         }
@@ -136,8 +136,8 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
       result->set_duplicate(outcome->duplicate);
     }
     // Acknowledged only once logged (and flushed, per replay.wal_sync_interval_ms).
-    if (wal_ != nullptr) {
-      if (absl::Status s = wal_->Sync(); !s.ok()) return LogFailed(s);
+    if (store_ != nullptr) {
+      if (absl::Status s = store_->Sync(); !s.ok()) return LogFailed(s);
     }
     if (!stream->Write(response)) break;  // the client went away
   }

@@ -19,17 +19,17 @@
 #include "common/wire/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "replay_server/replay_buffer.h"
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/replay_store.h"
 
 namespace hanabi::replay {
 
 class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
  public:
-  // `buffer`, `security` and `wal` (null: no write-ahead log) must outlive the service. With a
-  // log, each episode is appended to it when stored and a request's acknowledgement waits
-  // for its Sync(); a log that fails ends the stream with UNAVAILABLE, so the actor resends.
+  // `buffer`, `security` and `store` (null: no store) must outlive the service. With a store,
+  // each episode is logged to it when stored and a request's acknowledgement waits for its
+  // Sync(); a store that fails ends the stream with UNAVAILABLE, so the actor resends.
   ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
-                    ReplayBuffer* buffer, const Security* security, WriteAheadLog* wal);
+                    ReplayBuffer* buffer, const Security* security, ReplayStore* store);
 
   // The largest priority accepted. The reference's priorities are 0.9 max + 0.1 mean |TD| of
   // returns bounded by the game's score (25 for Hanabi-Full), so a priority near this is a
@@ -73,7 +73,7 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   const GameShape shape_;
   ReplayBuffer* buffer_;
   const Security* const security_;
-  WriteAheadLog* const wal_;
+  ReplayStore* const store_;
   std::atomic<bool> shutting_down_{false};
   absl::Mutex streams_mu_;
   absl::flat_hash_map<grpc::ServerContext*, StreamKind> streams_ ABSL_GUARDED_BY(streams_mu_);

@@ -78,12 +78,12 @@ add_test(NAME local_restart_test
 set_tests_properties(local_restart_test PROPERTIES LABELS integration TIMEOUT 300)
 
 # Each of the three services killed with SIGKILL once at random moments of a short local.sh run:
-# the run finishes, the replay holds every acknowledged episode, the final checkpoint evaluates
-# (a few minutes).
+# the run finishes, the replay holds every acknowledged episode with its content, the final
+# checkpoint evaluates (about 2 minutes; FAULT_UPDATES=N makes the run longer).
 add_test(NAME fault_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/fault_test.sh" "${PROJECT_SOURCE_DIR}"
                  "${CMAKE_BINARY_DIR}")
-set_tests_properties(fault_test PROPERTIES LABELS "integration;slow" TIMEOUT 900)
+set_tests_properties(fault_test PROPERTIES LABELS integration TIMEOUT 600)
 
 # Eight actor processes for 10 minutes on Hanabi-Full: memory bounded, no error, no rejection,
 # a steady learner; prints the figures (about 12 minutes; alone, so that nothing else takes its

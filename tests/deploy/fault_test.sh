@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# The fault test (label slow, a few minutes): a short deploy/local.sh run in which the replay
-# server, the learner and the actor are each killed with SIGKILL once, in a random order at
-# random moments (random update counts between 10% and 85% of the run; the seed is printed,
-# FAULT_SEED=N repeats it). Then:
+# The fault test (label integration, in the default run; about 2 minutes): a short
+# deploy/local.sh run in which the replay server, the learner and the actor are each killed
+# with SIGKILL once, in a random order at random moments (random update counts between 10% and
+# 85% of the run; the seed is printed, FAULT_SEED=N repeats it). Then:
 #   - local.sh restarted each, and the run finished by itself (learner.max_updates);
-#   - the replay holds every episode the actor saw acknowledged: each line of
-#     actor.acknowledged_log (written as acknowledgements arrive, so it survives the actor's
-#     own SIGKILL) is in what replay_server --list_episodes restores (checkpoint + log);
+#   - the replay holds every episode the actor saw acknowledged, with the content it sent:
+#     each line of actor.acknowledged_log (identity and digest, written as acknowledgements
+#     arrive, so it survives the actor's own SIGKILL) is in what replay_server --list_episodes
+#     restores (checkpoint + log), digest and all;
 #   - the learner's final checkpoint evaluates.
 #
 #   tests/deploy/fault_test.sh REPO BUILD_DIR
@@ -21,7 +22,7 @@ seed=${FAULT_SEED:-$(( $(date +%s%N) % 1000000 ))}
 RANDOM=$seed
 echo "fault_test: seed $seed (FAULT_SEED=$seed repeats this order and these moments)"
 
-max_updates=1500
+max_updates=${FAULT_UPDATES:-600}
 capacity=131072
 config=$repo/deploy/configs/sad_2p_cpu.textproto
 small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=$capacity"
@@ -97,12 +98,14 @@ acknowledged=$(wc -l <"$tmp/acknowledged")
 "$build_dir/replay_server/replay_server" --config "$config" --list_episodes \
   --set "replay.checkpoint_path=$run/replay.ckpt,$small" >"$tmp/held" 2>"$tmp/list.err" ||
   { cat "$tmp/list.err" >&2; fail "replay_server --list_episodes failed"; }
-awk '{print $2, $3}' "$tmp/held" | sort -u >"$tmp/held_ids"
+# The listing: key actor_id incarnation sequence priority digest; the audit: actor_id
+# incarnation sequence digest. An acknowledged episode held with other content does not match.
+awk '{print $2, $3, $4, $6}' "$tmp/held" | sort -u >"$tmp/held_ids"
 missing=$(comm -23 "$tmp/acknowledged" "$tmp/held_ids" | wc -l)
-echo "fault_test: $acknowledged episodes acknowledged, $(wc -l <"$tmp/held") held, $missing missing"
+echo "fault_test: $acknowledged episodes acknowledged, $(wc -l <"$tmp/held") held, $missing missing or changed"
 if ((missing > 0)); then
   comm -23 "$tmp/acknowledged" "$tmp/held_ids" | head -5 >&2
-  fail "$missing acknowledged episodes are not in the replay"
+  fail "$missing acknowledged episodes are not in the replay with the content the actor sent"
 fi
 
 # The final checkpoint evaluates.

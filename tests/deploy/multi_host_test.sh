@@ -15,14 +15,21 @@
 #   tests/deploy/multi_host_test.sh [REPO [BUILD_DIR]]
 #
 # Needs root, iproute2 and nsenter (CI has them); exits 77 (ctest: skipped) saying why without
-# them, or where network namespaces cannot be made. Everything enters a namespace with
+# them, or where network namespaces cannot be made; with CI=true in the environment it fails
+# instead. Everything enters a namespace with
 # `nsenter --net`: `ip netns exec` and `ip -n` also remount / and /sys, which fails in a chroot
 # (as in ../shared/tools/fresh-machine-check).
 set -euo pipefail
 repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
 build_dir=${2:-$repo/build}
 
-skip() { echo "SKIP: $*"; exit 77; }
+# Skipped (77) where the machine cannot run it; under CI=true a failure instead, so that CI
+# never passes without having run it.
+skip() {
+  if [[ ${CI:-} == true ]]; then echo "FAIL (CI=true, so not skipped): $*" >&2; exit 1; fi
+  echo "SKIP: $*"
+  exit 77
+}
 ((EUID == 0)) || skip "needs root to make network namespaces"
 command -v ip >/dev/null || skip "needs iproute2 (ip)"
 command -v nsenter >/dev/null || skip "needs nsenter (util-linux)"

@@ -67,7 +67,8 @@ void Main(const std::string& out) {
 
   {
     const std::string prefix = ScratchDir() + "/log";
-    auto log = replay::WriteAheadLog::Open(prefix, absl::ZeroDuration());
+    // The fuzzer's store: write_ahead_log_fuzzer.cc reads segments of the fingerprint "fuzz".
+    auto log = replay::WriteAheadLog::Open(prefix, "fuzz", absl::ZeroDuration());
     CheckOk(log.status(), "log");
     for (uint64_t i = 1; i <= 3; ++i) {
       CheckOk((*log)->Append(i, 0.5 * i,

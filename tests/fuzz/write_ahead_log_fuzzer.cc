@@ -1,6 +1,7 @@
 // Fuzzes the replay server's write-ahead log reader. The input is the log: one segment, or,
 // when its first byte is odd, two segments split at the middle of the rest (damage in the older
-// one is then DATA_LOSS, not a torn tail). Records are restored into a buffer of capacity 8 as
+// one is then DATA_LOSS, not a torn tail). Segments of the store "fuzz" (their header's
+// fingerprint), or of the version before headers. Records are restored into a buffer of capacity 8 as
 // the server does (checksums are not checked in a fuzzing build, see replay_server/byte_io.h).
 // After a read that succeeds the log must take an append and read back every record with no
 // torn bytes: a torn tail is cut off so that what follows it is whole.
@@ -15,6 +16,8 @@
 
 namespace hanabi::fuzz {
 namespace {
+
+constexpr char kFingerprint[] = "fuzz";
 
 void Run(const uint8_t* data, size_t size) {
   const std::string prefix = ScratchDir() + "/log";
@@ -34,7 +37,7 @@ void Run(const uint8_t* data, size_t size) {
   options.capacity = 8;
   replay::ReplayBuffer buffer(options);
   std::shared_ptr<const replay::StoredEpisode> last;
-  auto read = replay::WriteAheadLog::ReadAll(prefix, [&](replay::WriteAheadLog::Record r) {
+  auto read = replay::WriteAheadLog::ReadAll(prefix, kFingerprint, [&](replay::WriteAheadLog::Record r) {
     last = r.episode;
     buffer.RestoreLogged(r.key, r.priority, std::move(r.episode));
     return absl::OkStatus();
@@ -43,13 +46,13 @@ void Run(const uint8_t* data, size_t size) {
   Check(buffer.size() <= options.capacity, "a log restored more than the capacity");
   if (last == nullptr) return;
 
-  auto log = replay::WriteAheadLog::Open(prefix, absl::ZeroDuration());
+  auto log = replay::WriteAheadLog::Open(prefix, kFingerprint, absl::ZeroDuration());
   CheckOk(log.status(), "opening a log after reading it");
   CheckOk((*log)->Append(1, 1.0, *last), "appending to a log after reading it");
   CheckOk((*log)->Sync(), "syncing");
   log->reset();
   auto again = replay::WriteAheadLog::ReadAll(
-      prefix, [](replay::WriteAheadLog::Record) { return absl::OkStatus(); });
+      prefix, kFingerprint, [](replay::WriteAheadLog::Record) { return absl::OkStatus(); });
   CheckOk(again.status(), "reading a log back after an append");
   Check(again->records == read->records + 1 && again->torn_bytes == 0,
         absl::StrCat("after an append the log reads ", again->records, " records and ",

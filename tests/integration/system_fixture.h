@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -114,6 +115,33 @@ class SystemTest : public ::testing::Test {
     hanabi_sad::GetStatsResponse response;
     (void)stub->GetStats(&context, {}, &response);
     return response.stats();
+  }
+
+  // `replay_server --list_episodes` on the test's store (no server may run on it): episode
+  // identity ("actor_id incarnation sequence") -> content digest.
+  std::map<std::string, std::string> ListEpisodes(const std::string& config,
+                                                  const std::string& set) {
+    const std::string out = dir_ + "/list_episodes.txt";
+    auto child = ChildProcess::Start(
+        {REPLAY_SERVER_BINARY, "--config=" + config, "--list_episodes",
+         absl::StrCat("--set=", set, ",replay.checkpoint_path=", dir_, "/replay.ckpt")},
+        out);
+    EXPECT_TRUE(child.ok()) << child.status();
+    std::map<std::string, std::string> listed;
+    if (!child.ok()) return listed;
+    auto code = child->Wait(absl::Seconds(60));
+    EXPECT_TRUE(code.ok() && *code == 0) << Log("list_episodes.txt");
+    std::istringstream lines(Log("list_episodes.txt"));
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.empty() || line[0] == '[') continue;  // the log
+      std::istringstream fields(line);
+      std::string key, actor_id, incarnation, sequence, priority, digest;
+      if (fields >> key >> actor_id >> incarnation >> sequence >> priority >> digest) {
+        listed[absl::StrCat(actor_id, " ", incarnation, " ", sequence)] = digest;
+      }
+    }
+    return listed;
   }
 
   // deploy/make_certs.sh into the test's directory; from now on every process started gets

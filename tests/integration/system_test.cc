@@ -6,8 +6,9 @@
 //   2. 2-player Hanabi-Very-Small with a small network for a bounded time: episodes flow, the
 //      learner trains and publishes, the actor picks up new versions, /status and /metrics
 //      answer, the evaluation runs and rises above the untrained score; meanwhile the replay
-//      server is stopped and restarted and the actor resumes by itself without losing an
-//      acknowledged episode.
+//      server is killed with SIGKILL and restarted, and the actor resumes by itself without
+//      losing an acknowledged episode: each one is in the replay's listing with the content the
+//      actor sent (the digests of its audit log).
 //   3. The learner restarted from its checkpoint, after SIGTERM and after SIGKILL: the actor
 //      acts with the resumed learner's weights (older ones after SIGKILL) within seconds.
 // Every process is stopped by the fixture, also when a test fails.
@@ -113,7 +114,8 @@ TEST_F(SystemTest, HanabiLearnsToBeatAnUntrainedNetwork) {
 
 TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const std::string config = kConfigs + "sad_2p_cpu.textproto";
-  const std::string set = kVerySmallHanabi;
+  const std::string set = absl::StrCat(kVerySmallHanabi, ",actor.acknowledged_log=", dir_,
+                                       "/acknowledged.log");
   StartReplay(config, set, "127.0.0.1:0");
   StartLearner(config, set);
   StartActor("--games_per_thread=16");
@@ -126,10 +128,10 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   }
   ASSERT_GE(LearnerStatus().updates(), 50) << Log("learner.log") << Log("actor.log");
 
-  // The replay server stops (checkpointing) and comes back on the same port.
-  replay_->Signal(SIGTERM);
-  ASSERT_EQ(*replay_->Wait(absl::Seconds(60)), 0) << Log("replay.log");
-  absl::SleepFor(absl::Seconds(2));
+  // The replay server is killed (no final checkpoint: what it acknowledged comes back from its
+  // write-ahead log) and comes back on the same port as soon as it is gone.
+  replay_->Signal(SIGKILL);
+  ASSERT_EQ(*replay_->Wait(absl::Seconds(60)), 128 + SIGKILL) << Log("replay.log");
   StartReplay(config, set, absl::StrCat("127.0.0.1:", replay_port));
   ASSERT_EQ(replay_port_, replay_port);
   const int64_t restored = ReplayStats().size();
@@ -190,6 +192,20 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   // The evaluate tool reads the learner's final checkpoint (hanab.live has no one-colour
   // variant, so the export is tested with its unit tests).
   StopAll();
+  // And each of them with the content the actor sent: its digest in the actor's audit log is
+  // the one the replay's listing gives.
+  const std::map<std::string, std::string> listed = ListEpisodes(config, set);
+  std::istringstream audit(Log("acknowledged.log"));
+  std::string actor_id, incarnation, sequence, digest;
+  int64_t audited = 0;
+  while (audit >> actor_id >> incarnation >> sequence >> digest) {
+    const std::string identity = absl::StrCat(actor_id, " ", incarnation, " ", sequence);
+    auto it = listed.find(identity);
+    ASSERT_NE(it, listed.end()) << identity << " was acknowledged and is lost";
+    EXPECT_EQ(it->second, digest) << identity << " is held with other content";
+    ++audited;
+  }
+  EXPECT_GE(audited, std::stoll(acked[1])) << "the audit log lacks acknowledged episodes";
   auto evaluate = ChildProcess::Start(
       {EVALUATE_BINARY, "--checkpoint=" + dir_ + "/checkpoints", "--games=40", "--parallel=8"},
       dir_ + "/evaluate.log");
