@@ -53,3 +53,14 @@ add_project_executable(replay_bench
   DEPS hanabi_wire hanabi_proto hanabi_test_support hanabi_episode_sender absl::flags
        absl::flags_parse absl::flags_usage)
 add_dependencies(replay_bench replay_server)
+
+# The replay's store against LMDB (the measurement behind keeping the store; README, the
+# durability figures). Only where Debian's liblmdb-dev is installed: not a dependency.
+find_library(LMDB_LIBRARY lmdb)
+find_path(LMDB_INCLUDE_DIR lmdb.h)
+if(LMDB_LIBRARY AND LMDB_INCLUDE_DIR)
+  add_project_executable(store_bench
+    SOURCES store_bench_main.cc
+    DEPS hanabi_replay_server hanabi_test_support absl::flags absl::flags_parse
+         absl::flags_usage ${LMDB_LIBRARY})
+endif()

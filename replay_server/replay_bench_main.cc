@@ -6,7 +6,11 @@
 // from 8 streams, pipelined and stop-and-wait, directly and through a proxy that delays every
 // byte (a network with a round trip), fills the buffer to its capacity to measure resident
 // memory per stored episode, then samples batches over one stream and times single-batch round
-// trips.
+// trips. Then the same inserts with durability on, against a second server with a store
+// (replay.checkpoint_path, the write-ahead log fsynced before every acknowledgement), in rounds
+// alternating with the first server, so that the two rates come from the same minutes; that
+// server is filled to the capacity, stopped (its final checkpoint timed) and started again (its
+// restore, validation included, timed).
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -22,6 +26,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -56,6 +61,10 @@ ABSL_FLAG(int, request_episodes, 256,
           "The EpisodeSender's episodes per request at most (the actor's default).");
 ABSL_FLAG(int, delay_ms, 25, "One-way delay of the proxy for the network figures.");
 ABSL_FLAG(int, delayed_episodes, 10000, "Episodes per insert-rate measurement via the proxy.");
+ABSL_FLAG(int, durable_rounds, 2,
+          "Rounds of the durability comparison (each: 1 stream without a store, then with one).");
+ABSL_FLAG(bool, durable_restart, true,
+          "Fill the durable server to --capacity and time its final checkpoint and its restart.");
 
 namespace {
 
@@ -233,6 +242,42 @@ double InsertRate(const std::string& address, const std::vector<Episode>& pool, 
   return count / absl::ToDoubleSeconds(absl::Now() - start);
 }
 
+// A replay_server child on 127.0.0.1 and its address; `set` is its --set.
+struct Server {
+  std::optional<hanabi::test_support::ChildProcess> child;
+  std::string address;
+};
+Server StartServer(const std::string& binary, const std::string& dir, const std::string& set) {
+  const std::string port_file = dir + "/port";
+  std::filesystem::create_directories(dir);
+  std::filesystem::remove(port_file);
+  auto child = hanabi::test_support::ChildProcess::Start(
+      {binary, "--listen=127.0.0.1:0", "--port_file=" + port_file, "--set=" + set},
+      dir + "/replay_server.log");
+  if (!child.ok()) {
+    std::fprintf(stderr, "replay_bench: %s\n", std::string(child.status().message()).c_str());
+    std::exit(1);
+  }
+  auto port = hanabi::test_support::WaitForPort(port_file, absl::Minutes(30));
+  if (!port.ok()) {
+    std::fprintf(stderr, "replay_bench: the server did not start (%s)\n", dir.c_str());
+    std::exit(1);
+  }
+  Server server;
+  server.child.emplace(*std::move(child));
+  server.address = absl::StrCat("127.0.0.1:", *port);
+  return server;
+}
+
+int64_t StoredEpisodes(const std::string& address) {
+  auto stub = hanabi_sad::ReplayService::NewStub(
+      grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  hanabi_sad::GetStatsResponse stats;
+  (void)stub->GetStats(&context, {}, &stats);
+  return stats.stats().size();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -342,6 +387,60 @@ int main(int argc, char** argv) {
     latency_ms.push_back(absl::ToDoubleMilliseconds(absl::Now() - start));
   }
   std::sort(latency_ms.begin(), latency_ms.end());
+
+  // Durability on beside it: a second server with a store, the log fsynced before every
+  // acknowledgement; rounds of 1 stream without, then with.
+  const std::string durable_dir = dir + "/durable";
+  std::filesystem::remove_all(durable_dir);
+  const std::string durable_set =
+      absl::StrCat("replay.capacity=", capacity,
+                   ",replay.min_size_to_sample=1,replay.stats_log_interval_s=3600,"
+                   "replay.checkpoint_interval_s=86400,replay.wal_sync_interval_ms=0,"
+                   "replay.checkpoint_path=",
+                   durable_dir, "/replay.ckpt");
+  Server durable = StartServer(server_path, durable_dir, durable_set);
+  std::vector<double> off_rates, on_rates;
+  for (int round = 0; round < absl::GetFlag(FLAGS_durable_rounds); ++round) {
+    // The memory-only server is full: a second one without a store, of the same capacity.
+    Server memory = StartServer(server_path, dir + "/memory",
+                                absl::StrCat("replay.capacity=", capacity,
+                                             ",replay.min_size_to_sample=1,"
+                                             "replay.stats_log_interval_s=3600"));
+    off_rates.push_back(
+        InsertRate(memory.address, pool, 1, window, rate_episodes, &sequence, &rejected));
+    memory.child->Signal(SIGTERM);
+    (void)memory.child->Wait(absl::Seconds(60));
+    on_rates.push_back(
+        InsertRate(durable.address, pool, 1, window, rate_episodes, &sequence, &rejected));
+  }
+  const double durable_8 =
+      InsertRate(durable.address, pool, 8, window, rate_episodes, &sequence, &rejected);
+  double checkpoint_s = 0, restart_s = 0;
+  int64_t restored = 0;
+  if (absl::GetFlag(FLAGS_durable_restart)) {
+    const int64_t missing = capacity - StoredEpisodes(durable.address);
+    if (missing > 0) InsertRate(durable.address, pool, 8, window, missing, &sequence, &rejected);
+    const absl::Time stop = absl::Now();
+    durable.child->Signal(SIGTERM);
+    (void)durable.child->Wait(absl::Minutes(30));
+    checkpoint_s = absl::ToDoubleSeconds(absl::Now() - stop);
+    const absl::Time start = absl::Now();
+    Server again = StartServer(server_path, durable_dir, durable_set);
+    restart_s = absl::ToDoubleSeconds(absl::Now() - start);
+    restored = StoredEpisodes(again.address);
+    again.child->Signal(SIGTERM);
+    (void)again.child->Wait(absl::Minutes(30));
+  } else {
+    durable.child->Signal(SIGTERM);
+    (void)durable.child->Wait(absl::Minutes(30));
+  }
+  std::filesystem::remove_all(durable_dir);
+  auto join = [](const std::vector<double>& v) {
+    std::string out;
+    for (double x : v) absl::StrAppend(&out, out.empty() ? "" : ", ", static_cast<int64_t>(x));
+    return absl::StrCat("[", out, "]");
+  };
+
   child->Signal(SIGTERM);
   const auto code = child->Wait(absl::Seconds(60));
 
@@ -356,12 +455,19 @@ int main(int argc, char** argv) {
       "  \"sample_batches_per_s\": %.1f,\n  \"sample_batch_size\": %d,\n"
       "  \"sample_latency_ms_p50\": %.2f,\n  \"sample_latency_ms_p99\": %.2f,\n"
       "  \"stored_episodes\": %lld,\n  \"resident_bytes_per_stored_episode\": %.0f,\n"
-      "  \"rejected_inserts\": %lld,\n  \"server_exit_code\": %d\n}\n",
+      "  \"rejected_inserts\": %lld,\n  \"server_exit_code\": %d,\n"
+      "  \"insert_episodes_per_s_1_stream_by_round\": {\"without_store\": %s, "
+      "\"durable\": %s},\n"
+      "  \"insert_episodes_per_s_8_streams_durable\": %.0f,\n"
+      "  \"durable_final_checkpoint_s\": %.2f,\n  \"durable_restart_s\": %.2f,\n"
+      "  \"durable_restored_episodes\": %lld\n}\n",
       steps / pool.size(), bytes / pool.size(), insert_1, insert_1_stop_and_wait, insert_8,
       absl::GetFlag(FLAGS_delay_ms), delayed, delayed_stop_and_wait, window, batches_per_s, batch,
       latency_ms[latency_ms.size() / 2], latency_ms[latency_ms.size() * 99 / 100],
       static_cast<long long>(size),
       size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0,
-      static_cast<long long>(rejected.load()), code.ok() ? *code : -1);
+      static_cast<long long>(rejected.load()), code.ok() ? *code : -1, join(off_rates).c_str(),
+      join(on_rates).c_str(), durable_8, checkpoint_s, restart_s,
+      static_cast<long long>(restored));
   return 0;
 }

@@ -115,8 +115,10 @@ absl::StatusOr<ReplayStore::Restored> ReplayStore::Restore(ReplayBuffer* buffer)
                    WriteAheadLog::Open(prefix, options_.fingerprint,
                                        absl::Milliseconds(options_.wal_sync_interval_ms),
                                        options_.fs));
-  // Fold the log into a checkpoint, which trims it.
-  if (read->segments > 0) {
+  // Fold what the log added into a checkpoint, which trims it (segments holding nothing new, as
+  // after a clean stop, wait for the next checkpoint: rewriting the whole buffer for them would
+  // double a restart's time).
+  if (read->records > 0) {
     if (absl::Status s = Checkpoint(*buffer); !s.ok()) {
       spdlog::warn(
           "cannot fold the write-ahead log into a checkpoint ({}); serving on, the log keeps "
