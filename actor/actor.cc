@@ -347,7 +347,11 @@ void Actor::Shutdown() {
   batcher_->Close();
   const int64_t unsent = sender_->Stop(options_.flush_deadline);
   for (std::thread& w : workers_) w.join();
-  stop_background_.Notify();
+  {
+    absl::MutexLock lock(&mu_);
+    stop_background_.Notify();
+    if (weights_context_ != nullptr) weights_context_->TryCancel();
+  }
   weights_thread_.join();
   if (lease_thread_.joinable()) lease_thread_.join();
   spdlog::info("actor stopped: {} episodes acknowledged, {} unsent", sender_->stats().acknowledged,
@@ -468,7 +472,20 @@ void Actor::PullNewerWeights() {
   absl::Status failure;
   for (int attempt = 0; attempt < kWeightsAttempts; ++attempt) {
     if (attempt > 0 && stop_background_.WaitForNotificationWithTimeout(kWeightsRetry)) return;
-    auto pulled = PullWeights(*learner_, weights_request_);
+    // Cancellable by Shutdown, which must not wait out the deadline of a pull from a learner
+    // that vanished.
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    {
+      absl::MutexLock lock(&mu_);
+      if (stop_background_.HasBeenNotified()) return;
+      weights_context_ = &context;
+    }
+    auto pulled = PullWeights(*learner_, weights_request_, &context);
+    {
+      absl::MutexLock lock(&mu_);
+      weights_context_ = nullptr;
+    }
     if (!pulled.ok()) {
       if (IsPermanentWeightsFailure(pulled.status())) {
         Fail(RefusedWeights(pulled.status()));

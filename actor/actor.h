@@ -184,6 +184,7 @@ class Actor {
   std::atomic<bool> failed_{false};
   absl::Mutex mu_;
   absl::Status error_ ABSL_GUARDED_BY(mu_);
+  grpc::ClientContext* weights_context_ ABSL_GUARDED_BY(mu_) = nullptr;  // a pull in flight
   bool started_ = false;
   bool shut_down_ = false;
   std::vector<std::thread> workers_;

@@ -36,12 +36,13 @@ packages=(
 )
 # Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml,
 # chromium loads the dashboard, iproute2 and curl make and query the multi-host test's network
-# namespaces, kubernetes-client renders deploy/k8s (`kubectl kustomize`; any kubectl
-# already installed does) for python3-yaml to check, and clang with its runtime libraries
+# namespaces, nftables cuts the partition test's links silently (tc's netem and classifiers
+# are not in every kernel; nftables' drop rules are), kubernetes-client renders deploy/k8s
+# (`kubectl kustomize`; any kubectl already installed does) for python3-yaml to check, and clang with its runtime libraries
 # (libFuzzer, the sanitizers) builds deploy/fuzz.sh's targets (llvm: llvm-symbolizer, so that
 # a crash's stack names its functions and lines).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2 curl python3-yaml clang libclang-rt-dev llvm)
+  packages+=(docker-compose chromium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 

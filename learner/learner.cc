@@ -219,11 +219,15 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   timing_.waiting_for_data_s = absl::ToDoubleSeconds(p.waiting);
   timing_.updates = trainer_->updates() - p.updates_at_start;
   timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p.cpu_at_start;
+  // The checkpoint first, right after the update in flight: nothing learned is lost on
+  // shutdown, and it is written whatever the replay server does meanwhile. Then the pipeline
+  // stops, sending the priorities still queued within its drain time, so that the whole stop
+  // fits the grace period the manifests give (deploy/k8s, docker-compose: 2 minutes).
+  if (result.ok()) result = Checkpoint();
   const TrainingPipeline::CpuTimes cpu = pipeline->Stop();
   timing_.sampler_cpu_s = cpu.sampler_s;
   timing_.unpacker_cpu_s = cpu.unpacker_s;
   timing_.updater_cpu_s = cpu.updater_s;
-  if (result.ok()) result = Checkpoint();  // nothing learned is lost on shutdown
   spdlog::info("learner stopped after {} updates", trainer_->updates());
   return result;
 }

@@ -11,6 +11,8 @@ namespace hanabi::learner {
 namespace {
 
 constexpr absl::Duration kReplayStatsEvery = absl::Seconds(5);
+// How long Stop lets the updater send the priorities still queued.
+constexpr absl::Duration kStopDrain = absl::Seconds(5);
 
 }  // namespace
 
@@ -51,7 +53,17 @@ TrainingPipeline::CpuTimes TrainingPipeline::Stop() {
     prepared_.Close();
     sampler_.join();
     unpacker_.join();
+    {
+      absl::MutexLock lock(&mu_);
+      drain_until_ = absl::Now() + kStopDrain;
+    }
     updates_.Close();  // after the last Update: the updater sends what is queued, then ends
+    // A call to a replay that vanished would hold the stop until its deadline: cancelled once
+    // the drain time is over.
+    if (!updater_done_.WaitForNotificationWithTimeout(kStopDrain + absl::Milliseconds(100))) {
+      absl::MutexLock lock(&mu_);
+      if (update_context_ != nullptr) update_context_->TryCancel();
+    }
     updater_.join();
   }
   absl::MutexLock lock(&mu_);
@@ -80,7 +92,18 @@ void TrainingPipeline::Refused(absl::string_view what, const grpc::Status& statu
 }
 
 void TrainingPipeline::Update(std::vector<uint64_t> keys, std::vector<double> priorities) {
-  updates_.Push({std::move(keys), std::move(priorities)});
+  // Never blocks the training step: a full queue means the replay server does not take the
+  // updates (gone, or stuck), and training on the batches already prepared should not wait for
+  // it. Those priorities are dropped: the replay keeps the older ones.
+  if (updates_.Push({std::move(keys), std::move(priorities)}, absl::ZeroDuration())) return;
+  const absl::Time now = absl::Now();
+  absl::MutexLock lock(&mu_);
+  ++dropped_updates_;
+  if (now >= next_drop_warning_) {
+    spdlog::warn("the replay server does not take priority updates; {} dropped so far",
+                 dropped_updates_);
+    next_drop_warning_ = now + absl::Seconds(30);
+  }
 }
 
 hanabi_sad::ReplayStats TrainingPipeline::replay_stats() const {
@@ -154,14 +177,30 @@ void TrainingPipeline::Unpack() {
 
 void TrainingPipeline::SendUpdates() {
   absl::Time next_stats = absl::Now();
+  int64_t dropped = 0;
   while (true) {
     // Waits at most a stats period, so the replay's stats are polled during the warm-up too,
     // when there is nothing to send.
     std::optional<PriorityUpdate> u = updates_.Pop(kReplayStatsEvery);
     if (!u.has_value() && updates_.closed()) break;  // closed and drained
     if (u.has_value()) {
+      // Stopping: what is queued goes within the drain time, the rest is dropped (the replay
+      // keeps the older priorities; nothing is lost but a little sampling accuracy).
+      absl::Time deadline = absl::Now() + absl::Seconds(10);
+      {
+        absl::MutexLock lock(&mu_);
+        deadline = std::min(deadline, drain_until_);
+      }
+      if (absl::Now() >= deadline) {
+        ++dropped;
+        continue;
+      }
       grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+      context.set_deadline(absl::ToChronoTime(deadline));
+      {
+        absl::MutexLock lock(&mu_);
+        update_context_ = &context;
+      }
       hanabi_sad::UpdatePrioritiesRequest request;
       for (size_t i = 0; i < u->keys.size(); ++i) {
         request.add_keys(u->keys[i]);
@@ -169,17 +208,35 @@ void TrainingPipeline::SendUpdates() {
       }
       hanabi_sad::UpdatePrioritiesResponse response;
       const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
+      {
+        absl::MutexLock lock(&mu_);
+        update_context_ = nullptr;
+      }
       if (IsPermanentRefusal(s)) Refused("priority updates", s);
       if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
     }
-    // Here, so that the training thread never waits on this call.
-    if (absl::Now() >= next_stats) {
+    // Here, so that the training thread never waits on this call (not while stopping: the
+    // stats are no use then, and the replay may be gone).
+    bool stopping;
+    {
+      absl::MutexLock lock(&mu_);
+      stopping = drain_until_ != absl::InfiniteFuture();
+    }
+    if (!stopping && absl::Now() >= next_stats) {
       PollReplayStats();
       next_stats = absl::Now() + kReplayStatsEvery;
     }
   }
-  absl::MutexLock lock(&mu_);
-  cpu_.updater_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+  if (dropped > 0) {
+    spdlog::warn("stopping: {} priority updates not sent within {} (the replay keeps the older "
+                 "priorities)",
+                 dropped, absl::FormatDuration(kStopDrain));
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    cpu_.updater_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+  }
+  updater_done_.Notify();
 }
 
 void TrainingPipeline::PollReplayStats() {

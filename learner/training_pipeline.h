@@ -17,6 +17,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/time.h"
 #include "common/hanabi/environment.h"
 #include "common/wire/run_config.h"
@@ -57,12 +58,15 @@ class TrainingPipeline {
   // FAILED_PRECONDITION once the replay server refused the learner's token for sampling or for
   // priority updates (a revoked or rotated token: the sampler stops rather than retry).
   absl::StatusOr<std::optional<Prepared>> Next(absl::Duration timeout);
-  // Queues the priorities of the keys of a trained batch for the replay server.
+  // Queues the priorities of the keys of a trained batch for the replay server; never blocks:
+  // when the queue is full (the replay server does not take them) they are dropped and
+  // counted, and the log says so every 30 s.
   void Update(std::vector<uint64_t> keys, std::vector<double> priorities);
   // The replay server's latest stats, polled every few seconds (empty before the first).
   hanabi_sad::ReplayStats replay_stats() const;
-  // Stops and joins the threads (the updater sends what is queued first); their CPU times.
-  // Later calls return the same.
+  // Stops and joins the threads (the updater sends what is queued first, for 5 s at most: a
+  // replay server that vanished does not hold the stop); their CPU times. Later calls return
+  // the same.
   CpuTimes Stop();
 
  private:
@@ -94,6 +98,11 @@ class TrainingPipeline {
   absl::Status error_ ABSL_GUARDED_BY(mu_);  // the unpacker's, or a refused token
   hanabi_sad::ReplayStats replay_stats_ ABSL_GUARDED_BY(mu_);
   CpuTimes cpu_ ABSL_GUARDED_BY(mu_);
+  absl::Time drain_until_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();  // set by Stop
+  grpc::ClientContext* update_context_ ABSL_GUARDED_BY(mu_) = nullptr;  // the call in flight
+  int64_t dropped_updates_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Time next_drop_warning_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  absl::Notification updater_done_;
   bool stopped_ = false;  // the caller's thread only
   std::thread sampler_;
   std::thread unpacker_;

@@ -63,6 +63,16 @@ add_test(NAME multi_host_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(multi_host_test PROPERTIES LABELS integration TIMEOUT 300 SKIP_RETURN_CODE 77)
 
+# The network's bad days across three namespaced hosts: each link cut for 60 s by taking it down
+# and by dropping its packets silently, then healed; the run goes on within 30 s, nothing
+# acknowledged is lost, nothing hangs (about 8 minutes: label slow); skipped (77) without root,
+# iproute2 or nftables, failing instead under CI=true.
+add_test(NAME partition_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/partition_test.sh" "${PROJECT_SOURCE_DIR}"
+                 "${CMAKE_BINARY_DIR}")
+set_tests_properties(partition_test PROPERTIES LABELS "integration;slow" TIMEOUT 1200
+                     SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+
 # deploy/k8s rendered with kubectl kustomize and its objects checked; skipped (77) without
 # kubectl or python3-yaml.
 add_test(NAME k8s_test

@@ -112,17 +112,25 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
 }
 
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
-    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request) {
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-  auto reader = stub.GetWeights(&context, request);
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request,
+    grpc::ClientContext* context) {
+  grpc::ClientContext own;
+  if (context == nullptr) {
+    own.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    context = &own;
+  }
+  auto reader = stub.GetWeights(context, request);
   std::vector<hanabi_sad::WeightsChunk> chunks;
   hanabi_sad::WeightsChunk chunk;
   while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
   if (const grpc::Status s = reader->Finish(); !s.ok()) return FromGrpcStatus(s, "GetWeights");
   if (chunks.empty()) return std::nullopt;
-  ASSIGN_OR_RETURN(auto weights, AssembleWeights(chunks));
-  return std::optional<VersionedWeights>(std::move(weights));
+  auto weights = AssembleWeights(chunks);
+  if (!weights.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("GetWeights: the chunks do not make whole weights: ", weights.status().message()));
+  }
+  return std::optional<VersionedWeights>(*std::move(weights));
 }
 
 }  // namespace hanabi

@@ -45,10 +45,12 @@ absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::We
 // Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
 // (or any, from a learner of another incarnation): nullopt when there is nothing newer.
 // A failed call keeps gRPC's code and message (common/grpc_support.h: IsRetryable tells a
-// learner that is away from one that refuses the call); INVALID_ARGUMENT for a broken chunk
-// stream.
+// learner that is away from one that refuses the call); DATA_LOSS for chunks that do not make
+// whole weights (worth asking again). `context` (optional, with its deadline set by the
+// caller) lets another thread cancel the call; without one the call has a 30 s deadline.
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
-    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request);
+    hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request,
+    grpc::ClientContext* context = nullptr);
 
 }  // namespace hanabi
 

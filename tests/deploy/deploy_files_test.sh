@@ -99,7 +99,7 @@ env -i PATH="$PATH" HOME="$tmp" HANABI_ACTORS=4 docker-compose -f "$compose" con
   grep -q -- --set=actor.num_actors=4 || fail "HANABI_ACTORS does not set actor.num_actors"
 # The config file comes from HANABI_CONFIG when set.
 env -i PATH="$PATH" HOME="$tmp" HANABI_CONFIG=deploy/configs/vdn_2p.textproto \
-  docker-compose -f "$compose" config 2>/dev/null | grep -q -- --config=deploy/configs/vdn_2p.textproto ||
+  docker-compose -f "$compose" config 2>/dev/null | grep -- --config=deploy/configs/vdn_2p.textproto >/dev/null ||
   fail "HANABI_CONFIG does not choose the config"
 # Every config the compose file can name by default must exist in the image's sources.
 [[ -f $repo/deploy/configs/sad_2p.textproto ]] || fail "deploy/configs/sad_2p.textproto missing"

@@ -76,10 +76,10 @@ done
 since_restart() { awk '/==== local.sh: starting/ { n = 0; delete kept } { kept[n++] = $0 }
                         END { for (i = 0; i < n; i++) print kept[i] }' "$1"; }
 for _ in $(seq 1 600); do
-  since_restart "$run/logs/actor-0.log" | grep -q "sending episodes to the replay server" && break
+  since_restart "$run/logs/actor-0.log" | grep "sending episodes to the replay server" >/dev/null && break
   sleep 0.1
 done
-since_restart "$run/logs/actor-0.log" | grep -q "sending episodes to the replay server" ||
+since_restart "$run/logs/actor-0.log" | grep "sending episodes to the replay server" >/dev/null ||
   fail "the restarted actor sent no episodes"
 sleep 1
 # Ctrl-C: SIGINT to the whole foreground process group at once.

@@ -23,82 +23,28 @@ set -euo pipefail
 repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
 build_dir=${2:-$repo/build}
 
-# Skipped (77) where the machine cannot run it; under CI=true a failure instead, so that CI
-# never passes without having run it.
-skip() {
-  if [[ ${CI:-} == true ]]; then echo "FAIL (CI=true, so not skipped): $*" >&2; exit 1; fi
-  echo "SKIP: $*"
-  exit 77
-}
-((EUID == 0)) || skip "needs root to make network namespaces"
-command -v ip >/dev/null || skip "needs iproute2 (ip)"
-command -v nsenter >/dev/null || skip "needs nsenter (util-linux)"
-command -v curl >/dev/null || skip "needs curl"
-command -v jq >/dev/null || skip "needs jq"
 for binary in replay_server/replay_server learner/learner actor/actor; do
   [[ -x $build_dir/$binary ]] || { echo "FAIL: no $build_dir/$binary" >&2; exit 1; }
 done
+# shellcheck source=tests/deploy/netns.sh
+source "$(dirname "${BASH_SOURCE[0]}")/netns.sh"
 
-tag=hs$$
 net=$tag-net
 hosts=(server actor1 actor2)
 declare -A address=([server]=198.18.0.1 [actor1]=198.18.0.2 [actor2]=198.18.0.3)
-tmp=$(mktemp -d)
-pids=()
-# `ip netns add` makes /run/netns a mount point when it is not one; the test undoes that.
-run_netns_was_mounted=0
-mountpoint -q /run/netns 2>/dev/null && run_netns_was_mounted=1
-cleanup() {
-  local rc=$?
-  # Each service runs in a process group of its own (in_ns_bg): SIGTERM to the whole group,
-  # then SIGKILL to what is left after 20 s. (Signalling only the background job's pid left
-  # the services running once their namespaces were gone.)
-  local pid deadline=$((SECONDS + 20))
-  for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do
-    while kill -0 -- "-$pid" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.2; done
-    kill -KILL -- "-$pid" 2>/dev/null || true
-    wait "$pid" 2>/dev/null || true
-  done
-  for h in "${hosts[@]}" net; do ip netns del "$tag-$h" 2>/dev/null || true; done
-  if ((!run_netns_was_mounted)) && [[ -z $(ip netns list 2>/dev/null) ]]; then
-    umount /run/netns 2>/dev/null || true
-  fi
-  if ((rc != 0)); then
-    for log in "$tmp"/*.log; do
-      [[ -f $log ]] && { echo "--- $(basename "$log") (last lines)"; tail -n 15 "$log"; }
-    done
-  fi
-  rm -rf "$tmp"
-  exit "$rc"
-}
-trap cleanup EXIT
-trap 'exit 1' INT TERM
-fail() { echo "FAIL: $*" >&2; exit 1; }
-# netns_run NAMESPACE COMMAND...: runs it in that network namespace (only that one).
-netns_run() { local ns=$1; shift; nsenter --net="/run/netns/$ns" "$@"; }
-in_ns() { local h=$1; shift; netns_run "$tag-$h" "$@"; }
-# in_ns_bg HOST COMMAND...: in_ns in the background, in a new session and process group whose
-# id is $! (a background job of a script is no group leader, so setsid does not fork).
-in_ns_bg() {
-  local h=$1; shift
-  setsid nsenter --net="/run/netns/$tag-$h" "$@" &
-}
 
 # The network: a bridge in its own namespace, one veth pair per host. A machine that cannot
 # build it (no namespaces, no veth or bridge support) skips the test, naming the step.
 network() {
-  ip netns add "$net" || return
-  nsenter --net="/run/netns/$net" true || return
+  netns_add "$net" || return
   netns_run "$net" ip link add br0 type bridge || return
   netns_run "$net" ip link set br0 up || return
   local i h
   for i in "${!hosts[@]}"; do
     h=${hosts[i]}
-    ip netns add "$tag-$h" || return
+    netns_add "$tag-$h" || return
     ip link add "$tag-v$i" netns "$tag-$h" type veth peer name "p$i" netns "$net" || return
     netns_run "$net" ip link set "p$i" master br0 up || return
-    netns_run "$tag-$h" ip link set lo up || return
     netns_run "$tag-$h" ip link set "$tag-v$i" name eth0 || return
     netns_run "$tag-$h" ip addr add "${address[$h]}/24" dev eth0 || return
     netns_run "$tag-$h" ip link set eth0 up || return
@@ -132,15 +78,12 @@ grep -q -- "--secrets" "$tmp/refused.log" || fail "the refusal does not say what
 
 in_ns_bg server "$repo/deploy/run_replay_server.sh" --config "$config" --listen "$server:7100" \
   --secrets "$tmp/secrets" --set "$set" >"$tmp/replay.log" 2>&1
-pids+=($!)
 in_ns_bg server "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7200" \
   --http "$server:7280" --replay "$server:7100" --run_dir "$tmp/run" \
   --secrets "$tmp/secrets" --set "$set" >"$tmp/learner.log" 2>&1
-pids+=($!)
 for h in actor1 actor2; do
   in_ns_bg "$h" "$repo/deploy/run_actor.sh" --learner "$server:7200" --replay "$server:7100" \
     --secrets "$tmp/actor-secrets" --actor_id "$h" >"$tmp/$h.log" 2>&1
-  pids+=($!)
 done
 
 viewer=$(cat "$tmp/secrets/viewer.token")
@@ -206,7 +149,6 @@ grep -q "refuses this actor: wrong token" "$tmp/wrong-token.log" ||
 in_ns_bg actor2 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
   >"$tmp/plain.log" 2>&1
 plain=$!
-pids+=("$plain")
 for _ in $(seq 90); do
   grep -q "needs --secrets" "$tmp/plain.log" && break
   kill -0 "$plain" 2>/dev/null || break

@@ -205,6 +205,39 @@ TEST_F(Services, ALearnerReportsTheWarmUp) {
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
 
+// A replay server that vanished without closing its connections (frozen with SIGSTOP: its
+// sockets stay open and answer nothing, as a machine cut off does) does not hold the learner's
+// stop: its final checkpoint is written within seconds of SIGTERM and it exits well within
+// the grace period the manifests give it (2 minutes).
+TEST_F(Services, ALearnerStopsInTimeWhenItsReplayVanished) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  InsertEpisodes(replay_port, 64);
+  StartLearner(kGame, replay_port, ",learner.log_interval_s=1");
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  const absl::Time deadline = absl::Now() + absl::Seconds(60);
+  while (Log("learner.log").find("learner: ") == std::string::npos && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  ASSERT_NE(Log("learner.log").find("learner: "), std::string::npos) << Log("learner.log");
+  replay_->Signal(SIGSTOP);
+  absl::SleepFor(absl::Seconds(2));  // priority updates now wait on the frozen replay
+  const absl::Time stop = absl::Now();
+  learner_->Signal(SIGTERM);
+  auto code = learner_->Wait(absl::Seconds(60));
+  const absl::Duration took = absl::Now() - stop;
+  replay_->Signal(SIGCONT);
+  ASSERT_TRUE(code.ok()) << "the learner did not stop within 60 s: " << Log("learner.log");
+  EXPECT_EQ(*code, 0) << Log("learner.log");
+  // The update in flight, the checkpoint, and 5 s at most for the priorities still queued.
+  EXPECT_LT(took, absl::Seconds(15)) << Log("learner.log");
+  EXPECT_NE(Log("learner.log").find("learner stopped after"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/checkpoints"));
+  std::printf("stopped in %.1f s with the replay frozen\n", absl::ToDoubleSeconds(took));
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
+}
+
 // learner.checkpoint_interval_s: a learner killed with SIGKILL (no final checkpoint) before it
 // reached checkpoint_interval updates still leaves checkpoints, one a second here.
 TEST_F(Services, ALearnerCheckpointsOnATimeIntervalToo) {
