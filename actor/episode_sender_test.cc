@@ -202,6 +202,20 @@ TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
   EXPECT_FALSE(accepted);
 }
 
+// An in-process server of `service` (a fake replay), and a sender's options for it.
+std::unique_ptr<grpc::Server> Serve(grpc::Service* service) {
+  grpc::ServerBuilder builder;
+  builder.RegisterService(service);
+  return builder.BuildAndStart();
+}
+EpisodeSenderOptions FakeReplayOptions(grpc::Server& server, const std::string& name) {
+  EpisodeSenderOptions options;
+  options.channel = server.InProcessChannel(grpc::ChannelArguments());
+  options.replay_address = name;
+  options.min_backoff = absl::Milliseconds(10);
+  return options;
+}
+
 // Answers each request with the results of the one before it (out of order) on the first
 // stream, correctly on the next ones.
 class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
@@ -231,15 +245,9 @@ class MisorderingReplay final : public hanabi_sad::ReplayService::Service {
 
 TEST_F(EpisodeSenderTest, AcknowledgementsThatDoNotMatchBreakTheStreamAndEverythingIsResent) {
   MisorderingReplay service;
-  grpc::ServerBuilder builder;
-  builder.RegisterService(&service);
-  auto server = builder.BuildAndStart();
+  auto server = Serve(&service);
   ASSERT_NE(server, nullptr);
-  EpisodeSenderOptions options;
-  options.channel = server->InProcessChannel(grpc::ChannelArguments());
-  options.replay_address = "the misordering replay";
-  options.min_backoff = absl::Milliseconds(10);
-  EpisodeSender sender(options);
+  EpisodeSender sender(FakeReplayOptions(*server, "the misordering replay"));
   for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
   EXPECT_EQ(sender.Stop(absl::Seconds(10)), 0);
   server->Shutdown();
@@ -264,15 +272,9 @@ class RefusingReplay final : public hanabi_sad::ReplayService::Service {
 
 TEST_F(EpisodeSenderTest, ARefusedTokenStopsTheSenderForGood) {
   RefusingReplay service;
-  grpc::ServerBuilder builder;
-  builder.RegisterService(&service);
-  auto server = builder.BuildAndStart();
+  auto server = Serve(&service);
   ASSERT_NE(server, nullptr);
-  EpisodeSenderOptions options;
-  options.channel = server->InProcessChannel(grpc::ChannelArguments());
-  options.replay_address = "the refusing replay";
-  options.min_backoff = absl::Milliseconds(10);
-  EpisodeSender sender(options);
+  EpisodeSender sender(FakeReplayOptions(*server, "the refusing replay"));
   ASSERT_TRUE(sender.Send(Next()));
   const absl::Time deadline = absl::Now() + absl::Seconds(20);
   while (sender.failure().ok() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(20));

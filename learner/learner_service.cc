@@ -27,25 +27,19 @@ grpc::Status CheckActorId(const std::string& actor_id, bool required) {
 }  // namespace
 
 const MethodRoles& LearnerServiceImpl::Roles() {
-  static const MethodRoles* const roles = [] {
-    const std::string service =
-        absl::StrCat("/", hanabi_sad::LearnerService::service_full_name());
-    const std::vector<Role> all = {Role::kActor, Role::kLearner, Role::kViewer};
-    return new MethodRoles{
-        {service + "/GetWeights", {Role::kActor, Role::kLearner}},
-        {service + "/RegisterActor", {Role::kActor}},
-        {service + "/GetConfig", all},
-        {service + "/GetStatus", all},
-    };
-  }();
+  static const MethodRoles* const roles =
+      new MethodRoles(RolesOfMethods(hanabi_sad::LearnerService::service_full_name(),
+                                     {{"GetWeights", {Role::kActor, Role::kLearner}},
+                                      {"RegisterActor", {Role::kActor}},
+                                      {"GetConfig", kAnyRole},
+                                      {"GetStatus", kAnyRole}}));
   return *roles;
 }
 
 grpc::Status LearnerServiceImpl::Authorize(const grpc::ServerContext& context,
                                            absl::string_view method) const {
-  const auto it = Roles().find(
-      absl::StrCat("/", hanabi_sad::LearnerService::service_full_name(), "/", method));
-  return security_->Authorize(context, it->second);
+  return security_->Authorize(context, Roles(), hanabi_sad::LearnerService::service_full_name(),
+                              method);
 }
 
 LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes,

@@ -9,12 +9,24 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 
 namespace hanabi::replay {
 namespace {
 
 absl::Status Errno(absl::string_view what, const std::string& path) {
   return absl::InternalError(absl::StrCat(what, " ", path, ": ", strerror(errno)));
+}
+
+// The size of the open file `fd` (at `path`); closes it when that fails.
+absl::StatusOr<uint64_t> SizeOrClose(int fd, const std::string& path) {
+  struct stat st;
+  if (::fstat(fd, &st) != 0) {
+    const absl::Status s = Errno("cannot stat", path);
+    ::close(fd);
+    return s;
+  }
+  return static_cast<uint64_t>(st.st_size);
 }
 
 class PosixWritableFile final : public WritableFile {
@@ -87,13 +99,8 @@ class PosixFileSystem final : public FileSystem {
                           O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (truncate ? O_TRUNC : 0),
                           0644);
     if (fd < 0) return Errno("cannot create", path);
-    struct stat st;
-    if (::fstat(fd, &st) != 0) {
-      const absl::Status s = Errno("cannot stat", path);
-      ::close(fd);
-      return s;
-    }
-    return std::make_unique<PosixWritableFile>(path, fd, static_cast<uint64_t>(st.st_size));
+    ASSIGN_OR_RETURN(const uint64_t size, SizeOrClose(fd, path));
+    return std::make_unique<PosixWritableFile>(path, fd, size);
   }
   absl::StatusOr<std::unique_ptr<ReadableFile>> OpenForRead(const std::string& path) override {
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -101,13 +108,8 @@ class PosixFileSystem final : public FileSystem {
       if (errno == ENOENT) return absl::NotFoundError(absl::StrCat("no file at ", path));
       return Errno("cannot open", path);
     }
-    struct stat st;
-    if (::fstat(fd, &st) != 0) {
-      const absl::Status s = Errno("cannot stat", path);
-      ::close(fd);
-      return s;
-    }
-    return std::make_unique<PosixReadableFile>(path, fd, static_cast<uint64_t>(st.st_size));
+    ASSIGN_OR_RETURN(const uint64_t size, SizeOrClose(fd, path));
+    return std::make_unique<PosixReadableFile>(path, fd, size);
   }
   absl::Status Rename(const std::string& from, const std::string& to) override {
     if (::rename(from.c_str(), to.c_str()) != 0) {

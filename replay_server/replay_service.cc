@@ -27,25 +27,20 @@ constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 }  // namespace
 
 const MethodRoles& ReplayServiceImpl::Roles() {
-  static const MethodRoles* const roles = [] {
-    const std::string service = absl::StrCat("/", hanabi_sad::ReplayService::service_full_name());
-    const std::vector<Role> all = {Role::kActor, Role::kLearner, Role::kViewer};
-    return new MethodRoles{
-        {service + "/InsertEpisodes", {Role::kActor, Role::kLearner}},
-        {service + "/SampleEpisodes", {Role::kLearner}},
-        {service + "/UpdatePriorities", {Role::kLearner}},
-        {service + "/GetStats", all},
-        {service + "/GetConfig", all},
-    };
-  }();
+  static const MethodRoles* const roles =
+      new MethodRoles(RolesOfMethods(hanabi_sad::ReplayService::service_full_name(),
+                                     {{"InsertEpisodes", {Role::kActor, Role::kLearner}},
+                                      {"SampleEpisodes", {Role::kLearner}},
+                                      {"UpdatePriorities", {Role::kLearner}},
+                                      {"GetStats", kAnyRole},
+                                      {"GetConfig", kAnyRole}}));
   return *roles;
 }
 
 grpc::Status ReplayServiceImpl::Authorize(const grpc::ServerContext& context,
                                           absl::string_view method) const {
-  const auto it = Roles().find(
-      absl::StrCat("/", hanabi_sad::ReplayService::service_full_name(), "/", method));
-  return security_->Authorize(context, it->second);
+  return security_->Authorize(context, Roles(), hanabi_sad::ReplayService::service_full_name(),
+                              method);
 }
 
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,

@@ -184,6 +184,24 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Security::ServerCredent
   return credentials;
 }
 
+MethodRoles RolesOfMethods(
+    absl::string_view service,
+    std::initializer_list<std::pair<const char*, std::vector<Role>>> methods) {
+  MethodRoles table;
+  for (const auto& [method, roles] : methods) table[absl::StrCat("/", service, "/", method)] = roles;
+  return table;
+}
+
+grpc::Status Security::Authorize(const grpc::ServerContext& context, const MethodRoles& methods,
+                                 absl::string_view service, absl::string_view method) const {
+  const auto it = methods.find(absl::StrCat("/", service, "/", method));
+  if (it == methods.end()) {  // a handler that forgot its table's entry: refuse, never allow
+    return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                        absl::StrCat("no roles are known for ", service, "/", method));
+  }
+  return Authorize(context, it->second);
+}
+
 std::string TokensNamed(absl::Span<const Role> roles) {
   std::string names;
   for (Role role : roles) absl::StrAppend(&names, names.empty() ? "" : " or ", RoleName(role));

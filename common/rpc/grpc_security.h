@@ -40,6 +40,13 @@ bool IsLoopbackAddress(absl::string_view address);
 // any accepted token.
 using MethodRoles = std::map<std::string, std::vector<Role>, std::less<>>;
 
+// The table of one service ("hanabi_sad.ReplayService", a generated Service's
+// service_full_name()): each method's name with its roles.
+MethodRoles RolesOfMethods(absl::string_view service,
+                           std::initializer_list<std::pair<const char*, std::vector<Role>>> methods);
+// Every role.
+inline const std::vector<Role> kAnyRole = {Role::kActor, Role::kLearner, Role::kViewer};
+
 class Security {
  public:
   // No TLS, no tokens, refusing non-loopback addresses.
@@ -74,6 +81,9 @@ class Security {
   // (always OK when off); PERMISSION_DENIED naming the tokens it needs when it is another
   // role's; UNAUTHENTICATED when the call carries no checked token.
   grpc::Status Authorize(const grpc::ServerContext& context, absl::Span<const Role> roles) const;
+  // The same with the roles `methods` gives `method` of `service` (which it must list).
+  grpc::Status Authorize(const grpc::ServerContext& context, const MethodRoles& methods,
+                         absl::string_view service, absl::string_view method) const;
   // The same for an HTTP Authorization header's value ("Bearer TOKEN"): OK (always when off),
   // UNAUTHENTICATED without an accepted token, PERMISSION_DENIED for another role's.
   absl::Status AuthorizeHeader(absl::string_view authorization,
