@@ -53,14 +53,13 @@ absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
   absl::Time next_note = absl::Now();
   while (!stop) {
     grpc::ClientContext context;
-    context.set_deadline(absl::ToChronoTime(
-        absl::Now() + (want ? renewal_deadline : absl::Seconds(5))));
+    context.set_deadline(
+        absl::ToChronoTime(absl::Now() + (want ? renewal_deadline : absl::Seconds(5))));
     hanabi_sad::RegisterActorResponse response;
     const grpc::Status status = learner.RegisterActor(&context, request, &response);
     if (status.ok()) return response;
     if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
-        status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
-        IsPermanentRefusal(status)) {
+        status.error_code() == grpc::StatusCode::INVALID_ARGUMENT || IsPermanentRefusal(status)) {
       return Refused("the learner", status);
     }
     if (want) return absl::UnavailableError(status.error_message());
@@ -104,8 +103,8 @@ absl::Status ActorOptions::Validate() const {
   }
   // Each thread's episodes carry the id with "/tN" appended, within the replay's bound.
   if (actor_id.size() + 8 > kMaxActorIdBytes) {
-    return absl::InvalidArgumentError(absl::StrCat("--actor_id has ", actor_id.size(),
-                                                   " bytes; at most ", kMaxActorIdBytes - 8));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--actor_id has ", actor_id.size(), " bytes; at most ", kMaxActorIdBytes - 8));
   }
   return absl::OkStatus();
 }
@@ -318,8 +317,7 @@ absl::Status Actor::Run(const std::atomic<bool>& stop) {
       "actor {} (incarnation {:x}): {} threads x {} games of {} (exploration slots {}..{} of "
       "{}), learner {}, replay {}",
       actor_id_, incarnation_, groups_.size(), games, config_.game().ShortDebugString(),
-      first_game_slot_,
-      first_game_slot_ + here - 1, slot_.of * here, options_.learner_address,
+      first_game_slot_, first_game_slot_ + here - 1, slot_.of * here, options_.learner_address,
       options_.replay_address);
   const absl::Duration log_every = absl::Seconds(config_.actor().log_interval_s());
   Snapshot last = TakeSnapshot();
@@ -449,8 +447,8 @@ void Actor::KeepLease() {
     if (!warned) {
       spdlog::warn("cannot renew the lease on actor slot {} ({}); retrying (it lasts {} from {})",
                    slot_.index, std::string(result.status().message()),
-                   absl::FormatDuration(slot_.lease), absl::FormatTime("%T", renewed,
-                                                                        absl::LocalTimeZone()));
+                   absl::FormatDuration(slot_.lease),
+                   absl::FormatTime("%T", renewed, absl::LocalTimeZone()));
       warned = true;
     }
     next = absl::Now() + retry;

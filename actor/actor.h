@@ -159,7 +159,7 @@ class Actor {
   std::unique_ptr<hanabi_sad::ReplayService::Stub> replay_;
   std::unique_ptr<hanabi_sad::LearnerService::Stub> learner_;
   std::shared_ptr<grpc::Channel> replay_channel_;  // the replay stub's and the sender's
-  int acknowledged_log_ = -1;  // actor.acknowledged_log's descriptor, or -1
+  int acknowledged_log_ = -1;                      // actor.acknowledged_log's descriptor, or -1
   Slot slot_;
   int64_t first_version_ = -1;
   int64_t first_updates_ = 0;

@@ -27,10 +27,15 @@ class ActorTest : public ::testing::Test {
   // Overrides of the run config after the fixture's own.
   virtual std::vector<std::string> MoreConfig() const { return {}; }
   void SetUp() override {
-    std::vector<std::string> overrides = {
-        "game.preset=Hanabi-Very-Small", "model.hidden_size=16",      "replay.capacity=1000",
-        "replay.min_size_to_sample=1",   "replay.listen_address=127.0.0.1:0", "actor.threads=2",
-        "actor.games_per_thread=2",      "actor.log_interval_s=1",    "actor.weights_poll_s=1"};
+    std::vector<std::string> overrides = {"game.preset=Hanabi-Very-Small",
+                                          "model.hidden_size=16",
+                                          "replay.capacity=1000",
+                                          "replay.min_size_to_sample=1",
+                                          "replay.listen_address=127.0.0.1:0",
+                                          "actor.threads=2",
+                                          "actor.games_per_thread=2",
+                                          "actor.log_interval_s=1",
+                                          "actor.weights_poll_s=1"};
     for (const std::string& more : MoreConfig()) overrides.push_back(more);
     auto config = ResolveRunConfig("", overrides);
     ASSERT_TRUE(config.ok()) << config.status();
@@ -124,9 +129,9 @@ class FlakyLearner final : public hanabi_sad::LearnerService::Service {
     const int failures = failures_left_.fetch_sub(1);
     if (failures > 0) {
       // Alternately the transient errors a loaded or restarting server gives.
-      return grpc::Status(failures % 2 == 0 ? grpc::StatusCode::INTERNAL
-                                            : grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          "injected");
+      return grpc::Status(
+          failures % 2 == 0 ? grpc::StatusCode::INTERNAL : grpc::StatusCode::RESOURCE_EXHAUSTED,
+          "injected");
     }
     if (slow_.load()) absl::SleepFor(absl::Seconds(3));
     return real_->GetWeights(context, request, writer);

@@ -116,10 +116,9 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   const bool done = !broken_ && queue_.empty();
   if (IsPermanentRefusal(status) && !abandon_) {
     // The token is refused (revoked, rotated, another role's): stop for good, say why.
-    failure_ = absl::FailedPreconditionError(
-        absl::StrCat("the replay server at ", options_.replay_address,
-                     " refuses this actor's episodes (retrying cannot mend it): ",
-                     status.error_message()));
+    failure_ = absl::FailedPreconditionError(absl::StrCat(
+        "the replay server at ", options_.replay_address,
+        " refuses this actor's episodes (retrying cannot mend it): ", status.error_message()));
     spdlog::error("{}; {} episodes unsent", std::string(failure_.message()), queue_.size());
     abandon_ = true;
     return true;
@@ -187,8 +186,7 @@ std::string EpisodeSender::Mismatch(const hanabi_sad::InsertEpisodesResponse& re
         result.sequence() != oldest.sequence()) {
       return absl::StrCat("result for ", result.actor_id(), "/", absl::Hex(result.incarnation()),
                           "/", result.sequence(), " where ", oldest.actor_id(), "/",
-                          absl::Hex(oldest.incarnation()), "/", oldest.sequence(),
-                          " was expected");
+                          absl::Hex(oldest.incarnation()), "/", oldest.sequence(), " was expected");
     }
   }
   return "";
@@ -204,8 +202,8 @@ void EpisodeSender::Acknowledge(const hanabi_sad::InsertEpisodesResponse& respon
     } else {
       ++stats_.acknowledged;
       if (options_.acknowledged_log_fd >= 0) {
-        absl::StrAppend(&acknowledged, result.actor_id(), " ", absl::Hex(result.incarnation()),
-                        " ", result.sequence(), " ", EpisodeDigestHex(queue_.front()), "\n");
+        absl::StrAppend(&acknowledged, result.actor_id(), " ", absl::Hex(result.incarnation()), " ",
+                        result.sequence(), " ", EpisodeDigestHex(queue_.front()), "\n");
       }
     }
     queue_.pop_front();

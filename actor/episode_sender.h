@@ -3,8 +3,8 @@
 // reader of acknowledgements), so over a network the rate is not one request per round trip.
 // Episodes wait in a bounded queue until the server acknowledges them; each acknowledgement is
 // matched to the oldest unacknowledged episode by (actor_id, incarnation, sequence) (the server
-// answers in order; a mismatch breaks the stream). Whatever was not acknowledged when a stream broke is
-// resent, from the first unacknowledged on, after reconnecting (the server stores a resent
+// answers in order; a mismatch breaks the stream). Whatever was not acknowledged when a stream
+// broke is resent, from the first unacknowledged on, after reconnecting (the server stores a resent
 // episode once). While the server is unreachable the sender backs off
 // (exponentially, capped), says so in the log, and Send() blocks once the queue is full, which
 // pauses acting until the server is back. A server that refuses the actor's token

@@ -12,8 +12,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/rpc/grpc_security.h"
-#include "common/wire/run_config.h"
 #include "common/wire/episode_digest.h"
+#include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
@@ -261,9 +261,8 @@ TEST_F(EpisodeSenderTest, AcknowledgementsThatDoNotMatchBreakTheStreamAndEveryth
 class RefusingReplay final : public hanabi_sad::ReplayService::Service {
  public:
   grpc::Status InsertEpisodes(
-      grpc::ServerContext*,
-      grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
-                               hanabi_sad::InsertEpisodesRequest>*) override {
+      grpc::ServerContext*, grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse,
+                                                     hanabi_sad::InsertEpisodesRequest>*) override {
     ++streams_;
     return grpc::Status(grpc::StatusCode::PERMISSION_DENIED, "injected: not the actor token");
   }

@@ -45,7 +45,8 @@ absl::Status Fsync(const std::string& path, bool directory) {
   const int synced = ::fsync(fd);
   const int error = errno;
   ::close(fd);
-  if (synced != 0) return absl::InternalError(absl::StrCat("fsync of ", path, ": ", strerror(error)));
+  if (synced != 0)
+    return absl::InternalError(absl::StrCat("fsync of ", path, ": ", strerror(error)));
   return absl::OkStatus();
 }
 

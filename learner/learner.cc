@@ -46,11 +46,10 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
 }
 
 absl::Status Learner::StartService() {
-  ASSIGN_OR_RETURN(
-      auto credentials,
-      security_.ServerCredentials("learner.listen_address", config_.learner().listen_address(),
-                                  {Role::kActor, Role::kLearner, Role::kViewer},
-                                  LearnerServiceImpl::Roles()));
+  ASSIGN_OR_RETURN(auto credentials,
+                   security_.ServerCredentials(
+                       "learner.listen_address", config_.learner().listen_address(),
+                       {Role::kActor, Role::kLearner, Role::kViewer}, LearnerServiceImpl::Roles()));
   if (const std::string& http = config_.learner().http_address(); !http.empty()) {
     RETURN_IF_ERROR(security_.CheckListen("learner.http_address", http));
   }

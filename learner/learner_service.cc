@@ -152,10 +152,10 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
     }
     if (auto held = leases_.find(want);
         held != leases_.end() && !SameSecret(request->lease_token(), held->second.token)) {
-      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                          absl::StrCat("slot ", want, " is leased to another actor (",
-                                       held->second.actor_id,
-                                       "); this actor's lease expired or was never its own"));
+      return grpc::Status(
+          grpc::StatusCode::FAILED_PRECONDITION,
+          absl::StrCat("slot ", want, " is leased to another actor (", held->second.actor_id,
+                       "); this actor's lease expired or was never its own"));
     }
     // Held under this token, or free (expired, or a restarted learner that never saw it).
     index = want;

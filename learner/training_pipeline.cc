@@ -228,9 +228,10 @@ void TrainingPipeline::SendUpdates() {
     }
   }
   if (dropped > 0) {
-    spdlog::warn("stopping: {} priority updates not sent within {} (the replay keeps the older "
-                 "priorities)",
-                 dropped, absl::FormatDuration(kStopDrain));
+    spdlog::warn(
+        "stopping: {} priority updates not sent within {} (the replay keeps the older "
+        "priorities)",
+        dropped, absl::FormatDuration(kStopDrain));
   }
   {
     absl::MutexLock lock(&mu_);

@@ -99,7 +99,7 @@ class TrainingPipeline {
   hanabi_sad::ReplayStats replay_stats_ ABSL_GUARDED_BY(mu_);
   CpuTimes cpu_ ABSL_GUARDED_BY(mu_);
   absl::Time drain_until_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();  // set by Stop
-  grpc::ClientContext* update_context_ ABSL_GUARDED_BY(mu_) = nullptr;  // the call in flight
+  grpc::ClientContext* update_context_ ABSL_GUARDED_BY(mu_) = nullptr;    // the call in flight
   int64_t dropped_updates_ ABSL_GUARDED_BY(mu_) = 0;
   absl::Time next_drop_warning_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Notification updater_done_;

@@ -35,8 +35,8 @@ TEST(TrainingPipelineTest, ARefusedTokenStopsTheSamplerAndEndsTraining) {
   auto server = builder.BuildAndStart();
   ASSERT_NE(server, nullptr);
   auto stub = hanabi_sad::ReplayService::NewStub(server->InProcessChannel({}));
-  auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "replay.capacity=100",
-                                      "replay.min_size_to_sample=1"});
+  auto config = ResolveRunConfig(
+      "", {"game.preset=Hanabi-Very-Small", "replay.capacity=100", "replay.min_size_to_sample=1"});
   ASSERT_TRUE(config.ok()) << config.status();
   auto pipeline = TrainingPipeline::Create(*config, stub.get());
   ASSERT_TRUE(pipeline.ok()) << pipeline.status();

@@ -94,10 +94,9 @@ class PosixReadableFile final : public ReadableFile {
 class PosixFileSystem final : public FileSystem {
  public:
   absl::StatusOr<std::unique_ptr<WritableFile>> OpenForAppend(const std::string& path,
-                                                               bool truncate) override {
-    const int fd = ::open(path.c_str(),
-                          O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (truncate ? O_TRUNC : 0),
-                          0644);
+                                                              bool truncate) override {
+    const int fd = ::open(
+        path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (truncate ? O_TRUNC : 0), 0644);
     if (fd < 0) return Errno("cannot create", path);
     ASSIGN_OR_RETURN(const uint64_t size, SizeOrClose(fd, path));
     return std::make_unique<PosixWritableFile>(path, fd, size);

@@ -58,7 +58,7 @@ class FileSystem {
   // Opens `path` for appending, creating it when missing; `truncate` empties it first.
   // INTERNAL naming the file when it cannot.
   virtual absl::StatusOr<std::unique_ptr<WritableFile>> OpenForAppend(const std::string& path,
-                                                                       bool truncate) = 0;
+                                                                      bool truncate) = 0;
   // NOT_FOUND when there is no file at `path`; INTERNAL when it cannot be opened.
   virtual absl::StatusOr<std::unique_ptr<ReadableFile>> OpenForRead(const std::string& path) = 0;
   // Renames `from` over `to` atomically (rename(2)).

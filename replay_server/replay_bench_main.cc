@@ -467,7 +467,6 @@ int main(int argc, char** argv) {
       static_cast<long long>(size),
       size > 0 ? static_cast<double>(full_rss - base_rss) / size : 0.0,
       static_cast<long long>(rejected.load()), code.ok() ? *code : -1, join(off_rates).c_str(),
-      join(on_rates).c_str(), durable_8, checkpoint_s, restart_s,
-      static_cast<long long>(restored));
+      join(on_rates).c_str(), durable_8, checkpoint_s, restart_s, static_cast<long long>(restored));
   return 0;
 }

@@ -248,8 +248,7 @@ void ReplayBuffer::Close() {
   closed_ = true;
 }
 
-absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path,
-                                           const std::string& fingerprint,
+absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::string& fingerprint,
                                            FileSystem* fs) const {
   // Take the entries under the lock (shared pointers: cheap), write them outside it, one
   // episode at a time.

@@ -26,8 +26,8 @@ class EpisodeSource {
     auto config = ResolveRunConfig("", {"game.preset=Hanabi-Very-Small"});
     env_ = *CreateEnvironment(config->game(), 5);
   }
-  std::shared_ptr<const StoredEpisode> Make(const std::string& actor, uint64_t seq,
-                                            float priority, uint64_t incarnation = 1) {
+  std::shared_ptr<const StoredEpisode> Make(const std::string& actor, uint64_t seq, float priority,
+                                            uint64_t incarnation = 1) {
     hanabi_sad::Episode e = test_support::RecordRandomEpisode(env_.get(), &rng_, actor, seq);
     e.set_initial_priority(priority);
     e.set_incarnation(incarnation);
@@ -121,7 +121,8 @@ TEST(ReplayBufferTest, EveryCallerGetsAWindowOfAtLeastTenSeconds) {
   o.now = [&now] { return now; };
   ReplayBuffer buffer(o);
   for (int second = 0; second < 30; ++second) {
-    for (uint64_t i = 0; i < 10; ++i) ASSERT_TRUE(buffer.Insert(source.Make("a", second * 10 + i, 1)).ok());
+    for (uint64_t i = 0; i < 10; ++i)
+      ASSERT_TRUE(buffer.Insert(source.Make("a", second * 10 + i, 1)).ok());
     now += absl::Seconds(1);
     if (second % 5 == 4) {
       // Two callers, a millisecond apart: both see about 10 inserts per second.

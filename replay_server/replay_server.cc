@@ -45,8 +45,8 @@ ReplayServer::ReplayServer(const hanabi_sad::RunConfig& config, Security securit
       security_(std::move(security)),
       buffer_(std::make_unique<ReplayBuffer>(BufferOptions(config))) {}
 
-absl::StatusOr<ReplayStoreOptions> ReplayServer::StoreOptions(
-    const hanabi_sad::RunConfig& config, bool read_only) {
+absl::StatusOr<ReplayStoreOptions> ReplayServer::StoreOptions(const hanabi_sad::RunConfig& config,
+                                                              bool read_only) {
   ASSIGN_OR_RETURN(const GameShape shape, SequenceShapeOf(config));
   ReplayStoreOptions options;
   options.path = config.replay().checkpoint_path();
@@ -63,7 +63,8 @@ absl::Status ReplayServer::Restore(ReplayStore& store, ReplayBuffer* buffer,
   if (restored.from_checkpoint > 0) {
     spdlog::info("restored {} episodes from {}", restored.from_checkpoint, path);
   } else {
-    spdlog::info("no checkpoint at {} yet{}", path, restored.log.records > 0 ? "" : "; starting empty");
+    spdlog::info("no checkpoint at {} yet{}", path,
+                 restored.log.records > 0 ? "" : "; starting empty");
   }
   if (restored.log.torn_bytes > 0) {
     spdlog::warn(
@@ -96,15 +97,15 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
   RETURN_IF_ERROR(ValidateRunConfig(config));
   ASSIGN_OR_RETURN(auto shape, SequenceShapeOf(config));
   std::unique_ptr<ReplayServer> server(new ReplayServer(config, std::move(security)));
-  ASSIGN_OR_RETURN(auto credentials, server->security_.ServerCredentials(
-                                         "replay.listen_address", config.replay().listen_address(),
-                                         {Role::kActor, Role::kLearner, Role::kViewer},
-                                         ReplayServiceImpl::Roles()));
+  ASSIGN_OR_RETURN(auto credentials,
+                   server->security_.ServerCredentials(
+                       "replay.listen_address", config.replay().listen_address(),
+                       {Role::kActor, Role::kLearner, Role::kViewer}, ReplayServiceImpl::Roles()));
 
   if (config.replay().max_bytes() > 0 && config.replay().max_bytes() < MaxEpisodeBytes(shape)) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "replay.max_bytes ", config.replay().max_bytes(), " is below the largest episode of the run's game (",
-        MaxEpisodeBytes(shape), " bytes)"));
+        "replay.max_bytes ", config.replay().max_bytes(),
+        " is below the largest episode of the run's game (", MaxEpisodeBytes(shape), " bytes)"));
   }
   if (!config.replay().checkpoint_path().empty()) {
     ASSIGN_OR_RETURN(const ReplayStoreOptions options, StoreOptions(config, /*read_only=*/false));

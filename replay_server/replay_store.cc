@@ -17,8 +17,7 @@
 
 namespace hanabi::replay {
 
-absl::StatusOr<std::unique_ptr<ReplayStore>> ReplayStore::Open(
-    const ReplayStoreOptions& options) {
+absl::StatusOr<std::unique_ptr<ReplayStore>> ReplayStore::Open(const ReplayStoreOptions& options) {
   std::unique_ptr<ReplayStore> store(new ReplayStore(options));
   if (options.lock) RETURN_IF_ERROR(store->TakeLock());
   return store;
@@ -98,23 +97,21 @@ absl::StatusOr<ReplayStore::Restored> ReplayStore::Restore(ReplayBuffer* buffer)
       prefix, options_.fingerprint,
       [&](WriteAheadLog::Record r) -> absl::Status {
         if (absl::Status s = CheckRestored(*r.episode); !s.ok()) {
-          return absl::Status(s.code(), absl::StrCat("write-ahead log ", prefix, ": ",
-                                                     s.message()));
+          return absl::Status(s.code(),
+                              absl::StrCat("write-ahead log ", prefix, ": ", s.message()));
         }
         restored.from_log += buffer->RestoreLogged(r.key, r.priority, std::move(r.episode));
         return absl::OkStatus();
       },
-      options_.read_only ? WriteAheadLog::ReadMode::kReadOnly
-                         : WriteAheadLog::ReadMode::kRepair,
+      options_.read_only ? WriteAheadLog::ReadMode::kReadOnly : WriteAheadLog::ReadMode::kRepair,
       options_.fs);
   if (!read.ok()) return read.status();
   restored.log = *read;
   buffer->RestartRateWindow();
   if (options_.read_only) return restored;
-  ASSIGN_OR_RETURN(log_,
-                   WriteAheadLog::Open(prefix, options_.fingerprint,
-                                       absl::Milliseconds(options_.wal_sync_interval_ms),
-                                       options_.fs));
+  ASSIGN_OR_RETURN(
+      log_, WriteAheadLog::Open(prefix, options_.fingerprint,
+                                absl::Milliseconds(options_.wal_sync_interval_ms), options_.fs));
   // Fold what the log added into a checkpoint, which trims it (segments holding nothing new, as
   // after a clean stop, wait for the next checkpoint: rewriting the whole buffer for them would
   // double a restart's time).

@@ -142,7 +142,7 @@ class CrashingFileSystem final : public FileSystem {
   };
 
   absl::StatusOr<std::unique_ptr<WritableFile>> OpenForAppend(const std::string& path,
-                                                               bool truncate) override {
+                                                              bool truncate) override {
     RETURN_IF_ERROR(Operation());
     auto it = state_.names.find(path);
     int inode;
@@ -224,9 +224,9 @@ class ReplayStoreCrashTest : public ::testing::Test {
   static constexpr int kEpisodes = 40;
 
   void SetUp() override {
-    config_ = *ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "replay.capacity=1000",
-                                     "replay.min_size_to_sample=1",
-                                     "replay.checkpoint_path=store/replay.ckpt"});
+    config_ = *ResolveRunConfig(
+        "", {"game.preset=Hanabi-Very-Small", "replay.capacity=1000", "replay.min_size_to_sample=1",
+             "replay.checkpoint_path=store/replay.ckpt"});
     auto env = CreateEnvironment(config_.game(), 3);
     std::mt19937_64 rng(4);
     for (int i = 0; i < kEpisodes; ++i) {
@@ -289,16 +289,15 @@ TEST_F(ReplayStoreCrashTest, EveryAcknowledgedEpisodeSurvivesACrashAtEveryWriteB
     const auto acknowledged = Run(&fs);
     for (Crash crash : {Crash::kDurableOnly, Crash::kAllButTornLast, Crash::kTornLastZeros,
                         Crash::kDataNotNames, Crash::kRemovalsOnly}) {
-      const std::string where =
-          absl::StrCat("crash after operation ", at, " of ", operations, ", kind ",
-                       static_cast<int>(crash));
+      const std::string where = absl::StrCat("crash after operation ", at, " of ", operations,
+                                             ", kind ", static_cast<int>(crash));
       CrashingFileSystem after(fs.AfterCrash(crash));
       auto store = ReplayStore::Open(Options(&after));
       ASSERT_TRUE(store.ok()) << where << ": " << store.status();
       ReplayBuffer buffer(ReplayServer::BufferOptions(config_));
       const auto restored = (*store)->Restore(&buffer);
-      ASSERT_TRUE(restored.ok()) << where << ": a crash must never be DATA_LOSS: "
-                                 << restored.status();
+      ASSERT_TRUE(restored.ok()) << where
+                                 << ": a crash must never be DATA_LOSS: " << restored.status();
       std::map<std::string, std::pair<uint64_t, std::string>> held;
       buffer.ForEachEpisode([&](uint64_t key, double, const StoredEpisode& stored) {
         hanabi_sad::Episode e;
@@ -312,8 +311,8 @@ TEST_F(ReplayStoreCrashTest, EveryAcknowledgedEpisodeSurvivesACrashAtEveryWriteB
         EXPECT_EQ(it->second.second, ack.digest) << where << ": " << identity << " changed";
       }
       for (const auto& [identity, stored] : held) {
-        EXPECT_EQ(stored.second, inserted_.at(identity)) << where << ": " << identity
-                                                         << " restored corrupted";
+        EXPECT_EQ(stored.second, inserted_.at(identity))
+            << where << ": " << identity << " restored corrupted";
       }
       // The recovered store takes inserts and checkpoints again.
       auto stored = StoredEpisode::Compact(episodes_[0]);

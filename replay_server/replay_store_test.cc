@@ -28,9 +28,9 @@ class ReplayStoreTest : public ::testing::Test {
            ::testing::UnitTest::GetInstance()->current_test_info()->name();
     std::filesystem::remove_all(dir_);
     std::filesystem::create_directories(dir_);
-    config_ = *ResolveRunConfig("", {"game.preset=Hanabi-Very-Small", "replay.capacity=100",
-                                     "replay.min_size_to_sample=1",
-                                     "replay.checkpoint_path=" + (dir_ / "replay.ckpt").string()});
+    config_ = *ResolveRunConfig(
+        "", {"game.preset=Hanabi-Very-Small", "replay.capacity=100", "replay.min_size_to_sample=1",
+             "replay.checkpoint_path=" + (dir_ / "replay.ckpt").string()});
   }
   ReplayStoreOptions Options(bool read_only = false) const {
     return *ReplayServer::StoreOptions(config_, read_only);
@@ -45,7 +45,8 @@ class ReplayStoreTest : public ::testing::Test {
     auto env = *CreateEnvironment(ResolveRunConfig("", {"game.preset=" + preset})->game(), 3);
     std::mt19937_64 rng(5);
     for (int i = 0; i < n; ++i) {
-      auto stored = StoredEpisode::Compact(test_support::RecordRandomEpisode(env.get(), &rng, "s", i));
+      auto stored =
+          StoredEpisode::Compact(test_support::RecordRandomEpisode(env.get(), &rng, "s", i));
       auto outcome = buffer.Insert(stored);
       ASSERT_TRUE(outcome.ok());
       ASSERT_TRUE((*store)->Log(outcome->key, 1, *stored).ok());

@@ -171,8 +171,8 @@ int main(int argc, char** argv) {
       std::memcpy(&key, k.mv_data, sizeof(key));
       double priority;
       std::memcpy(&priority, v.mv_data, sizeof(priority));
-      auto stored = *StoredEpisode::Parse(std::string(static_cast<const char*>(v.mv_data) + 8,
-                                                      v.mv_size - 8));
+      auto stored = *StoredEpisode::Parse(
+          std::string(static_cast<const char*>(v.mv_data) + 8, v.mv_size - 8));
       validate(*stored);
       buffer.RestoreLogged(key, priority, std::move(stored));
       rc = mdb_cursor_get(cursor, &k, &v, MDB_NEXT);

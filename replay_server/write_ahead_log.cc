@@ -59,8 +59,7 @@ absl::StatusOr<size_t> RecordsStart(const std::string& path, const std::string& 
   };
   if (data.size() < sizeof(kMagic)) return cut_short();
   if (data[sizeof(kMagic) - 1] != kMagic[sizeof(kMagic) - 1]) {
-    return absl::DataLossError(absl::StrCat("write-ahead log ", path,
-                                            " is of an unknown version ",
+    return absl::DataLossError(absl::StrCat("write-ahead log ", path, " is of an unknown version ",
                                             static_cast<int>(data[sizeof(kMagic) - 1])));
   }
   if (data.size() < sizeof(kMagic) + 4) return cut_short();
@@ -74,14 +73,14 @@ absl::StatusOr<size_t> RecordsStart(const std::string& path, const std::string& 
   if (!ChecksumMatches(Get<uint32_t>(data.data() + end - 4), Crc32(stored))) {
     // With nothing after it, the header was the last write, torn by a crash.
     if (data.size() == end) return cut_short();
-    return absl::DataLossError(absl::StrCat("write-ahead log ", path,
-                                            " has a damaged header (checksum mismatch)"));
+    return absl::DataLossError(
+        absl::StrCat("write-ahead log ", path, " has a damaged header (checksum mismatch)"));
   }
   if (stored != fingerprint) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "write-ahead log ", path, " was written for another game or method (", stored,
-        "); this server runs ", fingerprint,
-        ": move the replay's files away or give another replay.checkpoint_path"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("write-ahead log ", path, " was written for another game or method (", stored,
+                     "); this server runs ", fingerprint,
+                     ": move the replay's files away or give another replay.checkpoint_path"));
   }
   return end;
 }
@@ -158,9 +157,10 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
       const std::string damage = RecordDamage(data, at, &torn);
       if (!damage.empty()) {
         if (!newest || !torn) {
-          return absl::DataLossError(absl::StrCat(
-              "write-ahead log ", path, " has ", damage, " at byte ", at,
-              newest ? " with more after it (not a torn last write)" : " (not the newest segment)"));
+          return absl::DataLossError(
+              absl::StrCat("write-ahead log ", path, " has ", damage, " at byte ", at,
+                           newest ? " with more after it (not a torn last write)"
+                                  : " (not the newest segment)"));
         }
         // A torn tail: the write a crash interrupted. Cut it off so appends start clean.
         stats.torn_bytes = static_cast<int64_t>(data.size() - at);

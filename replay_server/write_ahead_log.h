@@ -75,9 +75,10 @@ class WriteAheadLog {
   // `sync_interval`: zero fsyncs on every Sync(); more fsyncs at most that often (a machine
   // crash may then lose what was acknowledged within it; a process crash loses nothing, the
   // writes are in the kernel). INTERNAL naming the file when it cannot be created.
-  static absl::StatusOr<std::unique_ptr<WriteAheadLog>> Open(
-      const std::string& prefix, const std::string& fingerprint, absl::Duration sync_interval,
-      FileSystem* fs = FileSystem::Posix());
+  static absl::StatusOr<std::unique_ptr<WriteAheadLog>> Open(const std::string& prefix,
+                                                             const std::string& fingerprint,
+                                                             absl::Duration sync_interval,
+                                                             FileSystem* fs = FileSystem::Posix());
   ~WriteAheadLog();
 
   // Appends one record. INVALID_ARGUMENT for a record over kMaxRecordBytes (nothing written);
@@ -121,7 +122,7 @@ class WriteAheadLog {
   mutable absl::Mutex mu_;
   std::unique_ptr<WritableFile> file_ ABSL_GUARDED_BY(mu_);
   int64_t segment_ ABSL_GUARDED_BY(mu_) = 0;
-  bool dirty_ ABSL_GUARDED_BY(mu_) = false;  // appended since the last fsync
+  bool dirty_ ABSL_GUARDED_BY(mu_) = false;           // appended since the last fsync
   bool header_written_ ABSL_GUARDED_BY(mu_) = false;  // the current segment's
   // A failed write left part of a record that could not be truncated away.
   bool cut_short_ ABSL_GUARDED_BY(mu_) = false;

@@ -21,7 +21,8 @@ class FailingSyncFileSystem final : public FileSystem {
  public:
   class File final : public WritableFile {
    public:
-    File(std::unique_ptr<WritableFile> real, const bool* fail) : real_(std::move(real)), fail_(fail) {}
+    File(std::unique_ptr<WritableFile> real, const bool* fail)
+        : real_(std::move(real)), fail_(fail) {}
     absl::Status Append(absl::string_view data) override { return real_->Append(data); }
     absl::Status Sync() override {
       if (*fail_) return absl::InternalError("fsync: injected I/O error");
@@ -35,7 +36,7 @@ class FailingSyncFileSystem final : public FileSystem {
     const bool* fail_;
   };
   absl::StatusOr<std::unique_ptr<WritableFile>> OpenForAppend(const std::string& path,
-                                                               bool truncate) override {
+                                                              bool truncate) override {
     auto real = Posix()->OpenForAppend(path, truncate);
     if (!real.ok()) return real.status();
     return std::unique_ptr<WritableFile>(new File(*std::move(real), &fail_sync));

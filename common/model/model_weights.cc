@@ -127,8 +127,8 @@ absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
   if (chunks.empty()) return std::nullopt;
   auto weights = AssembleWeights(chunks);
   if (!weights.ok()) {
-    return absl::DataLossError(
-        absl::StrCat("GetWeights: the chunks do not make whole weights: ", weights.status().message()));
+    return absl::DataLossError(absl::StrCat("GetWeights: the chunks do not make whole weights: ",
+                                            weights.status().message()));
   }
   return std::optional<VersionedWeights>(*std::move(weights));
 }

@@ -61,7 +61,8 @@ class TokenProcessor final : public grpc::AuthMetadataProcessor {
                           "wrong token: it is none of the tokens this server accepts");
     }
     if (const auto path = metadata.find(":path"); path != metadata.end()) {
-      const auto method = methods_.find(absl::string_view(path->second.data(), path->second.size()));
+      const auto method =
+          methods_.find(absl::string_view(path->second.data(), path->second.size()));
       if (method != methods_.end() &&
           std::find(method->second.begin(), method->second.end(), *role) == method->second.end()) {
         std::string needed;
@@ -112,8 +113,7 @@ bool IsLoopbackAddress(absl::string_view address) {
   if (colon != absl::string_view::npos) host = host.substr(0, colon);
   // A dotted-quad literal only (inet_pton takes no names and no shorthand like "127.1").
   in_addr v4;
-  return inet_pton(AF_INET, std::string(host).c_str(), &v4) == 1 &&
-         (ntohl(v4.s_addr) >> 24) == 127;
+  return inet_pton(AF_INET, std::string(host).c_str(), &v4) == 1 && (ntohl(v4.s_addr) >> 24) == 127;
 }
 
 absl::StatusOr<Security> Security::Create(const std::string& secrets_dir, bool insecure) {
@@ -188,7 +188,8 @@ MethodRoles RolesOfMethods(
     absl::string_view service,
     std::initializer_list<std::pair<const char*, std::vector<Role>>> methods) {
   MethodRoles table;
-  for (const auto& [method, roles] : methods) table[absl::StrCat("/", service, "/", method)] = roles;
+  for (const auto& [method, roles] : methods)
+    table[absl::StrCat("/", service, "/", method)] = roles;
   return table;
 }
 
@@ -222,9 +223,9 @@ grpc::Status Security::Authorize(const grpc::ServerContext& context,
   for (Role r : roles) {
     if (role == RoleName(r)) return grpc::Status::OK;
   }
-  return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                      absl::StrCat("this call needs ", TokensNamed(roles), ", not the ", role,
-                                   " token"));
+  return grpc::Status(
+      grpc::StatusCode::PERMISSION_DENIED,
+      absl::StrCat("this call needs ", TokensNamed(roles), ", not the ", role, " token"));
 }
 
 absl::Status Security::AuthorizeHeader(absl::string_view authorization,

@@ -42,8 +42,9 @@ using MethodRoles = std::map<std::string, std::vector<Role>, std::less<>>;
 
 // The table of one service ("hanabi_sad.ReplayService", a generated Service's
 // service_full_name()): each method's name with its roles.
-MethodRoles RolesOfMethods(absl::string_view service,
-                           std::initializer_list<std::pair<const char*, std::vector<Role>>> methods);
+MethodRoles RolesOfMethods(
+    absl::string_view service,
+    std::initializer_list<std::pair<const char*, std::vector<Role>>> methods);
 // Every role.
 inline const std::vector<Role> kAnyRole = {Role::kActor, Role::kLearner, Role::kViewer};
 
@@ -86,8 +87,7 @@ class Security {
                          absl::string_view service, absl::string_view method) const;
   // The same for an HTTP Authorization header's value ("Bearer TOKEN"): OK (always when off),
   // UNAUTHENTICATED without an accepted token, PERMISSION_DENIED for another role's.
-  absl::Status AuthorizeHeader(absl::string_view authorization,
-                               absl::Span<const Role> roles) const;
+  absl::Status AuthorizeHeader(absl::string_view authorization, absl::Span<const Role> roles) const;
 
   // For a client acting as `as`: TLS verified against ca.pem with `as`'s token on every call;
   // plain when off. NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.

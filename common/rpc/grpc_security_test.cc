@@ -74,9 +74,8 @@ class GrpcSecurityTest : public ::testing::Test {
 
   void SetUp() override {
     security_ = *Security::Create(*secrets_, false);
-    auto credentials = security_.ServerCredentials("test", "127.0.0.1:0",
-                                                   {Role::kActor, Role::kLearner},
-                                                   GuardedService::Roles());
+    auto credentials = security_.ServerCredentials(
+        "test", "127.0.0.1:0", {Role::kActor, Role::kLearner}, GuardedService::Roles());
     ASSERT_TRUE(credentials.ok()) << credentials.status();
     service_ = std::make_unique<GuardedService>(&security_);
     grpc::ServerBuilder builder;
@@ -141,8 +140,8 @@ TEST_F(GrpcSecurityTest, RefusedCallsNeverReachTheirHandler) {
   tls.pem_root_certs.assign(std::istreambuf_iterator<char>(ca), {});
   hanabi_sad::UpdatePrioritiesRequest large;
   for (int i = 0; i < 1000000; ++i) large.add_keys(i);
-  for (auto* stub : {Client(grpc::SslCredentials(tls)).release(),
-                     Client(*secrets_, Role::kActor).release()}) {
+  for (auto* stub :
+       {Client(grpc::SslCredentials(tls)).release(), Client(*secrets_, Role::kActor).release()}) {
     std::unique_ptr<hanabi_sad::ReplayService::Stub> owned(stub);
     grpc::ClientContext context;
     hanabi_sad::UpdatePrioritiesResponse response;
@@ -254,9 +253,8 @@ TEST(SecurityTest, NamesWhatIsMissing) {
 }
 
 TEST(SecurityTest, KnowsLoopbackAddresses) {
-  for (const char* address :
-       {"127.0.0.1:1", "127.1.2.3:80", "[::1]:7100", "[0:0:0:0:0:0:0:1]:7100",
-        "unix:/tmp/socket"}) {
+  for (const char* address : {"127.0.0.1:1", "127.1.2.3:80", "[::1]:7100", "[0:0:0:0:0:0:0:1]:7100",
+                              "unix:/tmp/socket"}) {
     EXPECT_TRUE(IsLoopbackAddress(address)) << address;
   }
   // Only literal addresses: a name resolves to whatever the machine says, and a name that

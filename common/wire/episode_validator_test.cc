@@ -89,7 +89,9 @@ TEST_F(EpisodeValidatorTest, RejectsEachMismatchNamingIt) {
        },
        "unknown_fields", "the episode holds fields this replay server does not know"},
       {[](E& e) {
-         e.mutable_rewards()->GetReflection()->MutableUnknownFields(e.mutable_rewards())
+         e.mutable_rewards()
+             ->GetReflection()
+             ->MutableUnknownFields(e.mutable_rewards())
              ->AddLengthDelimited(77, "x");
        },
        "unknown_fields", "rewards holds fields"},

@@ -475,7 +475,8 @@ absl::Status CheckReplayAgreement(const RunConfig& learner, const RunConfig& rep
   const hanabi_sad::ReplayConfig& theirs = replay.replay();
   std::vector<std::string> differ;
   auto compare = [&](absl::string_view field, double a, double b) {
-    if (a != b) differ.push_back(absl::StrCat("replay.", field, " ", b, " (this learner's: ", a, ")"));
+    if (a != b)
+      differ.push_back(absl::StrCat("replay.", field, " ", b, " (this learner's: ", a, ")"));
   };
   compare("capacity", ours.capacity(), theirs.capacity());
   compare("min_size_to_sample", ours.min_size_to_sample(), theirs.min_size_to_sample());
@@ -492,9 +493,9 @@ absl::Status CheckReplayAgreement(const RunConfig& learner, const RunConfig& rep
                                   "): such a batch and the next insert would wait for each other"));
   }
   if (differ.empty()) return absl::OkStatus();
-  return absl::FailedPreconditionError(
-      absl::StrCat("the replay server runs with ", absl::StrJoin(differ, "; "),
-                   "; start both with the same run config"));
+  return absl::FailedPreconditionError(absl::StrCat("the replay server runs with ",
+                                                    absl::StrJoin(differ, "; "),
+                                                    "; start both with the same run config"));
 }
 
 }  // namespace hanabi

@@ -135,9 +135,9 @@ TEST(RunConfigTest, ALearnerRefusesAReplayWithOtherCapacityOrLimiterSettings) {
 }
 
 TEST(RunConfigTest, RepeatedSetFlagsAddUp) {
-  std::vector<std::string> args = {"learner",       "--config=x",  "--set=a=1,b=2", "--set",
-                                   "c=3",           "-set=d=4",    "-set",          "e=5,,f=6",
-                                   "--setx=no",     "--",          "--set=g=7"};
+  std::vector<std::string> args = {"learner",   "--config=x", "--set=a=1,b=2", "--set",
+                                   "c=3",       "-set=d=4",   "-set",          "e=5,,f=6",
+                                   "--setx=no", "--",         "--set=g=7"};
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   EXPECT_EQ(ConfigOverridesFromArgs(static_cast<int>(argv.size()), argv.data()),

@@ -68,8 +68,8 @@ int main(int argc, char** argv) {
             "Other-Play views, which the engine does not encode yet)\n",
             file.c_str(), summary->games, summary->steps);
       } else {
-        std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(),
-                    summary->games, summary->steps, summary->observations);
+        std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(), summary->games,
+                    summary->steps, summary->observations);
       }
       ++files;
       colour_shuffled += summary->colour_shuffled ? 1 : 0;

@@ -1,8 +1,8 @@
 // Fuzzes the replay server's write-ahead log reader. The input is the log: one segment, or,
 // when its first byte is odd, two segments split at the middle of the rest (damage in the older
 // one is then DATA_LOSS, not a torn tail). Segments of the store "fuzz" (their header's
-// fingerprint), or of the version before headers. Records are restored into a buffer of capacity 8 as
-// the server does (checksums are not checked in a fuzzing build, see replay_server/byte_io.h).
+// fingerprint), or of the version before headers. Records are restored into a buffer of capacity 8
+// as the server does (checksums are not checked in a fuzzing build, see replay_server/byte_io.h).
 // After a read that succeeds the log must take an append and read back every record with no
 // torn bytes: a torn tail is cut off so that what follows it is whole.
 #include <cstdint>
@@ -37,11 +37,12 @@ void Run(const uint8_t* data, size_t size) {
   options.capacity = 8;
   replay::ReplayBuffer buffer(options);
   std::shared_ptr<const replay::StoredEpisode> last;
-  auto read = replay::WriteAheadLog::ReadAll(prefix, kFingerprint, [&](replay::WriteAheadLog::Record r) {
-    last = r.episode;
-    buffer.RestoreLogged(r.key, r.priority, std::move(r.episode));
-    return absl::OkStatus();
-  });
+  auto read =
+      replay::WriteAheadLog::ReadAll(prefix, kFingerprint, [&](replay::WriteAheadLog::Record r) {
+        last = r.episode;
+        buffer.RestoreLogged(r.key, r.priority, std::move(r.episode));
+        return absl::OkStatus();
+      });
   if (!read.ok()) return;
   Check(buffer.size() <= options.capacity, "a log restored more than the capacity");
   if (last == nullptr) return;

@@ -34,9 +34,9 @@ int64_t ResidentBytes(pid_t pid) {
     absl::string_view view(line);
     if (absl::ConsumePrefix(&view, "VmRSS:")) {
       int64_t kb = 0;
-      if (absl::SimpleAtoi(absl::StripAsciiWhitespace(absl::StripSuffix(
-                               absl::StripAsciiWhitespace(view), "kB")),
-                           &kb)) {
+      if (absl::SimpleAtoi(
+              absl::StripAsciiWhitespace(absl::StripSuffix(absl::StripAsciiWhitespace(view), "kB")),
+              &kb)) {
         return kb * 1024;
       }
     }
@@ -64,7 +64,8 @@ class HostileClientTest : public SystemTest {};
 
 TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTrainingGoesOn) {
   ASSERT_NO_FATAL_FAILURE(MakeSecrets());
-  const std::string config = std::string(HANABI_SOURCE_DIR) + "/deploy/configs/sad_2p_cpu.textproto";
+  const std::string config =
+      std::string(HANABI_SOURCE_DIR) + "/deploy/configs/sad_2p_cpu.textproto";
   const std::string set =
       "game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=4096,"
       "replay.min_size_to_sample=64,replay.samples_per_insert=0,learner.batch_size=16,"

@@ -114,8 +114,8 @@ TEST_F(SystemTest, HanabiLearnsToBeatAnUntrainedNetwork) {
 
 TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const std::string config = kConfigs + "sad_2p_cpu.textproto";
-  const std::string set = absl::StrCat(kVerySmallHanabi, ",actor.acknowledged_log=", dir_,
-                                       "/acknowledged.log");
+  const std::string set =
+      absl::StrCat(kVerySmallHanabi, ",actor.acknowledged_log=", dir_, "/acknowledged.log");
   StartReplay(config, set, "127.0.0.1:0");
   StartLearner(config, set);
   StartActor("--games_per_thread=16");
