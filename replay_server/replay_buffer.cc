@@ -389,8 +389,8 @@ absl::Status ReplayBuffer::RestoreCheckpoint(
 
   absl::MutexLock lock(&mu_);
   if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");
+  next_key_ = next_key;  // first: the byte budget's evictions look below it
   for (Entry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
-  next_key_ = next_key;
   // A version 1 file has no counters: inserted as many as it holds, none sampled.
   inserted_ = has_counters ? inserted : size_;
   sampled_ = has_counters ? sampled : 0;

@@ -44,7 +44,8 @@ struct GameGroupOptions {
   bool seat_sequences = false;
   int n_step = 3;
   double gamma = 0.999;
-  // Episodes identify as (actor_id, sequence); sequences count up from 0 per group.
+  // Episodes identify as (actor_id, incarnation, sequence); sequences count up from 0 per group
+  // and the actor sets the incarnation, its own.
   std::string actor_id;
   uint64_t exploration_seed = 1;
   // Episodes to start in total (the first K included); 0: no limit. Once reached, finished
