@@ -11,7 +11,7 @@ target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
 # the episode fuzzer (tests/fuzz) links only this of the learner.
 add_project_library(hanabi_training_batch
   SOURCES training_batch.cc importance_weights.cc
-  DEPS hanabi_wire torch absl::status absl::statusor absl::strings)
+  DEPS hanabi_engine hanabi_wire torch absl::status absl::statusor absl::strings)
 
 add_project_test(importance_weights_test
   SOURCES importance_weights_test.cc
@@ -103,3 +103,7 @@ add_project_test(periodic_evaluator_test
   SOURCES periodic_evaluator_test.cc
   DEPS hanabi_learner
   LABELS unit)
+
+add_project_executable(training_batch_benchmark
+  SOURCES training_batch_benchmark.cc
+  DEPS hanabi_learner hanabi_test_support benchmark::benchmark)

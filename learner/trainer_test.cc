@@ -89,6 +89,35 @@ TEST(TrainingBatchTest, UnpacksEpisodesIntoPaddedTensors) {
   EXPECT_NEAR(batch->weights[0].item<float>(), std::pow((1 / 2.0) / (1 / 4.0), -0.6), 1e-6);
 }
 
+TEST(TrainingBatchTest, APoolReusesOnlyTheBuffersNothingHolds) {
+  const auto config = SmallHanabi();
+  auto env = *CreateEnvironment(config.game(), 4);
+  const GameShape shape = *ShapeOf(config.game());
+  Recorded r = Record(env.get(), 3);
+  TrainingBatchPool pool(shape);
+  auto fresh = *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 10, 0.6);
+  auto first = *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 10, 0.6, &pool);
+  // The same tensors as without a pool.
+  EXPECT_TRUE(torch::equal(first.obs, fresh.obs));
+  EXPECT_TRUE(torch::equal(first.legal, fresh.legal));
+  // Held (a view of it, as the training step keeps): the next batch gets other memory.
+  const torch::Tensor held = first.obs.select(0, 0);
+  const void* first_memory = first.obs.data_ptr();
+  first = TrainingBatch();
+  auto second =
+      *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 10, 0.6, &pool);
+  EXPECT_NE(second.obs.data_ptr(), first_memory);
+  // Let go of the second: the next batch reuses its buffer, never the held one, and writes
+  // every element again.
+  const void* second_memory = second.obs.data_ptr();
+  second = TrainingBatch();
+  auto third = *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 10, 0.6, &pool);
+  EXPECT_EQ(third.obs.data_ptr(), second_memory);
+  EXPECT_TRUE(torch::equal(third.obs, fresh.obs));
+  EXPECT_TRUE(torch::equal(third.legal, fresh.legal));
+  EXPECT_TRUE(torch::equal(held, fresh.obs.select(0, 0))) << "the held batch is untouched";
+}
+
 TEST(TrainingBatchTest, EpisodesOfAnotherGameAreNamed) {
   const auto config = SmallHanabi();
   auto env = *CreateEnvironment(config.game(), 4);

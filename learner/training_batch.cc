@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cstring>
+#include <tuple>
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
+#include "common/hanabi/bit_fields.h"
 #include "common/wire/episode_validator.h"
 #include "learner/importance_weights.h"
 
@@ -38,11 +40,16 @@ absl::StatusOr<int64_t> LongestSampledEpisode(absl::Span<const hanabi_sad::Episo
 // The tensors of a batch of `b` episodes of up to `t_max` steps. The two large ones are written
 // whole by WriteEpisode (every step of an episode, zeros after its end), so they start
 // uninitialized: zeroing them first was a quarter of the unpacking time.
-TrainingBatch EmptyBatch(const GameShape& shape, int64_t t_max, int64_t b) {
+TrainingBatch EmptyBatch(const GameShape& shape, int64_t t_max, int64_t b,
+                         TrainingBatchPool* pool) {
   const int64_t P = shape.seats_per_sequence, H = shape.aux_slots;
   TrainingBatch batch;
-  batch.obs = torch::empty({t_max, b, P, shape.observation_size});
-  batch.legal = torch::empty({t_max, b, P, shape.num_actions});
+  if (pool != nullptr) {
+    std::tie(batch.obs, batch.legal) = pool->Take(t_max, b);
+  } else {
+    batch.obs = torch::empty({t_max, b, P, shape.observation_size});
+    batch.legal = torch::empty({t_max, b, P, shape.num_actions});
+  }
   batch.actions = torch::zeros({t_max, b, P}, torch::kInt64);
   batch.rewards = torch::zeros({t_max, b});
   batch.lengths = torch::zeros({b}, torch::kInt64);
@@ -77,7 +84,7 @@ void WriteEpisode(const Environment& env, const GameShape& shape, const hanabi_s
       const int64_t in = t * P + p;             // index into the episode's [T, P]
       env.UnpackObservation(absl::MakeConstSpan(packed + in * W, W),
                             absl::MakeSpan(obs + row * O, O));
-      for (int64_t a = 0; a < A; ++a) legal[row * A + a] = (masks[in] >> a) & 1 ? 1.0f : 0.0f;
+      bits::ExpandBits(masks + in, 0, static_cast<int>(A), legal + row * A);
       actions[row] = acts[in];
       for (int64_t h = 0; h < H; ++h) aux[row * H + h] = aux_in[in * H + h];
     }
@@ -91,15 +98,47 @@ void WriteEpisode(const Environment& env, const GameShape& shape, const hanabi_s
 
 }  // namespace
 
+std::pair<torch::Tensor, torch::Tensor> TrainingBatchPool::Take(int64_t t_max, int64_t b) {
+  const int64_t P = shape_.seats_per_sequence;
+  const int64_t obs_size = t_max * b * P * shape_.observation_size;
+  const int64_t legal_size = t_max * b * P * shape_.num_actions;
+  auto view = [&](const Buffer& buffer) {
+    return std::make_pair(
+        buffer.obs.narrow(0, 0, obs_size).view({t_max, b, P, shape_.observation_size}),
+        buffer.legal.narrow(0, 0, legal_size).view({t_max, b, P, shape_.num_actions}));
+  };
+  // A free buffer (only the pool refers to its storage) that is large enough.
+  for (Buffer& buffer : buffers_) {
+    if (buffer.obs.storage().use_count() == 1 && buffer.legal.storage().use_count() == 1 &&
+        buffer.obs.numel() >= obs_size && buffer.legal.numel() >= legal_size) {
+      return view(buffer);
+    }
+  }
+  Buffer fresh{torch::empty({obs_size}), torch::empty({legal_size})};
+  if (static_cast<int>(buffers_.size()) < kMaxBuffers) {
+    buffers_.push_back(fresh);
+  } else {
+    // Full: replace a free but too small buffer, if any, else hand this one out unpooled.
+    for (Buffer& buffer : buffers_) {
+      if (buffer.obs.storage().use_count() == 1 && buffer.legal.storage().use_count() == 1) {
+        buffer = fresh;
+        break;
+      }
+    }
+  }
+  return view(fresh);
+}
+
 absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     const Environment& env, const GameShape& shape,
     absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
-    absl::Span<const double> probabilities, int64_t replay_size, double beta) {
+    absl::Span<const double> probabilities, int64_t replay_size, double beta,
+    TrainingBatchPool* pool) {
   ASSIGN_OR_RETURN(const int64_t t_max,
                    LongestSampledEpisode(episodes, keys, probabilities, shape));
   ASSIGN_OR_RETURN(auto weights, ImportanceWeights(probabilities, replay_size, beta));
   const int64_t B = static_cast<int64_t>(episodes.size());
-  TrainingBatch batch = EmptyBatch(shape, t_max, B);
+  TrainingBatch batch = EmptyBatch(shape, t_max, B, pool);
   batch.weights = torch::tensor(std::vector<float>(weights.begin(), weights.end()));
   batch.keys.assign(keys.begin(), keys.end());
   for (int64_t b = 0; b < B; ++b) WriteEpisode(env, shape, *episodes[b], b, &batch);

@@ -5,6 +5,7 @@
 #define HANABI_SAD_LEARNER_TRAINING_BATCH_H_
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -29,13 +30,39 @@ struct TrainingBatch {
   std::vector<uint64_t> keys;  // replay keys, for the priority update
 };
 
+// Reuses the two large tensors of earlier batches (observations and legal masks: 34 MB for
+// 64 episodes of the paper's 2-player game) once nothing holds them any more. A fresh tensor
+// of that size is mapped from the kernel at each allocation, so writing it page-faults on
+// every 4 KB page, which cost the unpacker about half its time; a reused one is already
+// resident. A buffer is taken again only when the pool holds the last reference to its storage
+// (the trainer and every view of it have let go), so a batch in flight is never overwritten.
+// Used by one thread (the unpacker).
+class TrainingBatchPool {
+ public:
+  explicit TrainingBatchPool(const GameShape& shape) : shape_(shape) {}
+  // Uninitialized [t_max, b, P, O] observations and [t_max, b, P, A] legal masks.
+  std::pair<torch::Tensor, torch::Tensor> Take(int64_t t_max, int64_t b);
+
+  // At most this many buffers are kept (the pipeline holds about three batches at once).
+  static constexpr int kMaxBuffers = 6;
+
+ private:
+  struct Buffer {
+    torch::Tensor obs, legal;  // flat, of their capacity
+  };
+  const GameShape shape_;
+  std::vector<Buffer> buffers_;
+};
+
 // `env` supplies the observation unpacking of the run's game. FAILED_PRECONDITION naming the
 // mismatch when an episode does not fit the game (a replay server serving another game);
-// INVALID_ARGUMENT for mismatched argument lengths or bad probabilities.
+// INVALID_ARGUMENT for mismatched argument lengths or bad probabilities. With a `pool` the
+// large tensors come from it.
 absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     const Environment& env, const GameShape& shape,
     absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
-    absl::Span<const double> probabilities, int64_t replay_size, double beta);
+    absl::Span<const double> probabilities, int64_t replay_size, double beta,
+    TrainingBatchPool* pool = nullptr);
 
 }  // namespace hanabi::learner
 

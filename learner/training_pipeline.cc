@@ -149,6 +149,7 @@ void TrainingPipeline::Sample() {
 }
 
 void TrainingPipeline::Unpack() {
+  TrainingBatchPool pool(shape_);
   while (auto response = sampled_.Pop()) {
     std::vector<const hanabi_sad::Episode*> episodes;
     std::vector<uint64_t> keys;
@@ -161,7 +162,7 @@ void TrainingPipeline::Unpack() {
       versions += s.episode().weights_version();
     }
     auto batch = MakeTrainingBatch(*env_, shape_, episodes, keys, probabilities,
-                                   response->replay_size(), config_.replay().beta());
+                                   response->replay_size(), config_.replay().beta(), &pool);
     if (!batch.ok()) {
       absl::MutexLock lock(&mu_);
       if (error_.ok()) error_ = batch.status();

@@ -1,5 +1,9 @@
 #include "common/hanabi/bit_fields.h"
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
 namespace hanabi {
 namespace bits {
 
@@ -14,7 +18,10 @@ ByteTables::ByteTables() {
 
 const ByteTables kTables;
 
-void ExpandBits(const uint64_t* w, int offset, int n, float* out) {
+namespace {
+
+// The portable form: each byte's eight floats copied from a table.
+void ExpandBitsTable(const uint64_t* w, int offset, int n, float* out) {
   int i = 0;
   if ((offset & 7) == 0) {
     // Byte-aligned: walk whole words.
@@ -29,6 +36,64 @@ void ExpandBits(const uint64_t* w, int offset, int n, float* out) {
   }
   for (; i + 32 <= n; i += 32) ExpandWord(ReadBits(w, offset + i, 32), 32, out + i);
   if (i < n) ExpandWord(ReadBits(w, offset + i, n - i), n - i, out + i);
+}
+
+#if defined(__x86_64__)
+// Wide stores where the CPU has them (the default build targets baseline x86-64, so these are
+// compiled for their instruction sets and chosen at run time): AVX-512 turns 16 bits into 16
+// floats with one masked move, AVX2 8 bits into 8 floats with a compare. Same floats as the
+// table, 3-4x faster (training_batch_benchmark).
+__attribute__((target("avx512f"))) void ExpandBitsAvx512(const uint64_t* w, int offset, int n,
+                                                         float* out) {
+  const __m512 ones = _mm512_set1_ps(1.0f);
+  int i = 0;
+  for (; i + 32 <= n; i += 32) {
+    const uint32_t v = ReadBits(w, offset + i, 32);
+    _mm512_storeu_ps(out + i, _mm512_maskz_mov_ps(static_cast<__mmask16>(v), ones));
+    _mm512_storeu_ps(out + i + 16, _mm512_maskz_mov_ps(static_cast<__mmask16>(v >> 16), ones));
+  }
+  for (; i < n; i += 16) {
+    const int take = n - i < 16 ? n - i : 16;
+    const uint32_t v = ReadBits(w, offset + i, take);
+    _mm512_mask_storeu_ps(out + i, static_cast<__mmask16>((1u << take) - 1),
+                          _mm512_maskz_mov_ps(static_cast<__mmask16>(v), ones));
+  }
+}
+
+__attribute__((target("avx2"))) void ExpandBitsAvx2(const uint64_t* w, int offset, int n,
+                                                    float* out) {
+  const __m256i lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+  const __m256 ones = _mm256_set1_ps(1.0f);
+  int i = 0;
+  for (; i + 32 <= n; i += 32) {
+    uint32_t v = ReadBits(w, offset + i, 32);
+    for (int k = 0; k < 32; k += 8, v >>= 8) {
+      const __m256i set = _mm256_cmpeq_epi32(
+          _mm256_and_si256(_mm256_set1_epi32(static_cast<int>(v & 0xff)), lanes), lanes);
+      _mm256_storeu_ps(out + i + k, _mm256_and_ps(_mm256_castsi256_ps(set), ones));
+    }
+  }
+  if (i < n) ExpandWord(ReadBits(w, offset + i, n - i), n - i, out + i);
+}
+#endif
+
+}  // namespace
+
+std::vector<ExpandForm> ExpandBitsForms() {
+  std::vector<ExpandForm> forms;
+#if defined(__x86_64__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) forms.push_back({"avx512", ExpandBitsAvx512});
+  if (__builtin_cpu_supports("avx2")) forms.push_back({"avx2", ExpandBitsAvx2});
+#endif
+  forms.push_back({"table", ExpandBitsTable});
+  return forms;
+}
+
+void ExpandBits(const uint64_t* w, int offset, int n, float* out) {
+  // Chosen on first use (a function-local static: safe from any other static initializer).
+  static const auto expand = ExpandBitsForms().front().expand;
+  expand(w, offset, n, out);
 }
 
 }  // namespace bits

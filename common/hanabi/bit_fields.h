@@ -1,10 +1,11 @@
 // Bit-field helpers over arrays of 64-bit words, and the expansion of bits into 0.0 / 1.0
-// floats, shared by the observation encoders. Internal to common/.
+// floats, shared by the observation encoders and the learner's batch unpacking (legal masks).
 #ifndef HANABI_SAD_COMMON_HANABI_BIT_FIELDS_H_
 #define HANABI_SAD_COMMON_HANABI_BIT_FIELDS_H_
 
 #include <cstdint>
 #include <cstring>
+#include <vector>
 
 namespace hanabi {
 namespace bits {
@@ -54,8 +55,16 @@ inline void ExpandWord(uint32_t value, int width, float* out) {
   }
 }
 
-// Writes `n` bits from bit `offset` as floats.
+// Writes `n` bits from bit `offset` as floats, with the widest stores this CPU has (AVX-512,
+// AVX2, else a byte table), chosen once at start-up.
 void ExpandBits(const uint64_t* w, int offset, int n, float* out);
+// Every form of ExpandBits this CPU can run, by name ("avx512", "avx2", "table"), the one
+// ExpandBits uses first: for tests that compare them.
+struct ExpandForm {
+  const char* name;
+  void (*expand)(const uint64_t* w, int offset, int n, float* out);
+};
+std::vector<ExpandForm> ExpandBitsForms();
 
 }  // namespace bits
 }  // namespace hanabi

@@ -112,29 +112,50 @@ void WriteBelief(uint32_t pattern, const CardCounts& counts, int num_types, floa
   std::memcpy(v, lanes, num_types * sizeof(float));
 }
 
+// V0 beliefs by what they are a function of: the counts (CardCounts::at_least) and a card's
+// plausibility pattern. A direct-mapped table per thread, 256 entries: the seats of one step
+// share their counts and patterns, and from step to step of an episode few of them change, so
+// most beliefs a batch of episodes needs were computed before (the learner's unpacking of
+// 64 long episodes computes about one in ten; training_batch_benchmark).
+class BeliefCache {
+ public:
+  // The belief of `pattern` under `counts` for `num_types` card types: computed on a miss.
+  const float* Find(const CardCounts& counts, uint32_t pattern, int num_types) {
+    // at_least uses the low num_types <= 25 bits, so no key of a real one is all ones; the
+    // type count rides in the pattern word's high bits.
+    const uint32_t key[4] = {counts.at_least[0], counts.at_least[1], counts.at_least[2],
+                             pattern | (static_cast<uint32_t>(num_types) << 26)};
+    const uint32_t hash =
+        key[0] * 0x9E3779B1u ^ key[1] * 0x85EBCA77u ^ key[2] * 0xC2B2AE3Du ^ key[3] * 0x27D4EB2Fu;
+    Entry& e = entries_[(hash ^ (hash >> 15)) & (kEntries - 1)];
+    if (std::memcmp(e.key, key, sizeof(key)) != 0) {
+      WriteBelief(pattern, counts, num_types, e.belief);
+      std::memcpy(e.key, key, sizeof(key));
+    }
+    return e.belief;
+  }
+
+ private:
+  static constexpr int kEntries = 256;
+  struct Entry {
+    uint32_t key[4] = {~0u, ~0u, ~0u, ~0u};
+    alignas(16) float belief[kMaxCardTypes + 7];
+  };
+  Entry entries_[kEntries];
+};
+
 // Writes the V0 belief of every card slot to knowledge + slot * stride (over the plausibility
 // floats of a SAD vector's card-knowledge section, or into a table). `pattern_of(slot)` gives
-// each slot's plausibility bits; absent cards have pattern 0 and get all zeros. Cards with the same
-// plausibility share one belief (at the start of a game all of them do), so each is computed once.
+// each slot's plausibility bits; absent cards have pattern 0 and get all zeros.
 template <typename PatternOf>
 void WriteBeliefs(const Game& g, const CardCounts& counts, PatternOf pattern_of, int stride,
                   float* knowledge) {
+  thread_local BeliefCache cache;
   const int b = g.num_card_types();
   const int num_slots = g.num_players() * g.hand_size();
-  // Beliefs computed so far, kept here rather than read back from `knowledge`: loading what
-  // was just stored at other offsets stalls on store forwarding.
-  uint32_t seen_pattern[kMaxPlayers * kMaxHandSize];
-  alignas(16) float seen_belief[kMaxPlayers * kMaxHandSize][kMaxCardTypes + 7];
-  int num_seen = 0;
   for (int slot = 0; slot < num_slots; ++slot) {
-    const uint32_t pattern = pattern_of(slot);
-    int k = 0;
-    while (k < num_seen && seen_pattern[k] != pattern) ++k;
-    if (k == num_seen) {
-      WriteBelief(pattern, counts, b, seen_belief[k]);
-      seen_pattern[num_seen++] = pattern;
-    }
-    std::memcpy(knowledge + slot * stride, seen_belief[k], b * sizeof(float));
+    std::memcpy(knowledge + slot * stride, cache.Find(counts, pattern_of(slot), b),
+                b * sizeof(float));
   }
 }
 
