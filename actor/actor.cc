@@ -217,6 +217,8 @@ absl::Status Actor::TakeFirstWeights(const std::atomic<bool>& stop) {
   // The learner publishes when it starts.
   weights_request_.set_actor_id(actor_id_);
   weights_request_.set_have_version(-1);
+  // Validated with the config (ValidateRunConfig).
+  weights_request_.set_encoding(*WeightsEncodingOf(config_.actor().weights_encoding()));
   while (!stop) {
     auto pulled = PullWeights(*learner_, weights_request_);
     if (!pulled.ok()) {

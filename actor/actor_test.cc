@@ -120,21 +120,22 @@ TEST_F(ActorTest, CreateEndsWithCancelledWhenStoppedWhileWaiting) {
 
 // The learner's service behind a front that a test makes misbehave: GetWeights answers with an
 // injected error, or is slow, while the rest passes through.
-class FlakyLearner final : public hanabi_sad::LearnerService::Service {
+class FlakyLearner final : public learner::LearnerServiceBase {
  public:
   explicit FlakyLearner(learner::LearnerServiceImpl* real) : real_(real) {}
-  grpc::Status GetWeights(grpc::ServerContext* context,
-                          const hanabi_sad::GetWeightsRequest* request,
-                          grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) override {
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* GetWeights(grpc::CallbackServerContext* context,
+                                                         const grpc::ByteBuffer* request) override {
     const int failures = failures_left_.fetch_sub(1);
     if (failures > 0) {
       // Alternately the transient errors a loaded or restarting server gives.
-      return grpc::Status(
-          failures % 2 == 0 ? grpc::StatusCode::INTERNAL : grpc::StatusCode::RESOURCE_EXHAUSTED,
-          "injected");
+      return learner::WriteWeightsAnswer(
+          {grpc::Status(failures % 2 == 0 ? grpc::StatusCode::INTERNAL
+                                          : grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        "injected"),
+           nullptr});
     }
     if (slow_.load()) absl::SleepFor(absl::Seconds(3));
-    return real_->GetWeights(context, request, writer);
+    return real_->GetWeights(context, request);
   }
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override {

@@ -1,6 +1,7 @@
 #include "learner/learner_service.h"
 
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 #include "common/base/tokens.h"
 #include "common/model/model_weights.h"
 #include "common/wire/episode_validator.h"
@@ -36,7 +37,7 @@ const MethodRoles& LearnerServiceImpl::Roles() {
   return *roles;
 }
 
-grpc::Status LearnerServiceImpl::Authorize(const grpc::ServerContext& context,
+grpc::Status LearnerServiceImpl::Authorize(const grpc::ServerContextBase& context,
                                            absl::string_view method) const {
   return security_->Authorize(context, Roles(), hanabi_sad::LearnerService::service_full_name(),
                               method);
@@ -50,13 +51,12 @@ LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int6
       incarnation_(RandomIncarnation()) {}
 
 void LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
-  std::vector<hanabi_sad::NamedTensor> weights = ExportWeights(net);
-  std::vector<hanabi_sad::WeightsChunk> chunks =
-      ChunkWeights(updates, updates, std::move(weights), max_chunk_bytes_);
-  chunks[0].set_incarnation(incarnation_);
+  auto published = std::make_shared<Published>();
+  published->version = updates;
+  published->tensors = ExportWeights(net);
   absl::MutexLock lock(&mu_);
   version_ = updates;
-  chunks_ = std::make_shared<const Chunks>(std::move(chunks));
+  published_ = std::move(published);
 }
 
 int64_t LearnerServiceImpl::version() const {
@@ -64,31 +64,110 @@ int64_t LearnerServiceImpl::version() const {
   return version_;
 }
 
-grpc::Status LearnerServiceImpl::GetWeights(grpc::ServerContext* context,
-                                            const hanabi_sad::GetWeightsRequest* request,
-                                            grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) {
-  if (auto s = Authorize(*context, "GetWeights"); !s.ok()) return s;
-  if (auto s = CheckActorId(request->actor_id(), false); !s.ok()) return s;
-  const bool same_learner = request->have_incarnation() == incarnation_;
-  std::shared_ptr<const Chunks> chunks;
+absl::StatusOr<std::shared_ptr<const SerializedChunks>> LearnerServiceImpl::Serialized(
+    Published& published, hanabi_sad::DType encoding) {
+  if (encoding == hanabi_sad::DTYPE_UNSPECIFIED) encoding = hanabi_sad::DTYPE_FLOAT32;
+  // Held while serializing, so concurrent first pulls of one encoding serialize it once.
+  absl::MutexLock lock(&published.mu);
+  auto& cached = published.serialized[encoding];
+  if (cached != nullptr) return cached;
+  ASSIGN_OR_RETURN(std::vector<hanabi_sad::NamedTensor> encoded,
+                   EncodeWeights(published.tensors, encoding));
+  std::vector<hanabi_sad::WeightsChunk> chunks =
+      ChunkWeights(published.version, published.version, std::move(encoded), max_chunk_bytes_);
+  chunks[0].set_incarnation(incarnation_);
+  auto serialized = std::make_shared<SerializedChunks>(chunks.size());
+  for (size_t i = 0; i < chunks.size(); ++i) {
+    bool own_buffer = false;
+    if (grpc::Status s = grpc::SerializationTraits<hanabi_sad::WeightsChunk>::Serialize(
+            chunks[i], &(*serialized)[i], &own_buffer);
+        !s.ok()) {
+      return absl::InternalError(absl::StrCat("serializing weights: ", s.error_message()));
+    }
+  }
+  cached = std::move(serialized);
+  return cached;
+}
+
+WeightsAnswer LearnerServiceImpl::AnswerWeights(const grpc::ServerContextBase& context,
+                                                const hanabi_sad::GetWeightsRequest& request) {
+  if (auto s = Authorize(context, "GetWeights"); !s.ok()) return {s, nullptr};
+  if (auto s = CheckActorId(request.actor_id(), false); !s.ok()) return {s, nullptr};
+  const bool same_learner = request.have_incarnation() == incarnation_;
+  std::shared_ptr<Published> published;
   {
     absl::MutexLock lock(&mu_);
-    if (!request->actor_id().empty()) {
-      ActorRecord& record = Seen(request->actor_id(), absl::Now());
-      record.steps_per_s = request->steps_per_s();
-      record.weights_version = same_learner ? request->have_version() : -1;
+    if (!request.actor_id().empty()) {
+      ActorRecord& record = Seen(request.actor_id(), absl::Now());
+      record.steps_per_s = request.steps_per_s();
+      record.weights_version = same_learner ? request.have_version() : -1;
     }
-    if (chunks_ == nullptr || (same_learner && request->have_version() >= version_)) {
-      return grpc::Status::OK;
+    if (published_ == nullptr || (same_learner && request.have_version() >= version_)) {
+      return {grpc::Status::OK, nullptr};  // nothing newer: no body
     }
-    chunks = chunks_;  // shared: writing happens outside the lock
+    published = published_;  // shared: serializing and writing happen outside the lock
   }
-  for (const hanabi_sad::WeightsChunk& chunk : *chunks) {
-    if (context->IsCancelled() || !writer->Write(chunk)) {
-      return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
-    }
+  auto chunks = Serialized(*published, request.encoding());
+  if (!chunks.ok()) {
+    return {
+        grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string(chunks.status().message())),
+        nullptr};
   }
-  return grpc::Status::OK;
+  int64_t bytes = 0;
+  for (const grpc::ByteBuffer& chunk : **chunks) bytes += static_cast<int64_t>(chunk.Length());
+  absl::MutexLock lock(&mu_);
+  ++weights_pulls_;
+  weights_bytes_served_ += bytes;
+  return {grpc::Status::OK, *std::move(chunks)};
+}
+
+namespace {
+
+// Writes the chunks one after another (the next once gRPC is done with the previous), then
+// finishes with the answer's status; a client gone ends it CANCELLED.
+class WeightsWriter final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
+ public:
+  explicit WeightsWriter(WeightsAnswer answer) : answer_(std::move(answer)) { Next(); }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status(grpc::StatusCode::CANCELLED, "client gone"));
+      return;
+    }
+    Next();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void Next() {
+    if (!answer_.status.ok() || answer_.chunks == nullptr || next_ == answer_.chunks->size()) {
+      Finish(answer_.status);
+      return;
+    }
+    StartWrite(&(*answer_.chunks)[next_++]);
+  }
+  const WeightsAnswer answer_;
+  size_t next_ = 0;
+};
+
+}  // namespace
+
+grpc::ServerWriteReactor<grpc::ByteBuffer>* WriteWeightsAnswer(WeightsAnswer answer) {
+  return new WeightsWriter(std::move(answer));
+}
+
+grpc::ServerWriteReactor<grpc::ByteBuffer>* LearnerServiceImpl::GetWeights(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
+  hanabi_sad::GetWeightsRequest parsed;
+  grpc::ByteBuffer copy(*request);
+  if (grpc::Status s =
+          grpc::SerializationTraits<hanabi_sad::GetWeightsRequest>::Deserialize(&copy, &parsed);
+      !s.ok()) {
+    return WriteWeightsAnswer(
+        {grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                      absl::StrCat("GetWeightsRequest does not parse: ", s.error_message())),
+         nullptr});
+  }
+  return WriteWeightsAnswer(AnswerWeights(*context, parsed));
 }
 
 LearnerServiceImpl::ActorRecord& LearnerServiceImpl::Seen(const std::string& actor_id,
@@ -213,6 +292,8 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
   status.set_weights_version(version_);
   status.set_incarnation(absl::StrCat(absl::Hex(incarnation_)));
   status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+  status.set_weights_pulls(weights_pulls_);
+  status.set_weights_bytes_served(weights_bytes_served_);
   if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
   status.clear_actors();
   std::map<std::string, int> slots;

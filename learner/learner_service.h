@@ -20,7 +20,25 @@
 
 namespace hanabi::learner {
 
-class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
+// GetWeights is a raw callback method: it writes chunks serialized once per version and
+// encoding (shared by every pull: a ByteBuffer copy only takes references to its slices), so
+// serving hundreds of actors costs no serialization or copy per pull.
+using LearnerServiceBase = hanabi_sad::LearnerService::WithRawCallbackMethod_GetWeights<
+    hanabi_sad::LearnerService::Service>;
+
+// Serialized WeightsChunk messages of one version in one encoding.
+using SerializedChunks = std::vector<grpc::ByteBuffer>;
+
+// What a GetWeights call gets: a refusal, nothing newer (OK without chunks) or the chunks.
+struct WeightsAnswer {
+  grpc::Status status;
+  std::shared_ptr<const SerializedChunks> chunks;  // null: nothing to send
+};
+
+// Writes `answer` as a GetWeights stream: its chunks, then its status.
+grpc::ServerWriteReactor<grpc::ByteBuffer>* WriteWeightsAnswer(WeightsAnswer answer);
+
+class LearnerServiceImpl final : public LearnerServiceBase {
  public:
   // Weights go out in chunks of about `max_chunk_bytes`. `security` (which must outlive the
   // service) checks every call's token.
@@ -49,9 +67,13 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   void SetEvaluation(const hanabi_sad::Evaluation& evaluation);
   hanabi_sad::LearnerStatus Status() const;
 
-  grpc::Status GetWeights(grpc::ServerContext* context,
-                          const hanabi_sad::GetWeightsRequest* request,
-                          grpc::ServerWriter<hanabi_sad::WeightsChunk>* writer) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* GetWeights(grpc::CallbackServerContext* context,
+                                                         const grpc::ByteBuffer* request) override;
+  // GetWeights without the transport: checks the caller and the request, records the actor,
+  // and gives the newest version's chunks in the requested encoding (serialized on the first
+  // pull that asks for it) unless the caller holds it already.
+  WeightsAnswer AnswerWeights(const grpc::ServerContextBase& context,
+                              const hanabi_sad::GetWeightsRequest& request);
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override;
   grpc::Status GetStatus(grpc::ServerContext* context, const hanabi_sad::GetStatusRequest* request,
@@ -70,7 +92,16 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   static constexpr size_t kMaxActors = 10000;
 
  private:
-  using Chunks = std::vector<hanabi_sad::WeightsChunk>;
+  // One published version: its float32 tensors, and each encoding's chunks once serialized.
+  struct Published {
+    int64_t version = -1;
+    std::vector<hanabi_sad::NamedTensor> tensors;
+    absl::Mutex mu;
+    std::map<int, std::shared_ptr<const SerializedChunks>> serialized ABSL_GUARDED_BY(mu);
+  };
+  // The chunks of `published` in `encoding`, serialized now if no pull asked for it before.
+  absl::StatusOr<std::shared_ptr<const SerializedChunks>> Serialized(Published& published,
+                                                                     hanabi_sad::DType encoding);
   struct ActorRecord {
     absl::Time seen;
     double steps_per_s = 0;
@@ -85,7 +116,7 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   ActorRecord& Seen(const std::string& actor_id, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void ExpireLeases(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Security::Authorize with the roles Roles() gives `method`.
-  grpc::Status Authorize(const grpc::ServerContext& context, absl::string_view method) const;
+  grpc::Status Authorize(const grpc::ServerContextBase& context, absl::string_view method) const;
 
   const hanabi_sad::RunConfig config_;
   const int64_t max_chunk_bytes_;
@@ -93,7 +124,9 @@ class LearnerServiceImpl final : public hanabi_sad::LearnerService::Service {
   const uint64_t incarnation_;
   mutable absl::Mutex mu_;
   int64_t version_ ABSL_GUARDED_BY(mu_) = -1;
-  std::shared_ptr<const Chunks> chunks_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<Published> published_ ABSL_GUARDED_BY(mu_);
+  int64_t weights_pulls_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t weights_bytes_served_ ABSL_GUARDED_BY(mu_) = 0;
   std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(mu_);
   // Slot index -> its lease; a slot without an entry is free.
   std::map<int, Lease> leases_ ABSL_GUARDED_BY(mu_);

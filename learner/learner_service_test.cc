@@ -38,10 +38,12 @@ class LearnerServiceTest : public ::testing::Test {
   void TearDown() override { server_->Shutdown(); }
 
   // `incarnation` 0: the service's own.
-  std::vector<hanabi_sad::WeightsChunk> Fetch(int64_t have, const std::string& actor = "a0",
-                                              double steps_per_s = 0, uint64_t incarnation = 0) {
+  std::vector<hanabi_sad::WeightsChunk> Fetch(
+      int64_t have, const std::string& actor = "a0", double steps_per_s = 0,
+      uint64_t incarnation = 0, hanabi_sad::DType encoding = hanabi_sad::DTYPE_UNSPECIFIED) {
     grpc::ClientContext context;
     hanabi_sad::GetWeightsRequest request;
+    request.set_encoding(encoding);
     request.set_have_version(have);
     request.set_have_incarnation(incarnation != 0 ? incarnation : service_->incarnation());
     request.set_actor_id(actor);
@@ -108,6 +110,49 @@ TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) 
   EXPECT_EQ(AssembleWeights(Fetch(0))->version, 10);
   EXPECT_EQ(AssembleWeights(Fetch(0))->updates, 10);
   EXPECT_TRUE(Fetch(10).empty());
+}
+
+TEST_F(LearnerServiceTest, EachVersionIsSerializedOncePerEncodingAndCounted) {
+  service_->Publish(net_, 10);
+  int64_t bytes = 0;
+  const auto first = Fetch(-1);
+  for (const auto& c : first) bytes += static_cast<int64_t>(c.ByteSizeLong());
+  const auto second = Fetch(-1, "a1");
+  ASSERT_EQ(first.size(), second.size());
+  for (size_t i = 0; i < first.size(); ++i) {
+    EXPECT_EQ(first[i].SerializeAsString(), second[i].SerializeAsString());
+  }
+  EXPECT_TRUE(Fetch(10).empty()) << "nothing newer: no body, not counted";
+  auto status = service_->Status();
+  EXPECT_EQ(status.weights_pulls(), 2);
+  EXPECT_EQ(status.weights_bytes_served(), 2 * bytes);
+
+  // bfloat16 and float16: the same tensors in half the data bytes, which an actor imports.
+  for (const auto encoding : {hanabi_sad::DTYPE_BFLOAT16, hanabi_sad::DTYPE_FLOAT16}) {
+    auto weights = AssembleWeights(Fetch(-1, "a2", 0, 0, encoding));
+    ASSERT_TRUE(weights.ok());
+    int64_t data = 0;
+    for (const auto& t : weights->tensors) {
+      EXPECT_EQ(t.tensor().dtype(), encoding);
+      data += static_cast<int64_t>(t.tensor().data().size());
+    }
+    int64_t float_data = 0;
+    const auto float_weights = AssembleWeights(first);
+    for (const auto& t : float_weights->tensors) float_data += t.tensor().data().size();
+    EXPECT_EQ(2 * data, float_data);
+    R2d2Net actor = *CreateR2d2Net(options_);
+    EXPECT_TRUE(ImportWeights(weights->tensors, actor).ok());
+  }
+  // Another dtype is refused, naming it.
+  grpc::ClientContext context;
+  hanabi_sad::GetWeightsRequest request;
+  request.set_encoding(hanabi_sad::DTYPE_UINT8);
+  auto reader = stub_->GetWeights(&context, request);
+  hanabi_sad::WeightsChunk chunk;
+  EXPECT_FALSE(reader->Read(&chunk));
+  const grpc::Status refused = reader->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.error_message(), ::testing::HasSubstr("DTYPE_UINT8"));
 }
 
 TEST_F(LearnerServiceTest, WeightsOfAnEarlierLearnerAreReplacedWhateverTheirVersion) {

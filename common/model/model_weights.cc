@@ -1,6 +1,8 @@
 #include "common/model/model_weights.h"
 
 #include <cstring>
+#include <optional>
+#include <utility>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
@@ -16,6 +18,20 @@ std::string ShapeString(absl::Span<const int64_t> shape) {
   return absl::StrCat("[", absl::StrJoin(shape, ", "), "]");
 }
 
+// The torch dtype and bytes per element of a weights dtype on the wire; nullopt for others.
+std::optional<std::pair<torch::Dtype, int>> WireType(hanabi_sad::DType dtype) {
+  switch (dtype) {
+    case hanabi_sad::DTYPE_FLOAT32:
+      return std::make_pair(torch::kFloat32, 4);
+    case hanabi_sad::DTYPE_BFLOAT16:
+      return std::make_pair(torch::kBFloat16, 2);
+    case hanabi_sad::DTYPE_FLOAT16:
+      return std::make_pair(torch::kFloat16, 2);
+    default:
+      return std::nullopt;
+  }
+}
+
 }  // namespace
 
 std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net) {
@@ -29,6 +45,34 @@ std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net) {
     wire->set_dtype(hanabi_sad::DTYPE_FLOAT32);
     for (int64_t d : t.sizes()) wire->add_shape(d);
     wire->set_data(t.data_ptr<float>(), t.numel() * sizeof(float));
+    out.push_back(std::move(named));
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<hanabi_sad::NamedTensor>> EncodeWeights(
+    const std::vector<hanabi_sad::NamedTensor>& weights, hanabi_sad::DType encoding) {
+  if (encoding == hanabi_sad::DTYPE_UNSPECIFIED) encoding = hanabi_sad::DTYPE_FLOAT32;
+  const auto wire = WireType(encoding);
+  if (!wire) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("weights encoding ", hanabi_sad::DType_Name(encoding),
+                     " is none of DTYPE_FLOAT32, DTYPE_BFLOAT16 and DTYPE_FLOAT16"));
+  }
+  if (encoding == hanabi_sad::DTYPE_FLOAT32) return weights;
+  std::vector<hanabi_sad::NamedTensor> out;
+  out.reserve(weights.size());
+  for (const hanabi_sad::NamedTensor& w : weights) {
+    const std::vector<int64_t> shape(w.tensor().shape().begin(), w.tensor().shape().end());
+    const torch::Tensor encoded =
+        torch::from_blob(const_cast<char*>(w.tensor().data().data()), shape, torch::kFloat32)
+            .to(wire->first)
+            .contiguous();
+    hanabi_sad::NamedTensor named;
+    named.set_name(w.name());
+    named.mutable_tensor()->set_dtype(encoding);
+    *named.mutable_tensor()->mutable_shape() = w.tensor().shape();
+    named.mutable_tensor()->set_data(encoded.data_ptr(), encoded.numel() * wire->second);
     out.push_back(std::move(named));
   }
   return out;
@@ -56,19 +100,25 @@ absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2
     }
     const std::vector<int64_t> shape(w.tensor().shape().begin(), w.tensor().shape().end());
     const std::vector<int64_t> mine(p->sizes().begin(), p->sizes().end());
-    if (shape != mine || w.tensor().dtype() != hanabi_sad::DTYPE_FLOAT32 ||
-        static_cast<int64_t>(w.tensor().data().size()) != p->numel() * 4) {
+    if (shape != mine) {
       return absl::FailedPreconditionError(
           absl::StrCat("tensor '", w.name(), "' is ", ShapeString(shape), " in the weights but ",
                        ShapeString(mine), " in this network (another architecture or game?)"));
+    }
+    const auto wire = WireType(w.tensor().dtype());
+    if (!wire || static_cast<int64_t>(w.tensor().data().size()) != p->numel() * wire->second) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "tensor '", w.name(), "' holds ", w.tensor().data().size(), " bytes of ",
+          hanabi_sad::DType_Name(w.tensor().dtype()), "; ", ShapeString(mine),
+          " in float32, bfloat16 or float16 is ", p->numel() * 4, " or ", p->numel() * 2));
     }
   }
   torch::NoGradGuard no_grad;
   for (const hanabi_sad::NamedTensor& w : weights) {
     torch::Tensor* p = params.find(w.name());
-    const torch::Tensor cpu =
-        torch::from_blob(const_cast<char*>(w.tensor().data().data()), p->sizes(), torch::kFloat32);
-    p->copy_(cpu);
+    const torch::Tensor cpu = torch::from_blob(const_cast<char*>(w.tensor().data().data()),
+                                               p->sizes(), WireType(w.tensor().dtype())->first);
+    p->copy_(cpu);  // converts to the parameter's float32
   }
   return absl::OkStatus();
 }

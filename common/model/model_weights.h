@@ -20,8 +20,15 @@ namespace hanabi {
 // The network's parameters, copied to the CPU.
 std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net);
 
-// Loads `weights` into `net` (on its device). FAILED_PRECONDITION naming the tensor when a
-// name is missing or unknown or a shape or dtype differs; nothing is changed then.
+// `weights` (float32) in `encoding`: a copy with each tensor rounded to bfloat16 or float16
+// (round to nearest even, as torch's conversion), or the float32 tensors themselves.
+// INVALID_ARGUMENT for another dtype.
+absl::StatusOr<std::vector<hanabi_sad::NamedTensor>> EncodeWeights(
+    const std::vector<hanabi_sad::NamedTensor>& weights, hanabi_sad::DType encoding);
+
+// Loads `weights` (float32, bfloat16 or float16: converted to the network's float32) into
+// `net` (on its device). FAILED_PRECONDITION naming the tensor when a name is missing or
+// unknown or a shape, dtype or byte count differs; nothing is changed then.
 absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net);
 
 // Splits versioned weights into chunks of at most about `max_chunk_bytes` (a tensor larger than

@@ -1,5 +1,10 @@
 #include "common/model/model_weights.h"
 
+#include <cstdio>
+#include <random>
+#include <tuple>
+
+#include "common/hanabi/hanabi_env.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -75,6 +80,100 @@ TEST(ModelWeightsTest, ATensorSentTwiceIsRefusedAndNothingChanges) {
   for (size_t i = 0; i < before.size(); ++i) {
     EXPECT_EQ(after[i].tensor().data(), before[i].tensor().data()) << before[i].name();
   }
+}
+
+// Observations and legal masks of 2-player Hanabi-Full under random play, as the actor's
+// network sees them: [1, N, 838] and [1, N, 21].
+std::pair<torch::Tensor, torch::Tensor> RecordedObservations(int games) {
+  HanabiEnvOptions options;
+  options.params.players = 2;
+  options.params.seed = 5;
+  auto env = *HanabiEnv::Create(options);
+  std::mt19937_64 rng(6);
+  std::vector<float> obs, legal;
+  for (int g = 0; g < games; ++g) {
+    env->Reset();
+    while (!env->Terminal()) {
+      const int p = env->CurrentPlayer();
+      std::vector<float> o(env->ObservationSize());
+      env->WriteObservation(p, absl::MakeSpan(o));
+      obs.insert(obs.end(), o.begin(), o.end());
+      const uint64_t mask = env->LegalActions(p);
+      std::vector<int> moves;
+      for (int a = 0; a < env->NumActions(); ++a) {
+        legal.push_back((mask >> a) & 1 ? 1.0f : 0.0f);
+        if ((mask >> a) & 1) moves.push_back(a);
+      }
+      const int move = moves[rng() % moves.size()];
+      EXPECT_TRUE(env->Step(move, move).ok());
+    }
+  }
+  const int64_t n = static_cast<int64_t>(legal.size()) / env->NumActions();
+  return {torch::tensor(obs).view({1, n, env->ObservationSize()}),
+          torch::tensor(legal).view({1, n, env->NumActions()})};
+}
+
+TEST(ModelWeightsTest, HalfPrecisionEncodingsRoundTripWithinTheirRounding) {
+  // The paper's 2-player SAD network.
+  R2d2Options o;
+  o.observation_size = 838;
+  o.num_actions = 21;
+  torch::manual_seed(3);
+  R2d2Net learner = *CreateR2d2Net(o);
+  R2d2Net actor = *CreateR2d2Net(o);
+  const auto weights = ExportWeights(learner);
+  const auto [obs, legal] = RecordedObservations(16);
+  torch::NoGradGuard no_grad;
+  const int64_t n = obs.size(1);
+  const torch::Tensor q = learner->Forward(obs, learner->InitialHidden(n), legal).q;
+  const torch::Tensor legal_q = q.masked_select(legal > 0);
+  int64_t float_bytes = 0;
+  for (const auto& w : weights) float_bytes += static_cast<int64_t>(w.tensor().data().size());
+
+  for (const auto [encoding, dtype, bound] :
+       {std::make_tuple(hanabi_sad::DTYPE_BFLOAT16, torch::kBFloat16, 0.02),
+        std::make_tuple(hanabi_sad::DTYPE_FLOAT16, torch::kFloat16, 0.002)}) {
+    auto encoded = EncodeWeights(weights, encoding);
+    ASSERT_TRUE(encoded.ok()) << encoded.status();
+    int64_t bytes = 0;
+    for (const auto& w : *encoded) {
+      EXPECT_EQ(w.tensor().dtype(), encoding);
+      bytes += static_cast<int64_t>(w.tensor().data().size());
+    }
+    EXPECT_EQ(2 * bytes, float_bytes);
+    ASSERT_TRUE(ImportWeights(*encoded, actor).ok());
+    // Every parameter is the learner's rounded to the encoding, nothing else.
+    auto mine = actor->named_parameters();
+    for (const auto& p : learner->named_parameters()) {
+      EXPECT_TRUE(torch::equal(*mine.find(p.key()), p.value().to(dtype).to(torch::kFloat32)))
+          << p.key();
+    }
+    const torch::Tensor actor_q =
+        actor->Forward(obs, actor->InitialHidden(n), legal).q.masked_select(legal > 0);
+    const double diff = (actor_q - legal_q).abs().max().item<double>();
+    const double scale = legal_q.abs().max().item<double>();
+    std::printf(
+        "%s: max |Q difference| %.3g over %lld legal actions of %lld observations "
+        "(max |Q| %.3g)\n",
+        hanabi_sad::DType_Name(encoding).c_str(), diff, static_cast<long long>(legal_q.numel()),
+        static_cast<long long>(n), scale);
+    EXPECT_GT(diff, 0) << "the encoding must round something";
+    EXPECT_LT(diff, bound * std::max(scale, 1.0)) << hanabi_sad::DType_Name(encoding);
+  }
+
+  // Float32 is the tensors themselves; other dtypes are refused.
+  auto same = EncodeWeights(weights, hanabi_sad::DTYPE_FLOAT32);
+  ASSERT_TRUE(same.ok());
+  ASSERT_TRUE(ImportWeights(*same, actor).ok());
+  EXPECT_TRUE(torch::equal(actor->Forward(obs, actor->InitialHidden(n), legal).q, q));
+  EXPECT_EQ(EncodeWeights(weights, hanabi_sad::DTYPE_INT32).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // A half-precision tensor with a float32 tensor's byte count is refused, naming it.
+  auto bad = *EncodeWeights(weights, hanabi_sad::DTYPE_FLOAT16);
+  bad[0].mutable_tensor()->mutable_data()->append("xx");
+  const absl::Status s = ImportWeights(bad, actor);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr(bad[0].name()));
 }
 
 }  // namespace

@@ -193,7 +193,7 @@ MethodRoles RolesOfMethods(
   return table;
 }
 
-grpc::Status Security::Authorize(const grpc::ServerContext& context, const MethodRoles& methods,
+grpc::Status Security::Authorize(const grpc::ServerContextBase& context, const MethodRoles& methods,
                                  absl::string_view service, absl::string_view method) const {
   const auto it = methods.find(absl::StrCat("/", service, "/", method));
   if (it == methods.end()) {  // a handler that forgot its table's entry: refuse, never allow
@@ -209,7 +209,7 @@ std::string TokensNamed(absl::Span<const Role> roles) {
   return absl::StrCat("the ", names, " token");
 }
 
-grpc::Status Security::Authorize(const grpc::ServerContext& context,
+grpc::Status Security::Authorize(const grpc::ServerContextBase& context,
                                  absl::Span<const Role> roles) const {
   if (!enabled()) return grpc::Status::OK;
   const std::shared_ptr<const grpc::AuthContext> auth = context.auth_context();

@@ -81,9 +81,10 @@ class Security {
   // OK when the call's token (checked by ServerCredentials' processor) is of one of `roles`
   // (always OK when off); PERMISSION_DENIED naming the tokens it needs when it is another
   // role's; UNAUTHENTICATED when the call carries no checked token.
-  grpc::Status Authorize(const grpc::ServerContext& context, absl::Span<const Role> roles) const;
+  grpc::Status Authorize(const grpc::ServerContextBase& context,
+                         absl::Span<const Role> roles) const;
   // The same with the roles `methods` gives `method` of `service` (which it must list).
-  grpc::Status Authorize(const grpc::ServerContext& context, const MethodRoles& methods,
+  grpc::Status Authorize(const grpc::ServerContextBase& context, const MethodRoles& methods,
                          absl::string_view service, absl::string_view method) const;
   // The same for an HTTP Authorization header's value ("Bearer TOKEN"): OK (always when off),
   // UNAUTHENTICATED without an accepted token, PERMISSION_DENIED for another role's.

@@ -215,6 +215,11 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
                                    " s): an actor polling weights less often than its lease "
                                    "lasts looks gone to the learner while it holds its slot"));
   }
+  if (!WeightsEncodingOf(actor.weights_encoding()).ok()) {
+    return FieldError(
+        "actor.weights_encoding",
+        absl::StrCat("'", actor.weights_encoding(), "' is none of float32, bfloat16 and float16"));
+  }
   return absl::OkStatus();
 }
 
@@ -441,6 +446,14 @@ std::string GameIdentity(const GameConfig& game) {
                       params->max_information_tokens, " life tokens ", params->max_life_tokens,
                       " start player ", params->random_start_player ? "random" : "0",
                       ", observation ", observation, ", cut-off ", game.max_episode_length());
+}
+
+absl::StatusOr<hanabi_sad::DType> WeightsEncodingOf(const std::string& name) {
+  if (name == "float32") return hanabi_sad::DTYPE_FLOAT32;
+  if (name == "bfloat16") return hanabi_sad::DTYPE_BFLOAT16;
+  if (name == "float16") return hanabi_sad::DTYPE_FLOAT16;
+  return absl::InvalidArgumentError(
+      absl::StrCat("weights encoding '", name, "' is none of float32, bfloat16 and float16"));
 }
 
 absl::StatusOr<GameShape> SequenceShapeOf(const RunConfig& config) {

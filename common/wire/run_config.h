@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "common/hanabi/environment.h"
 #include "proto/run_config.pb.h"
+#include "proto/tensor.pb.h"
 
 namespace hanabi {
 
@@ -78,6 +79,10 @@ absl::Status CheckReplayAgreement(const hanabi_sad::RunConfig& learner,
 
 // The shape of the run's replay entries: the game's, with one seat per sequence for IQL.
 absl::StatusOr<GameShape> SequenceShapeOf(const hanabi_sad::RunConfig& config);
+
+// The wire dtype named by an actor.weights_encoding value ("float32", "bfloat16", "float16");
+// INVALID_ARGUMENT naming the value otherwise.
+absl::StatusOr<hanabi_sad::DType> WeightsEncodingOf(const std::string& name);
 
 }  // namespace hanabi
 

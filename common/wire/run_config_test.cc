@@ -92,6 +92,7 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       // A lease renewed on its own schedule, but an actor polling less often than its lease
       // lasts would look gone while it holds a slot.
       {"actor.weights_poll_s=30", "'actor.weights_poll_s' must be less than actor.lease_s"},
+      {"actor.weights_encoding=int8", "'actor.weights_encoding' 'int8' is none of float32"},
   };
   for (const auto& [assignment, field] : cases) {
     auto config = ResolveRunConfig("", {assignment});
