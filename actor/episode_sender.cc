@@ -65,6 +65,11 @@ EpisodeSender::Stats EpisodeSender::stats() const {
   return stats_;
 }
 
+std::vector<double> EpisodeSender::AckLatenciesMs() const {
+  absl::MutexLock lock(&mu_);
+  return std::vector<double>(ack_latencies_ms_.begin(), ack_latencies_ms_.end());
+}
+
 void EpisodeSender::Loop() {
   auto stub = hanabi_sad::ReplayService::NewStub(options_.channel);
   absl::Duration backoff = options_.min_backoff;
@@ -155,7 +160,7 @@ void EpisodeSender::WriteRequests(Stream& stream) {
         batch.push_back(&queue_[i]);
       }
       sent_ += batch.size();
-      in_flight_.push_back(static_cast<int>(batch.size()));
+      in_flight_.push_back({static_cast<int>(batch.size()), absl::Now()});
       ++stats_.requests;
     }
     // Copied outside the lock (Send and the reader go on meanwhile): a deque's elements stay
@@ -175,9 +180,9 @@ void EpisodeSender::WriteRequests(Stream& stream) {
 
 std::string EpisodeSender::Mismatch(const hanabi_sad::InsertEpisodesResponse& response) const {
   // One response per request, in order, one result per episode of it, in order.
-  if (in_flight_.empty() || response.results_size() != in_flight_.front()) {
+  if (in_flight_.empty() || response.results_size() != in_flight_.front().episodes) {
     return absl::StrCat(response.results_size(), " results for a request of ",
-                        in_flight_.empty() ? 0 : in_flight_.front(), " episodes");
+                        in_flight_.empty() ? 0 : in_flight_.front().episodes, " episodes");
   }
   for (int i = 0; i < response.results_size(); ++i) {
     const hanabi_sad::InsertResult& result = response.results(i);
@@ -214,6 +219,8 @@ void EpisodeSender::Acknowledge(const hanabi_sad::InsertEpisodesResponse& respon
           static_cast<ssize_t>(acknowledged.size())) {
     spdlog::warn("cannot append to the acknowledged-episodes log: {}", strerror(errno));
   }
+  ack_latencies_ms_.push_back(absl::ToDoubleMilliseconds(absl::Now() - in_flight_.front().written));
+  if (ack_latencies_ms_.size() > kKeptLatencies) ack_latencies_ms_.pop_front();
   in_flight_.pop_front();
   stats_.queued = static_cast<int64_t>(queue_.size());
 }

@@ -18,6 +18,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
@@ -74,6 +75,10 @@ class EpisodeSender {
     bool connected = false;
   };
   Stats stats() const;
+  // Milliseconds from writing each acknowledged request to its answer, the latest
+  // kKeptLatencies of them, oldest first (actor_swarm's acknowledgement latency).
+  std::vector<double> AckLatenciesMs() const;
+  static constexpr size_t kKeptLatencies = 4096;
 
  private:
   using Stream = grpc::ClientReaderWriter<hanabi_sad::InsertEpisodesRequest,
@@ -102,7 +107,12 @@ class EpisodeSender {
   // Of the current stream: queue_[0, sent_) were written and await acknowledgement, in
   // requests of the sizes in in_flight_ (oldest first).
   size_t sent_ ABSL_GUARDED_BY(mu_) = 0;
-  std::deque<int> in_flight_ ABSL_GUARDED_BY(mu_);
+  struct InFlight {
+    int episodes;
+    absl::Time written;
+  };
+  std::deque<InFlight> in_flight_ ABSL_GUARDED_BY(mu_);
+  std::deque<double> ack_latencies_ms_ ABSL_GUARDED_BY(mu_);
   bool broken_ ABSL_GUARDED_BY(mu_) = false;  // the current stream failed
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed, or refused

@@ -1,0 +1,444 @@
+// actor_swarm: what N actors cost the learner and the replay server. A real replay_server and
+// a real learner (child processes, training on this machine) and N simulated actors in this
+// process, each with its own two connections, its own lease (registered, renewed every
+// lease_s / 4), its weights polled every actor.weights_poll_s (the learner publishes every
+// learner.publish_interval updates) and its own episode stream (EpisodeSender) of recorded
+// episodes of the config's game at --episodes_per_s. First the learner trains alone for
+// --seconds (the N = 0 baseline, on a replay filled to min_size_to_sample), then with the
+// swarm for --seconds. Prints one JSON object:
+//   actors, seconds, episodes_per_s_per_actor, inserts_per_s, ack_p50_ms, ack_p99_ms
+//   (request written to its acknowledgement), weights_pulls, weights_bytes_per_s,
+//   weights_bytes_per_version, weights_versions, learner_updates_per_s,
+//   learner_updates_per_s_alone, replay_rss_mb / learner_rss_mb (before the swarm, with it),
+//   replay_kb_per_connection / learner_kb_per_connection, lease_calls (grants and renewals),
+//   swarm_cpu_s (this process's CPU: it shares the machine), errors (every failed call:
+//   registrations, renewals, weights pulls, rejected episodes, broken insert streams).
+//
+// The replay's rate limiter is off by default (replay.samples_per_insert=0): the swarm measures
+// what the system carries, and the N = 0 baseline needs sampling without inserts. --set turns
+// it, or anything else, back on.
+//
+//   actor_swarm --actors N --seconds S [--config FILE] [--set k=v,...] [--episodes_per_s R]
+#include <signal.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "actor/episode_sender.h"
+#include "common/base/status_macros.h"
+#include "common/base/tokens.h"
+#include "common/hanabi/hanabi_env.h"
+#include "common/model/model_weights.h"
+#include "common/rpc/grpc_security.h"
+#include "common/wire/run_config.h"
+#include "grpcpp/grpcpp.h"
+#include "proto/learner_service.grpc.pb.h"
+#include "spdlog/spdlog.h"
+#include "tests/child_process.h"
+#include "tests/episode_fixtures.h"
+#include "tests/replay_test_client.h"
+
+ABSL_FLAG(int, actors, 16, "Simulated actors (0: the learner alone).");
+ABSL_FLAG(double, seconds, 30, "Seconds of each phase (the learner alone, then with the swarm).");
+ABSL_FLAG(std::string, config, "deploy/configs/sad_2p_cpu.textproto",
+          "Run config (text format) of the learner and the replay server.");
+ABSL_FLAG(std::vector<std::string>, set, {},
+          "Overrides of the config, k=v, comma-separated; repeated flags add up (read with "
+          "hanabi::ConfigOverridesFromArgs).");
+ABSL_FLAG(double, episodes_per_s, 1, "Episodes each simulated actor sends per second.");
+ABSL_FLAG(std::string, bin_dir, "",
+          "The build directory holding replay_server/ and learner/ (default: ../ of this).");
+
+namespace {
+
+using hanabi::test_support::ChildProcess;
+
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+// Resident memory of process `pid` in MB (VmRSS), 0 when unreadable.
+double RssMb(pid_t pid) {
+  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
+  std::string key;
+  double kb = 0;
+  while (in >> key) {
+    if (key == "VmRSS:") {
+      in >> kb;
+      break;
+    }
+  }
+  return kb / 1024;
+}
+
+// A channel of its own: gRPC shares one connection between channels of equal arguments, and
+// each simulated actor must cost what a separate actor process costs.
+std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address, int max_bytes, int id) {
+  grpc::ChannelArguments args = hanabi::ClientChannelArguments(max_bytes);
+  args.SetInt("hanabi.swarm_actor", id);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+
+struct Counters {
+  std::atomic<int64_t> errors{0};
+  std::atomic<int64_t> lease_calls{0};
+  std::atomic<int64_t> weights_pulls{0};
+  std::atomic<int64_t> weights_bytes{0};
+};
+
+// One simulated actor: a lease, a weights poller and an episode stream, on one thread (the
+// sender has its own two).
+class SimulatedActor {
+ public:
+  SimulatedActor(int id, const hanabi_sad::RunConfig& config, const std::string& learner,
+                 const std::string& replay, const std::vector<hanabi_sad::Episode>* episodes,
+                 double episodes_per_s, Counters* counters)
+      : id_(id),
+        config_(config),
+        episodes_(episodes),
+        period_(absl::Seconds(1 / episodes_per_s)),
+        counters_(counters),
+        incarnation_(hanabi::RandomIncarnation()),
+        learner_(hanabi_sad::LearnerService::NewStub(
+            OwnChannel(learner, config.replay().max_message_bytes(), id))) {
+    hanabi::actor::EpisodeSenderOptions options;
+    options.channel = OwnChannel(replay, config.replay().max_message_bytes(), id);
+    options.replay_address = replay;
+    options.queue_episodes = config.actor().send_queue_episodes();
+    options.max_message_bytes = config.replay().max_message_bytes();
+    sender_ = std::make_unique<hanabi::actor::EpisodeSender>(options);
+  }
+
+  void Start(const std::atomic<bool>& stop) {
+    thread_ = std::thread([this, &stop] { Run(stop); });
+  }
+  void Join() {
+    thread_.join();
+    stats_ = sender_->stats();
+    latencies_ = sender_->AckLatenciesMs();
+    sender_->Stop(absl::Seconds(1));
+  }
+  int64_t acknowledged() const { return sender_->stats().acknowledged; }
+  bool leased() const { return leased_.load(); }
+  const hanabi::actor::EpisodeSender::Stats& final_stats() const { return stats_; }
+  const std::vector<double>& latencies() const { return latencies_; }
+
+ private:
+  std::string name() const { return absl::StrCat("swarm-", id_); }
+
+  // A new lease, or the renewal of the one held; false (counted) when refused.
+  bool Lease() {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    hanabi_sad::RegisterActorRequest request;
+    request.set_actor_id(name());
+    if (!token_.empty()) {
+      request.set_want_index(slot_);
+      request.set_lease_token(token_);
+    }
+    hanabi_sad::RegisterActorResponse response;
+    ++counters_->lease_calls;
+    if (!learner_->RegisterActor(&context, request, &response).ok()) {
+      ++counters_->errors;
+      return false;
+    }
+    slot_ = response.actor_index();
+    token_ = response.lease_token();
+    leased_ = true;
+    return true;
+  }
+
+  void PollWeights() {
+    hanabi_sad::GetWeightsRequest request;
+    request.set_actor_id(name());
+    request.set_have_version(version_);
+    request.set_have_incarnation(learner_incarnation_);
+    request.set_encoding(*hanabi::WeightsEncodingOf(config_.actor().weights_encoding()));
+    auto pulled = hanabi::PullWeights(*learner_, request);
+    if (!pulled.ok()) {
+      ++counters_->errors;
+      return;
+    }
+    if (!pulled->has_value()) return;
+    int64_t bytes = 0;
+    for (const auto& t : (*pulled)->tensors) bytes += static_cast<int64_t>(t.ByteSizeLong());
+    ++counters_->weights_pulls;
+    counters_->weights_bytes += bytes;
+    version_ = (*pulled)->version;
+    learner_incarnation_ = (*pulled)->incarnation;
+  }
+
+  void Run(const std::atomic<bool>& stop) {
+    const absl::Duration renew = absl::Seconds(config_.actor().lease_s() / 4);
+    const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
+    std::mt19937_64 rng(id_);
+    // Spread the actors' schedules over one period, as independent processes would be.
+    absl::Time next_episode = absl::Now() + period_ * std::uniform_real_distribution<>(0, 1)(rng);
+    absl::Time next_poll = absl::Now() + poll * std::uniform_real_distribution<>(0, 1)(rng);
+    absl::Time next_renewal = absl::Now();
+    uint64_t sequence = 0;
+    while (!stop) {
+      const absl::Time now = absl::Now();
+      if (now >= next_renewal) {
+        next_renewal = now + (Lease() ? renew : absl::Seconds(1));
+      }
+      if (now >= next_poll) {
+        PollWeights();
+        next_poll += poll;
+      }
+      if (now >= next_episode) {
+        hanabi_sad::Episode e = (*episodes_)[sequence % episodes_->size()];
+        e.set_actor_id(name());
+        e.set_incarnation(incarnation_);
+        e.set_sequence(sequence++);
+        e.set_weights_version(std::max<int64_t>(version_, 0));
+        if (!sender_->Send(std::move(e))) {
+          ++counters_->errors;
+          return;
+        }
+        next_episode += period_;
+      }
+      const absl::Time wake = std::min({next_episode, next_poll, next_renewal});
+      absl::SleepFor(std::min(wake - absl::Now(), absl::Milliseconds(100)));
+    }
+  }
+
+  const int id_;
+  const hanabi_sad::RunConfig& config_;
+  const std::vector<hanabi_sad::Episode>* const episodes_;
+  const absl::Duration period_;
+  Counters* const counters_;
+  const uint64_t incarnation_;
+  std::unique_ptr<hanabi_sad::LearnerService::Stub> learner_;
+  std::unique_ptr<hanabi::actor::EpisodeSender> sender_;
+  std::thread thread_;
+  std::atomic<bool> leased_{false};
+  int slot_ = -1;
+  std::string token_;
+  int64_t version_ = -1;
+  uint64_t learner_incarnation_ = 0;
+  hanabi::actor::EpisodeSender::Stats stats_;
+  std::vector<double> latencies_;
+};
+
+absl::StatusOr<hanabi_sad::LearnerStatus> LearnerStatus(hanabi_sad::LearnerService::Stub& stub) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  hanabi_sad::GetStatusResponse response;
+  if (grpc::Status s = stub.GetStatus(&context, {}, &response); !s.ok()) {
+    return absl::UnavailableError(absl::StrCat("learner GetStatus: ", s.error_message()));
+  }
+  return response.status();
+}
+
+// Episodes of the config's game to replay: long ones (about as long as a trained agent's) for
+// Hanabi, random play otherwise.
+std::vector<hanabi_sad::Episode> RecordEpisodes(const hanabi_sad::RunConfig& config, int count) {
+  auto env = *hanabi::CreateEnvironment(config.game(), 1);
+  std::mt19937_64 rng(7);
+  std::vector<hanabi_sad::Episode> out;
+  auto* hanabi_env = dynamic_cast<hanabi::HanabiEnv*>(env.get());
+  for (int i = 0; i < count; ++i) {
+    out.push_back(hanabi_env != nullptr
+                      ? hanabi::test_support::RecordLongEpisode(hanabi_env, &rng, "fill", i)
+                      : hanabi::test_support::RecordRandomEpisode(env.get(), &rng, "fill", i));
+  }
+  return out;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
+  return v[i];
+}
+
+absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& user_overrides) {
+  const int n = absl::GetFlag(FLAGS_actors);
+  const double seconds = absl::GetFlag(FLAGS_seconds);
+  const double rate = absl::GetFlag(FLAGS_episodes_per_s);
+  if (n < 0 || !(seconds > 0) || !(rate > 0)) {
+    return absl::InvalidArgumentError("--actors >= 0, --seconds > 0 and --episodes_per_s > 0");
+  }
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / absl::StrCat("actor_swarm.", getpid())).string();
+  std::filesystem::create_directories(dir);
+  std::vector<std::string> overrides = {"replay.samples_per_insert=0",
+                                        "replay.checkpoint_path=",
+                                        "learner.eval_interval=0",
+                                        "learner.http_address=",
+                                        "learner.checkpoint_dir=",
+                                        "learner.run_dir=",
+                                        absl::StrCat("actor.num_actors=", std::max(n, 1))};
+  overrides.insert(overrides.end(), user_overrides.begin(), user_overrides.end());
+  ASSIGN_OR_RETURN(auto config, hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), overrides));
+  const std::string set = absl::StrCat("--set=", absl::StrJoin(overrides, ","));
+
+  ASSIGN_OR_RETURN(auto replay, ChildProcess::Start(
+                                    {bin_dir + "/replay_server/replay_server",
+                                     "--config=" + absl::GetFlag(FLAGS_config), set,
+                                     "--listen=127.0.0.1:0", "--port_file=" + dir + "/replay.port"},
+                                    dir + "/replay.log"));
+  ASSIGN_OR_RETURN(const int replay_port,
+                   hanabi::test_support::WaitForPort(dir + "/replay.port", absl::Seconds(60)));
+  const std::string replay_address = absl::StrCat("127.0.0.1:", replay_port);
+
+  // The replay filled to where sampling starts, so the learner trains alone first.
+  const std::vector<hanabi_sad::Episode> episodes = RecordEpisodes(config, 64);
+  {
+    std::vector<hanabi_sad::Episode> fill;
+    for (int i = 0; i < config.replay().min_size_to_sample(); ++i) {
+      fill.push_back(episodes[i % episodes.size()]);
+      fill.back().set_sequence(i);
+    }
+    auto stub = hanabi_sad::ReplayService::NewStub(
+        OwnChannel(replay_address, config.replay().max_message_bytes(), -1));
+    RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, fill));
+  }
+
+  ASSIGN_OR_RETURN(
+      auto learner,
+      ChildProcess::Start({bin_dir + "/learner/learner", "--config=" + absl::GetFlag(FLAGS_config),
+                           set, "--set=learner.listen_address=127.0.0.1:0",
+                           "--set=learner.replay_address=" + replay_address,
+                           "--port_file=" + dir + "/learner.port"},
+                          dir + "/learner.log"));
+  ASSIGN_OR_RETURN(const int learner_port,
+                   hanabi::test_support::WaitForPort(dir + "/learner.port", absl::Seconds(120)));
+  const std::string learner_address = absl::StrCat("127.0.0.1:", learner_port);
+  auto status_stub = hanabi_sad::LearnerService::NewStub(
+      OwnChannel(learner_address, config.replay().max_message_bytes(), -2));
+
+  // The learner alone, once it trains.
+  int64_t updates = 0;
+  for (const absl::Time give_up = absl::Now() + absl::Minutes(5); updates == 0;) {
+    if (absl::Now() > give_up) return absl::DeadlineExceededError("the learner does not train");
+    absl::SleepFor(absl::Milliseconds(500));
+    ASSIGN_OR_RETURN(auto s, LearnerStatus(*status_stub));
+    updates = s.updates();
+  }
+  absl::Time start = absl::Now();
+  absl::SleepFor(absl::Seconds(seconds));
+  ASSIGN_OR_RETURN(auto alone, LearnerStatus(*status_stub));
+  const double alone_rate =
+      (alone.updates() - updates) / absl::ToDoubleSeconds(absl::Now() - start);
+  const double replay_rss_before = RssMb(replay.pid()), learner_rss_before = RssMb(learner.pid());
+
+  // The swarm: every actor leased before the measured phase starts.
+  Counters counters;
+  std::atomic<bool> stop{false};
+  std::vector<std::unique_ptr<SimulatedActor>> actors;
+  for (int i = 0; i < n; ++i) {
+    actors.push_back(std::make_unique<SimulatedActor>(i, config, learner_address, replay_address,
+                                                      &episodes, rate, &counters));
+    actors.back()->Start(stop);
+  }
+  for (const absl::Time give_up = absl::Now() + absl::Minutes(2);;) {
+    const int leased = static_cast<int>(
+        std::count_if(actors.begin(), actors.end(), [](const auto& a) { return a->leased(); }));
+    if (leased == n) break;
+    if (absl::Now() > give_up) {
+      stop = true;
+      for (auto& a : actors) a->Join();
+      return absl::DeadlineExceededError(absl::StrCat(leased, " of ", n, " actors leased a slot"));
+    }
+    absl::SleepFor(absl::Milliseconds(200));
+  }
+  ASSIGN_OR_RETURN(auto before, LearnerStatus(*status_stub));
+  int64_t acked_before = 0;
+  for (const auto& a : actors) acked_before += a->acknowledged();
+  const int64_t bytes_before = counters.weights_bytes, pulls_before = counters.weights_pulls;
+  const double cpu_before = ProcessCpuSeconds();
+  start = absl::Now();
+  absl::SleepFor(absl::Seconds(seconds));
+  const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
+  ASSIGN_OR_RETURN(auto after, LearnerStatus(*status_stub));
+  int64_t acked = -acked_before;
+  for (const auto& a : actors) acked += a->acknowledged();
+  const int64_t weights_bytes = counters.weights_bytes - bytes_before;
+  const int64_t pulls = counters.weights_pulls - pulls_before;
+  const double swarm_cpu = ProcessCpuSeconds() - cpu_before;
+  const double replay_rss = RssMb(replay.pid()), learner_rss = RssMb(learner.pid());
+
+  stop = true;
+  std::vector<double> latencies;
+  int64_t errors = counters.errors;
+  for (auto& a : actors) {
+    a->Join();
+    latencies.insert(latencies.end(), a->latencies().begin(), a->latencies().end());
+    errors += a->final_stats().rejected + a->final_stats().reconnects;
+  }
+  replay.Signal(SIGTERM);
+  learner.Signal(SIGTERM);
+  (void)learner.Wait(absl::Seconds(30));
+  (void)replay.Wait(absl::Seconds(30));
+
+  const int64_t versions = after.weights_version() - before.weights_version();
+  const int publish = std::max(1, config.learner().publish_interval());
+  auto per_connection = [n](double after_mb, double before_mb) {
+    return n == 0 ? 0.0 : 1024 * (after_mb - before_mb) / n;
+  };
+  std::printf(
+      "{\"actors\": %d, \"seconds\": %.1f, \"episodes_per_s_per_actor\": %.2f, "
+      "\"inserts_per_s\": %.1f, \"ack_p50_ms\": %.2f, \"ack_p99_ms\": %.2f, "
+      "\"weights_encoding\": \"%s\", \"weights_pulls\": %lld, \"weights_bytes_per_s\": %.0f, "
+      "\"weights_bytes_per_version\": %.0f, \"weights_versions\": %lld, "
+      "\"learner_updates_per_s\": %.3f, \"learner_updates_per_s_alone\": %.3f, "
+      "\"replay_rss_mb\": [%.1f, %.1f], \"learner_rss_mb\": [%.1f, %.1f], "
+      "\"replay_kb_per_connection\": %.1f, \"learner_kb_per_connection\": %.1f, "
+      "\"lease_calls\": %lld, \"swarm_cpu_s\": %.1f, \"errors\": %lld}\n",
+      n, elapsed, rate, acked / elapsed, Percentile(latencies, 0.5), Percentile(latencies, 0.99),
+      config.actor().weights_encoding().c_str(), static_cast<long long>(pulls),
+      weights_bytes / elapsed,
+      versions > 0 ? static_cast<double>(weights_bytes) / (versions / publish) : 0.0,
+      static_cast<long long>(versions / publish), (after.updates() - before.updates()) / elapsed,
+      alone_rate, replay_rss_before, replay_rss, learner_rss_before, learner_rss,
+      per_connection(replay_rss, replay_rss_before),
+      per_connection(learner_rss, learner_rss_before),
+      static_cast<long long>(counters.lease_calls.load()), swarm_cpu,
+      static_cast<long long>(errors));
+  std::filesystem::remove_all(dir);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "Simulates N actors (own connections, leases, weights polling, episode streams) against a "
+      "real replay_server and learner on this machine; prints one JSON object.\n"
+      "  actor_swarm --actors N --seconds S [--config FILE] [--set k=v,...] "
+      "[--episodes_per_s R]");
+  const std::vector<std::string> overrides = hanabi::ConfigOverridesFromArgs(argc, argv);
+  absl::ParseCommandLine(argc, argv);
+  spdlog::set_level(spdlog::level::err);
+  std::string bin_dir = absl::GetFlag(FLAGS_bin_dir);
+  if (bin_dir.empty()) {
+    bin_dir = std::filesystem::path(argv[0]).parent_path().parent_path().string();
+    if (bin_dir.empty()) bin_dir = "..";
+  }
+  if (absl::Status s = Swarm(bin_dir, overrides); !s.ok()) {
+    std::fprintf(stderr, "actor_swarm: %s\n", std::string(s.message()).c_str());
+    return 1;
+  }
+  return 0;
+}
