@@ -7,7 +7,8 @@
 #   deploy/run_learner.sh [--config FILE] [--listen HOST:PORT] [--http HOST:PORT]
 #                         [--replay HOST:PORT] [--run_dir DIR] [--checkpoint_dir DIR] [ARGS...]
 #
-#   --config FILE          run config (default: deploy/configs/sad_2p.textproto)
+#   --config FILE          run config (default: deploy/configs/sad_2p_cpu.textproto,
+#                          the CPU profile, as deploy/local.sh; the paper's: sad_2p.textproto)
 #   --listen HOST:PORT     gRPC address actors fetch weights from (learner.listen_address,
 #                          default 127.0.0.1:7200); 0.0.0.0:7200 accepts other machines,
 #                          and then needs --secrets DIR (or --insecure)
@@ -40,7 +41,7 @@ for arg in "$@"; do
   if [[ $arg == -h || $arg == --help ]]; then usage; exit 0; fi
 done
 
-config=$repo/deploy/configs/sad_2p.textproto
+config=$repo/deploy/configs/sad_2p_cpu.textproto
 run_dir=
 checkpoint_dir=
 overrides=()  # --set values and the flags that set config fields, passed on as one --set

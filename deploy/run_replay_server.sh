@@ -6,7 +6,8 @@
 #
 #   deploy/run_replay_server.sh [--config FILE] [--listen HOST:PORT] [--checkpoint PATH] [ARGS...]
 #
-#   --config FILE       run config (default: deploy/configs/sad_2p.textproto)
+#   --config FILE       run config (default: deploy/configs/sad_2p_cpu.textproto,
+#                       the CPU profile, as deploy/local.sh; the paper's: sad_2p.textproto)
 #   --listen HOST:PORT  address to serve on (default: the config's replay.listen_address,
 #                       127.0.0.1:7100); 0.0.0.0:7100 accepts actors from other machines,
 #                       and then needs --secrets DIR (or --insecure)
@@ -30,7 +31,7 @@ for arg in "$@"; do
   if [[ $arg == -h || $arg == --help ]]; then usage; exit 0; fi
 done
 
-config=$repo/deploy/configs/sad_2p.textproto
+config=$repo/deploy/configs/sad_2p_cpu.textproto
 overrides=()  # --set values and the flags that set config fields, passed on as one --set
 args=()
 while (($#)); do

@@ -8,6 +8,8 @@
 #   BUILD_DIR=/path deploy/setup.sh  # another build directory (default: build/)
 #   SKIP_BUILD=1 deploy/setup.sh     # install the packages only (deploy/docker/Dockerfile)
 #   SKIP_TEST_PACKAGES=1 deploy/setup.sh  # without the packages only tests use (the image)
+#   BUILD_TARGETS="learner actor" deploy/setup.sh  # only these targets (default: all of them)
+#   WITH_DOCKER=1 deploy/setup.sh    # also the Docker engine and debootstrap (compose_test)
 #
 # Extra CMake arguments can be passed in CMAKE_ARGS, e.g. a CUDA LibTorch:
 #   CMAKE_ARGS="-DCMAKE_PREFIX_PATH=$(python3 -c 'import torch.utils; print(torch.utils.cmake_prefix_path)')"
@@ -45,6 +47,14 @@ if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
   packages+=(docker-compose chromium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
+# WITH_DOCKER=1 (tests/deploy/compose_test.sh): the Docker engine (docker.io, 20.10) that builds
+# the image and runs the compose file, and debootstrap, which makes its base image where no
+# image registry is reachable (deploy/docker/base_image.sh). Not in the default set: docker.io's
+# installation starts a daemon where an init system allows it, which a test machine that never
+# runs containers should not get.
+if [[ ${WITH_DOCKER:-0} == 1 ]]; then
+  packages+=(docker.io docker-compose debootstrap)
+fi
 
 missing=()
 for p in "${packages[@]}"; do
@@ -79,5 +89,7 @@ if [[ ! -f $build_dir/build.ninja || -n ${CMAKE_ARGS:-} ]]; then
   # shellcheck disable=SC2086
   cmake -S "$repo" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" ${CMAKE_ARGS:-}
 fi
-echo "setup: building in $build_dir"
-cmake --build "$build_dir" --parallel "$(nproc)"
+echo "setup: building in $build_dir${BUILD_TARGETS:+ (targets: $BUILD_TARGETS)}"
+targets=()
+for t in ${BUILD_TARGETS:-}; do targets+=(--target "$t"); done
+cmake --build "$build_dir" --parallel "$(nproc)" "${targets[@]}"

@@ -73,6 +73,16 @@ add_test(NAME partition_test
 set_tests_properties(partition_test PROPERTIES LABELS "integration;slow" TIMEOUT 1200
                      SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 
+# The compose file, really up on a local Docker engine: the image built (multi-stage) and
+# checked (no secrets, no build tree, uid 10001), 4 actors over TLS in 4 slots, a SIGKILLed
+# replay server healed by the restart policy with every acknowledged episode kept, stop and up
+# resuming the learner, down -v leaving nothing (20-40 minutes, most of it the image build:
+# label slow); skipped (77) without root.
+add_test(NAME compose_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/compose_test.sh" "${PROJECT_SOURCE_DIR}")
+set_tests_properties(compose_test PROPERTIES LABELS "integration;slow" TIMEOUT 3600
+                     SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+
 # deploy/k8s rendered with kubectl kustomize and its objects checked; skipped (77) without
 # kubectl or python3-yaml.
 add_test(NAME k8s_test

@@ -14,8 +14,12 @@
 #
 # (`docker compose` (v2) reads the same file.) Settings, from the environment or an .env file
 # beside this file, all optional:
-#   HANABI_CONFIG       run config inside the image (default deploy/configs/sad_2p.textproto;
-#                       the image holds deploy/configs/, rebuild after editing one)
+#   HANABI_CONFIG       run config inside the image (default deploy/configs/sad_2p_cpu.textproto,
+#                       the CPU profile, as deploy/local.sh: Debian's LibTorch is CPU-only and
+#                       the paper's 512 x 2 network, deploy/configs/sad_2p.textproto, runs
+#                       about ten times slower on a CPU; the image holds deploy/configs/,
+#                       rebuild after editing one)
+#   HANABI_IMAGE        the image's name (default hanabi-sad:latest)
 #   HANABI_REPLAY_SET   extra --set overrides for the replay server, e.g.
 #                       replay.checkpoint_interval_s=300
 #   HANABI_LEARNER_SET  extra --set overrides for the learner, e.g. learner.max_updates=100000
@@ -42,7 +46,7 @@ x-hanabi: &hanabi
   build:
     context: ../..
     dockerfile: deploy/docker/Dockerfile
-  image: hanabi-sad:latest
+  image: ${HANABI_IMAGE:-hanabi-sad:latest}
   volumes:
     - ${HANABI_SECRETS:-./secrets}:/secrets:ro
   # A small init as PID 1 forwards SIGTERM to the service and reaps what it leaves.
@@ -53,7 +57,7 @@ services:
     <<: *hanabi
     command:
       - deploy/run_replay_server.sh
-      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p.textproto}
+      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p_cpu.textproto}
       - --listen=0.0.0.0:7100
       - --checkpoint=/data/replay/replay.ckpt
       - --secrets=/secrets
@@ -69,7 +73,7 @@ services:
     <<: *hanabi
     command:
       - deploy/run_learner.sh
-      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p.textproto}
+      - --config=${HANABI_CONFIG:-deploy/configs/sad_2p_cpu.textproto}
       - --listen=0.0.0.0:7200
       - --http=0.0.0.0:7280
       - --replay=replay:7100

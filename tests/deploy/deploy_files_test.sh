@@ -84,8 +84,8 @@ done
   fail "actor does not mount the secrets read-only"
 for service in replay learner; do
   block=$(service_block "$service")
-  [[ $block == *"--config=deploy/configs/sad_2p.textproto"* ]] ||
-    fail "$service: default config is not deploy/configs/sad_2p.textproto"
+  [[ $block == *"--config=deploy/configs/sad_2p_cpu.textproto"* ]] ||
+    fail "$service: default config is not deploy/configs/sad_2p_cpu.textproto (local.sh's)"
   [[ $block == *stop_grace_period* ]] || fail "$service: no stop_grace_period for its checkpoint"
   [[ $block == *"restart:"* ]] || fail "$service: no restart policy"
   [[ $block == *--secrets=/secrets* ]] || fail "$service: no --secrets (it listens on 0.0.0.0)"
@@ -102,7 +102,15 @@ env -i PATH="$PATH" HOME="$tmp" HANABI_CONFIG=deploy/configs/vdn_2p.textproto \
   docker-compose -f "$compose" config 2>/dev/null | grep -- --config=deploy/configs/vdn_2p.textproto >/dev/null ||
   fail "HANABI_CONFIG does not choose the config"
 # Every config the compose file can name by default must exist in the image's sources.
-[[ -f $repo/deploy/configs/sad_2p.textproto ]] || fail "deploy/configs/sad_2p.textproto missing"
+[[ -f $repo/deploy/configs/sad_2p_cpu.textproto ]] || fail "deploy/configs/sad_2p_cpu.textproto missing"
+# deploy/run_*.sh default to local.sh's config (the CPU profile), as compose does.
+local_default=$(sed -n 's|^config=\$repo/||p' "$repo/deploy/local.sh")
+[[ $local_default == deploy/configs/sad_2p_cpu.textproto ]] ||
+  fail "local.sh's default config is $local_default"
+for name in run_replay_server run_learner; do
+  default=$(sed -n 's|^config=\$repo/||p' "$repo/deploy/$name.sh")
+  [[ $default == "$local_default" ]] || fail "$name.sh defaults to $default, local.sh to $local_default"
+done
 
 if ((failures)); then
   echo "$failures check(s) failed" >&2

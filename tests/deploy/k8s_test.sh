@@ -27,7 +27,7 @@ kubectl kustomize "$tmp/k8s/base" >"$tmp/base.yaml" 2>"$tmp/base.err" ||
 kubectl kustomize "$tmp/k8s/overlays/gpu" >"$tmp/gpu.yaml" 2>"$tmp/gpu.err" ||
   { echo "FAIL: kubectl kustomize overlays/gpu: $(cat "$tmp/gpu.err")" >&2; exit 1; }
 
-python3 - "$tmp/base.yaml" "$tmp/gpu.yaml" "$tmp/k8s/base/secrets" <<'EOF'
+python3 - "$tmp/base.yaml" "$tmp/gpu.yaml" "$tmp/k8s/base/secrets" "$repo" <<'EOF'
 import base64, re, sys, yaml
 
 base = [d for d in yaml.safe_load_all(open(sys.argv[1])) if d]
@@ -100,6 +100,16 @@ for name, port, mount, command in (("hanabi-replay", 7100, "/data/replay", "depl
         cmd = c.get(probe, {}).get("exec", {}).get("command", [])
         check(cmd[:1] == ["build/common/rpc/health_probe"] and f"--address=127.0.0.1:{port}" in cmd
               and "--secrets=/secrets" in cmd, f"{name}: {probe} is not the TLS health probe: {cmd}")
+    for probe in ("startupProbe", "readinessProbe", "livenessProbe"):
+        if probe not in c:
+            continue
+        # The probe's timeout (Kubernetes' default 1 s) must cover health_probe's own wait
+        # (--timeout_s, default 5 s) and the process start.
+        cmd = c[probe].get("exec", {}).get("command", [])
+        waits = [int(a.split("=", 1)[1]) for a in cmd if a.startswith("--timeout_s=")] or [5]
+        check(c[probe].get("timeoutSeconds", 1) > waits[0],
+              f"{name}: {probe} timeoutSeconds {c[probe].get('timeoutSeconds', 1)} does not cover "
+              f"health_probe's {waits[0]} s")
     check("cpu" in c.get("resources", {}).get("requests", {}) and
           "memory" in c.get("resources", {}).get("requests", {}), f"{name}: no resource requests")
     check(pod(sset).get("securityContext", {}).get("fsGroup") == 10001, f"{name}: no fsGroup 10001")
@@ -124,6 +134,29 @@ check(volume_sources(actor).get(mounts(c).get("/secrets"), {}).get("secret", {})
 slots = re.search(r"num_actors: (\d+)", run)
 check(slots and int(slots.group(1)) == actor["spec"]["replicas"],
       f"actor.num_actors {slots.group(1) if slots else None} != replicas {actor['spec'].get('replicas')}")
+
+# The base runs the CPU profile, as deploy/local.sh, compose and deploy/run_*.sh do: every
+# field of deploy/configs/sad_2p_cpu.textproto has its value in the base's run config (the
+# cluster adds addresses, paths and its actor slots). The GPU overlay runs the paper's network.
+def fields(text):
+    out, section = {}, ""
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line.endswith("{"):
+            section = line[:-1].strip()
+        elif line == "}":
+            section = ""
+        elif ":" in line:
+            key, value = (x.strip() for x in line.split(":", 1))
+            out[f"{section}.{key}"] = value
+    return out
+cpu = fields(open(f"{sys.argv[4]}/deploy/configs/sad_2p_cpu.textproto").read())
+mine = fields(run)
+for key, value in cpu.items():
+    check(mine.get(key) == value, f"the base's run config has {key}: {mine.get(key)}, the CPU profile {value}")
+gpu_config = find(gpu, "ConfigMap", "hanabi-config").get("data", {}).get("run.textproto", "")
+check(fields(gpu_config).get("model.hidden_size") == "512" and
+      fields(gpu_config).get("model.lstm_layers") == "2", "the GPU overlay does not run the paper's network")
 
 gpu_learner = find(gpu, "StatefulSet", "hanabi-learner")
 gc = container(gpu_learner)

@@ -51,13 +51,19 @@ spec:
               containerPort: 7200
             - name: https
               containerPort: 7280
+          # health_probe waits up to --timeout_s for the answer; each probe's timeoutSeconds
+          # (Kubernetes' default: 1 s) covers that and the process start.
           readinessProbe:
             exec:
-              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets",
+                        "--timeout_s=5"]
+            timeoutSeconds: 10
             periodSeconds: 10
           livenessProbe:
             exec:
-              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7200", "--secrets=/secrets",
+                        "--timeout_s=5"]
+            timeoutSeconds: 10
             initialDelaySeconds: 30
             periodSeconds: 30
             failureThreshold: 4

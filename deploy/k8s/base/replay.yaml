@@ -42,18 +42,26 @@ spec:
               containerPort: 7100
           # Kubernetes' own gRPC probes cannot speak TLS; health_probe asks the standard
           # grpc.health.v1 service over TLS. Restoring a large checkpoint takes minutes.
+          # health_probe waits up to --timeout_s for the answer; each probe's timeoutSeconds
+          # (Kubernetes' default: 1 s) covers that and the process start.
           startupProbe:
             exec:
-              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets",
+                        "--timeout_s=5"]
+            timeoutSeconds: 10
             periodSeconds: 10
             failureThreshold: 60
           readinessProbe:
             exec:
-              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets",
+                        "--timeout_s=5"]
+            timeoutSeconds: 10
             periodSeconds: 10
           livenessProbe:
             exec:
-              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets"]
+              command: ["build/common/rpc/health_probe", "--address=127.0.0.1:7100", "--secrets=/secrets",
+                        "--timeout_s=5"]
+            timeoutSeconds: 10
             periodSeconds: 30
             failureThreshold: 4
           resources:

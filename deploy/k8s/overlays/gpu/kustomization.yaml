@@ -5,3 +5,9 @@ bases:
   - ../../base
 patchesStrategicMerge:
   - learner-gpu.yaml
+# The paper's network instead of the base's CPU profile.
+configMapGenerator:
+  - name: hanabi-config
+    behavior: replace
+    files:
+      - run.textproto
