@@ -39,27 +39,10 @@ void ExpandBitsTable(const uint64_t* w, int offset, int n, float* out) {
 }
 
 #if defined(__x86_64__)
-// Wide stores where the CPU has them (the default build targets baseline x86-64, so these are
-// compiled for their instruction sets and chosen at run time): AVX-512 turns 16 bits into 16
-// floats with one masked move, AVX2 8 bits into 8 floats with a compare. Same floats as the
-// table, 3-4x faster (training_batch_benchmark).
-__attribute__((target("avx512f"))) void ExpandBitsAvx512(const uint64_t* w, int offset, int n,
-                                                         float* out) {
-  const __m512 ones = _mm512_set1_ps(1.0f);
-  int i = 0;
-  for (; i + 32 <= n; i += 32) {
-    const uint32_t v = ReadBits(w, offset + i, 32);
-    _mm512_storeu_ps(out + i, _mm512_maskz_mov_ps(static_cast<__mmask16>(v), ones));
-    _mm512_storeu_ps(out + i + 16, _mm512_maskz_mov_ps(static_cast<__mmask16>(v >> 16), ones));
-  }
-  for (; i < n; i += 16) {
-    const int take = n - i < 16 ? n - i : 16;
-    const uint32_t v = ReadBits(w, offset + i, take);
-    _mm512_mask_storeu_ps(out + i, static_cast<__mmask16>((1u << take) - 1),
-                          _mm512_maskz_mov_ps(static_cast<__mmask16>(v), ones));
-  }
-}
-
+// Wide stores where the CPU has them (the default build targets baseline x86-64, so this is
+// compiled for AVX2 and chosen at run time): 8 bits into 8 floats with one compare and one
+// store. Same floats as the table, faster (training_batch_benchmark). Not AVX-512: its masked
+// moves were no faster here, measured on resident memory.
 __attribute__((target("avx2"))) void ExpandBitsAvx2(const uint64_t* w, int offset, int n,
                                                     float* out) {
   const __m256i lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
@@ -83,7 +66,6 @@ std::vector<ExpandForm> ExpandBitsForms() {
   std::vector<ExpandForm> forms;
 #if defined(__x86_64__)
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) forms.push_back({"avx512", ExpandBitsAvx512});
   if (__builtin_cpu_supports("avx2")) forms.push_back({"avx2", ExpandBitsAvx2});
 #endif
   forms.push_back({"table", ExpandBitsTable});

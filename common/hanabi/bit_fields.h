@@ -55,10 +55,10 @@ inline void ExpandWord(uint32_t value, int width, float* out) {
   }
 }
 
-// Writes `n` bits from bit `offset` as floats, with the widest stores this CPU has (AVX-512,
-// AVX2, else a byte table), chosen once at start-up.
+// Writes `n` bits from bit `offset` as floats, with AVX2 stores where the CPU has them, else
+// from a byte table; chosen once, on first use.
 void ExpandBits(const uint64_t* w, int offset, int n, float* out);
-// Every form of ExpandBits this CPU can run, by name ("avx512", "avx2", "table"), the one
+// Every form of ExpandBits this CPU can run, by name ("avx2", "table"), the one
 // ExpandBits uses first: for tests that compare them.
 struct ExpandForm {
   const char* name;
