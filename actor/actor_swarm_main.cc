@@ -8,11 +8,13 @@
 // swarm for --seconds. Prints one JSON object:
 //   actors, seconds, episodes_per_s_per_actor, inserts_per_s, ack_p50_ms, ack_p99_ms
 //   (request written to its acknowledgement), weights_pulls, weights_bytes_per_s,
-//   weights_bytes_per_version, weights_versions, learner_updates_per_s,
+//   weights_bytes_per_pull (one version's size on the wire), weights_bytes_per_version (all the
+//   actors' pulls of one version), weights_versions, learner_updates_per_s,
 //   learner_updates_per_s_alone, replay_rss_mb / learner_rss_mb (before the swarm, with it),
 //   replay_kb_per_connection / learner_kb_per_connection, lease_calls (grants and renewals),
-//   swarm_cpu_s (this process's CPU: it shares the machine), errors (every failed call:
-//   registrations, renewals, weights pulls, rejected episodes, broken insert streams).
+//   swarm_cpu_s (this process's CPU: it shares the machine), errors (every failed call) and
+//   errors_by_kind (lease: registrations and renewals; weights: pulls; send: episodes the
+//   sender would not take; rejected: episodes the replay refused; broken_streams).
 //
 // The replay's rate limiter is off by default (replay.samples_per_insert=0): the swarm measures
 // what the system carries, and the N = 0 baseline needs sampling without inserts. --set turns
@@ -99,7 +101,10 @@ std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address, int max_by
 }
 
 struct Counters {
-  std::atomic<int64_t> errors{0};
+  // Failed calls by kind.
+  std::atomic<int64_t> lease_errors{0};
+  std::atomic<int64_t> weights_errors{0};
+  std::atomic<int64_t> send_errors{0};
   std::atomic<int64_t> lease_calls{0};
   std::atomic<int64_t> weights_pulls{0};
   std::atomic<int64_t> weights_bytes{0};
@@ -135,7 +140,7 @@ class SimulatedActor {
     thread_.join();
     stats_ = sender_->stats();
     latencies_ = sender_->AckLatenciesMs();
-    sender_->Stop(absl::Seconds(1));
+    sender_->Stop(absl::ZeroDuration());  // a bench: what is still queued need not arrive
   }
   int64_t acknowledged() const { return sender_->stats().acknowledged; }
   bool leased() const { return leased_.load(); }
@@ -158,7 +163,7 @@ class SimulatedActor {
     hanabi_sad::RegisterActorResponse response;
     ++counters_->lease_calls;
     if (!learner_->RegisterActor(&context, request, &response).ok()) {
-      ++counters_->errors;
+      ++counters_->lease_errors;
       return false;
     }
     slot_ = response.actor_index();
@@ -175,7 +180,7 @@ class SimulatedActor {
     request.set_encoding(*hanabi::WeightsEncodingOf(config_.actor().weights_encoding()));
     auto pulled = hanabi::PullWeights(*learner_, request);
     if (!pulled.ok()) {
-      ++counters_->errors;
+      ++counters_->weights_errors;
       return;
     }
     if (!pulled->has_value()) return;
@@ -212,7 +217,7 @@ class SimulatedActor {
         e.set_sequence(sequence++);
         e.set_weights_version(std::max<int64_t>(version_, 0));
         if (!sender_->Send(std::move(e))) {
-          ++counters_->errors;
+          ++counters_->send_errors;
           return;
         }
         next_episode += period_;
@@ -381,12 +386,15 @@ absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& u
 
   stop = true;
   std::vector<double> latencies;
-  int64_t errors = counters.errors;
+  int64_t rejected = 0, broken_streams = 0;
   for (auto& a : actors) {
     a->Join();
     latencies.insert(latencies.end(), a->latencies().begin(), a->latencies().end());
-    errors += a->final_stats().rejected + a->final_stats().reconnects;
+    rejected += a->final_stats().rejected;
+    broken_streams += a->final_stats().reconnects;
   }
+  const int64_t errors = counters.lease_errors + counters.weights_errors + counters.send_errors +
+                         rejected + broken_streams;
   replay.Signal(SIGTERM);
   learner.Signal(SIGTERM);
   (void)learner.Wait(absl::Seconds(30));
@@ -401,21 +409,27 @@ absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& u
       "{\"actors\": %d, \"seconds\": %.1f, \"episodes_per_s_per_actor\": %.2f, "
       "\"inserts_per_s\": %.1f, \"ack_p50_ms\": %.2f, \"ack_p99_ms\": %.2f, "
       "\"weights_encoding\": \"%s\", \"weights_pulls\": %lld, \"weights_bytes_per_s\": %.0f, "
-      "\"weights_bytes_per_version\": %.0f, \"weights_versions\": %lld, "
+      "\"weights_bytes_per_pull\": %.0f, \"weights_bytes_per_version\": %.0f, "
+      "\"weights_versions\": %lld, "
       "\"learner_updates_per_s\": %.3f, \"learner_updates_per_s_alone\": %.3f, "
       "\"replay_rss_mb\": [%.1f, %.1f], \"learner_rss_mb\": [%.1f, %.1f], "
       "\"replay_kb_per_connection\": %.1f, \"learner_kb_per_connection\": %.1f, "
-      "\"lease_calls\": %lld, \"swarm_cpu_s\": %.1f, \"errors\": %lld}\n",
+      "\"lease_calls\": %lld, \"swarm_cpu_s\": %.1f, \"errors_by_kind\": {\"lease\": %lld, "
+      "\"weights\": %lld, \"send\": %lld, \"rejected\": %lld, \"broken_streams\": %lld}, "
+      "\"errors\": %lld}\n",
       n, elapsed, rate, acked / elapsed, Percentile(latencies, 0.5), Percentile(latencies, 0.99),
       config.actor().weights_encoding().c_str(), static_cast<long long>(pulls),
-      weights_bytes / elapsed,
+      weights_bytes / elapsed, pulls > 0 ? static_cast<double>(weights_bytes) / pulls : 0.0,
       versions > 0 ? static_cast<double>(weights_bytes) / (versions / publish) : 0.0,
       static_cast<long long>(versions / publish), (after.updates() - before.updates()) / elapsed,
       alone_rate, replay_rss_before, replay_rss, learner_rss_before, learner_rss,
       per_connection(replay_rss, replay_rss_before),
       per_connection(learner_rss, learner_rss_before),
       static_cast<long long>(counters.lease_calls.load()), swarm_cpu,
-      static_cast<long long>(errors));
+      static_cast<long long>(counters.lease_errors.load()),
+      static_cast<long long>(counters.weights_errors.load()),
+      static_cast<long long>(counters.send_errors.load()), static_cast<long long>(rejected),
+      static_cast<long long>(broken_streams), static_cast<long long>(errors));
   std::filesystem::remove_all(dir);
   return absl::OkStatus();
 }
