@@ -28,7 +28,7 @@ add_project_library(hanabi_learner
 
 add_project_test(training_pipeline_test
   SOURCES training_pipeline_test.cc
-  DEPS hanabi_learner GTest::gmock
+  DEPS hanabi_learner hanabi_test_support GTest::gmock
   LABELS unit)
 
 add_project_test(blocking_queue_test

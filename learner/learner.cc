@@ -201,7 +201,15 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   auto replay = ConnectToReplay(stop);
   if (absl::IsCancelled(replay.status())) return absl::OkStatus();
   if (!replay.ok()) return replay.status();
-  ASSIGN_OR_RETURN(auto pipeline, TrainingPipeline::Create(config_, replay->get()));
+  // A step on the CPU keeps its cores busy, so by default the training thread unpacks between
+  // steps there (see TrainingPipeline::Unpacking).
+  const std::string& unpacking = config_.learner().unpacking();
+  const bool in_step =
+      unpacking == "in_step" || (unpacking == "auto" && trainer_->device().is_cpu());
+  ASSIGN_OR_RETURN(auto pipeline,
+                   TrainingPipeline::Create(config_, replay->get(),
+                                            in_step ? TrainingPipeline::Unpacking::kInNext
+                                                    : TrainingPipeline::Unpacking::kAhead));
 
   Progress p;
   p.started = p.logged_at = absl::Now();
@@ -216,6 +224,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
 
   timing_.total_s = absl::ToDoubleSeconds(absl::Now() - p.started);
   timing_.waiting_for_data_s = absl::ToDoubleSeconds(p.waiting);
+  timing_.unpacking_s = absl::ToDoubleSeconds(p.unpacking);
   timing_.updates = trainer_->updates() - p.updates_at_start;
   timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p.cpu_at_start;
   // The checkpoint first, right after the update in flight: nothing learned is lost on
@@ -239,6 +248,10 @@ absl::Status Learner::Train(const std::atomic<bool>& stop, TrainingPipeline& pip
     auto next = pipeline.Next(absl::Milliseconds(200));
     p.waiting += absl::Now() - wait_start;
     if (!next.ok()) return next.status();
+    if (next->has_value()) {
+      p.waiting -= absl::Seconds((*next)->unpack_s);
+      p.unpacking += absl::Seconds((*next)->unpack_s);
+    }
     if (!next->has_value()) {
       WarmingUp(pipeline, p);
       continue;

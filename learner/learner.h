@@ -48,6 +48,7 @@ class Learner {
   struct Timing {
     double total_s = 0;
     double waiting_for_data_s = 0;  // blocked on the sampled-batch queue
+    double unpacking_s = 0;         // unpacking batches itself (learner.unpacking in_step)
     int64_t updates = 0;
     // CPU seconds: the whole process during the training loop, and each pipeline thread over
     // its life (the sampler receives and parses batches, the unpacker makes tensors of them,
@@ -79,7 +80,8 @@ class Learner {
     absl::Time started;
     double cpu_at_start = 0;  // the process's CPU seconds
     int64_t updates_at_start = 0;
-    absl::Duration waiting;  // on the pipeline
+    absl::Duration waiting;    // on the pipeline
+    absl::Duration unpacking;  // in the pipeline's Next (in_step)
     StepStats last;
     int64_t replay_size = 0;
     double data_lag = 0;                // versions behind, of the batch trained on last

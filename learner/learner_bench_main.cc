@@ -2,13 +2,15 @@
 // training step on a preloaded batch (the compute ceiling), the share of the training
 // thread's time spent waiting for data, and where the CPU goes: per update, the process's CPU
 // time and that of each pipeline thread (sampler, unpacker, updater). Ceiling and pipeline
-// phases alternate (--rounds). Prints JSON: each round's figures on stderr as they come, the
-// means on stdout.
+// phases alternate (--rounds; with several --unpacking modes, each round's ceiling is followed
+// by one pipeline phase per mode). Prints JSON: each round's figures on stderr as they come,
+// the means on stdout, with the pipeline cost's standard error over the rounds.
 #include <signal.h>
 #include <time.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <random>
@@ -21,6 +23,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
 #include "common/wire/run_config.h"
@@ -35,10 +38,13 @@
 
 ABSL_FLAG(std::string, server, "",
           "replay_server executable (default: ../replay_server/ next to this)");
-ABSL_FLAG(int, paper_updates, 4, "Updates measured with the paper's network.");
-ABSL_FLAG(int, small_updates, 100, "Updates measured with the small CPU profile.");
+ABSL_FLAG(int, paper_updates, 4, "Updates measured with the paper's network (0: left out).");
+ABSL_FLAG(int, small_updates, 100, "Updates measured with the small CPU profile (0: left out).");
 ABSL_FLAG(int, episodes, 1024, "Episodes inserted before training.");
 ABSL_FLAG(int, rounds, 2, "Ceiling-then-pipeline rounds per profile.");
+ABSL_FLAG(std::vector<std::string>, unpacking, {"auto"},
+          "learner.unpacking for the pipeline phases (auto, ahead, in_step); several, "
+          "comma-separated, are measured in turn after each round's ceiling.");
 
 namespace {
 
@@ -62,10 +68,11 @@ std::string RoundJson(const Round& r) {
   return absl::StrFormat(
       "{\"ceiling_updates_per_s\": %.3f, \"updates_per_s\": %.3f, \"waiting_for_data\": %.3f, "
       "\"cpu_ms_per_update\": {\"ceiling_process\": %.1f, \"process\": %.1f, \"sampler\": %.1f, "
-      "\"unpacker\": %.1f, \"updater\": %.1f}}",
+      "\"unpacker\": %.1f, \"updater\": %.1f}, \"unpack_in_step_ms_per_update\": %.2f}",
       r.ceiling_updates_per_s, r.pipeline_updates_per_s, r.waiting_fraction, r.ceiling_cpu_ms,
       1e3 * r.timing.process_cpu_s / n, 1e3 * r.timing.sampler_cpu_s / n,
-      1e3 * r.timing.unpacker_cpu_s / n, 1e3 * r.timing.updater_cpu_s / n);
+      1e3 * r.timing.unpacker_cpu_s / n, 1e3 * r.timing.updater_cpu_s / n,
+      1e3 * r.timing.unpacking_s / n);
 }
 
 // The ceiling: the training step alone, `updates` times on one preloaded batch.
@@ -119,9 +126,11 @@ absl::Status MeasurePipeline(const hanabi_sad::RunConfig& config, Round* round) 
 
 // Ceiling and pipeline phases alternate, `rounds` times, so a machine whose speed drifts
 // during the run does not favour one side.
-absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
-                                           const std::vector<std::string>& profile, int updates,
-                                           int episodes, int rounds) {
+// One list of rounds per unpacking mode; a round's ceiling is shared by the modes.
+absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& server,
+                                                        const std::vector<std::string>& profile,
+                                                        int updates, int episodes, int rounds,
+                                                        const std::vector<std::string>& modes) {
   const std::string dir = (std::filesystem::temp_directory_path() / "learner_bench").string();
   std::filesystem::create_directories(dir);
   const std::string port_file = dir + "/replay.port";
@@ -160,11 +169,23 @@ absl::StatusOr<std::vector<Round>> Measure(const std::string& server,
       grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
   RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, pool));
 
-  std::vector<Round> result(rounds);
-  for (Round& round : result) {
-    RETURN_IF_ERROR(MeasureCeiling(config, *stub, updates, &round));
-    RETURN_IF_ERROR(MeasurePipeline(config, &round));
-    std::fprintf(stderr, "%s\n", RoundJson(round).c_str());
+  // Untimed first: the process's first training steps pay LibTorch's and OpenBLAS's start-up
+  // (thread pools, first-touch memory), which would count against the first ceiling only.
+  Round warm_up;
+  RETURN_IF_ERROR(MeasureCeiling(config, *stub, std::min(updates, 10), &warm_up));
+  std::vector<std::vector<Round>> result(modes.size(), std::vector<Round>(rounds));
+  for (int r = 0; r < rounds; ++r) {
+    Round ceiling;
+    RETURN_IF_ERROR(MeasureCeiling(config, *stub, updates, &ceiling));
+    for (size_t m = 0; m < modes.size(); ++m) {
+      Round& round = result[m][r];
+      round = ceiling;
+      hanabi_sad::RunConfig with_mode = config;
+      with_mode.mutable_learner()->set_unpacking(modes[m]);
+      RETURN_IF_ERROR(hanabi::ValidateRunConfig(with_mode));
+      RETURN_IF_ERROR(MeasurePipeline(with_mode, &round));
+      std::fprintf(stderr, "%s: %s\n", modes[m].c_str(), RoundJson(round).c_str());
+    }
   }
   child.Signal(SIGTERM);
   (void)child.Wait(absl::Seconds(30));
@@ -193,42 +214,69 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "learner_bench: --rounds must be at least 1\n");
     return 2;
   }
-  std::printf("{\n");
+  const std::vector<std::string> modes = absl::GetFlag(FLAGS_unpacking);
+  if (modes.empty()) {
+    std::fprintf(stderr, "learner_bench: --unpacking needs at least one mode\n");
+    return 2;
+  }
+  std::vector<std::string> entries;
   for (size_t i = 0; i < profiles.size(); ++i) {
     const int updates =
         i == 0 ? absl::GetFlag(FLAGS_paper_updates) : absl::GetFlag(FLAGS_small_updates);
-    auto r = Measure(server, profiles[i].second, updates, absl::GetFlag(FLAGS_episodes), rounds);
-    if (!r.ok()) {
-      std::fprintf(stderr, "learner_bench: %s\n", std::string(r.status().message()).c_str());
+    if (updates <= 0) continue;  // that profile left out
+    auto by_mode =
+        Measure(server, profiles[i].second, updates, absl::GetFlag(FLAGS_episodes), rounds, modes);
+    if (!by_mode.ok()) {
+      std::fprintf(stderr, "learner_bench: %s\n", std::string(by_mode.status().message()).c_str());
       return 1;
     }
-    double ceiling = 0, pipeline = 0, waiting = 0, process = 0, sampler = 0, unpacker = 0,
-           updater = 0, ceiling_cpu = 0, n = 0;
-    std::string round_list;
-    for (const Round& round : *r) {
-      ceiling += round.ceiling_updates_per_s;
-      pipeline += round.pipeline_updates_per_s;
-      waiting += round.waiting_fraction;
-      ceiling_cpu += round.ceiling_cpu_ms;
-      process += round.timing.process_cpu_s;
-      sampler += round.timing.sampler_cpu_s;
-      unpacker += round.timing.unpacker_cpu_s;
-      updater += round.timing.updater_cpu_s;
-      n += static_cast<double>(round.timing.updates);
-      absl::StrAppend(&round_list, round_list.empty() ? "" : ", ", RoundJson(round));
+    for (size_t m = 0; m < modes.size(); ++m) {
+      const std::vector<Round>* r = &(*by_mode)[m];
+      double unpack_wall = 0;
+      double ceiling = 0, pipeline = 0, waiting = 0, process = 0, sampler = 0, unpacker = 0,
+             updater = 0, ceiling_cpu = 0, n = 0, cost_sum = 0, cost_sq = 0;
+      std::string round_list;
+      for (const Round& round : *r) {
+        const double cost = 1.0 - round.pipeline_updates_per_s / round.ceiling_updates_per_s;
+        cost_sum += cost;
+        cost_sq += cost * cost;
+        ceiling += round.ceiling_updates_per_s;
+        pipeline += round.pipeline_updates_per_s;
+        waiting += round.waiting_fraction;
+        ceiling_cpu += round.ceiling_cpu_ms;
+        process += round.timing.process_cpu_s;
+        sampler += round.timing.sampler_cpu_s;
+        unpacker += round.timing.unpacker_cpu_s;
+        unpack_wall += round.timing.unpacking_s;
+        updater += round.timing.updater_cpu_s;
+        n += static_cast<double>(round.timing.updates);
+        absl::StrAppend(&round_list, round_list.empty() ? "" : ", ", RoundJson(round));
+      }
+      // The cost's standard error over the rounds: the machine's speed moves between phases.
+      const double cost_mean = cost_sum / rounds;
+      const double cost_sem =
+          rounds > 1
+              ? std::sqrt(std::max(0.0, (cost_sq - rounds * cost_mean * cost_mean) / (rounds - 1)) /
+                          rounds)
+              : 0.0;
+      // The pipeline's threads' CPU as a share of the process's: on a machine with no idle core
+      // this is about what they take from the training step.
+      entries.push_back(absl::StrFormat(
+          "  \"%s\": {\"unpacking\": \"%s\", \"updates_per_s\": %.3f, "
+          "\"ceiling_updates_per_s\": %.3f, \"pipeline_cost\": %.3f, \"pipeline_cost_sem\": %.3f, "
+          "\"waiting_for_data\": %.3f, "
+          "\"cpu_ms_per_update\": {\"ceiling_process\": %.1f, \"process\": %.1f, "
+          "\"sampler\": %.1f, \"unpacker\": %.1f, \"updater\": %.1f}, "
+          "\"unpack_in_step_ms_per_update\": %.2f, \"pipeline_threads_cpu_share\": %.3f, "
+          "\"rounds\": [%s]}",
+          modes.size() == 1 ? profiles[i].first : absl::StrCat(profiles[i].first, "/", modes[m]),
+          modes[m], pipeline / rounds, ceiling / rounds, 1.0 - pipeline / ceiling, cost_sem,
+          waiting / rounds, ceiling_cpu / rounds, 1e3 * process / n, 1e3 * sampler / n,
+          1e3 * unpacker / n, 1e3 * updater / n, 1e3 * unpack_wall / n,
+          (sampler + unpacker + updater) / process, round_list));
     }
-    // The pipeline's threads' CPU as a share of the process's: on a machine with no idle core
-    // this is about what they take from the training step.
-    std::printf(
-        "  \"%s\": {\"updates_per_s\": %.3f, \"ceiling_updates_per_s\": %.3f, "
-        "\"pipeline_cost\": %.3f, \"waiting_for_data\": %.3f, \"cpu_ms_per_update\": "
-        "{\"ceiling_process\": %.1f, \"process\": %.1f, \"sampler\": %.1f, \"unpacker\": %.1f, "
-        "\"updater\": %.1f}, \"pipeline_threads_cpu_share\": %.3f, \"rounds\": [%s]}%s\n",
-        profiles[i].first.c_str(), pipeline / rounds, ceiling / rounds, 1.0 - pipeline / ceiling,
-        waiting / rounds, ceiling_cpu / rounds, 1e3 * process / n, 1e3 * sampler / n,
-        1e3 * unpacker / n, 1e3 * updater / n, (sampler + unpacker + updater) / process,
-        round_list.c_str(), i + 1 < profiles.size() ? "," : "");
   }
+  std::printf("{\n%s\n", absl::StrJoin(entries, ",\n").c_str());
   std::printf("}\n");
   return 0;
 }

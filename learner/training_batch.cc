@@ -4,6 +4,7 @@
 #include <cstring>
 #include <tuple>
 
+#include "ATen/Parallel.h"
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/hanabi/bit_fields.h"
@@ -133,7 +134,7 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     const Environment& env, const GameShape& shape,
     absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
     absl::Span<const double> probabilities, int64_t replay_size, double beta,
-    TrainingBatchPool* pool) {
+    TrainingBatchPool* pool, Split split) {
   ASSIGN_OR_RETURN(const int64_t t_max,
                    LongestSampledEpisode(episodes, keys, probabilities, shape));
   ASSIGN_OR_RETURN(auto weights, ImportanceWeights(probabilities, replay_size, beta));
@@ -141,7 +142,16 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
   TrainingBatch batch = EmptyBatch(shape, t_max, B, pool);
   batch.weights = torch::tensor(std::vector<float>(weights.begin(), weights.end()));
   batch.keys.assign(keys.begin(), keys.end());
-  for (int64_t b = 0; b < B; ++b) WriteEpisode(env, shape, *episodes[b], b, &batch);
+  auto write = [&](int64_t begin, int64_t end) {
+    for (int64_t b = begin; b < end; ++b) WriteEpisode(env, shape, *episodes[b], b, &batch);
+  };
+  // Each episode is its own column of the tensors, so the episodes split across threads
+  // without locks (the engine's unpacking is thread-safe: its belief cache is per thread).
+  if (split == Split::kIntraOpThreads) {
+    at::parallel_for(0, B, /*grain_size=*/1, write);
+  } else {
+    write(0, B);
+  }
   return batch;
 }
 

@@ -36,7 +36,7 @@ struct TrainingBatch {
 // every 4 KB page, which cost the unpacker about half its time; a reused one is already
 // resident. A buffer is taken again only when the pool holds the last reference to its storage
 // (the trainer and every view of it have let go), so a batch in flight is never overwritten.
-// Used by one thread (the unpacker).
+// Used by one thread at a time (the pipeline's unpacking).
 class TrainingBatchPool {
  public:
   explicit TrainingBatchPool(const GameShape& shape) : shape_(shape) {}
@@ -54,6 +54,11 @@ class TrainingBatchPool {
   std::vector<Buffer> buffers_;
 };
 
+// Where MakeTrainingBatch writes the episodes: all on the calling thread, or split across
+// LibTorch's intra-op threads (at::parallel_for; the caller must be the only thread using
+// them at the time, as LibTorch's pool is not made to be shared by concurrent callers).
+enum class Split { kCallingThread, kIntraOpThreads };
+
 // `env` supplies the observation unpacking of the run's game. FAILED_PRECONDITION naming the
 // mismatch when an episode does not fit the game (a replay server serving another game);
 // INVALID_ARGUMENT for mismatched argument lengths or bad probabilities. With a `pool` the
@@ -62,7 +67,7 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     const Environment& env, const GameShape& shape,
     absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
     absl::Span<const double> probabilities, int64_t replay_size, double beta,
-    TrainingBatchPool* pool = nullptr);
+    TrainingBatchPool* pool = nullptr, Split split = Split::kCallingThread);
 
 }  // namespace hanabi::learner
 

@@ -23,19 +23,26 @@ double CpuSeconds(clockid_t clock) {
 }
 
 absl::StatusOr<std::unique_ptr<TrainingPipeline>> TrainingPipeline::Create(
-    const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay) {
+    const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay,
+    Unpacking unpacking) {
   ASSIGN_OR_RETURN(auto env, CreateEnvironment(config.game(), 1));
   ASSIGN_OR_RETURN(auto shape, SequenceShapeOf(config));
   return std::unique_ptr<TrainingPipeline>(
-      new TrainingPipeline(config, replay, std::move(env), shape));
+      new TrainingPipeline(config, replay, std::move(env), shape, unpacking));
 }
 
 TrainingPipeline::TrainingPipeline(const hanabi_sad::RunConfig& config,
                                    hanabi_sad::ReplayService::Stub* replay,
-                                   std::unique_ptr<Environment> env, GameShape shape)
-    : config_(config), replay_(replay), env_(std::move(env)), shape_(shape) {
+                                   std::unique_ptr<Environment> env, GameShape shape,
+                                   Unpacking unpacking)
+    : config_(config),
+      replay_(replay),
+      env_(std::move(env)),
+      shape_(shape),
+      unpacking_(unpacking),
+      pool_(shape_) {
   sampler_ = std::thread([this] { Sample(); });
-  unpacker_ = std::thread([this] { Unpack(); });
+  if (unpacking_ == Unpacking::kAhead) unpacker_ = std::thread([this] { Unpack(); });
   updater_ = std::thread([this] { SendUpdates(); });
 }
 
@@ -52,7 +59,7 @@ TrainingPipeline::CpuTimes TrainingPipeline::Stop() {
     sampled_.Close();
     prepared_.Close();
     sampler_.join();
-    unpacker_.join();
+    if (unpacker_.joinable()) unpacker_.join();
     {
       absl::MutexLock lock(&mu_);
       drain_until_ = absl::Now() + kStopDrain;
@@ -67,7 +74,9 @@ TrainingPipeline::CpuTimes TrainingPipeline::Stop() {
     updater_.join();
   }
   absl::MutexLock lock(&mu_);
-  return cpu_;
+  CpuTimes cpu = cpu_;
+  if (unpacking_ == Unpacking::kInNext) cpu.unpacker_s = next_unpack_cpu_s_;
+  return cpu;
 }
 
 absl::StatusOr<std::optional<TrainingPipeline::Prepared>> TrainingPipeline::Next(
@@ -76,11 +85,38 @@ absl::StatusOr<std::optional<TrainingPipeline::Prepared>> TrainingPipeline::Next
     absl::MutexLock lock(&mu_);
     if (!error_.ok()) return error_;
   }
+  if (unpacking_ == Unpacking::kInNext) return UnpackNext(timeout);
   std::optional<Prepared> next = prepared_.Pop(timeout);
   if (next) return next;
   absl::MutexLock lock(&mu_);
   if (!error_.ok()) return error_;
   return std::nullopt;
+}
+
+absl::StatusOr<std::optional<TrainingPipeline::Prepared>> TrainingPipeline::UnpackNext(
+    absl::Duration timeout) {
+  std::optional<hanabi_sad::SampleEpisodesResponse> response = sampled_.Pop(timeout);
+  if (!response.has_value()) {
+    absl::MutexLock lock(&mu_);
+    if (!error_.ok()) return error_;
+    return std::nullopt;
+  }
+  const absl::Time start = absl::Now();
+  const double cpu = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+  absl::StatusOr<Prepared> prepared = Prepare(*response, Split::kIntraOpThreads);
+  next_unpack_cpu_s_ += CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - cpu;
+  if (!prepared.ok()) {
+    Failed(prepared.status());
+    absl::MutexLock lock(&mu_);
+    return error_;
+  }
+  prepared->unpack_s = absl::ToDoubleSeconds(absl::Now() - start);
+  return std::optional<Prepared>(*std::move(prepared));
+}
+
+void TrainingPipeline::Failed(absl::Status error) {
+  absl::MutexLock lock(&mu_);
+  if (error_.ok()) error_ = std::move(error);
 }
 
 void TrainingPipeline::Refused(absl::string_view what, const grpc::Status& status) {
@@ -148,28 +184,33 @@ void TrainingPipeline::Sample() {
   cpu_.sampler_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
 }
 
+absl::StatusOr<TrainingPipeline::Prepared> TrainingPipeline::Prepare(
+    const hanabi_sad::SampleEpisodesResponse& response, Split split) {
+  std::vector<const hanabi_sad::Episode*> episodes;
+  std::vector<uint64_t> keys;
+  std::vector<double> probabilities;
+  double versions = 0;
+  for (const auto& s : response.episodes()) {
+    episodes.push_back(&s.episode());
+    keys.push_back(s.key());
+    probabilities.push_back(s.probability());
+    versions += s.episode().weights_version();
+  }
+  ASSIGN_OR_RETURN(TrainingBatch batch, MakeTrainingBatch(*env_, shape_, episodes, keys,
+                                                          probabilities, response.replay_size(),
+                                                          config_.replay().beta(), &pool_, split));
+  const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
+  return Prepared{std::move(batch), response.replay_size(), mean_version};
+}
+
 void TrainingPipeline::Unpack() {
-  TrainingBatchPool pool(shape_);
   while (auto response = sampled_.Pop()) {
-    std::vector<const hanabi_sad::Episode*> episodes;
-    std::vector<uint64_t> keys;
-    std::vector<double> probabilities;
-    double versions = 0;
-    for (const auto& s : response->episodes()) {
-      episodes.push_back(&s.episode());
-      keys.push_back(s.key());
-      probabilities.push_back(s.probability());
-      versions += s.episode().weights_version();
-    }
-    auto batch = MakeTrainingBatch(*env_, shape_, episodes, keys, probabilities,
-                                   response->replay_size(), config_.replay().beta(), &pool);
-    if (!batch.ok()) {
-      absl::MutexLock lock(&mu_);
-      if (error_.ok()) error_ = batch.status();
+    absl::StatusOr<Prepared> prepared = Prepare(*response, Split::kCallingThread);
+    if (!prepared.ok()) {
+      Failed(prepared.status());
       break;
     }
-    const double mean_version = episodes.empty() ? 0 : versions / episodes.size();
-    if (!prepared_.Push({*std::move(batch), response->replay_size(), mean_version})) break;
+    if (!prepared_.Push(*std::move(prepared))) break;
   }
   prepared_.Close();
   absl::MutexLock lock(&mu_);

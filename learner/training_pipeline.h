@@ -1,9 +1,8 @@
-// The data path around the learner's training step, on three threads it owns: the sampler
-// streams batches of episodes from the replay server (reconnecting after errors), the unpacker
-// makes the training step's tensors of them ahead of the step, and the updater sends the new
-// priorities back without blocking the next step (and polls the replay's rates for the
-// status). The training thread takes prepared batches with Next and gives back priorities with
-// Update.
+// The data path around the learner's training step, on threads it owns: the sampler streams
+// batches of episodes from the replay server (reconnecting after errors), the unpacker makes
+// the training step's tensors of them, and the updater sends the new priorities back without
+// blocking the next step (and polls the replay's rates for the status). The training thread
+// takes prepared batches with Next and gives back priorities with Update.
 #ifndef HANABI_SAD_LEARNER_TRAINING_PIPELINE_H_
 #define HANABI_SAD_LEARNER_TRAINING_PIPELINE_H_
 
@@ -33,12 +32,24 @@ double CpuSeconds(clockid_t clock);
 
 class TrainingPipeline {
  public:
+  // Where batches are unpacked.
+  //  - kAhead: on the unpacker's own thread, ahead of the step. For a step on a GPU, which
+  //    leaves the CPU's cores free: the unpacking overlaps the step.
+  //  - kInNext: by the training thread in Next, split across LibTorch's intra-op threads. For
+  //    a step on the CPU, which already keeps every core busy: an unpacker thread beside it
+  //    could only take a core from the step, and pre-empting one of LibTorch's threads stalls
+  //    the others at the step's next barrier. Measured on 2 cores (learner_bench, both modes
+  //    after the same ceilings), the small CPU profile loses 7.1% of its updates to the
+  //    pipeline with kAhead and 3.5% with kInNext.
+  enum class Unpacking { kAhead, kInNext };
   struct Prepared {
     TrainingBatch batch;
     int64_t replay_size = 0;
     double mean_weights_version = 0;  // of the policies that played the episodes
+    double unpack_s = 0;              // wall seconds Next spent unpacking it (kInNext), not waiting
   };
-  // CPU seconds each thread used over its life.
+  // CPU seconds each thread used over its life; with kInNext, unpacker_s is the process's CPU
+  // time while Next unpacked (every intra-op thread's).
   struct CpuTimes {
     double sampler_s = 0;
     double unpacker_s = 0;
@@ -48,12 +59,14 @@ class TrainingPipeline {
   // Starts the threads on `replay`, which must outlive the pipeline. Errors as
   // CreateEnvironment and SequenceShapeOf for the config's game.
   static absl::StatusOr<std::unique_ptr<TrainingPipeline>> Create(
-      const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay);
+      const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay,
+      Unpacking unpacking = Unpacking::kAhead);
   ~TrainingPipeline();  // Stop()s
   TrainingPipeline(const TrainingPipeline&) = delete;
   TrainingPipeline& operator=(const TrainingPipeline&) = delete;
 
-  // The next prepared batch, waiting at most `timeout`: nullopt when none is ready yet; the
+  // The next prepared batch, waiting at most `timeout` for data: nullopt when none is ready
+  // yet (with kInNext the unpacking comes on top of the wait); the
   // unpacker's error (FAILED_PRECONDITION for episodes that do not fit the run) once it failed;
   // FAILED_PRECONDITION once the replay server refused the learner's token for sampling or for
   // priority updates (a revoked or rotated token: the sampler stops rather than retry).
@@ -75,9 +88,15 @@ class TrainingPipeline {
     std::vector<double> priorities;
   };
   TrainingPipeline(const hanabi_sad::RunConfig& config, hanabi_sad::ReplayService::Stub* replay,
-                   std::unique_ptr<Environment> env, GameShape shape);
+                   std::unique_ptr<Environment> env, GameShape shape, Unpacking unpacking);
   void Sample();
   void Unpack();
+  // One sampled batch's tensors, from `pool_`.
+  absl::StatusOr<Prepared> Prepare(const hanabi_sad::SampleEpisodesResponse& response, Split split);
+  // Next with kInNext.
+  absl::StatusOr<std::optional<Prepared>> UnpackNext(absl::Duration timeout);
+  // Records the first error, which Next then returns.
+  void Failed(absl::Status error);
   void SendUpdates();
   void PollReplayStats();
   // Whether the sampler is cancelled; sets the stream's context to cancel it by, or clears it.
@@ -89,6 +108,10 @@ class TrainingPipeline {
   hanabi_sad::ReplayService::Stub* const replay_;
   const std::unique_ptr<Environment> env_;  // the unpacker's
   const GameShape shape_;
+  const Unpacking unpacking_;
+  // The unpacker's thread's with kAhead, the training thread's with kInNext.
+  TrainingBatchPool pool_;
+  double next_unpack_cpu_s_ = 0;  // kInNext: the training thread's only
   BlockingQueue<hanabi_sad::SampleEpisodesResponse> sampled_{4};
   BlockingQueue<Prepared> prepared_{2};
   BlockingQueue<PriorityUpdate> updates_{16};

@@ -340,6 +340,11 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.device() != "cpu" && learner.device().rfind("cuda", 0) != 0) {
     return FieldError("learner.device", "must be cpu, cuda or cuda:N");
   }
+  if (learner.unpacking() != "auto" && learner.unpacking() != "ahead" &&
+      learner.unpacking() != "in_step") {
+    return FieldError("learner.unpacking", absl::StrCat("'", learner.unpacking(),
+                                                        "' is none of auto, ahead and in_step"));
+  }
   if (learner.publish_interval() < 1) {
     return FieldError("learner.publish_interval", "must be at least 1");
   }

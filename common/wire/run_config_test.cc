@@ -93,6 +93,7 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       // lasts would look gone while it holds a slot.
       {"actor.weights_poll_s=30", "'actor.weights_poll_s' must be less than actor.lease_s"},
       {"actor.weights_encoding=int8", "'actor.weights_encoding' 'int8' is none of float32"},
+      {"learner.unpacking=later", "'learner.unpacking' 'later' is none of auto, ahead"},
   };
   for (const auto& [assignment, field] : cases) {
     auto config = ResolveRunConfig("", {assignment});
