@@ -52,11 +52,11 @@ Phase Ceiling(hanabi::R2d2Net& net, const hanabi::R2d2Options& options, int thre
   const torch::Tensor obs = torch::rand({1, rows, options.observation_size}).round();
   const torch::Tensor legal = torch::ones({1, rows, options.num_actions});
   hanabi::R2d2Hidden hidden = net->InitialHidden(rows);
-  net->Forward(obs, hidden, legal);  // warm-up
+  net->Forward(obs, hidden, legal, hanabi::Pass::kActing);  // warm-up
   int64_t passes = 0;
   const absl::Time start = absl::Now();
   while (absl::Now() - start < measure) {
-    hidden = net->Forward(obs, hidden, legal).hidden;
+    hidden = net->Forward(obs, hidden, legal, hanabi::Pass::kActing).hidden;
     ++passes;
   }
   Phase phase;

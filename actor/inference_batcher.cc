@@ -146,7 +146,9 @@ void InferenceBatcher::RunPass(std::vector<Pending>& batch) {
     const torch::Tensor mask = torch::cat(legal, 0).to(device_).unsqueeze(0);  // [1, N, A]
     const R2d2Hidden in{torch::cat(h, 1), torch::cat(c, 1)};
     if (options_.before_pass) options_.before_pass();
-    R2d2Output out = net_->Forward(x, in, mask);
+    // The acting pass: with skip_connect, the actions are the reference's act's; the initial
+    // priorities then come from the same pass's Q (the learner's come from the training pass).
+    R2d2Output out = net_->Forward(x, in, mask, Pass::kActing);
     const torch::Tensor q = out.q.squeeze(0).to(torch::kCPU).contiguous();
     const int64_t pass_ns = absl::ToInt64Nanoseconds(absl::Now() - start);
     std::vector<InferenceReply> replies(batch.size());

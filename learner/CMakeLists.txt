@@ -87,8 +87,8 @@ add_project_test(metrics_writer_test
 
 # The evaluate command's agents, game export and report; evaluate_main.cc maps flags to it.
 add_project_library(hanabi_evaluate_tool
-  SOURCES evaluate_tool.cc
-  DEPS hanabi_learner hanabi_model hanabi_export absl::str_format)
+  SOURCES evaluate_tool.cc cross_play.cc
+  DEPS hanabi_learner hanabi_model hanabi_export absl::str_format absl::synchronization)
 
 add_project_test(evaluate_tool_test
   SOURCES evaluate_tool_test.cc
@@ -107,3 +107,16 @@ add_project_test(periodic_evaluator_test
 add_project_executable(training_batch_benchmark
   SOURCES training_batch_benchmark.cc
   DEPS hanabi_learner hanabi_test_support benchmark::benchmark)
+
+# The reference SAD code's agents (*.pthw) and this project's checkpoints, both ways.
+add_project_library(hanabi_reference_agents
+  SOURCES reference_agents.cc
+  DEPS hanabi_learner hanabi_model hanabi_wire torch absl::status absl::statusor absl::strings)
+
+add_project_executable(import_reference
+  SOURCES import_reference_main.cc
+  DEPS hanabi_reference_agents absl::flags absl::flags_parse absl::flags_usage)
+
+add_project_executable(export_reference
+  SOURCES export_reference_main.cc
+  DEPS hanabi_reference_agents absl::flags absl::flags_parse absl::flags_usage)

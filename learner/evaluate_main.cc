@@ -1,6 +1,8 @@
 // evaluate: greedy games of a trained agent, from a learner checkpoint or a running learner.
+#include <algorithm>
 #include <cstdio>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -17,7 +19,9 @@ ABSL_FLAG(std::string, learner, "",
           "Evaluate a running learner's newest weights (HOST:PORT; with --secrets DIR over TLS "
           "with DIR/actor.token).");
 ABSL_FLAG(int, games, 1000, "Games to play.");
-ABSL_FLAG(int, seed, 1, "Dealing seed: parallel game g deals from seed + g.");
+ABSL_FLAG(int, seed, 1,
+          "Dealing seed: game i deals from seed + i, exactly as the reference's evaluation "
+          "(eval.py) deals for the same seed.");
 ABSL_FLAG(int, parallel, 100, "Games stepped in lockstep.");
 ABSL_FLAG(int, max_steps, 0,
           "Cut each game off after this many moves, scored 0 as in training; 0 (default): no "
@@ -25,6 +29,18 @@ ABSL_FLAG(int, max_steps, 0,
 ABSL_FLAG(std::string, export_dir, "",
           "Write games here in the hanab.live JSON replay format (Hanabi only).");
 ABSL_FLAG(int, export_games, 20, "How many of the games to export with --export_dir.");
+ABSL_FLAG(std::string, games_json, "",
+          "Write every game here, one JSON object a line: game, seed, score, moves.");
+ABSL_FLAG(std::string, action_matrix, "",
+          "Draw the conditional action matrix of the games played (how often each move follows "
+          "each of the partner's previous moves) into this PNG.");
+ABSL_FLAG(std::vector<std::string>, cross_play, {},
+          "Checkpoints (2 or more, comma-separated) to play every ordered pair of, --games games "
+          "each: prints the table in the layout of the reference's op_raw_data.txt.");
+ABSL_FLAG(std::string, cross_play_png, "", "With --cross_play: draw the table as a heatmap here.");
+ABSL_FLAG(std::string, cross_play_json, "",
+          "With --cross_play: write the means, standard errors and perfect rates here.");
+ABSL_FLAG(int, jobs, 0, "With --cross_play: cells played at once (0: one per core).");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
@@ -34,7 +50,10 @@ int main(int argc, char** argv) {
       "  evaluate --checkpoint RUN_DIR/checkpoints [--games 1000] [--seed 1]\n"
       "  evaluate --checkpoint a.pt,b.pt          (cross-play: one checkpoint per seat)\n"
       "  evaluate --learner HOST:PORT             (a running learner's newest weights)\n"
-      "  evaluate ... --export_dir DIR            (games as hanab.live JSON replays)");
+      "  evaluate ... --export_dir DIR            (games as hanab.live JSON replays)\n"
+      "  evaluate ... --games_json FILE           (every game's seed, score and moves)\n"
+      "  evaluate ... --action_matrix FILE.png    (which move follows which of the partner's)\n"
+      "  evaluate --cross_play a.pt,b.pt,c.pt [--cross_play_png F.png] [--cross_play_json F]");
   absl::ParseCommandLine(argc, argv);
   hanabi::learner::EvaluateToolOptions options;
   options.checkpoints = absl::GetFlag(FLAGS_checkpoint);
@@ -45,6 +64,14 @@ int main(int argc, char** argv) {
   options.evaluation.max_steps = absl::GetFlag(FLAGS_max_steps);
   options.export_dir = absl::GetFlag(FLAGS_export_dir);
   options.export_games = absl::GetFlag(FLAGS_export_games);
+  options.games_json = absl::GetFlag(FLAGS_games_json);
+  options.action_matrix = absl::GetFlag(FLAGS_action_matrix);
+  options.cross_play = absl::GetFlag(FLAGS_cross_play);
+  options.cross_play_png = absl::GetFlag(FLAGS_cross_play_png);
+  options.cross_play_json = absl::GetFlag(FLAGS_cross_play_json);
+  options.jobs = absl::GetFlag(FLAGS_jobs) > 0
+                     ? absl::GetFlag(FLAGS_jobs)
+                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   auto security = hanabi::SecurityFromFlags();
   if (!security.ok()) {
     spdlog::error("{}", std::string(security.status().message()));

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <system_error>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
 #include "common/hanabi/hanabi_env.h"
 #include "common/model/model_weights.h"
@@ -14,6 +16,7 @@
 #include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/checkpoints.h"
+#include "learner/cross_play.h"
 #include "proto/learner_service.grpc.pb.h"
 
 namespace hanabi::learner {
@@ -145,6 +148,24 @@ std::string EvaluationReport(const Agents& agents, const EvaluationOptions& opti
 }
 
 absl::Status EvaluateToolOptions::Validate() const {
+  if (!cross_play.empty()) {
+    if (!checkpoints.empty() || !learner.empty()) {
+      return absl::InvalidArgumentError(
+          "--cross_play takes the place of --checkpoint and --learner");
+    }
+    if (cross_play.size() < 2)
+      return absl::InvalidArgumentError("--cross_play needs 2 or more checkpoints");
+    if (jobs < 1) return absl::InvalidArgumentError("--jobs must be at least 1");
+  } else if (!cross_play_png.empty() || !cross_play_json.empty()) {
+    return absl::InvalidArgumentError("--cross_play_png and --cross_play_json need --cross_play");
+  }
+  if (!cross_play.empty()) {
+    if (evaluation.num_games < 1 || evaluation.parallel_games < 1 || evaluation.max_steps < 0) {
+      return absl::InvalidArgumentError(
+          "--games and --parallel must be at least 1, --max_steps at least 0");
+    }
+    return absl::OkStatus();
+  }
   if (checkpoints.empty() == learner.empty()) {
     return absl::InvalidArgumentError("give exactly one of --checkpoint and --learner");
   }
@@ -158,8 +179,49 @@ absl::Status EvaluateToolOptions::Validate() const {
   return absl::OkStatus();
 }
 
+absl::Status WriteGamesJson(const std::string& path, std::vector<GameRecord> games) {
+  std::sort(games.begin(), games.end(),
+            [](const GameRecord& a, const GameRecord& b) { return a.game < b.game; });
+  std::string text;
+  for (const GameRecord& g : games) {
+    absl::StrAppend(&text, "{\"game\": ", g.game, ", \"seed\": ", g.seed, ", \"score\": ", g.score,
+                    ", \"moves\": [", absl::StrJoin(g.moves, ", "), "]}\n");
+  }
+  return WriteTextFile(path, text);
+}
+
+absl::Status WriteTextFile(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  std::error_code ec;
+  if (!out) return absl::UnavailableError(absl::StrCat("cannot write ", path));
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", ec.message()));
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::string> RunEvaluateTool(EvaluateToolOptions options) {
   RETURN_IF_ERROR(options.Validate());
+  if (!options.cross_play.empty()) {
+    ASSIGN_OR_RETURN(CrossPlayTable table,
+                     PlayCrossPlay(options.cross_play, options.evaluation, options.jobs));
+    std::string report = CrossPlayText(table);
+    const int n = static_cast<int>(table.cells.size());
+    absl::StrAppendFormat(
+        &report, "%d games in %.1f s (%.0f games/s, %d jobs)\n", n * n * table.games_per_cell,
+        table.seconds, n * n * table.games_per_cell / std::max(table.seconds, 1e-9), options.jobs);
+    if (!options.cross_play_json.empty()) {
+      RETURN_IF_ERROR(WriteTextFile(options.cross_play_json, CrossPlayJson(table)));
+      absl::StrAppend(&report, "wrote ", options.cross_play_json, "\n");
+    }
+    if (!options.cross_play_png.empty()) {
+      RETURN_IF_ERROR(DrawCrossPlay(table, options.cross_play_png));
+      absl::StrAppend(&report, "drew ", options.cross_play_png, "\n");
+    }
+    return report;
+  }
   ASSIGN_OR_RETURN(const Agents agents, options.checkpoints.empty()
                                             ? AgentsFromLearner(options.learner, options.security)
                                             : AgentsFromCheckpoints(options.checkpoints));
@@ -169,9 +231,27 @@ absl::StatusOr<std::string> RunEvaluateTool(EvaluateToolOptions options) {
                                                     options.export_games));
     exporter->Attach(&options.evaluation);
   }
+  std::vector<GameRecord> games;
+  if (!options.games_json.empty() || !options.action_matrix.empty()) {
+    options.evaluation.games = &games;
+  }
   ASSIGN_OR_RETURN(const EvaluationResult result,
                    EvaluateGreedy(agents.config.game(), agents.seats, options.evaluation));
   std::string report = EvaluationReport(agents, options.evaluation, result);
+  if (!options.action_matrix.empty()) {
+    ASSIGN_OR_RETURN(GameShape shape, ShapeOf(agents.config.game()));
+    const ActionMatrix matrix = ConditionalActions(games, agents.config.game(), shape.num_actions);
+    RETURN_IF_ERROR(DrawActionMatrix(
+        matrix,
+        absl::StrCat("P(move | the partner's previous move), ", result.games,
+                     " games: ", std::filesystem::path(agents.source).filename().string()),
+        options.action_matrix));
+    absl::StrAppend(&report, "drew the action matrix to ", options.action_matrix, "\n");
+  }
+  if (!options.games_json.empty()) {
+    RETURN_IF_ERROR(WriteGamesJson(options.games_json, std::move(games)));
+    absl::StrAppend(&report, "wrote ", result.games, " games to ", options.games_json, "\n");
+  }
   if (exporter != nullptr) {
     if (!exporter->status().ok()) {
       return absl::Status(exporter->status().code(),

@@ -61,6 +61,11 @@ class GameExporter {
 std::string EvaluationReport(const Agents& agents, const EvaluationOptions& options,
                              const EvaluationResult& result);
 
+// Writes `games` to `path` as EvaluateToolOptions::games_json describes.
+absl::Status WriteGamesJson(const std::string& path, std::vector<GameRecord> games);
+// Writes `text` to a temporary file renamed to `path`; UNAVAILABLE when it cannot.
+absl::Status WriteTextFile(const std::string& path, const std::string& text);
+
 // The whole `evaluate` command, from its flags.
 struct EvaluateToolOptions {
   std::vector<std::string> checkpoints;  // AgentsFromCheckpoints, or
@@ -69,6 +74,17 @@ struct EvaluateToolOptions {
   EvaluationOptions evaluation;
   std::string export_dir;  // empty: no export
   int export_games = 20;
+  // When set, every game as one JSON object a line, in game order: {"game", "seed", "score",
+  // "moves"} (the moves are the acting seats' move ids), to compare game by game.
+  std::string games_json;
+  // When set, the conditional action matrix of the games played, drawn here (a PNG).
+  std::string action_matrix;
+  // Instead of the above: the cross-play table of these checkpoints (every ordered pair),
+  // printed, and drawn / written when the paths are set; `jobs` threads play the cells.
+  std::vector<std::string> cross_play;
+  std::string cross_play_png;
+  std::string cross_play_json;
+  int jobs = 1;
 
   // INVALID_ARGUMENT naming the flag that is wrong.
   absl::Status Validate() const;

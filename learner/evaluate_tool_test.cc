@@ -1,15 +1,18 @@
 #include "learner/evaluate_tool.h"
 
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "common/model/net_options.h"
 #include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/checkpoints.h"
+#include "learner/cross_play.h"
 #include "learner/trainer.h"
 
 namespace hanabi::learner {
@@ -116,6 +119,86 @@ TEST_F(EvaluateToolTest, RunsTheWholeCommandOrNamesTheWrongFlag) {
   EvaluateToolOptions missing = options;
   missing.checkpoints = {dir_ + "/missing"};
   EXPECT_FALSE(RunEvaluateTool(missing).ok());
+}
+
+TEST_F(EvaluateToolTest, WritesEveryGameAsAJsonLineInGameOrder) {
+  EvaluateToolOptions options;
+  options.checkpoints = {CheckpointOf(Config({}), "a")};
+  options.evaluation.num_games = 7;
+  options.evaluation.parallel_games = 3;
+  options.evaluation.seed = 40;
+  options.games_json = dir_ + "/games.jsonl";
+  options.action_matrix = dir_ + "/actions.png";
+  auto report = RunEvaluateTool(options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_TRUE(std::filesystem::file_size(options.action_matrix) > 1000);
+  std::ifstream in(options.games_json);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    EXPECT_THAT(line, HasSubstr(absl::StrCat("{\"game\": ", n, ", \"seed\": ", 40 + n, ",")));
+    EXPECT_THAT(line, HasSubstr("\"moves\": ["));
+    ++n;
+  }
+  EXPECT_EQ(n, 7);
+}
+
+// Three agents (two the same): a 3 x 3 table whose identical agents' cells agree, with the
+// text, the JSON and the picture.
+TEST_F(EvaluateToolTest, PlaysEveryOrderedPairForTheCrossPlayTable) {
+  const hanabi_sad::RunConfig config = Config({"game.preset=Hanabi-Small"});
+  const std::string a = CheckpointOf(config, "a");
+  const std::string b = CheckpointOf(Config({"game.preset=Hanabi-Small", "learner.seed=9"}), "b");
+  EvaluateToolOptions options;
+  options.cross_play = {a, b, a};
+  options.evaluation.num_games = 20;
+  options.evaluation.parallel_games = 10;
+  options.jobs = 2;
+  options.cross_play_json = dir_ + "/table.json";
+  options.cross_play_png = dir_ + "/table.png";
+  auto report = RunEvaluateTool(options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_THAT(*report, HasSubstr("name       M0     M1     M2    mean"));
+  EXPECT_THAT(*report, HasSubstr("M2 = " + a));
+  EXPECT_THAT(*report, HasSubstr("180 games in"));
+  EXPECT_TRUE(std::filesystem::file_size(options.cross_play_png) > 1000);
+  std::ifstream in(options.cross_play_json);
+  const std::string json((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(json, HasSubstr("\"games_per_cell\": 20"));
+  EXPECT_THAT(json, HasSubstr("\"sem\": [["));
+
+  auto table = PlayCrossPlay({a, b, a}, options.evaluation, 1);
+  ASSERT_TRUE(table.ok()) << table.status();
+  for (int j = 0; j < 3; ++j) {  // M0 and M2 are one agent: rows 0 and 2 agree, as do columns
+    EXPECT_EQ(table->cells[0][j].mean_score, table->cells[2][j].mean_score);
+    EXPECT_EQ(table->cells[j][0].mean_score, table->cells[j][2].mean_score);
+  }
+
+  EvaluateToolOptions one = options;
+  one.cross_play = {a};
+  EXPECT_THAT(RunEvaluateTool(one).status().message(), HasSubstr("2 or more"));
+  EvaluateToolOptions other = options;
+  other.cross_play = {a, CheckpointOf(Config({"game.players=3"}), "three")};
+  EXPECT_EQ(RunEvaluateTool(other).status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(ActionMatrixTest, CountsEachMoveAfterThePartnersPrevious) {
+  const hanabi_sad::RunConfig config = Config({"game.preset=Hanabi-Full"});
+  // Move ids of 2-player Hanabi-Full: 5 = play slot 1, 10 = hint R, 15 = hint 1, 0 = discard 1.
+  std::vector<GameRecord> games = {{0, 1, 0, {10, 5, 10, 5, 15}}, {1, 2, 0, {10, 0}}};
+  const ActionMatrix m = ConditionalActions(games, config.game(), 21);
+  ASSERT_EQ(m.labels.size(), 21u);
+  EXPECT_EQ(m.labels[0], "discard 1");
+  EXPECT_EQ(m.labels[5], "play 1");
+  EXPECT_EQ(m.labels[10], "hint R");
+  EXPECT_EQ(m.labels[15], "hint 1");
+  EXPECT_EQ(m.labels[20], "no-op");
+  EXPECT_EQ(m.row_counts[10], 3);  // after hint R: play 1, play 1, discard 1
+  EXPECT_DOUBLE_EQ(m.share[10][5], 2.0 / 3);
+  EXPECT_DOUBLE_EQ(m.share[10][0], 1.0 / 3);
+  EXPECT_DOUBLE_EQ(m.share[5][10], 0.5);
+  EXPECT_DOUBLE_EQ(m.share[5][15], 0.5);
+  EXPECT_EQ(m.row_counts[15], 0);
 }
 
 TEST(EvaluationReportTest, PrintsTheFiguresTheHistogramAndThePaperRow) {

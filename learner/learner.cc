@@ -25,13 +25,22 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
   std::unique_ptr<Learner> learner(new Learner(config, std::move(security)));
   learner->trainer_ = std::move(trainer);
   RETURN_IF_ERROR(learner->StartService());
+  bool restored = false;
   if (const std::string& dir = config.learner().checkpoint_dir(); !dir.empty()) {
-    ASSIGN_OR_RETURN(auto restored, RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config),
-                                                            learner->trainer_.get()));
+    ASSIGN_OR_RETURN(restored, RestoreNewestCheckpoint(dir, Trainer::Fingerprint(config),
+                                                       learner->trainer_.get()));
     if (restored) {
       spdlog::info("resumed from {} at update {}", dir, learner->trainer_->updates());
       learner->service_->HoldSlotsForRenewals();
     }
+  }
+  if (const std::string& from = config.learner().init_from(); !restored && !from.empty()) {
+    ASSIGN_OR_RETURN(CheckpointPolicy initial, ReadCheckpointPolicy(from));
+    if (absl::Status s = learner->trainer_->InitializeFrom(initial.net); !s.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("learner.init_from ", initial.path, ": ", s.message()));
+    }
+    spdlog::info("networks initialized from {}", initial.path);
   }
   learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
   if (const std::string& run_dir = config.learner().run_dir(); !run_dir.empty()) {

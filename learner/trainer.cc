@@ -55,6 +55,20 @@ void Trainer::SyncTarget() {
   for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
 }
 
+absl::Status Trainer::InitializeFrom(R2d2Net& net) {
+  if (!net->options().SameNetwork(net_options_)) {
+    return absl::FailedPreconditionError(absl::StrCat("the initial network is ",
+                                                      net->options().Describe(), "; this run's is ",
+                                                      net_options_.Describe()));
+  }
+  torch::NoGradGuard no_grad;
+  auto from = net->parameters();
+  auto to = online_->parameters();
+  for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+  SyncTarget();
+  return absl::OkStatus();
+}
+
 std::string Trainer::Fingerprint(const hanabi_sad::RunConfig& config) {
   // By meaning: the resolved game and network, not the config's text.
   std::string network = "invalid network";
@@ -63,6 +77,9 @@ std::string Trainer::Fingerprint(const hanabi_sad::RunConfig& config) {
                          : absl::StrCat("r2d2 ", o->observation_size, " -> ", o->hidden_size, " x ",
                                         o->lstm_layers, " lstm -> ", o->num_actions, ", aux slots ",
                                         o->aux_slots);
+    // Only when not the defaults, so that the checkpoints of earlier runs still resume.
+    if (o->fc_layers != 1) absl::StrAppend(&network, ", fc layers ", o->fc_layers);
+    if (o->skip_connect) absl::StrAppend(&network, ", skip connect");
   }
   return absl::StrCat("game {", GameIdentity(config.game()), "} network {", network, "} method ",
                       hanabi_sad::LearnerConfig::Method_Name(config.learner().method()),

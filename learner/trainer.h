@@ -67,7 +67,11 @@ class Trainer {
   // not load into another kind).
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);
   const LossOptions& loss_options() const { return loss_options_; }
+  // Starts both networks from `net`'s parameters (learner.init_from); FAILED_PRECONDITION
+  // naming both networks when `net` is not this trainer's network.
+  absl::Status InitializeFrom(R2d2Net& net);
   R2d2Net& online() { return online_; }
+  const R2d2Net& online() const { return online_; }
   R2d2Net& target() { return target_; }
   const torch::Device& device() const { return device_; }
   const R2d2Options& net_options() const { return net_options_; }

@@ -15,6 +15,7 @@ absl::Status HanabiEnvOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat("max_episode_length is ", max_episode_length,
                                                    "; it must be >= 0 (0: no cut-off)"));
   }
+  if (draws_after_deal < 0) return absl::InvalidArgumentError("draws_after_deal must be >= 0");
   return absl::OkStatus();
 }
 
@@ -72,6 +73,7 @@ void HanabiEnv::StartEpisode(int start_player) {
     return;
   }
   state_.DealInitialHands(&rng_);
+  for (int k = 0; k < options_.draws_after_deal; ++k) rng_();
   for (int p = 0; p < game_->num_players(); ++p) {
     for (int i = 0; i < game_->hand_size(); ++i) deals_.push_back(state_.Card(p, i));
   }

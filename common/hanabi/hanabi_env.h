@@ -28,6 +28,11 @@ struct HanabiEnvOptions {
   GameParameters params;
   ObservationKind observation = ObservationKind::kSad;
   int max_episode_length = 80;  // the paper's cut-off; 0: none
+  // Raw draws from the dealing stream after each initial deal. The reference SAD code's
+  // HanabiEnv::reset makes one per player (its epsilon choice, epsList_[rng() % n]) after
+  // dealing, so its games deal their later cards from a stream this many values further on:
+  // its evaluation's deals for a seed are HLE's with num_players draws here. 0: HLE's own.
+  int draws_after_deal = 0;
 
   absl::Status Validate() const;
 };

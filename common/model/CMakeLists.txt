@@ -2,9 +2,10 @@
 # r2d2_net.h), the network a run config describes (net_options.h), its weights on the wire and
 # the pull of them from the learner (model_weights.h), replay priorities with the reference's
 # float constants (priority.h), K games stepped in lockstep by one policy (game_group.h) and
-# greedy evaluation (evaluation.h). Depends on LibTorch, the wire and the gRPC toolkit.
+# greedy evaluation (evaluation.h), PyTorch state-dict files (state_dict_file.h). Depends on LibTorch, the wire and the gRPC toolkit.
 add_project_library(hanabi_model
   SOURCES r2d2_net.cc net_options.cc model_weights.cc priority.cc game_group.cc evaluation.cc
+          state_dict_file.cc
   DEPS hanabi_wire hanabi_rpc hanabi_proto torch absl::span absl::status absl::statusor
        absl::strings)
 

@@ -44,12 +44,15 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
   const int k = std::min(options.num_games, options.parallel_games);
   hanabi_sad::GameConfig played = game;
   played.set_max_episode_length(options.max_steps);  // HanabiEnv: 0 = no cut-off
+  // The reference's HanabiEnv::reset draws once per player after the deal; the matrix game
+  // ignores the draws.
+  ASSIGN_OR_RETURN(auto probe, CreateEnvironment(played, options.seed));
+  const int players = probe->NumPlayers();
   std::vector<std::unique_ptr<Environment>> envs;
   for (int g = 0; g < k; ++g) {
-    ASSIGN_OR_RETURN(auto env, CreateEnvironment(played, options.seed + static_cast<uint32_t>(g)));
+    ASSIGN_OR_RETURN(auto env, CreateEnvironment(played, options.seed, players));
     envs.push_back(std::move(env));
   }
-  const int players = envs.front()->NumPlayers();
   if (seat_nets.size() != 1 && static_cast<int>(seat_nets.size()) != players) {
     return absl::InvalidArgumentError(
         absl::StrCat("evaluation got ", seat_nets.size(), " networks for ", players, " seats"));
@@ -67,9 +70,23 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
   const int max_score = envs.front()->MaxScore();
   GameGroupOptions group_options;
   group_options.max_episodes = options.num_games;
-  group_options.on_move = options.on_move;
+  // Each game's own dealing stream (its seed checked above: creating it cannot fail now).
+  group_options.episode_env = [&](int64_t game) {
+    return *CreateEnvironment(played, options.seed + static_cast<uint32_t>(game), players);
+  };
+  // Each slot's moves: of the game in progress, and of the one that just ended (the slot's
+  // next game starts within the same Act).
+  std::vector<std::vector<int>> moves(k), ended(k);
+  group_options.on_move = [&](int g, const Environment& env, int action) {
+    if (options.games != nullptr) moves[g].push_back(action);
+    if (options.on_move) options.on_move(g, env, action);
+  };
   group_options.on_reset = options.on_reset;
-  group_options.on_end = options.on_end;
+  group_options.on_end = [&](int g, const Environment& env) {
+    ended[g] = std::move(moves[g]);
+    moves[g].clear();
+    if (options.on_end) options.on_end(g, env);
+  };
   GameGroup group(std::move(envs), group_options);
 
   auto net_of = [&](int seat) -> R2d2Net { return seat_nets[seat_nets.size() == 1 ? 0 : seat]; };
@@ -95,7 +112,7 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
       torch::Tensor q_all = torch::empty({k, players, group.num_actions()});
       for (int p = 0; p < players; ++p) {
         R2d2Output out = net_of(p)->Forward(all.select(1, p).unsqueeze(0), hidden[p],
-                                            masks.select(1, p).unsqueeze(0));
+                                            masks.select(1, p).unsqueeze(0), Pass::kActing);
         hidden[p] = out.hidden;
         q_all.select(1, p).copy_(out.q.squeeze(0).to(torch::kCPU));
       }
@@ -103,6 +120,10 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
       group.Act(absl::MakeConstSpan(q_all.data_ptr<float>(), q_all.numel()), 0, &finished);
       for (const FinishedGame& f : finished) {
         scores.push_back(f.score);
+        if (options.games != nullptr) {
+          options.games->push_back({f.episode, options.seed + static_cast<uint32_t>(f.episode),
+                                    f.score, std::move(ended[f.game])});
+        }
         for (int p = 0; p < players; ++p) {  // the next game in this slot starts afresh
           hidden[p].h.select(1, f.game).zero_();
           hidden[p].c.select(1, f.game).zero_();

@@ -17,10 +17,20 @@
 
 namespace hanabi {
 
+// One evaluated game: its number, the seed it dealt from, its score and the moves played.
+struct GameRecord {
+  int64_t game = 0;
+  uint32_t seed = 0;
+  int score = 0;
+  std::vector<int> moves;  // the acting seat's move at each step
+};
+
 struct EvaluationOptions {
   int num_games = 1000;
-  // Game g of the parallel ones deals from seed + g, so a run is reproducible for the same
-  // seed and parallel_games.
+  // Game i (0 .. num_games - 1) deals from its own stream seeded seed + i, with the reference's
+  // draws after the deal, exactly as the reference's eval.py deals (one HanabiEnv per game,
+  // seeded seed + i; see HanabiEnvOptions::draws_after_deal): the same seed plays the same
+  // deals here and there, whatever parallel_games is.
   uint32_t seed = 1;
   // Games stepped in lockstep (one forward pass per seat and step covers all of them).
   int parallel_games = 100;
@@ -34,6 +44,8 @@ struct EvaluationOptions {
   std::function<void(int, const Environment&)> on_end;
   // When set and true, the evaluation stops early with CANCELLED (shutdown).
   const std::atomic<bool>* cancel = nullptr;
+  // When set, every game is appended here, in the order they end.
+  std::vector<GameRecord>* games = nullptr;
 };
 
 struct EvaluationResult {

@@ -53,6 +53,11 @@ void GameGroup::StartEpisode(int g) {
   Slot& slot = slots_[g];
   const float target = g < static_cast<int>(options_.epsilons.size()) ? options_.epsilons[g] : 0.0f;
   slot.epsilon = AnnealedEpsilon(target, learner_updates_, options_.epsilon_anneal_updates);
+  slot.episode = started_;
+  if (options_.episode_env) {
+    games_[g] = options_.episode_env(started_);
+    if (slot.recorder) slot.recorder = std::make_unique<EpisodeRecorder>(games_[g].get());
+  }
   games_[g]->Reset();
   if (slot.recorder) slot.recorder->Begin();
   slot.q_taken.clear();
@@ -121,6 +126,7 @@ void GameGroup::Act(absl::Span<const float> q, int64_t weights_version,
     if (options_.on_end) options_.on_end(g, env);
     FinishedGame done;
     done.game = g;
+    done.episode = slot.episode;
     done.score = env.Score();
     done.steps = env.StepCount();
     done.epsilon = slot.epsilon;

@@ -58,10 +58,14 @@ struct GameGroupOptions {
   std::function<void(int, const Environment&)> on_reset;
   // Called when a game ends, before it is reset (game index, its final state).
   std::function<void(int, const Environment&)> on_end;
+  // When set, each episode gets an environment of its own before its reset, from its number
+  // (0, 1, ... in start order): evaluation's one game per seed, as the reference evaluates.
+  std::function<std::unique_ptr<Environment>(int64_t episode)> episode_env;
 };
 
 struct FinishedGame {
   int game = 0;
+  int64_t episode = 0;  // its number in start order
   int score = 0;
   int steps = 0;
   float epsilon = 0;
@@ -97,6 +101,7 @@ class GameGroup {
   struct Slot {
     bool active = true;
     float epsilon = 0;
+    int64_t episode = 0;
     std::unique_ptr<EpisodeRecorder> recorder;
     // Per step and seat, for the initial priority: Q of the executed action and of the greedy
     // action; and the team reward.

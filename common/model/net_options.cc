@@ -15,8 +15,12 @@ absl::StatusOr<R2d2Options> NetOptionsFor(const hanabi_sad::RunConfig& config) {
   // A table has no hidden layers; a one-unit state keeps the interface without the cost.
   options.hidden_size = options.tabular ? 1 : config.model().hidden_size();
   options.lstm_layers = options.tabular ? 1 : config.model().lstm_layers();
+  options.fc_layers = options.tabular ? 1 : config.model().fc_layers();
+  options.skip_connect = !options.tabular && config.model().skip_connect();
   options.aux_slots =
-      config.learner().method() == hanabi_sad::LearnerConfig::SAD_AUX ? shape.aux_slots : 0;
+      config.learner().method() == hanabi_sad::LearnerConfig::SAD_AUX || config.model().aux_head()
+          ? shape.aux_slots
+          : 0;
   RETURN_IF_ERROR(options.Validate());
   return options;
 }

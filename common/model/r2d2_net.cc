@@ -27,6 +27,10 @@ absl::Status R2d2Options::Validate() const {
                      " binary observation values and no auxiliary head; got ", observation_size,
                      " and ", aux_slots, " aux slots"));
   }
+  if (!tabular && (fc_layers < 1 || fc_layers > 2)) {
+    return absl::InvalidArgumentError(absl::StrCat("network option 'fc_layers' is ", fc_layers,
+                                                   "; it must be 1 or 2 (as the reference's)"));
+  }
   if (aux_slots < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("network option 'aux_slots' is ", aux_slots, "; it must be >= 0"));
@@ -38,11 +42,19 @@ int64_t R2d2Options::NumParameters() const {
   if (tabular) return (int64_t{1} << observation_size) * num_actions;
   const int64_t h = hidden_size;
   int64_t n = observation_size * h + h;              // input layer
+  n += (fc_layers - 1) * (h * h + h);                // more fully connected layers
   n += lstm_layers * (4 * h * (h + h) + 2 * 4 * h);  // LSTM: W_ih, W_hh and two biases per layer
   n += h + 1;                                        // value
   n += h * num_actions + num_actions;                // advantage
   if (aux_slots > 0) n += h * aux_slots * 3 + aux_slots * 3;
   return n;
+}
+
+std::string R2d2Options::Describe() const {
+  if (tabular) return absl::StrCat("table ", observation_size, " x ", num_actions);
+  return absl::StrCat("r2d2 ", observation_size, " -> ", hidden_size, " x ", lstm_layers,
+                      " lstm -> ", num_actions, ", fc layers ", fc_layers,
+                      skip_connect ? ", skip connect" : "", ", aux slots ", aux_slots);
 }
 
 R2d2NetImpl::R2d2NetImpl(const R2d2Options& options) : options_(options) {
@@ -57,6 +69,9 @@ R2d2NetImpl::R2d2NetImpl(const R2d2Options& options) : options_(options) {
   }
   const int64_t h = options.hidden_size;
   input_ = register_module("input", torch::nn::Linear(options.observation_size, h));
+  for (int64_t k = 1; k < options.fc_layers; ++k) {
+    more_fc_.push_back(register_module(absl::StrCat("fc", k), torch::nn::Linear(h, h)));
+  }
   lstm_ = register_module(
       "lstm", torch::nn::LSTM(torch::nn::LSTMOptions(h, h).num_layers(options.lstm_layers)));
   value_ = register_module("value", torch::nn::Linear(h, 1));
@@ -73,7 +88,7 @@ R2d2Hidden R2d2NetImpl::InitialHidden(int64_t batch) const {
 }
 
 R2d2Output R2d2NetImpl::Forward(const torch::Tensor& obs, const R2d2Hidden& hidden,
-                                const torch::Tensor& legal) {
+                                const torch::Tensor& legal, Pass pass) {
   if (options_.tabular) {
     const torch::Tensor row = (obs.round().to(torch::kInt64) * powers_).sum(-1);  // [T, B]
     R2d2Output result;
@@ -83,11 +98,13 @@ R2d2Output R2d2NetImpl::Forward(const torch::Tensor& obs, const R2d2Hidden& hidd
     result.hidden = hidden;
     return result;
   }
-  const torch::Tensor x = torch::relu(input_->forward(obs));  // [T, B, H]
+  torch::Tensor x = torch::relu(input_->forward(obs));  // [T, B, H]
+  for (auto& fc : more_fc_) x = torch::relu(fc->forward(x));
   auto [out, state] = lstm_->forward(x, std::make_tuple(hidden.h, hidden.c));
+  const torch::Tensor head = options_.skip_connect && pass == Pass::kActing ? out + x : out;
   R2d2Output result;
-  result.value = value_->forward(out).squeeze(-1);  // [T, B]
-  result.advantage = advantage_->forward(out);      // [T, B, A]
+  result.value = value_->forward(head).squeeze(-1);  // [T, B]
+  result.advantage = advantage_->forward(head);      // [T, B, A]
   // R2D2Net._duel: the mean is over all A actions with illegal ones counted as 0.
   const torch::Tensor legal_advantage = result.advantage * legal;
   result.q =

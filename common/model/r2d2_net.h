@@ -16,6 +16,8 @@
 
 #include <cstdint>
 #include <exception>
+#include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -31,6 +33,10 @@ struct R2d2Options {
   int64_t hidden_size = 512;
   int64_t lstm_layers = 2;
   int64_t aux_slots = 0;  // 0: no auxiliary head
+  // Linear + ReLU layers before the LSTM (1 or 2), and the acting-only skip connection (see
+  // Pass): the shapes of the reference's R2D2Net (num_fc_layer, skip_connect).
+  int64_t fc_layers = 1;
+  bool skip_connect = false;
   // A Q-table over observations of at most kMaxTabularObservation binary values.
   bool tabular = false;
 
@@ -38,6 +44,9 @@ struct R2d2Options {
   absl::Status Validate() const;
   // Number of parameters of the network these options describe.
   int64_t NumParameters() const;
+  // "r2d2 838 -> 512 x 2 lstm -> 21, fc layers 1, aux slots 0" (or the table's), for errors.
+  std::string Describe() const;
+  bool SameNetwork(const R2d2Options& other) const { return Describe() == other.Describe(); }
 };
 
 struct R2d2Hidden {
@@ -54,6 +63,12 @@ struct R2d2Output {
   R2d2Hidden hidden;         // the state after the last step
 };
 
+// Which pass Forward makes. They differ only with skip_connect, which the reference applies
+// when acting (R2D2Net.act feeds the advantage head the top LSTM layer's output plus the fully
+// connected layers') and not in training (R2D2Net.forward, which also gives the priorities).
+// Acting with it, both heads take that sum; the greedy action depends on the advantage only.
+enum class Pass { kTraining, kActing };
+
 class R2d2NetImpl : public torch::nn::Module {
  public:
   explicit R2d2NetImpl(const R2d2Options& options);
@@ -64,12 +79,13 @@ class R2d2NetImpl : public torch::nn::Module {
   // obs [T, B, observation_size] and legal [T, B, num_actions] (float32 0/1, the module's
   // device). The mask enters the dueling head, as in the reference: the mean of the advantage
   // counts illegal actions as 0 and divides by all A.
-  R2d2Output Forward(const torch::Tensor& obs, const R2d2Hidden& hidden,
-                     const torch::Tensor& legal);
+  R2d2Output Forward(const torch::Tensor& obs, const R2d2Hidden& hidden, const torch::Tensor& legal,
+                     Pass pass = Pass::kTraining);
 
  private:
   R2d2Options options_;
   torch::nn::Linear input_{nullptr};
+  std::vector<torch::nn::Linear> more_fc_;  // fc_layers - 1 more, registered fc1, fc2, ...
   torch::nn::LSTM lstm_{nullptr};
   torch::nn::Linear value_{nullptr};
   torch::nn::Linear advantage_{nullptr};

@@ -367,6 +367,9 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   }
   if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
   if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
+  if (config.model().fc_layers() < 1 || config.model().fc_layers() > 2) {
+    return FieldError("model.fc_layers", "must be 1 or 2");
+  }
   if (config.model().tabular()) {
     ASSIGN_OR_RETURN(auto shape, ShapeOf(game));
     if (shape.observation_size > kMaxTabularObservation) {
@@ -393,7 +396,8 @@ absl::StatusOr<RunConfig> ResolveRunConfig(const std::string& path,
 }
 
 absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig& game,
-                                                               uint32_t seed) {
+                                                               uint32_t seed,
+                                                               int draws_after_deal) {
   if (game.kind() == GameConfig::MATRIX) {
     MatrixGameOptions options;
     options.seed = seed;
@@ -405,6 +409,7 @@ absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig&
   options.params = params;
   options.params.seed = seed;
   options.max_episode_length = game.max_episode_length();
+  options.draws_after_deal = draws_after_deal;
   switch (game.observation()) {
     case GameConfig::CANONICAL:
       options.observation = ObservationKind::kCanonical;

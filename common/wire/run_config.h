@@ -52,10 +52,12 @@ struct GameShape {
   int seats_per_sequence = 0;
 };
 
-// The environment of the config's game. `seed` seeds its dealing stream. INVALID_ARGUMENT
-// for game settings the engine rejects (naming the field).
+// The environment of the config's game. `seed` seeds its dealing stream; `draws_after_deal`
+// as HanabiEnvOptions (the reference's evaluation deals: num_players). INVALID_ARGUMENT for
+// game settings the engine rejects (naming the field).
 absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const hanabi_sad::GameConfig& game,
-                                                               uint32_t seed);
+                                                               uint32_t seed,
+                                                               int draws_after_deal = 0);
 absl::StatusOr<GameShape> ShapeOf(const hanabi_sad::GameConfig& game);
 // What a game is, by meaning: for Hanabi the preset with every override applied (players,
 // colours, ranks, hand size, tokens, start player), the observation and the training cut-off;

@@ -94,6 +94,7 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"actor.weights_poll_s=30", "'actor.weights_poll_s' must be less than actor.lease_s"},
       {"actor.weights_encoding=int8", "'actor.weights_encoding' 'int8' is none of float32"},
       {"learner.unpacking=later", "'learner.unpacking' 'later' is none of auto, ahead"},
+      {"model.fc_layers=3", "'model.fc_layers' must be 1 or 2"},
   };
   for (const auto& [assignment, field] : cases) {
     auto config = ResolveRunConfig("", {assignment});

@@ -21,3 +21,12 @@ target_compile_definitions(sad_reference_test PRIVATE
 add_test(NAME sad_reference_check_all
          COMMAND sad_reference_check "${HANABI_SHARED_DIR}/reference/sad_learner")
 set_tests_properties(sad_reference_check_all PROPERTIES LABELS integration TIMEOUT 30)
+
+# The reference's agents (shared/reference/sad_agents): import, export, network outputs and
+# every evaluation game, and a learner started from one (in-process; about 8 s here).
+add_project_test(sad_agents_test
+  SOURCES sad_agents_test.cc
+  DEPS hanabi_reference_agents hanabi_data_files nlohmann_json::nlohmann_json
+  LABELS unit)
+target_compile_definitions(sad_agents_test PRIVATE
+  HANABI_SAD_AGENTS_DIR="${HANABI_SHARED_DIR}/reference/sad_agents")
