@@ -42,9 +42,12 @@ packages=(
 # are not in every kernel; nftables' drop rules are), kubernetes-client renders deploy/k8s
 # (`kubectl kustomize`; any kubectl already installed does) for python3-yaml to check, and clang with its runtime libraries
 # (libFuzzer, the sanitizers) builds deploy/fuzz.sh's targets (llvm: llvm-symbolizer, so that
-# a crash's stack names its functions and lines).
+# a crash's stack names its functions and lines). python3-torch (Debian's PyTorch 1.13) loads
+# the .pthw files export_reference writes as the reference's utils.load_weight does
+# (tests/reference/torch_load_check.py).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm)
+  packages+=(docker-compose chromium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm
+    python3-torch)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi
 # WITH_DOCKER=1 (tests/deploy/compose_test.sh): the Docker engine (docker.io, 20.10) that builds

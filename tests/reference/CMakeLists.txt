@@ -30,3 +30,13 @@ add_project_test(sad_agents_test
   LABELS unit)
 target_compile_definitions(sad_agents_test PRIVATE
   HANABI_SAD_AGENTS_DIR="${HANABI_SHARED_DIR}/reference/sad_agents")
+
+# The exported files loaded by PyTorch itself (Debian's python3-torch, which deploy/setup.sh
+# installs for the tests) as the reference's utils.load_weight loads them: each golden agent
+# imported, exported, and loaded strictly into a module of the reference's layout, tensor for
+# tensor equal to the golden file. Runs the real tools (integration; about 7 s here).
+add_test(NAME pthw_torch_load
+         COMMAND "${CMAKE_CURRENT_SOURCE_DIR}/pthw_torch_load_test.sh"
+                 $<TARGET_FILE:import_reference> $<TARGET_FILE:export_reference>
+                 "${HANABI_SHARED_DIR}/reference/sad_agents")
+set_tests_properties(pthw_torch_load PROPERTIES LABELS integration TIMEOUT 120)
