@@ -1,5 +1,5 @@
 # The game engine: HLE-exact Hanabi (parameters, presets, moves, rules, HLE's random draws,
-# observation encodings) and the paper's two-step matrix game, both behind the `Environment`
+# observation encodings, Other-Play's colour permutations) and the paper's two-step matrix game, both behind the `Environment`
 # interface of environment.h. Depends on Abseil only.
 add_project_library(hanabi_engine
   SOURCES
@@ -10,6 +10,7 @@ add_project_library(hanabi_engine
     hanabi_encoding.cc
     hanabi_env.cc
     matrix_game.cc
+    color_permutation.cc
   HEADERS environment.h
   DEPS
     hanabi_base absl::status absl::statusor absl::strings absl::span)
@@ -28,3 +29,11 @@ add_project_executable(hanabi_benchmark
 add_project_executable(hanabi_sample_game
   SOURCES hanabi_sample_game_main.cc
   DEPS hanabi_engine)
+
+# Other-Play's move mapping, also against the reference's recorded sad_op_* traces.
+add_project_test(color_permutation_test
+  SOURCES color_permutation_test.cc
+  DEPS hanabi_engine hanabi_data_files nlohmann_json::nlohmann_json
+  LABELS unit)
+target_compile_definitions(color_permutation_test PRIVATE
+  HANABI_TRACES_DIR="${HANABI_SHARED_DIR}/conformance/traces")

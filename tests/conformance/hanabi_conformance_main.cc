@@ -64,9 +64,10 @@ int main(int argc, char** argv) {
       }
       if (summary->colour_shuffled) {
         std::printf(
-            "ok %s: %d games, %d steps in real colours; observations not compared (colour-shuffled "
-            "Other-Play views, which the engine does not encode yet)\n",
-            file.c_str(), summary->games, summary->steps);
+            "ok %s: %d games, %d steps in real colours, %ld moves mapped into the acting player's "
+            "colours; observations not compared (colour-shuffled Other-Play views, which the "
+            "engine does not encode yet)\n",
+            file.c_str(), summary->games, summary->steps, summary->mapped_moves);
       } else {
         std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(), summary->games,
                     summary->steps, summary->observations);

@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/base/status_macros.h"
+#include "common/hanabi/color_permutation.h"
 #include "common/hanabi/hanabi_env.h"
 #include "nlohmann/json.hpp"
 #include "tests/data_files.h"
@@ -132,6 +133,20 @@ class Replayer {
   absl::Status ReplayGame(const Json& game, const std::vector<Json>& steps, const Json& end) {
     game_ = game.at("game").get<int>();
     step_ = -1;
+    perms_.clear();
+    if (colour_shuffled_) {
+      for (const Json& p : game.at("color_permute")) {
+        auto perm = ColorPermutation::Create(p.get<std::vector<int>>());
+        if (!perm.ok() || perm->size() != env_->game().num_colors()) {
+          return Error("color_permute", absl::StrCat(p.dump(), " is not a permutation of the ",
+                                                     env_->game().num_colors(), " colours"));
+        }
+        perms_.push_back(*std::move(perm));
+      }
+      if (static_cast<int>(perms_.size()) != env_->NumPlayers()) {
+        return Error("color_permute", "not one permutation per player");
+      }
+    }
     const int start = game.at("start_player").get<int>();
     if (from_seed_) {
       env_->Reset();
@@ -150,6 +165,7 @@ class Replayer {
   }
 
   long observations() const { return observations_; }
+  long mapped_moves() const { return mapped_moves_; }
   bool colour_shuffled() const { return colour_shuffled_; }
 
  private:
@@ -220,6 +236,28 @@ class Replayer {
 
     const int move = step.at("move").get<int>();
     const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
+    if (colour_shuffled_) {
+      // The acting player's moves in its own colour space (ColorPermutation's mapping).
+      const Game& g = env_->game();
+      const ColorPermutation& perm = perms_[player];
+      std::vector<int> legal_perm;
+      for (int uid : legal) legal_perm.push_back(ToPermutedMove(g, perm, uid));
+      std::sort(legal_perm.begin(), legal_perm.end());
+      const std::vector<int> expected = step.at("legal_perm").get<std::vector<int>>();
+      if (legal_perm != expected) {
+        return Mismatch("legal moves in the player's colours", Json(expected).dump(),
+                        Json(legal_perm).dump());
+      }
+      const int move_perm = step.at("move_perm").get<int>();
+      if (FromPermutedMove(g, perm, move_perm) != move) {
+        return Mismatch("move_perm decoded", move, FromPermutedMove(g, perm, move_perm));
+      }
+      const int greedy_perm = step.at("greedy_move_perm").get<int>();
+      if (FromPermutedMove(g, perm, greedy_perm) != greedy) {
+        return Mismatch("greedy_move_perm decoded", greedy, FromPermutedMove(g, perm, greedy_perm));
+      }
+      ++mapped_moves_;
+    }
     const MoveRecord record = s.RecordFor(move);
     const bool hint =
         record.move.type == MoveType::kRevealColor || record.move.type == MoveType::kRevealRank;
@@ -280,13 +318,16 @@ class Replayer {
   bool from_seed_;
   bool sad_ = false;
   // Other-Play traces (config "shuffle_color"): every player sees the game through a colour
-  // permutation, which the engine does not encode yet. Their games are checked in real colours
-  // (moves, deals, rewards, tokens, ends); their observations are not compared.
+  // permutation. Their games are checked in real colours (moves, deals, rewards, tokens, ends)
+  // and each acting player's moves in its own colours (legal_perm, move_perm,
+  // greedy_move_perm); the permuted observations are not encoded yet, so not compared.
   bool colour_shuffled_ = false;
+  std::vector<ColorPermutation> perms_;  // the game's, per player
   int obs_len_ = 0;
   int game_ = -1;
   int step_ = -1;
   long observations_ = 0;
+  long mapped_moves_ = 0;
   std::unique_ptr<HanabiEnv> env_;
 };
 
@@ -336,6 +377,7 @@ absl::StatusOr<ReplaySummary> Replay(const std::string& path) {
   if (summary.games == 0) return absl::InvalidArgumentError(absl::StrCat(path, ": no games"));
   summary.observations = from_seed.observations() + from_deals.observations();
   summary.colour_shuffled = from_seed.colour_shuffled();
+  summary.mapped_moves = from_seed.mapped_moves() + from_deals.mapped_moves();
   return summary;
 }
 

@@ -74,6 +74,17 @@ TEST_F(TraceReplayerTest, ChecksAColourShuffledTraceInRealColours) {
   EXPECT_TRUE(summary->colour_shuffled);
   EXPECT_GT(summary->steps, 0);
   EXPECT_EQ(summary->observations, 0);
+  EXPECT_EQ(summary->mapped_moves, 2L * summary->steps);  // every step, in both modes
+  // The moves in the acting player's colours are checked: line 3 is game 0's step 1, by
+  // player 1, whose colours are shuffled; its legal moves left in real colours are a mismatch.
+  const std::string unmapped = Corrupt("sad_op_full_p2_policy2.jsonl.gz", 3, [](Json& step) {
+    ASSERT_EQ(step["player"], 1);
+    ASSERT_NE(step["legal"], step["legal_perm"]);
+    step["legal_perm"] = step["legal"];
+  });
+  auto mismatch = ReplayTraceFile(unmapped);
+  EXPECT_EQ(mismatch.status().code(), absl::StatusCode::kFailedPrecondition) << mismatch.status();
+  EXPECT_THAT(mismatch.status().message(), HasSubstr("legal moves in the player's colours"));
   // The real-colour game is still checked: a wrong dealt card is a mismatch.
   const std::string path = Corrupt("sad_op_full_p2_policy2.jsonl.gz", 2, [](Json& step) {
     step["dealt"] = step["dealt"].get<int>() == 0 ? 1 : 0;
