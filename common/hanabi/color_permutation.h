@@ -43,6 +43,18 @@ int FromPermutedMove(const Game& game, const ColorPermutation& perm, int uid);
 // A legal-move bit mask (bit = move uid, the no-op included) mapped into the player's space.
 uint64_t ToPermutedMask(const Game& game, const ColorPermutation& perm, uint64_t mask);
 
+// Where each element of a SAD observation (with its greedy-action block: EncodingLayout's
+// sad_len) goes when its observer sees the colours through `perm`: out[index[i]] = plain[i].
+// The reference's colour-shuffled view is a rearrangement of the plain one, values moved, not
+// recomputed: every element tied to real colour c moves to colour perm[c]'s place (card
+// blocks c*R + r of the hands, the last action, the card knowledge's beliefs and the greedy
+// action; fireworks and discard blocks of colour c; revealed and hinted colour bits) and
+// everything else stays (shared/conformance/README.md, Other-Play).
+std::vector<int> SadObservationIndex(const Game& game, const ColorPermutation& perm);
+// `plain` rearranged by `index` into `out` (both of index.size() floats).
+void PermuteObservation(const std::vector<int>& index, absl::Span<const float> plain,
+                        absl::Span<float> out);
+
 }  // namespace hanabi
 
 #endif  // HANABI_SAD_COMMON_HANABI_COLOR_PERMUTATION_H_

@@ -31,7 +31,8 @@ TEST(ColorPermutationTest, RefusesWhatIsNoPermutation) {
 
 // Every preset and player count, every permutation of its colours: the mapping is a bijection
 // of the moves (the no-op included), the inverse undoes it, only colour hints move and they
-// move to the permuted colour of the same target, and the identity changes nothing.
+// move to the permuted colour of the same target, the observation's rearrangement is a
+// permutation of its elements, and the identity changes nothing.
 TEST(ColorPermutationTest, IsABijectionForEveryPermutationOfEveryPresetsColours) {
   int games = 0, permutations = 0;
   for (const char* preset : {"Hanabi-Full", "Hanabi-Small", "Hanabi-Very-Small"}) {
@@ -73,6 +74,14 @@ TEST(ColorPermutationTest, IsABijectionForEveryPermutationOfEveryPresetsColours)
         }
         EXPECT_EQ(static_cast<int>(images.size()), moves) << preset << " " << players;
         EXPECT_EQ(ToPermutedMask(g, p, all), all);
+        // The observation's rearrangement is a permutation of its elements too.
+        const std::vector<int> index = SadObservationIndex(g, p);
+        std::vector<int> sorted = index;
+        std::sort(sorted.begin(), sorted.end());
+        for (int i = 0; i < static_cast<int>(sorted.size()); ++i) {
+          ASSERT_EQ(sorted[i], i) << preset << " " << players;
+          if (p.is_identity()) ASSERT_EQ(index[i], i);
+        }
       } while (std::next_permutation(perm.begin(), perm.end()));
     }
   }

@@ -64,10 +64,10 @@ int main(int argc, char** argv) {
       }
       if (summary->colour_shuffled) {
         std::printf(
-            "ok %s: %d games, %d steps in real colours, %ld moves mapped into the acting player's "
-            "colours; observations not compared (colour-shuffled Other-Play views, which the "
-            "engine does not encode yet)\n",
-            file.c_str(), summary->games, summary->steps, summary->mapped_moves);
+            "ok %s: %d games, %d steps, %ld observations, each in its observer's colours, %ld "
+            "moves mapped into the acting player's colours (Other-Play)\n",
+            file.c_str(), summary->games, summary->steps, summary->observations,
+            summary->mapped_moves);
       } else {
         std::printf("ok %s: %d games, %d steps, %ld observations\n", file.c_str(), summary->games,
                     summary->steps, summary->observations);
@@ -81,9 +81,7 @@ int main(int argc, char** argv) {
   }
   std::printf("all %d trace files replay exactly: %ld games, %ld steps, %ld observations", files,
               games, steps, observations);
-  if (colour_shuffled > 0) {
-    std::printf(" (%d colour-shuffled files without their observations)", colour_shuffled);
-  }
+  if (colour_shuffled > 0) std::printf(" (%d of the files colour-shuffled)", colour_shuffled);
   std::printf("\n");
   return 0;
 }

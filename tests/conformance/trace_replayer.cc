@@ -146,6 +146,10 @@ class Replayer {
       if (static_cast<int>(perms_.size()) != env_->NumPlayers()) {
         return Error("color_permute", "not one permutation per player");
       }
+      observation_index_.clear();
+      for (const ColorPermutation& perm : perms_) {
+        observation_index_.push_back(SadObservationIndex(env_->game(), perm));
+      }
     }
     const int start = game.at("start_player").get<int>();
     if (from_seed_) {
@@ -203,6 +207,10 @@ class Replayer {
                      absl::StrCat("packed form expands to ", unpacked[i], " at element ", i,
                                   " but the direct encoding has ", actual[i]));
       }
+      if (colour_shuffled_) {  // the observer's view through its colour permutation
+        const std::vector<float> plain = actual;
+        PermuteObservation(observation_index_[p], plain, absl::MakeSpan(actual));
+      }
       for (int i = 0; i < obs_len_; ++i) {
         const float e = (*expected)[i];
         const bool same = sad_ ? std::fabs(e - actual[i]) <= 1e-6f : e == actual[i];
@@ -232,7 +240,7 @@ class Replayer {
     if (legal != expected_legal) {
       return Mismatch("legal moves", Json(expected_legal).dump(), Json(legal).dump());
     }
-    if (!colour_shuffled_) RETURN_IF_ERROR(CheckObservations(step.at("obs"), "observation"));
+    RETURN_IF_ERROR(CheckObservations(step.at("obs"), "observation"));
 
     const int move = step.at("move").get<int>();
     const int greedy = sad_ ? step.at("greedy_move").get<int>() : move;
@@ -309,7 +317,6 @@ class Replayer {
     if (end.at("deals").get<std::vector<int>>() != env_->deals()) {
       return Mismatch("deals", end.at("deals").dump(), Json(env_->deals()).dump());
     }
-    if (colour_shuffled_) return absl::OkStatus();
     return CheckObservations(end.at("final_obs"), "final observation");
   }
 
@@ -318,11 +325,13 @@ class Replayer {
   bool from_seed_;
   bool sad_ = false;
   // Other-Play traces (config "shuffle_color"): every player sees the game through a colour
-  // permutation. Their games are checked in real colours (moves, deals, rewards, tokens, ends)
-  // and each acting player's moves in its own colours (legal_perm, move_perm,
-  // greedy_move_perm); the permuted observations are not encoded yet, so not compared.
+  // permutation. Their games are checked in real colours (moves, deals, rewards, tokens, ends),
+  // every observation in its observer's colours (the plain SAD vector rearranged by
+  // SadObservationIndex) and each acting player's moves in its own colours (legal_perm,
+  // move_perm, greedy_move_perm).
   bool colour_shuffled_ = false;
-  std::vector<ColorPermutation> perms_;  // the game's, per player
+  std::vector<ColorPermutation> perms_;              // the game's, per player
+  std::vector<std::vector<int>> observation_index_;  // SadObservationIndex of each
   int obs_len_ = 0;
   int game_ = -1;
   int step_ = -1;

@@ -16,9 +16,9 @@ struct ReplaySummary {
   int games = 0;
   int steps = 0;
   long observations = 0;  // observations compared, over both replay modes
-  // An Other-Play trace (colour-shuffled views): its games were checked in real colours and
-  // each acting player's moves in its own colours (`mapped_moves` steps, over both replay
-  // modes), its observations not compared (the engine has no colour-shuffled encoding yet).
+  // An Other-Play trace (colour-shuffled views): its games were checked in real colours, each
+  // observation in its observer's colours, and each acting player's moves in its own colours
+  // (`mapped_moves` steps, over both replay modes).
   bool colour_shuffled = false;
   long mapped_moves = 0;
 };

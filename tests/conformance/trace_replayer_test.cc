@@ -68,12 +68,13 @@ TEST_F(TraceReplayerTest, ReplaysARecordedTrace) {
   EXPECT_EQ(summary->observations, 2L * 2 * (summary->steps + summary->games));
 }
 
-TEST_F(TraceReplayerTest, ChecksAColourShuffledTraceInRealColours) {
+TEST_F(TraceReplayerTest, ChecksAColourShuffledTraceInEveryPlayersColours) {
   auto summary = ReplayTraceFile(kTraces + "/sad_op_full_p2_policy2.jsonl.gz");
   ASSERT_TRUE(summary.ok()) << summary.status();
   EXPECT_TRUE(summary->colour_shuffled);
   EXPECT_GT(summary->steps, 0);
-  EXPECT_EQ(summary->observations, 0);
+  // Every observation, in its observer's colours, and every move in the actor's.
+  EXPECT_EQ(summary->observations, 2L * 2 * (summary->steps + summary->games));
   EXPECT_EQ(summary->mapped_moves, 2L * summary->steps);  // every step, in both modes
   // The moves in the acting player's colours are checked: line 3 is game 0's step 1, by
   // player 1, whose colours are shuffled; its legal moves left in real colours are a mismatch.
@@ -85,6 +86,15 @@ TEST_F(TraceReplayerTest, ChecksAColourShuffledTraceInRealColours) {
   auto mismatch = ReplayTraceFile(unmapped);
   EXPECT_EQ(mismatch.status().code(), absl::StatusCode::kFailedPrecondition) << mismatch.status();
   EXPECT_THAT(mismatch.status().message(), HasSubstr("legal moves in the player's colours"));
+  // So is every observation in its observer's colours: element 0 (the own hand's zero slot)
+  // set in player 1's view of step 1.
+  const std::string seen = Corrupt("sad_op_full_p2_policy2.jsonl.gz", 3, [](Json& step) {
+    std::string obs = step["obs"][1];
+    step["obs"][1] = obs.insert(obs.find('|') + 1, "0,");
+  });
+  auto wrong_view = ReplayTraceFile(seen);
+  EXPECT_EQ(wrong_view.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(wrong_view.status().message(), HasSubstr("observation of observer 1: element 0"));
   // The real-colour game is still checked: a wrong dealt card is a mismatch.
   const std::string path = Corrupt("sad_op_full_p2_policy2.jsonl.gz", 2, [](Json& step) {
     step["dealt"] = step["dealt"].get<int>() == 0 ? 1 : 0;
