@@ -42,27 +42,10 @@ done
 }
 command -v jq >/dev/null || { echo "actor_host_bench: needs jq (apt-get install jq)" >&2; exit 2; }
 
-tmp=$(mktemp -d)
-local_pid=
-cleanup() {
-  if [[ -n $local_pid ]] && kill -0 "$local_pid" 2>/dev/null; then
-    kill -TERM "$local_pid" 2>/dev/null || true
-    wait "$local_pid" 2>/dev/null || true
-  fi
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
-
-# The learner's /status JSON (bash's /dev/tcp: no curl needed), or nothing.
-status() {
-  local port response
-  port=$(cat "$run/http.port" 2>/dev/null) || return 0
-  exec 3<>"/dev/tcp/127.0.0.1/$port" 2>/dev/null || return 0
-  printf 'GET /status HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n' >&3
-  response=$(cat <&3)
-  exec 3<&-
-  printf '%s' "${response#*$'\r\n\r\n'}"
-}
+# The scratch directory $tmp, local.sh stopped on exit (cleanup), and learner_status (the
+# learner's /status of the run in $run), as the tests that drive local.sh have them.
+# shellcheck source=tests/deploy/local_run.sh
+source "$repo/tests/deploy/local_run.sh"
 field() { jq -r "($1) // 0 | tonumber" <<<"$2"; }
 
 measure() {
@@ -76,7 +59,7 @@ measure() {
   # Warm: every actor reporting and weights past version 2 (training has started).
   local s0= ok=0
   for _ in $(seq 1 600); do
-    s0=$(status)
+    s0=$(learner_status)
     if [[ -n $s0 ]] && jq -e --argjson n "$processes" \
         '(.weights_version | tonumber) >= 2 and ([.actors[] | select(.steps_per_s > 0)] | length) == $n' \
         <<<"$s0" >/dev/null 2>&1; then
@@ -91,7 +74,7 @@ measure() {
   t0=$(date +%s.%N)
   for ((i = 0; i < seconds; i += 5)); do
     sleep 5
-    s1=$(status)
+    s1=$(learner_status)
     steps=$(jq -r --argjson s "$steps" '$s + (.actor_steps_per_s // 0)' <<<"$s1")
     samples=$((samples + 1))
   done

@@ -27,7 +27,8 @@ set_tests_properties(sad_reference_check_all PROPERTIES LABELS integration TIMEO
 add_project_test(sad_agents_test
   SOURCES sad_agents_test.cc
   DEPS hanabi_reference_agents hanabi_data_files nlohmann_json::nlohmann_json
-  LABELS unit)
+  LABELS unit
+  TIMEOUT 60)
 target_compile_definitions(sad_agents_test PRIVATE
   HANABI_SAD_AGENTS_DIR="${HANABI_SHARED_DIR}/reference/sad_agents")
 
@@ -39,4 +40,4 @@ add_test(NAME pthw_torch_load
          COMMAND "${CMAKE_CURRENT_SOURCE_DIR}/pthw_torch_load_test.sh"
                  $<TARGET_FILE:import_reference> $<TARGET_FILE:export_reference>
                  "${HANABI_SHARED_DIR}/reference/sad_agents")
-set_tests_properties(pthw_torch_load PROPERTIES LABELS integration TIMEOUT 120)
+set_tests_properties(pthw_torch_load PROPERTIES LABELS integration TIMEOUT 30)
