@@ -18,7 +18,7 @@ add_project_library(hanabi_engine
 add_project_test(hanabi_engine_test
   SOURCES hanabi_game_test.cc hanabi_state_test.cc hle_random_test.cc hanabi_encoding_test.cc
           bit_fields_test.cc
-          hanabi_env_test.cc matrix_game_test.cc
+          hanabi_env_test.cc hanabi_env_shuffle_test.cc matrix_game_test.cc
   DEPS hanabi_engine
   LABELS unit sanitize)
 

@@ -5,6 +5,8 @@
 //   CoreSadAll:    + every player's SAD encoding (V0 belief and greedy-action block), which is
 //                  what an actor computes each step
 //   CorePackedAll: + every player's packed observation (what episodes store)
+//   ...Shuffled:   the same with Other-Play's colour permutations (shuffle_color): each
+//                  observation rearranged into its player's colours, moves mapped back
 //
 //   hanabi_benchmark [--benchmark_filter=...] [--benchmark_format=json]
 #include <cstdint>
@@ -45,8 +47,9 @@ int RandomLegal(uint64_t legal, XorShift* rng) {
 
 enum class Work { kCore, kCanonical, kSadAll, kPackedAll };
 
-void Run(benchmark::State& bench, Work work) {
+void Run(benchmark::State& bench, Work work, bool shuffle = false) {
   HanabiEnvOptions options;
+  options.shuffle_color = shuffle;
   options.params.players = static_cast<int>(bench.range(0));
   options.params.seed = 1;
   options.observation =
@@ -67,7 +70,9 @@ void Run(benchmark::State& bench, Work work) {
   int64_t steps = 0;
   for (auto _ : bench) {
     if (env.Terminal()) env.Reset();
-    const uint64_t legal = env.state().LegalMoves();
+    // The acting player's moves in its own colours under shuffle_color.
+    const uint64_t legal =
+        shuffle ? env.LegalActions(env.CurrentPlayer()) : env.state().LegalMoves();
     const int move = RandomLegal(legal, &rng);
     if (!env.Step(move, move).ok()) bench.SkipWithError("illegal move");
     switch (work) {
@@ -99,11 +104,15 @@ void BM_Core(benchmark::State& s) { Run(s, Work::kCore); }
 void BM_CoreCanonical(benchmark::State& s) { Run(s, Work::kCanonical); }
 void BM_CoreSadAll(benchmark::State& s) { Run(s, Work::kSadAll); }
 void BM_CorePackedAll(benchmark::State& s) { Run(s, Work::kPackedAll); }
+void BM_CoreSadAllShuffled(benchmark::State& s) { Run(s, Work::kSadAll, true); }
+void BM_CorePackedAllShuffled(benchmark::State& s) { Run(s, Work::kPackedAll, true); }
 
 BENCHMARK(BM_Core)->Arg(2)->Arg(5);
 BENCHMARK(BM_CoreCanonical)->Arg(2)->Arg(5);
 BENCHMARK(BM_CoreSadAll)->Arg(2)->Arg(5);
 BENCHMARK(BM_CorePackedAll)->Arg(2)->Arg(5);
+BENCHMARK(BM_CoreSadAllShuffled)->Arg(2)->Arg(5);
+BENCHMARK(BM_CorePackedAllShuffled)->Arg(2)->Arg(5);
 
 }  // namespace
 }  // namespace hanabi

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <array>
+#include <numeric>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
@@ -30,8 +32,83 @@ HanabiEnv::HanabiEnv(const HanabiEnvOptions& options, std::shared_ptr<const Game
       game_(std::move(game)),
       encoder_(game_.get()),
       rng_(game_->seed()),
+      // Any fixed map of the seed would do; this one keeps the two streams apart.
+      color_rng_(game_->seed() * 2654435761u + 0x9e3779b9u),
+      perms_(game_->num_players(), ColorPermutation::Identity(game_->num_colors())),
+      observation_index_(game_->num_players()),
+      packed_index_(game_->num_players()),
       state_(game_.get(), 0) {
   deals_.reserve(kMaxDeckSize);
+}
+
+void HanabiEnv::DrawColorPermutations() {
+  const int players = game_->num_players(), colors = game_->num_colors();
+  std::vector<ColorPermutation> perms;
+  for (int p = 0; p < players; ++p) {
+    std::vector<int> perm(colors);
+    std::iota(perm.begin(), perm.end(), 0);
+    for (int i = colors - 1; i > 0; --i) {  // Fisher-Yates
+      std::swap(perm[i], perm[SampleUniformInt(i + 1, &color_rng_)]);
+    }
+    perms.push_back(*ColorPermutation::Create(std::move(perm)));
+  }
+  perms[SampleUniformInt(players, &color_rng_)] = ColorPermutation::Identity(colors);
+  (void)SetColorPermutations(std::move(perms));  // valid by construction
+}
+
+absl::Status HanabiEnv::SetColorPermutations(std::vector<ColorPermutation> perms) {
+  const int players = game_->num_players(), colors = game_->num_colors();
+  if (static_cast<int>(perms.size()) != players) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(perms.size(), " colour permutations for ", players, " players"));
+  }
+  for (int p = 0; p < players; ++p) {
+    if (perms[p].size() != colors) {
+      return absl::InvalidArgumentError(absl::StrCat("player ", p, "'s colour permutation has ",
+                                                     perms[p].size(), " colours; the game has ",
+                                                     colors));
+    }
+  }
+  perms_ = std::move(perms);
+  permuted_ = false;
+  const EncodingLayout& l = encoder_.layout();
+  for (int p = 0; p < players; ++p) {
+    observation_index_[p].clear();
+    packed_index_[p].clear();
+    if (perms_[p].is_identity()) continue;
+    permuted_ = true;
+    std::vector<int> sad = SadObservationIndex(*game_, perms_[p]);
+    // The packed bits are the canonical encoding's (the SAD vector without its own-hand slot
+    // in front and its greedy block behind) and then the greedy block's.
+    std::vector<int>& packed = packed_index_[p];
+    packed.resize(l.packed_bits);
+    const int shift = l.sad_own_hand_len, greedy_len = l.sad_len - l.sad_no_greedy_len;
+    for (int j = 0; j < l.canonical_len; ++j) packed[j] = sad[j + shift] - shift;
+    for (int k = 0; k < greedy_len; ++k) {
+      packed[l.canonical_len + k] =
+          sad[l.sad_no_greedy_len + k] - l.sad_no_greedy_len + l.canonical_len;
+    }
+    switch (options_.observation) {
+      case ObservationKind::kCanonical:
+        observation_index_[p].assign(packed.begin(), packed.begin() + l.canonical_len);
+        break;
+      case ObservationKind::kBelief:
+        sad.resize(l.sad_no_greedy_len);  // the greedy block is last: the rest stays inside
+        observation_index_[p] = std::move(sad);
+        break;
+      case ObservationKind::kSad:
+        observation_index_[p] = std::move(sad);
+        break;
+    }
+  }
+  return absl::OkStatus();
+}
+
+void HanabiEnv::ToPlayerView(int p, absl::Span<float> out) const {
+  const std::vector<int>& index = observation_index_[p];
+  if (index.empty()) return;
+  view_scratch_.assign(out.begin(), out.end());
+  PermuteObservation(index, view_scratch_, out);
 }
 
 int HanabiEnv::ObservationSize() const {
@@ -70,12 +147,18 @@ void HanabiEnv::StartEpisode(int start_player) {
   deals_.clear();
   if (scripted_) {
     while (state_.CardOwed()) DealOne();
-    return;
+  } else {
+    state_.DealInitialHands(&rng_);
+    for (int k = 0; k < options_.draws_after_deal; ++k) rng_();
+    for (int p = 0; p < game_->num_players(); ++p) {
+      for (int i = 0; i < game_->hand_size(); ++i) deals_.push_back(state_.Card(p, i));
+    }
   }
-  state_.DealInitialHands(&rng_);
-  for (int k = 0; k < options_.draws_after_deal; ++k) rng_();
-  for (int p = 0; p < game_->num_players(); ++p) {
-    for (int i = 0; i < game_->hand_size(); ++i) deals_.push_back(state_.Card(p, i));
+  if (options_.shuffle_color) {
+    DrawColorPermutations();
+  } else if (permuted_) {
+    (void)SetColorPermutations(std::vector<ColorPermutation>(
+        game_->num_players(), ColorPermutation::Identity(game_->num_colors())));
   }
 }
 
@@ -112,15 +195,21 @@ absl::Status HanabiEnv::ResetWithDeals(int start_player, absl::Span<const int> d
   return absl::OkStatus();
 }
 
-absl::Status HanabiEnv::Step(int action, int greedy_action) {
+absl::Status HanabiEnv::Step(int player_action, int player_greedy_action) {
   if (Terminal()) return absl::InvalidArgumentError("the episode has ended; call Reset()");
+  // From the acting player's colours into the real ones (the same uid without permutations).
+  const ColorPermutation& perm = perms_[state_.CurrentPlayer()];
+  const int action = FromPermutedMove(*game_, perm, player_action);
+  const int greedy_action = FromPermutedMove(*game_, perm, player_greedy_action);
   const uint64_t legal = state_.LegalMoves();
   const int num_moves = game_->max_moves();
   for (const int a : {action, greedy_action}) {
     if (a < 0 || a >= num_moves || !((legal >> a) & 1)) {
+      const int given = a == action ? player_action : player_greedy_action;
       return absl::InvalidArgumentError(absl::StrCat(
-          a == action ? "action " : "greedy action ", a,
-          a >= 0 && a < num_moves ? " " + game_->MoveString(a) : "", " is not legal for player ",
+          a == action ? "action " : "greedy action ", given,
+          given >= 0 && given < num_moves ? " " + game_->MoveString(given) : "",
+          perm.is_identity() ? "" : " (in the player's colours)", " is not legal for player ",
           state_.CurrentPlayer(), " at step ", state_.MoveCount()));
     }
   }
@@ -149,11 +238,24 @@ absl::Status HanabiEnv::Step(int action, int greedy_action) {
 uint64_t HanabiEnv::LegalActions(int player) const {
   const uint64_t noop = uint64_t{1} << game_->max_moves();
   if (Terminal() || player != state_.CurrentPlayer()) return noop;
-  return state_.LegalMoves();
+  return ToPermutedMask(*game_, perms_[player], state_.LegalMoves());
 }
 
 void HanabiEnv::WritePackedObservation(int player, absl::Span<uint64_t> out) const {
-  encoder_.EncodePacked(state_, player, &greedy_record_, out);
+  const std::vector<int>& index = packed_index_[player];
+  if (index.empty()) {
+    encoder_.EncodePacked(state_, player, &greedy_record_, out);
+    return;
+  }
+  std::array<uint64_t, kMaxPackedWords> real{};
+  encoder_.EncodePacked(state_, player, &greedy_record_, absl::MakeSpan(real.data(), out.size()));
+  std::fill(out.begin(), out.end(), 0);
+  for (size_t w = 0; w < out.size(); ++w) {  // only the set bits: most are 0
+    for (uint64_t bits = real[w]; bits != 0; bits &= bits - 1) {
+      const int to = index[w * 64 + __builtin_ctzll(bits)];
+      out[to / 64] |= uint64_t{1} << (to % 64);
+    }
+  }
 }
 
 void HanabiEnv::UnpackObservation(absl::Span<const uint64_t> packed, absl::Span<float> out) const {
@@ -174,14 +276,15 @@ void HanabiEnv::WriteObservation(int player, absl::Span<float> out) const {
   switch (options_.observation) {
     case ObservationKind::kCanonical:
       encoder_.EncodeCanonical(state_, player, out);
-      return;
+      break;
     case ObservationKind::kBelief:
       encoder_.EncodeSad(state_, player, &greedy_record_, /*with_greedy=*/false, out);
-      return;
+      break;
     case ObservationKind::kSad:
       encoder_.EncodeSad(state_, player, &greedy_record_, /*with_greedy=*/true, out);
-      return;
+      break;
   }
+  ToPlayerView(player, out);
 }
 
 void HanabiEnv::WriteAllObservations(absl::Span<float> out) const {
@@ -191,6 +294,9 @@ void HanabiEnv::WriteAllObservations(absl::Span<float> out) const {
   }
   encoder_.EncodeSadAll(state_, &greedy_record_, options_.observation == ObservationKind::kSad,
                         out);
+  if (!permuted_) return;
+  const int size = ObservationSize();
+  for (int p = 0; p < game_->num_players(); ++p) ToPlayerView(p, out.subspan(p * size, size));
 }
 
 void HanabiEnv::WriteAuxTargets(int player, absl::Span<float> out) const {

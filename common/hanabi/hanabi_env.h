@@ -2,6 +2,13 @@
 // std::mt19937's sequence, per environment, seeded once and consumed across resets, as HLE's game
 // object does), the chosen observation encoding, legal masks with the no-op, rewards, and the
 // episode-length cut-off.
+//
+// With colour permutations (HanabiEnvOptions::shuffle_color, SetColorPermutations) each player
+// sees the game in its own colours: LegalActions(p), the observations of p (plain and packed)
+// and the moves that Step takes from the acting player are in p's space; the state, rewards
+// and deals stay real. A packed observation is the rearrangement of the real one's bits, and
+// UnpackObservation expands it to exactly the permuted floats (the encodings are equivariant
+// under colour permutations), so stored episodes need no permutation to be read back.
 #ifndef HANABI_SAD_COMMON_HANABI_HANABI_ENV_H_
 #define HANABI_SAD_COMMON_HANABI_HANABI_ENV_H_
 
@@ -10,6 +17,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/hanabi/color_permutation.h"
 #include "common/hanabi/environment.h"
 #include "common/hanabi/hanabi_encoding.h"
 #include "common/hanabi/hanabi_game.h"
@@ -33,6 +41,11 @@ struct HanabiEnvOptions {
   // dealing, so its games deal their later cards from a stream this many values further on:
   // its evaluation's deals for a seed are HLE's with num_players draws here. 0: HLE's own.
   int draws_after_deal = 0;
+  // Other-Play's colour shuffling (color_permutation.h; the reference's shuffle_color): each
+  // Reset gives every player a random permutation of the colours and then keeps one player,
+  // drawn at random, at the identity, as the reference's HanabiEnv::reset. The draws come from
+  // a stream of their own, seeded from params.seed, so the deals stay HLE's.
+  bool shuffle_color = false;
 
   absl::Status Validate() const;
 };
@@ -55,6 +68,13 @@ class HanabiEnv final : public Environment {
   // tests; the stream is not touched. INVALID_ARGUMENT when the start player is out of range or
   // the list is not a possible deal; a later Step fails when the list runs out.
   absl::Status ResetWithDeals(int start_player, absl::Span<const int> deals);
+  // Sets each player's colour permutation for the episode in progress (replays of recorded
+  // Other-Play games, tests); the next Reset draws new ones (or the identity, without
+  // shuffle_color). INVALID_ARGUMENT unless there is one permutation of the game's colours per
+  // player.
+  absl::Status SetColorPermutations(std::vector<ColorPermutation> perms);
+  const ColorPermutation& color_permutation(int player) const { return perms_[player]; }
+  // `action` and `greedy_action` in the acting player's colours.
   absl::Status Step(int action, int greedy_action) override;
 
   int CurrentPlayer() const override { return state_.CurrentPlayer(); }
@@ -87,11 +107,22 @@ class HanabiEnv final : public Environment {
   HanabiEnv(const HanabiEnvOptions& options, std::shared_ptr<const Game> game);
   int DealOne();
   void StartEpisode(int start_player);
+  void DrawColorPermutations();
+  // Rewrites `out`, the real view of an observation of player p (ObservationSize() floats),
+  // in place into p's colours.
+  void ToPlayerView(int p, absl::Span<float> out) const;
 
   HanabiEnvOptions options_;
   std::shared_ptr<const Game> game_;
   ObservationEncoder encoder_;
   Mt19937 rng_;
+  Mt19937 color_rng_;
+  // Per player: its permutation, where each observation element and each packed bit goes in
+  // its view (empty for the identity).
+  std::vector<ColorPermutation> perms_;
+  std::vector<std::vector<int>> observation_index_, packed_index_;
+  bool permuted_ = false;  // any player's permutation is not the identity
+  mutable std::vector<float> view_scratch_;
   State state_;
   MoveRecord greedy_record_;
   int start_player_ = 0;

@@ -146,10 +146,6 @@ class Replayer {
       if (static_cast<int>(perms_.size()) != env_->NumPlayers()) {
         return Error("color_permute", "not one permutation per player");
       }
-      observation_index_.clear();
-      for (const ColorPermutation& perm : perms_) {
-        observation_index_.push_back(SadObservationIndex(env_->game(), perm));
-      }
     }
     const int start = game.at("start_player").get<int>();
     if (from_seed_) {
@@ -160,6 +156,12 @@ class Replayer {
     } else {
       const std::vector<int> deals = end.at("deals").get<std::vector<int>>();
       if (auto s = env_->ResetWithDeals(start, deals); !s.ok()) return Error("deals", s.message());
+    }
+    // The engine's own Other-Play view (HanabiEnv's permutations) with the trace's permutations.
+    if (colour_shuffled_) {
+      if (auto s = env_->SetColorPermutations(perms_); !s.ok()) {
+        return Error("color_permute", s.message());
+      }
     }
     for (const Json& step : steps) {
       RETURN_IF_ERROR(ReplayStep(step));
@@ -207,10 +209,6 @@ class Replayer {
                      absl::StrCat("packed form expands to ", unpacked[i], " at element ", i,
                                   " but the direct encoding has ", actual[i]));
       }
-      if (colour_shuffled_) {  // the observer's view through its colour permutation
-        const std::vector<float> plain = actual;
-        PermuteObservation(observation_index_[p], plain, absl::MakeSpan(actual));
-      }
       for (int i = 0; i < obs_len_; ++i) {
         const float e = (*expected)[i];
         const bool same = sad_ ? std::fabs(e - actual[i]) <= 1e-6f : e == actual[i];
@@ -249,8 +247,10 @@ class Replayer {
       const Game& g = env_->game();
       const ColorPermutation& perm = perms_[player];
       std::vector<int> legal_perm;
-      for (int uid : legal) legal_perm.push_back(ToPermutedMove(g, perm, uid));
-      std::sort(legal_perm.begin(), legal_perm.end());
+      const uint64_t seen = env_->LegalActions(player);
+      for (int uid = 0; uid < g.max_moves(); ++uid) {
+        if ((seen >> uid) & 1) legal_perm.push_back(uid);
+      }
       const std::vector<int> expected = step.at("legal_perm").get<std::vector<int>>();
       if (legal_perm != expected) {
         return Mismatch("legal moves in the player's colours", Json(expected).dump(),
@@ -270,7 +270,10 @@ class Replayer {
     const bool hint =
         record.move.type == MoveType::kRevealColor || record.move.type == MoveType::kRevealRank;
     const int card = hint ? -1 : env_->game().CardIndex(record.color, record.rank);
-    if (auto st = env_->Step(move, greedy); !st.ok()) return Error("move", st.message());
+    // The engine takes the acting player's moves in its own colours.
+    const int taken = colour_shuffled_ ? step.at("move_perm").get<int>() : move;
+    const int taken_greedy = colour_shuffled_ ? step.at("greedy_move_perm").get<int>() : greedy;
+    if (auto st = env_->Step(taken, taken_greedy); !st.ok()) return Error("move", st.message());
     const int expected_card = step.at("card").get<int>();
     if (card != expected_card) return Mismatch("card", expected_card, card);
     if (step.at("scored").get<bool>() != record.scored) {
@@ -325,13 +328,13 @@ class Replayer {
   bool from_seed_;
   bool sad_ = false;
   // Other-Play traces (config "shuffle_color"): every player sees the game through a colour
-  // permutation. Their games are checked in real colours (moves, deals, rewards, tokens, ends),
-  // every observation in its observer's colours (the plain SAD vector rearranged by
-  // SadObservationIndex) and each acting player's moves in its own colours (legal_perm,
-  // move_perm, greedy_move_perm).
+  // permutation. The engine is given the game's permutations (HanabiEnv::SetColorPermutations)
+  // and plays it as an actor would: its games are checked in real colours (moves, deals,
+  // rewards, tokens, ends), every observation (direct and packed) in its observer's colours,
+  // and each acting player's legal moves and moves in its own colours (legal_perm, move_perm,
+  // greedy_move_perm), which the engine takes.
   bool colour_shuffled_ = false;
-  std::vector<ColorPermutation> perms_;              // the game's, per player
-  std::vector<std::vector<int>> observation_index_;  // SadObservationIndex of each
+  std::vector<ColorPermutation> perms_;  // the game's, per player
   int obs_len_ = 0;
   int game_ = -1;
   int step_ = -1;
