@@ -264,8 +264,8 @@ absl::Status Actor::CreateGames() {
       const int slot = first_game_slot_ + t * games + g;
       group_options.epsilons.push_back(
           ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
-      ASSIGN_OR_RETURN(
-          auto env, CreateEnvironment(config_.game(), seed * 7919u + static_cast<uint32_t>(slot)));
+      ASSIGN_OR_RETURN(auto env, CreateTrainingEnvironment(
+                                     config_.game(), seed * 7919u + static_cast<uint32_t>(slot)));
       envs.push_back(std::move(env));
     }
     groups_.push_back(std::make_unique<GameGroup>(std::move(envs), std::move(group_options)));

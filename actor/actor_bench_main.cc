@@ -83,8 +83,8 @@ void ActingThread(hanabi::actor::InferenceBatcher& batcher, const hanabi_sad::Ru
   for (int g = 0; g < games; ++g) {
     group_options.epsilons.push_back(hanabi::ApeXEpsilon(t * games + g, threads * games, 0.1, 7));
     // Each round deals other games, so the phases do not replay the same deals.
-    envs.push_back(
-        *hanabi::CreateEnvironment(config.game(), 1 + round * threads * games + t * games + g));
+    envs.push_back(*hanabi::CreateTrainingEnvironment(config.game(),
+                                                      1 + round * threads * games + t * games + g));
   }
   hanabi::GameGroup group(std::move(envs), group_options);
   torch::Tensor obs = torch::empty({group.rows(), group.observation_size()});

@@ -23,7 +23,7 @@ namespace hanabi::learner {
 namespace {
 
 int PlayersOf(const hanabi_sad::GameConfig& game) {
-  return game.kind() == hanabi_sad::GameConfig::MATRIX ? 2 : game.players();
+  return game.kind() == hanabi_sad::GameConfig::HANABI ? game.players() : 2;
 }
 
 const HanabiEnv& AsHanabi(const Environment& env) { return static_cast<const HanabiEnv&>(env); }

@@ -148,3 +148,12 @@ add_test(NAME matrix_table_sad_mean
          COMMAND bash "${PROJECT_SOURCE_DIR}/deploy/matrix_table.sh" --seeds 20 --min_sad_mean 9.9)
 set_tests_properties(matrix_table_sad_mean PROPERTIES LABELS "integration;slow" TIMEOUT 3600
                      ENVIRONMENT "SKIP_SETUP=1;BUILD_DIR=${CMAKE_BINARY_DIR}")
+
+# The lever game through the whole system, 10 seeds of self-play and of Other-Play
+# (deploy/matrix_table.sh --game lever): Other-Play's cross-play must reach 0.85 (the Other-Play
+# paper: about 0.9; self-play's about 0.1). About 6 minutes.
+add_test(NAME lever_table_other_play_cross_play
+         COMMAND bash "${PROJECT_SOURCE_DIR}/deploy/matrix_table.sh" --game lever --seeds 10
+                 --min_op_cross_play 0.85)
+set_tests_properties(lever_table_other_play_cross_play PROPERTIES LABELS "integration;slow"
+                     TIMEOUT 3600 ENVIRONMENT "SKIP_SETUP=1;BUILD_DIR=${CMAKE_BINARY_DIR}")

@@ -1,6 +1,7 @@
 # The game engine: HLE-exact Hanabi (parameters, presets, moves, rules, HLE's random draws,
-# observation encodings, Other-Play's colour permutations) and the paper's two-step matrix game, both behind the `Environment`
-# interface of environment.h. Depends on Abseil only.
+# observation encodings, Other-Play's colour permutations), the SAD paper's two-step matrix game
+# and the Other-Play paper's lever game, all behind the `Environment` interface of
+# environment.h. Depends on Abseil only.
 add_project_library(hanabi_engine
   SOURCES
     hanabi_game.cc
@@ -10,6 +11,7 @@ add_project_library(hanabi_engine
     hanabi_encoding.cc
     hanabi_env.cc
     matrix_game.cc
+    lever_game.cc
     color_permutation.cc
   HEADERS environment.h
   DEPS
@@ -18,7 +20,7 @@ add_project_library(hanabi_engine
 add_project_test(hanabi_engine_test
   SOURCES hanabi_game_test.cc hanabi_state_test.cc hle_random_test.cc hanabi_encoding_test.cc
           bit_fields_test.cc
-          hanabi_env_test.cc hanabi_env_shuffle_test.cc matrix_game_test.cc
+          hanabi_env_test.cc hanabi_env_shuffle_test.cc matrix_game_test.cc lever_game_test.cc
   DEPS hanabi_engine
   LABELS unit sanitize)
 

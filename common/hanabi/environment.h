@@ -1,8 +1,10 @@
-// The seam between the games and the actor: one interface that Hanabi and the matrix game
-// both implement, so actors step K games of either kind and batch their observations.
+// The seam between the games and the actor: one interface that Hanabi, the matrix game and the
+// lever game implement, so actors step K games of any kind and batch their observations.
 //
 // Actions are 0..NumActions()-1; the last one is the no-op, the only legal action of a player
-// who is not acting. Every call writes into caller buffers of the documented size; there is
+// who is not acting. Under Other-Play (game.shuffle_color) each player's actions, legal actions
+// and observations are in its own permuted space, the one its network sees; the environment
+// maps them to the real game. Every call writes into caller buffers of the documented size; there is
 // one virtual call per observation, never per element. Rewards are shared by the team.
 // An Environment is not thread-safe: each belongs to one actor thread.
 #ifndef HANABI_SAD_COMMON_HANABI_ENVIRONMENT_H_

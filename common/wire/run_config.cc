@@ -12,6 +12,7 @@
 #include "absl/strings/str_split.h"
 #include "common/base/status_macros.h"
 #include "common/hanabi/hanabi_env.h"
+#include "common/hanabi/lever_game.h"
 #include "common/hanabi/matrix_game.h"
 #include "common/wire/model_limits.h"
 #include "google/protobuf/io/tokenizer.h"
@@ -234,6 +235,19 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (game.kind() == GameConfig::MATRIX && game.players() != 2) {
     return FieldError("game.players", "must be 2 for the matrix game");
   }
+  if (game.kind() == GameConfig::LEVER) {
+    if (game.players() != 2) return FieldError("game.players", "must be 2 for the lever game");
+    if (game.observation() == GameConfig::SAD) {
+      return FieldError("game.observation",
+                        "must not be SAD for the lever game: its players pick at once, so none "
+                        "sees another's greedy action (use BELIEF)");
+    }
+  }
+  if (game.shuffle_color() && game.kind() == GameConfig::MATRIX) {
+    return FieldError("game.shuffle_color",
+                      "the matrix game has no symmetry to shuffle (Hanabi's colours, the lever "
+                      "game's levers)");
+  }
   if (game.kind() == GameConfig::HANABI) {
     if (game.observation() == GameConfig::OBSERVATION_UNSPECIFIED) {
       return FieldError("game.observation", "must be set");
@@ -302,9 +316,15 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
                         "greedy-action input is the method SAD)");
     }
   }
+  if (game.kind() == GameConfig::LEVER &&
+      (learner.method() == hanabi_sad::LearnerConfig::SAD ||
+       learner.method() == hanabi_sad::LearnerConfig::SAD_AUX)) {
+    return FieldError("learner.method",
+                      "must be IQL or VDN for the lever game (it has no greedy-action input)");
+  }
   if (learner.method() == hanabi_sad::LearnerConfig::SAD_AUX && game.kind() != GameConfig::HANABI) {
     return FieldError("learner.method",
-                      "SAD_AUX needs a Hanabi game (the matrix game has no cards)");
+                      "SAD_AUX needs a Hanabi game (the matrix and lever games have no cards)");
   }
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {
@@ -395,14 +415,22 @@ absl::StatusOr<RunConfig> ResolveRunConfig(const std::string& path,
   return config;
 }
 
-absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig& game,
-                                                               uint32_t seed,
-                                                               int draws_after_deal) {
+namespace {
+
+absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const GameConfig& game, uint32_t seed,
+                                                             int draws_after_deal,
+                                                             bool shuffle_color) {
   if (game.kind() == GameConfig::MATRIX) {
     MatrixGameOptions options;
     options.seed = seed;
     options.greedy_action_input = game.observation() == GameConfig::SAD;
     return std::unique_ptr<Environment>(new MatrixGameEnv(options));
+  }
+  if (game.kind() == GameConfig::LEVER) {
+    LeverGameOptions options;
+    options.seed = seed;
+    options.shuffle_levers = shuffle_color;
+    return std::unique_ptr<Environment>(new LeverGameEnv(options));
   }
   ASSIGN_OR_RETURN(auto params, HanabiParameters(game));
   HanabiEnvOptions options;
@@ -410,6 +438,7 @@ absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig&
   options.params.seed = seed;
   options.max_episode_length = game.max_episode_length();
   options.draws_after_deal = draws_after_deal;
+  options.shuffle_color = shuffle_color;
   switch (game.observation()) {
     case GameConfig::CANONICAL:
       options.observation = ObservationKind::kCanonical;
@@ -425,6 +454,19 @@ absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig&
   return std::unique_ptr<Environment>(env.release());
 }
 
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const GameConfig& game,
+                                                               uint32_t seed,
+                                                               int draws_after_deal) {
+  return MakeEnvironment(game, seed, draws_after_deal, /*shuffle_color=*/false);
+}
+
+absl::StatusOr<std::unique_ptr<Environment>> CreateTrainingEnvironment(const GameConfig& game,
+                                                                       uint32_t seed) {
+  return MakeEnvironment(game, seed, 0, game.shuffle_color());
+}
+
 absl::StatusOr<GameShape> ShapeOf(const GameConfig& game) {
   ASSIGN_OR_RETURN(auto env, CreateEnvironment(game, 1));
   GameShape shape;
@@ -435,7 +477,7 @@ absl::StatusOr<GameShape> ShapeOf(const GameConfig& game) {
   shape.aux_slots = env->AuxTargetSize() / 3;
   shape.max_score = env->MaxScore();
   shape.max_episode_length =
-      game.kind() == GameConfig::MATRIX ? env->MaxEpisodeLength() : game.max_episode_length();
+      game.kind() == GameConfig::HANABI ? game.max_episode_length() : env->MaxEpisodeLength();
   shape.seats_per_sequence = shape.num_players;
   return shape;
 }
@@ -444,6 +486,8 @@ std::string GameIdentity(const GameConfig& game) {
   const char* observation = game.observation() == GameConfig::CANONICAL ? "canonical"
                             : game.observation() == GameConfig::BELIEF  ? "belief"
                                                                         : "sad";
+  // CreateEnvironment: the lever game reads nothing of the config.
+  if (game.kind() == GameConfig::LEVER) return "lever game";
   if (game.kind() == GameConfig::MATRIX) {
     // CreateEnvironment: the matrix game reads nothing but whether it has the greedy input.
     return absl::StrCat("matrix game, greedy-action input ",

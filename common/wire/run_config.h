@@ -55,16 +55,22 @@ struct GameShape {
 // The environment of the config's game. `seed` seeds its dealing stream; `draws_after_deal`
 // as HanabiEnvOptions (the reference's evaluation deals: num_players). INVALID_ARGUMENT for
 // game settings the engine rejects (naming the field).
+// Plays in real colours whatever game.shuffle_color says: evaluation's environment.
 absl::StatusOr<std::unique_ptr<Environment>> CreateEnvironment(const hanabi_sad::GameConfig& game,
                                                                uint32_t seed,
                                                                int draws_after_deal = 0);
+// An actor's environment for training episodes: CreateEnvironment's, with game.shuffle_color's
+// Other-Play permutations drawn at each reset.
+absl::StatusOr<std::unique_ptr<Environment>> CreateTrainingEnvironment(
+    const hanabi_sad::GameConfig& game, uint32_t seed);
 absl::StatusOr<GameShape> ShapeOf(const hanabi_sad::GameConfig& game);
 // What a game is, by meaning: for Hanabi the preset with every override applied (players,
 // colours, ranks, hand size, tokens, start player), the observation and the training cut-off;
-// for the matrix game whether it has SAD's greedy input. Configs that write the same game
-// differently (a default spelled out, a preset's own value set again) have the same identity.
-// One line of text, for messages and fingerprints; a game the engine rejects gets "invalid
-// game: " and the reason, equal to no valid game's.
+// for the matrix game whether it has SAD's greedy input; the lever game is one game. Not
+// game.shuffle_color, which is how training sees a game, not which game it is. Configs that write
+// the same game differently (a default spelled out, a preset's own value set again) have the same
+// identity. One line of text, for messages and fingerprints; a game the engine rejects gets
+// "invalid game: " and the reason, equal to no valid game's.
 std::string GameIdentity(const hanabi_sad::GameConfig& game);
 inline bool SameGame(const hanabi_sad::GameConfig& a, const hanabi_sad::GameConfig& b) {
   return GameIdentity(a) == GameIdentity(b);

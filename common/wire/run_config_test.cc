@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/hanabi/hanabi_env.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -156,7 +157,7 @@ TEST(RunConfigTest, ShippedConfigsAreValid) {
     EXPECT_TRUE(ShapeOf(config->game()).ok()) << entry.path();
     ++files;
   }
-  EXPECT_GE(files, 18);
+  EXPECT_GE(files, 21);
 }
 
 TEST(RunConfigTest, GamesAreComparedByMeaningNotBytes) {
@@ -184,6 +185,58 @@ TEST(RunConfigTest, GamesAreComparedByMeaningNotBytes) {
   ASSERT_TRUE(matrix.ok() && matrix_players.ok());
   EXPECT_TRUE(SameGame(matrix->game(), matrix_players->game()));
   EXPECT_FALSE(SameGame(matrix->game(), plain->game()));
+}
+
+TEST(RunConfigTest, TheLeverGameAndOtherPlayAreCheckedAndShuffleIsNotPartOfTheGame) {
+  auto lever = ResolveRunConfig("", {"game.kind=LEVER", "game.observation=BELIEF",
+                                     "learner.method=IQL", "replay.min_size_to_sample=1"});
+  ASSERT_TRUE(lever.ok()) << lever.status();
+  EXPECT_EQ(GameIdentity(lever->game()), "lever game");
+  auto shape = ShapeOf(lever->game());
+  ASSERT_TRUE(shape.ok());
+  EXPECT_EQ(shape->num_actions, 11);
+  EXPECT_EQ(shape->observation_size, 1);
+  EXPECT_EQ(shape->max_episode_length, 2);
+  EXPECT_EQ(shape->max_score, 10);
+  const std::pair<std::vector<std::string>, std::string> refused[] = {
+      {{"game.kind=LEVER", "learner.method=IQL"}, "'game.observation' must not be SAD"},
+      {{"game.kind=LEVER", "game.observation=BELIEF", "game.players=3"},
+       "'game.players' must be 2"},
+      {{"game.kind=LEVER", "game.observation=BELIEF", "learner.method=SAD"},
+       "'learner.method' must be IQL or VDN for the lever game"},
+      {{"game.kind=MATRIX", "game.shuffle_color=true"}, "'game.shuffle_color'"},
+  };
+  for (const auto& [overrides, message] : refused) {
+    auto config = ResolveRunConfig("", overrides);
+    EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument) << message;
+    EXPECT_THAT(config.status().message(), HasSubstr(message));
+  }
+  // Agents trained with and without Other-Play play the same game.
+  auto plain = ResolveRunConfig("", {});
+  auto op = ResolveRunConfig("", {"game.shuffle_color=true"});
+  ASSERT_TRUE(plain.ok() && op.ok());
+  EXPECT_TRUE(SameGame(plain->game(), op->game()));
+  // Only training environments shuffle.
+  auto training = CreateTrainingEnvironment(op->game(), 3);
+  auto evaluation = CreateEnvironment(op->game(), 3);
+  ASSERT_TRUE(training.ok() && evaluation.ok());
+  const auto* shuffled = dynamic_cast<const HanabiEnv*>(training->get());
+  const auto* real = dynamic_cast<const HanabiEnv*>(evaluation->get());
+  ASSERT_TRUE(shuffled != nullptr && real != nullptr);
+  int permuted = 0;
+  for (int game = 0; game < 20; ++game) {
+    (*training)->Reset();
+    (*evaluation)->Reset();
+    for (int p = 0; p < 2; ++p) {
+      permuted += !shuffled->color_permutation(p).is_identity();
+      EXPECT_TRUE(real->color_permutation(p).is_identity());
+    }
+  }
+  EXPECT_GT(permuted, 10);
+  auto plain_training = CreateTrainingEnvironment(plain->game(), 3);
+  ASSERT_TRUE(plain_training.ok());
+  (*plain_training)->Reset();
+  EXPECT_TRUE(dynamic_cast<const HanabiEnv&>(**plain_training).color_permutation(1).is_identity());
 }
 
 TEST(RunConfigTest, IqlEntriesHoldOneSeat) {
