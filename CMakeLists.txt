@@ -45,7 +45,7 @@ include(cmake/project_helpers.cmake)
 
 # A libFuzzer build (deploy/fuzz.sh, in build-fuzz/): clang, every source compiled with
 # coverage for libFuzzer and with AddressSanitizer and UndefinedBehaviorSanitizer, and the
-# replay files' checksums not checked (replay_server/byte_io.h). Only the fuzz targets
+# replay files' checksums not checked (replay_server/storage/byte_io.h). Only the fuzz targets
 # (tests/fuzz, target `fuzzers`) are built and run in it. vptr checks are off: LibTorch and
 # protobuf are GCC-built without them.
 option(HANABI_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
@@ -75,19 +75,23 @@ add_subdirectory(common)
 add_subdirectory(replay_server)
 add_subdirectory(learner)
 add_subdirectory(actor)
+add_subdirectory(bench)
 add_subdirectory(tests)
 
 # The boundaries between libraries, checked at every configure (cmake/project_helpers.cmake;
 # common/CMakeLists.txt lists what each shared library holds). The engine is Abseil only; the
-# wire (run config, episode format) and the replay server need neither LibTorch nor the
-# learner; the learner and the actor reach the replay server only over gRPC; no production
-# library links the test fixtures. And no file includes a header of a library its target does
-# not link.
+# wire (run config, episode format) and the replay's storage need neither LibTorch nor the
+# learner; no service's folder links another service's library (the learner and the actor
+# reach the replay server only over gRPC; a test that needs two services lives in tests/); the
+# benches are thin mains, and no production library links them or the test fixtures. And no
+# file includes a header of a library its target does not link. tests/cmake/boundaries_test.sh
+# checks that these checks fail where they should.
 set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire
-    hanabi_model hanabi_replay hanabi_replay_server hanabi_learner_status hanabi_training_batch
-    hanabi_learner hanabi_evaluate_tool hanabi_episode_sender hanabi_actor)
+    hanabi_model hanabi_replay_storage hanabi_replay_service hanabi_learner_status
+    hanabi_training_batch hanabi_learner hanabi_evaluate_tool hanabi_reference_agents
+    hanabi_episode_sender hanabi_actor)
 foreach(library IN LISTS HANABI_PRODUCTION_LIBRARIES)
-  project_forbid_links(${library} hanabi_test_support hanabi_data_files)
+  project_forbid_links(${library} hanabi_test_support hanabi_data_files hanabi_delaying_proxy)
 endforeach()
 # common/'s libraries in their order (common/CMakeLists.txt): each may link only those before it.
 set(HANABI_COMMON_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_wire
@@ -101,10 +105,9 @@ foreach(library IN LISTS HANABI_COMMON_LIBRARIES)
 endforeach()
 project_forbid_links(hanabi_engine torch c10 gRPC::grpc++ gRPC::grpc protobuf::libprotobuf)
 project_forbid_links(hanabi_rpc torch c10 hanabi_proto)
-project_forbid_links(hanabi_wire torch c10 hanabi_replay)
-project_forbid_links(hanabi_replay torch c10 hanabi_learner hanabi_training_batch hanabi_model)
-project_forbid_links(hanabi_replay_server torch c10)
-project_forbid_links(hanabi_learner hanabi_replay hanabi_replay_server)
-project_forbid_links(hanabi_actor hanabi_replay hanabi_replay_server hanabi_learner)
+project_forbid_links(hanabi_wire torch c10 hanabi_replay_storage)
+project_forbid_links(hanabi_replay_storage torch c10 hanabi_rpc hanabi_model)
+project_forbid_links(hanabi_replay_service torch c10)
 project_forbid_links(hanabi_episode_sender torch c10)
+project_check_folders(SERVICES actor learner replay_server BENCH bench)
 project_check_includes()

@@ -107,6 +107,11 @@ endfunction()
 # the header beside each .cc) for project_check_includes().
 function(project_register_target target)
   set_property(GLOBAL APPEND PROPERTY HANABI_PROJECT_TARGETS ${target})
+  # Its folder: the first component of the directory that defines it (replay_server/storage:
+  # replay_server), for project_check_folders().
+  file(RELATIVE_PATH dir "${PROJECT_SOURCE_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}")
+  string(REGEX REPLACE "/.*" "" folder "${dir}")
+  set_property(GLOBAL PROPERTY HANABI_FOLDER_OF_${target} "${folder}")
   foreach(file IN LISTS ARGN)
     get_filename_component(path "${file}" ABSOLUTE BASE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
     file(RELATIVE_PATH path "${PROJECT_SOURCE_DIR}" "${path}")
@@ -160,5 +165,47 @@ function(project_check_includes)
   if(problems)
     list(JOIN problems "\n  " text)
     message(FATAL_ERROR "Includes across library boundaries:\n  ${text}")
+  endif()
+endfunction()
+
+# project_check_folders(SERVICES folder... BENCH folder): the configure step fails when
+#   - a target of one service's folder links a library of another service's folder, directly or
+#     through others (the replay server's folder must not need the actor's sender; a test of one
+#     service against another's library lives in tests/);
+#   - an executable of the bench folder is more than its one *_main.cc: a bench is a thin main
+#     over libraries, and what it shares is a library of the bench folder;
+#   - a target outside the bench folder links a library of it.
+# Run once, after every directory is added.
+function(project_check_folders)
+  cmake_parse_arguments(ARG "" "BENCH" "SERVICES" ${ARGN})
+  get_property(targets GLOBAL PROPERTY HANABI_PROJECT_TARGETS)
+  set(problems "")
+  foreach(target IN LISTS targets)
+    get_property(folder GLOBAL PROPERTY HANABI_FOLDER_OF_${target})
+    get_target_property(type ${target} TYPE)
+    if(folder STREQUAL ARG_BENCH AND type STREQUAL "EXECUTABLE")
+      get_target_property(sources ${target} SOURCES)
+      list(LENGTH sources count)
+      if(NOT count EQUAL 1 OR NOT sources MATCHES "_main\\.cc$")
+        list(APPEND problems "${target} (${folder}/) is not one *_main.cc: ${sources}")
+      endif()
+    endif()
+    project_link_closure(${target} closure)
+    foreach(linked IN LISTS closure)
+      get_property(linked_folder GLOBAL PROPERTY HANABI_FOLDER_OF_${linked})
+      if(linked STREQUAL target OR NOT linked_folder OR linked_folder STREQUAL folder)
+        continue()
+      endif()
+      if(folder IN_LIST ARG_SERVICES AND linked_folder IN_LIST ARG_SERVICES)
+        list(APPEND problems
+             "${target} (${folder}/) links ${linked} of another service's folder, ${linked_folder}/")
+      elseif(linked_folder STREQUAL ARG_BENCH)
+        list(APPEND problems "${target} (${folder}/) links ${linked}, a library of ${ARG_BENCH}/")
+      endif()
+    endforeach()
+  endforeach()
+  if(problems)
+    list(JOIN problems "\n  " text)
+    message(FATAL_ERROR "Links across folder boundaries:\n  ${text}")
   endif()
 endfunction()

@@ -2,7 +2,7 @@
 # files (JSON lines and a TensorBoard event file). No LibTorch.
 add_project_library(hanabi_learner_status
   SOURCES status_format.cc status_http.cc dashboard_page.cc tfrecord.cc metrics_writer.cc
-  DEPS hanabi_base hanabi_proto absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
+  DEPS hanabi_base hanabi_proto hanabi_rpc absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
        absl::strings absl::synchronization absl::time spdlog::spdlog nlohmann_json::nlohmann_json)
 # Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).
 target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
@@ -48,7 +48,7 @@ add_project_test(trainer_test
 
 add_project_test(learner_service_test
   SOURCES learner_service_test.cc
-  DEPS hanabi_learner GTest::gmock
+  DEPS hanabi_learner hanabi_test_support GTest::gmock
   LABELS unit)
 
 add_project_executable(learner
@@ -59,11 +59,6 @@ add_project_test(checkpoints_test
   SOURCES checkpoints_test.cc
   DEPS hanabi_learner hanabi_test_support
   LABELS unit)
-
-add_project_executable(learner_bench
-  SOURCES learner_bench_main.cc
-  DEPS hanabi_learner hanabi_test_support absl::flags absl::flags_parse absl::flags_usage)
-add_dependencies(learner_bench replay_server)
 
 add_project_test(status_format_test
   SOURCES status_format_test.cc

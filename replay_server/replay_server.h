@@ -15,9 +15,9 @@
 #include "common/rpc/grpc_security.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/run_config.pb.h"
-#include "replay_server/replay_buffer.h"
 #include "replay_server/replay_service.h"
-#include "replay_server/replay_store.h"
+#include "replay_server/storage/replay_buffer.h"
+#include "replay_server/storage/replay_store.h"
 
 namespace hanabi::replay {
 

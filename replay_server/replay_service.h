@@ -18,8 +18,8 @@
 #include "common/rpc/grpc_security.h"
 #include "common/wire/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
-#include "replay_server/replay_buffer.h"
-#include "replay_server/replay_store.h"
+#include "replay_server/storage/replay_buffer.h"
+#include "replay_server/storage/replay_store.h"
 
 namespace hanabi::replay {
 

@@ -33,7 +33,7 @@
 #include "common/wire/run_config.h"
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
-#include "replay_server/replay_store.h"
+#include "replay_server/storage/replay_store.h"
 #include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {

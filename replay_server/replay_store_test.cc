@@ -1,6 +1,6 @@
 // The replay's store on the machine's file system: its lock, its read-only audit, and the
 // validation of what it restores.
-#include "replay_server/replay_store.h"
+#include "replay_server/storage/replay_store.h"
 
 #include <unistd.h>
 

@@ -6,12 +6,14 @@ add_project_library(hanabi_data_files
 add_subdirectory(conformance)
 add_subdirectory(reference)
 add_subdirectory(fuzz)
+add_subdirectory(in_process)
 
 # Shared fixtures: played episodes (episode_fixtures.h), the real executables run as children,
 # a replay client. GoogleTest-free, so that the benchmarks use them too; no production library
 # may link it (checked at the end of the top CMakeLists.txt).
 add_project_library(hanabi_test_support
-  SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc
+  SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc poll_until.cc
+          process_figures.cc
   DEPS hanabi_wire hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
 # The fixture of the tests that run the whole system as processes (GoogleTest's, so apart from
@@ -37,6 +39,12 @@ add_project_test(learner_trains_from_replay_test
 target_compile_definitions(learner_trains_from_replay_test PRIVATE
   REPLAY_SERVER_BINARY="$<TARGET_FILE:replay_server>" LEARNER_BINARY="$<TARGET_FILE:learner>")
 add_dependencies(learner_trains_from_replay_test replay_server learner)
+
+# The build's boundary checks (cmake/project_helpers.cmake) fail on each kind of violation: a
+# small fixture project configured once clean and once per violation (a few seconds).
+add_test(NAME boundaries_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/cmake/boundaries_test.sh" "${PROJECT_SOURCE_DIR}")
+set_tests_properties(boundaries_test PROPERTIES LABELS unit TIMEOUT 120)
 
 # The deploy scripts and deploy/docker/docker-compose.yml (bash -n, --help, docker-compose
 # config); skipped (77) where docker-compose is not installed.

@@ -12,6 +12,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::test_support {
 
@@ -51,29 +52,29 @@ void ChildProcess::Signal(int signal) const {
 }
 
 absl::StatusOr<int> ChildProcess::Wait(absl::Duration timeout) {
-  const absl::Time deadline = absl::Now() + timeout;
-  while (pid_ > 0) {
+  if (pid_ <= 0) return absl::FailedPreconditionError("not running");
+  int code = -1;
+  const bool exited = PollUntil(timeout, [&] {
     int status = 0;
-    const pid_t r = ::waitpid(pid_, &status, WNOHANG);
-    if (r == pid_) {
-      pid_ = -1;
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    if (absl::Now() > deadline) return absl::DeadlineExceededError("child still running");
-    absl::SleepFor(absl::Milliseconds(20));
-  }
-  return absl::FailedPreconditionError("not running");
+    if (::waitpid(pid_, &status, WNOHANG) != pid_) return false;
+    code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    return true;
+  });
+  if (!exited) return absl::DeadlineExceededError("child still running");
+  pid_ = -1;
+  return code;
 }
 
 absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration timeout) {
-  const absl::Time deadline = absl::Now() + timeout;
-  while (absl::Now() < deadline) {
+  std::string contents;
+  const bool found = PollUntil(timeout, [&] {
     std::ifstream in(path);
     std::stringstream text;
     text << in.rdbuf();
-    if (in && !text.str().empty()) return text.str();
-    absl::SleepFor(absl::Milliseconds(20));
-  }
+    contents = text.str();
+    return in && !contents.empty();
+  });
+  if (found) return contents;
   return absl::DeadlineExceededError(
       absl::StrCat("no ", path, " after ", absl::FormatDuration(timeout)));
 }

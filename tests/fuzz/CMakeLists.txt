@@ -1,4 +1,4 @@
-# libFuzzer targets for every decoder of outside input (see the README's "Fuzzing"). Each
+# libFuzzer targets for every decoder of outside input (see docs/development.md, Fuzzing). Each
 # NAME_fuzzer.cc defines LLVMFuzzerTestOneInput.
 #
 # In a HANABI_FUZZ build (deploy/fuzz.sh: clang, sanitizers) each is linked with libFuzzer and
@@ -57,15 +57,15 @@ function(add_fuzz_target name)
   add_dependencies(fuzzers ${target})
 endfunction()
 
-add_fuzz_target(episode RUNS 500000 DEPS hanabi_training_batch hanabi_replay)
-add_fuzz_target(replay_checkpoint RUNS 150000 DEPS hanabi_replay)
-add_fuzz_target(write_ahead_log RUNS 150000 DEPS hanabi_replay)
+add_fuzz_target(episode RUNS 500000 DEPS hanabi_training_batch hanabi_replay_storage)
+add_fuzz_target(replay_checkpoint RUNS 150000 DEPS hanabi_replay_storage)
+add_fuzz_target(write_ahead_log RUNS 150000 DEPS hanabi_replay_storage)
 add_fuzz_target(run_config RUNS 100000 DEPS hanabi_model CORPUS ${PROJECT_SOURCE_DIR}/deploy/configs)
 add_fuzz_target(weights RUNS 500000 DEPS hanabi_model)
 
 if(NOT HANABI_FUZZ)
   add_project_executable(make_fuzz_seeds
     SOURCES make_fuzz_seeds.cc
-    DEPS hanabi_fuzz_support hanabi_replay hanabi_model hanabi_test_support)
+    DEPS hanabi_fuzz_support hanabi_replay_storage hanabi_model hanabi_test_support)
   target_compile_definitions(make_fuzz_seeds PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()

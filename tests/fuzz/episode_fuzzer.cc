@@ -8,7 +8,7 @@
 #include "common/wire/episode_validator.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learner/training_batch.h"
-#include "replay_server/stored_episode.h"
+#include "replay_server/storage/stored_episode.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace hanabi::fuzz {

@@ -14,9 +14,9 @@
 #include "common/model/net_options.h"
 #include "common/wire/episode_recorder.h"
 #include "common/wire/episode_validator.h"
-#include "replay_server/replay_buffer.h"
-#include "replay_server/stored_episode.h"
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/storage/replay_buffer.h"
+#include "replay_server/storage/stored_episode.h"
+#include "replay_server/storage/write_ahead_log.h"
 #include "tests/episode_fixtures.h"
 #include "tests/fuzz/fuzz_support.h"
 

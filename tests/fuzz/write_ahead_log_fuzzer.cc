@@ -2,16 +2,16 @@
 // when its first byte is odd, two segments split at the middle of the rest (damage in the older
 // one is then DATA_LOSS, not a torn tail). Segments of the store "fuzz" (their header's
 // fingerprint), or of the version before headers. Records are restored into a buffer of capacity 8
-// as the server does (checksums are not checked in a fuzzing build, see replay_server/byte_io.h).
-// After a read that succeeds the log must take an append and read back every record with no
-// torn bytes: a torn tail is cut off so that what follows it is whole.
+// as the server does (checksums are not checked in a fuzzing build, see
+// replay_server/storage/byte_io.h). After a read that succeeds the log must take an append and read
+// back every record with no torn bytes: a torn tail is cut off so that what follows it is whole.
 #include <cstdint>
 #include <filesystem>
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "replay_server/replay_buffer.h"
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/storage/replay_buffer.h"
+#include "replay_server/storage/write_ahead_log.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace hanabi::fuzz {

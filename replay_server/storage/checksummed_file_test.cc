@@ -1,4 +1,4 @@
-#include "replay_server/checksummed_file.h"
+#include "replay_server/storage/checksummed_file.h"
 
 #include <sys/stat.h>
 
@@ -9,7 +9,7 @@
 #include <string>
 
 #include "gtest/gtest.h"
-#include "replay_server/byte_io.h"
+#include "replay_server/storage/byte_io.h"
 
 namespace hanabi::replay {
 namespace {

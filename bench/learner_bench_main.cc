@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -26,6 +27,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
+#include "common/hanabi/hanabi_env.h"
+#include "common/rpc/grpc_security.h"
 #include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "learner/learner.h"
@@ -34,6 +37,7 @@
 #include "spdlog/spdlog.h"
 #include "tests/child_process.h"
 #include "tests/episode_fixtures.h"
+#include "tests/process_figures.h"
 #include "tests/replay_test_client.h"
 
 ABSL_FLAG(std::string, server, "",
@@ -48,11 +52,7 @@ ABSL_FLAG(std::vector<std::string>, unpacking, {"auto"},
 
 namespace {
 
-double ProcessCpuSeconds() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
-}
+using hanabi::test_support::ProcessCpuSeconds;
 
 // One ceiling phase and one pipeline phase.
 struct Round {
@@ -124,13 +124,24 @@ absl::Status MeasurePipeline(const hanabi_sad::RunConfig& config, Round* round) 
   return absl::OkStatus();
 }
 
-// Ceiling and pipeline phases alternate, `rounds` times, so a machine whose speed drifts
-// during the run does not favour one side.
-// One list of rounds per unpacking mode; a round's ceiling is shared by the modes.
-absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& server,
-                                                        const std::vector<std::string>& profile,
-                                                        int updates, int episodes, int rounds,
-                                                        const std::vector<std::string>& modes) {
+// Realistic episodes, about as long as a trained agent's.
+std::vector<hanabi_sad::Episode> RecordEpisodes(int episodes) {
+  hanabi::HanabiEnvOptions options;
+  options.params.players = 2;
+  options.params.seed = 1;
+  auto env = *hanabi::HanabiEnv::Create(options);
+  std::mt19937_64 rng(3);
+  std::vector<hanabi_sad::Episode> pool;
+  for (int i = 0; i < episodes; ++i) {
+    pool.push_back(hanabi::test_support::RecordLongEpisode(env.get(), &rng, "b", i));
+  }
+  return pool;
+}
+
+// The replay server as a child on 127.0.0.1 with the profile's settings; its address.
+absl::StatusOr<std::string> StartReplay(const std::string& server,
+                                        const std::vector<std::string>& profile,
+                                        std::optional<hanabi::test_support::ChildProcess>* child) {
   const std::string dir = (std::filesystem::temp_directory_path() / "learner_bench").string();
   std::filesystem::create_directories(dir);
   const std::string port_file = dir + "/replay.port";
@@ -138,12 +149,23 @@ absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& serve
   std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
   for (const auto& p : profile) absl::StrAppend(&set, ",", p);
   ASSIGN_OR_RETURN(
-      auto child,
+      auto started,
       hanabi::test_support::ChildProcess::Start(
           {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log"));
+  child->emplace(std::move(started));
   ASSIGN_OR_RETURN(auto port, hanabi::test_support::WaitForPort(port_file, absl::Seconds(30)));
-  const std::string address = absl::StrCat("127.0.0.1:", port);
+  return absl::StrCat("127.0.0.1:", port);
+}
 
+// Ceiling and pipeline phases alternate, `rounds` times, so a machine whose speed drifts
+// during the run does not favour one side.
+// One list of rounds per unpacking mode; a round's ceiling is shared by the modes.
+absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& server,
+                                                        const std::vector<std::string>& profile,
+                                                        int updates, int episodes, int rounds,
+                                                        const std::vector<std::string>& modes) {
+  std::optional<hanabi::test_support::ChildProcess> child;
+  ASSIGN_OR_RETURN(const std::string address, StartReplay(server, profile, &child));
   std::vector<std::string> overrides = {"replay.capacity=4096",
                                         "replay.min_size_to_sample=256",
                                         "learner.listen_address=127.0.0.1:0",
@@ -153,21 +175,9 @@ absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& serve
                                         absl::StrCat("learner.max_updates=", updates)};
   overrides.insert(overrides.end(), profile.begin(), profile.end());
   ASSIGN_OR_RETURN(auto config, hanabi::ResolveRunConfig("", overrides));
-
-  // Realistic episodes into the replay server.
-  hanabi::HanabiEnvOptions options;
-  options.params.players = 2;
-  options.params.seed = 1;
-  auto env = *hanabi::HanabiEnv::Create(options);
-  std::mt19937_64 rng(3);
-  std::vector<hanabi_sad::Episode> pool;
-  for (int i = 0; i < episodes; ++i)
-    pool.push_back(hanabi::test_support::RecordLongEpisode(env.get(), &rng, "b", i));
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(64 << 20);
-  auto stub = hanabi_sad::ReplayService::NewStub(
-      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
-  RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, pool));
+  auto stub = hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
+      address, grpc::InsecureChannelCredentials(), hanabi::ClientChannelArguments(64 << 20)));
+  RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, RecordEpisodes(episodes)));
 
   // Untimed first: the process's first training steps pay LibTorch's and OpenBLAS's start-up
   // (thread pools, first-touch memory), which would count against the first ceiling only.
@@ -187,9 +197,55 @@ absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& serve
       std::fprintf(stderr, "%s: %s\n", modes[m].c_str(), RoundJson(round).c_str());
     }
   }
-  child.Signal(SIGTERM);
-  (void)child.Wait(absl::Seconds(30));
+  child->Signal(SIGTERM);
+  (void)child->Wait(absl::Seconds(30));
   return result;
+}
+
+// One profile's rounds in one unpacking mode, averaged, as one JSON entry named `name`.
+std::string ProfileJson(const std::string& name, const std::string& mode,
+                        const std::vector<Round>& rounds) {
+  const double count = static_cast<double>(rounds.size());
+  double unpack_wall = 0;
+  double ceiling = 0, pipeline = 0, waiting = 0, process = 0, sampler = 0, unpacker = 0,
+         updater = 0, ceiling_cpu = 0, n = 0, cost_sum = 0, cost_sq = 0;
+  std::string round_list;
+  for (const Round& round : rounds) {
+    const double cost = 1.0 - round.pipeline_updates_per_s / round.ceiling_updates_per_s;
+    cost_sum += cost;
+    cost_sq += cost * cost;
+    ceiling += round.ceiling_updates_per_s;
+    pipeline += round.pipeline_updates_per_s;
+    waiting += round.waiting_fraction;
+    ceiling_cpu += round.ceiling_cpu_ms;
+    process += round.timing.process_cpu_s;
+    sampler += round.timing.sampler_cpu_s;
+    unpacker += round.timing.unpacker_cpu_s;
+    unpack_wall += round.timing.unpacking_s;
+    updater += round.timing.updater_cpu_s;
+    n += static_cast<double>(round.timing.updates);
+    absl::StrAppend(&round_list, round_list.empty() ? "" : ", ", RoundJson(round));
+  }
+  // The cost's standard error over the rounds: the machine's speed moves between phases.
+  const double cost_mean = cost_sum / count;
+  const double cost_sem =
+      count > 1 ? std::sqrt(std::max(0.0, (cost_sq - count * cost_mean * cost_mean) / (count - 1)) /
+                            count)
+                : 0.0;
+  // The pipeline's threads' CPU as a share of the process's: on a machine with no idle core
+  // this is about what they take from the training step.
+  return absl::StrFormat(
+      "  \"%s\": {\"unpacking\": \"%s\", \"updates_per_s\": %.3f, "
+      "\"ceiling_updates_per_s\": %.3f, \"pipeline_cost\": %.3f, \"pipeline_cost_sem\": %.3f, "
+      "\"waiting_for_data\": %.3f, "
+      "\"cpu_ms_per_update\": {\"ceiling_process\": %.1f, \"process\": %.1f, "
+      "\"sampler\": %.1f, \"unpacker\": %.1f, \"updater\": %.1f}, "
+      "\"unpack_in_step_ms_per_update\": %.2f, \"pipeline_threads_cpu_share\": %.3f, "
+      "\"rounds\": [%s]}",
+      name, mode, pipeline / count, ceiling / count, 1.0 - pipeline / ceiling, cost_sem,
+      waiting / count, ceiling_cpu / count, 1e3 * process / n, 1e3 * sampler / n,
+      1e3 * unpacker / n, 1e3 * updater / n, 1e3 * unpack_wall / n,
+      (sampler + unpacker + updater) / process, round_list);
 }
 
 }  // namespace
@@ -231,49 +287,9 @@ int main(int argc, char** argv) {
       return 1;
     }
     for (size_t m = 0; m < modes.size(); ++m) {
-      const std::vector<Round>* r = &(*by_mode)[m];
-      double unpack_wall = 0;
-      double ceiling = 0, pipeline = 0, waiting = 0, process = 0, sampler = 0, unpacker = 0,
-             updater = 0, ceiling_cpu = 0, n = 0, cost_sum = 0, cost_sq = 0;
-      std::string round_list;
-      for (const Round& round : *r) {
-        const double cost = 1.0 - round.pipeline_updates_per_s / round.ceiling_updates_per_s;
-        cost_sum += cost;
-        cost_sq += cost * cost;
-        ceiling += round.ceiling_updates_per_s;
-        pipeline += round.pipeline_updates_per_s;
-        waiting += round.waiting_fraction;
-        ceiling_cpu += round.ceiling_cpu_ms;
-        process += round.timing.process_cpu_s;
-        sampler += round.timing.sampler_cpu_s;
-        unpacker += round.timing.unpacker_cpu_s;
-        unpack_wall += round.timing.unpacking_s;
-        updater += round.timing.updater_cpu_s;
-        n += static_cast<double>(round.timing.updates);
-        absl::StrAppend(&round_list, round_list.empty() ? "" : ", ", RoundJson(round));
-      }
-      // The cost's standard error over the rounds: the machine's speed moves between phases.
-      const double cost_mean = cost_sum / rounds;
-      const double cost_sem =
-          rounds > 1
-              ? std::sqrt(std::max(0.0, (cost_sq - rounds * cost_mean * cost_mean) / (rounds - 1)) /
-                          rounds)
-              : 0.0;
-      // The pipeline's threads' CPU as a share of the process's: on a machine with no idle core
-      // this is about what they take from the training step.
-      entries.push_back(absl::StrFormat(
-          "  \"%s\": {\"unpacking\": \"%s\", \"updates_per_s\": %.3f, "
-          "\"ceiling_updates_per_s\": %.3f, \"pipeline_cost\": %.3f, \"pipeline_cost_sem\": %.3f, "
-          "\"waiting_for_data\": %.3f, "
-          "\"cpu_ms_per_update\": {\"ceiling_process\": %.1f, \"process\": %.1f, "
-          "\"sampler\": %.1f, \"unpacker\": %.1f, \"updater\": %.1f}, "
-          "\"unpack_in_step_ms_per_update\": %.2f, \"pipeline_threads_cpu_share\": %.3f, "
-          "\"rounds\": [%s]}",
+      entries.push_back(ProfileJson(
           modes.size() == 1 ? profiles[i].first : absl::StrCat(profiles[i].first, "/", modes[m]),
-          modes[m], pipeline / rounds, ceiling / rounds, 1.0 - pipeline / ceiling, cost_sem,
-          waiting / rounds, ceiling_cpu / rounds, 1e3 * process / n, 1e3 * sampler / n,
-          1e3 * unpacker / n, 1e3 * updater / n, 1e3 * unpack_wall / n,
-          (sampler + unpacker + updater) / process, round_list));
+          modes[m], (*by_mode)[m]));
     }
   }
   std::printf("{\n%s\n", absl::StrJoin(entries, ",\n").c_str());

@@ -27,10 +27,10 @@
 #include "absl/types/span.h"
 #include "proto/episode.pb.h"
 #include "proto/replay_service.pb.h"
-#include "replay_server/file_system.h"
-#include "replay_server/priority_sum_tree.h"
-#include "replay_server/rate_limiter.h"
-#include "replay_server/stored_episode.h"
+#include "replay_server/storage/file_system.h"
+#include "replay_server/storage/priority_sum_tree.h"
+#include "replay_server/storage/rate_limiter.h"
+#include "replay_server/storage/stored_episode.h"
 
 namespace hanabi::replay {
 

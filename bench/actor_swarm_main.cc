@@ -22,14 +22,13 @@
 //
 //   actor_swarm --actors N --seconds S [--config FILE] [--set k=v,...] [--episodes_per_s R]
 #include <signal.h>
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -55,6 +54,8 @@
 #include "spdlog/spdlog.h"
 #include "tests/child_process.h"
 #include "tests/episode_fixtures.h"
+#include "tests/poll_until.h"
+#include "tests/process_figures.h"
 #include "tests/replay_test_client.h"
 
 ABSL_FLAG(int, actors, 16, "Simulated actors (0: the learner alone).");
@@ -72,24 +73,12 @@ namespace {
 
 using hanabi::test_support::ChildProcess;
 
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
+using hanabi::test_support::ProcessCpuSeconds;
 
-// Resident memory of process `pid` in MB (VmRSS), 0 when unreadable.
+// Resident memory of process `pid` in MB, 0 when unreadable.
 double RssMb(pid_t pid) {
-  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
-  std::string key;
-  double kb = 0;
-  while (in >> key) {
-    if (key == "VmRSS:") {
-      in >> kb;
-      break;
-    }
-  }
-  return kb / 1024;
+  return std::max<double>(0, static_cast<double>(hanabi::test_support::ResidentBytes(pid))) /
+         (1 << 20);
 }
 
 // A channel of its own: gRPC shares one connection between channels of equal arguments, and
@@ -277,134 +266,142 @@ double Percentile(std::vector<double> v, double q) {
   return v[i];
 }
 
-absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& user_overrides) {
-  const int n = absl::GetFlag(FLAGS_actors);
-  const double seconds = absl::GetFlag(FLAGS_seconds);
-  const double rate = absl::GetFlag(FLAGS_episodes_per_s);
-  if (n < 0 || !(seconds > 0) || !(rate > 0)) {
-    return absl::InvalidArgumentError("--actors >= 0, --seconds > 0 and --episodes_per_s > 0");
-  }
-  const std::string dir =
-      (std::filesystem::temp_directory_path() / absl::StrCat("actor_swarm.", getpid())).string();
-  std::filesystem::create_directories(dir);
-  std::vector<std::string> overrides = {"replay.samples_per_insert=0",
-                                        "replay.checkpoint_path=",
-                                        "learner.eval_interval=0",
-                                        "learner.http_address=",
-                                        "learner.checkpoint_dir=",
-                                        "learner.run_dir=",
-                                        absl::StrCat("actor.num_actors=", std::max(n, 1))};
-  overrides.insert(overrides.end(), user_overrides.begin(), user_overrides.end());
-  ASSIGN_OR_RETURN(auto config, hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), overrides));
-  const std::string set = absl::StrCat("--set=", absl::StrJoin(overrides, ","));
+// The replay server and the learner as children, on free ports of 127.0.0.1.
+struct Services {
+  std::optional<ChildProcess> replay, learner;
+  std::string replay_address, learner_address;
+};
 
-  ASSIGN_OR_RETURN(auto replay, ChildProcess::Start(
-                                    {bin_dir + "/replay_server/replay_server",
-                                     "--config=" + absl::GetFlag(FLAGS_config), set,
-                                     "--listen=127.0.0.1:0", "--port_file=" + dir + "/replay.port"},
-                                    dir + "/replay.log"));
+// Starts the replay server, fills it to where sampling starts (so that the learner trains
+// alone first), then starts the learner.
+absl::StatusOr<Services> StartServices(const std::string& bin_dir, const std::string& dir,
+                                       const hanabi_sad::RunConfig& config, const std::string& set,
+                                       const std::vector<hanabi_sad::Episode>& episodes) {
+  Services s;
+  const std::string config_flag = "--config=" + absl::GetFlag(FLAGS_config);
+  ASSIGN_OR_RETURN(
+      ChildProcess replay,
+      ChildProcess::Start({bin_dir + "/replay_server/replay_server", config_flag, set,
+                           "--listen=127.0.0.1:0", "--port_file=" + dir + "/replay.port"},
+                          dir + "/replay.log"));
+  s.replay.emplace(std::move(replay));
   ASSIGN_OR_RETURN(const int replay_port,
                    hanabi::test_support::WaitForPort(dir + "/replay.port", absl::Seconds(60)));
-  const std::string replay_address = absl::StrCat("127.0.0.1:", replay_port);
-
-  // The replay filled to where sampling starts, so the learner trains alone first.
-  const std::vector<hanabi_sad::Episode> episodes = RecordEpisodes(config, 64);
-  {
-    std::vector<hanabi_sad::Episode> fill;
-    for (int i = 0; i < config.replay().min_size_to_sample(); ++i) {
-      fill.push_back(episodes[i % episodes.size()]);
-      fill.back().set_sequence(i);
-    }
-    auto stub = hanabi_sad::ReplayService::NewStub(
-        OwnChannel(replay_address, config.replay().max_message_bytes(), -1));
-    RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, fill));
+  s.replay_address = absl::StrCat("127.0.0.1:", replay_port);
+  std::vector<hanabi_sad::Episode> fill;
+  for (int i = 0; i < config.replay().min_size_to_sample(); ++i) {
+    fill.push_back(episodes[i % episodes.size()]);
+    fill.back().set_sequence(i);
   }
-
-  ASSIGN_OR_RETURN(
-      auto learner,
-      ChildProcess::Start({bin_dir + "/learner/learner", "--config=" + absl::GetFlag(FLAGS_config),
-                           set, "--set=learner.listen_address=127.0.0.1:0",
-                           "--set=learner.replay_address=" + replay_address,
-                           "--port_file=" + dir + "/learner.port"},
-                          dir + "/learner.log"));
+  auto stub = hanabi_sad::ReplayService::NewStub(
+      OwnChannel(s.replay_address, config.replay().max_message_bytes(), -1));
+  RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, fill));
+  ASSIGN_OR_RETURN(ChildProcess learner,
+                   ChildProcess::Start({bin_dir + "/learner/learner", config_flag, set,
+                                        "--set=learner.listen_address=127.0.0.1:0",
+                                        "--set=learner.replay_address=" + s.replay_address,
+                                        "--port_file=" + dir + "/learner.port"},
+                                       dir + "/learner.log"));
+  s.learner.emplace(std::move(learner));
   ASSIGN_OR_RETURN(const int learner_port,
                    hanabi::test_support::WaitForPort(dir + "/learner.port", absl::Seconds(120)));
-  const std::string learner_address = absl::StrCat("127.0.0.1:", learner_port);
-  auto status_stub = hanabi_sad::LearnerService::NewStub(
-      OwnChannel(learner_address, config.replay().max_message_bytes(), -2));
+  s.learner_address = absl::StrCat("127.0.0.1:", learner_port);
+  return s;
+}
 
-  // The learner alone, once it trains.
+// The learner's updates/s alone over `seconds`, once it trains.
+absl::StatusOr<double> LearnerAlone(hanabi_sad::LearnerService::Stub& stub, double seconds) {
   int64_t updates = 0;
-  for (const absl::Time give_up = absl::Now() + absl::Minutes(5); updates == 0;) {
-    if (absl::Now() > give_up) return absl::DeadlineExceededError("the learner does not train");
-    absl::SleepFor(absl::Milliseconds(500));
-    ASSIGN_OR_RETURN(auto s, LearnerStatus(*status_stub));
-    updates = s.updates();
-  }
-  absl::Time start = absl::Now();
+  absl::Status failure;
+  const bool trains = hanabi::test_support::PollUntil(
+      absl::Minutes(5),
+      [&] {
+        auto s = LearnerStatus(stub);
+        if (!s.ok()) failure = s.status();
+        updates = s.ok() ? s->updates() : 0;
+        return !s.ok() || updates > 0;
+      },
+      absl::Milliseconds(500));
+  RETURN_IF_ERROR(failure);
+  if (!trains) return absl::DeadlineExceededError("the learner does not train");
+  const absl::Time start = absl::Now();
   absl::SleepFor(absl::Seconds(seconds));
-  ASSIGN_OR_RETURN(auto alone, LearnerStatus(*status_stub));
-  const double alone_rate =
-      (alone.updates() - updates) / absl::ToDoubleSeconds(absl::Now() - start);
-  const double replay_rss_before = RssMb(replay.pid()), learner_rss_before = RssMb(learner.pid());
+  ASSIGN_OR_RETURN(auto alone, LearnerStatus(stub));
+  return (alone.updates() - updates) / absl::ToDoubleSeconds(absl::Now() - start);
+}
 
-  // The swarm: every actor leased before the measured phase starts.
-  Counters counters;
-  std::atomic<bool> stop{false};
-  std::vector<std::unique_ptr<SimulatedActor>> actors;
-  for (int i = 0; i < n; ++i) {
-    actors.push_back(std::make_unique<SimulatedActor>(i, config, learner_address, replay_address,
-                                                      &episodes, rate, &counters));
-    actors.back()->Start(stop);
-  }
-  for (const absl::Time give_up = absl::Now() + absl::Minutes(2);;) {
-    const int leased = static_cast<int>(
-        std::count_if(actors.begin(), actors.end(), [](const auto& a) { return a->leased(); }));
-    if (leased == n) break;
-    if (absl::Now() > give_up) {
-      stop = true;
-      for (auto& a : actors) a->Join();
-      return absl::DeadlineExceededError(absl::StrCat(leased, " of ", n, " actors leased a slot"));
-    }
-    absl::SleepFor(absl::Milliseconds(200));
-  }
-  ASSIGN_OR_RETURN(auto before, LearnerStatus(*status_stub));
-  int64_t acked_before = 0;
-  for (const auto& a : actors) acked_before += a->acknowledged();
-  const int64_t bytes_before = counters.weights_bytes, pulls_before = counters.weights_pulls;
-  const double cpu_before = ProcessCpuSeconds();
-  start = absl::Now();
-  absl::SleepFor(absl::Seconds(seconds));
-  const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
-  ASSIGN_OR_RETURN(auto after, LearnerStatus(*status_stub));
-  int64_t acked = -acked_before;
-  for (const auto& a : actors) acked += a->acknowledged();
-  const int64_t weights_bytes = counters.weights_bytes - bytes_before;
-  const int64_t pulls = counters.weights_pulls - pulls_before;
-  const double swarm_cpu = ProcessCpuSeconds() - cpu_before;
-  const double replay_rss = RssMb(replay.pid()), learner_rss = RssMb(learner.pid());
-
-  stop = true;
+// What the swarm's measured phase saw.
+struct SwarmFigures {
+  int actors = 0;
+  double elapsed = 0, rate = 0, alone_rate = 0, swarm_cpu = 0;
+  int64_t acked = 0, weights_bytes = 0, pulls = 0, versions = 0, updates = 0;
+  double replay_rss_before = 0, replay_rss = 0, learner_rss_before = 0, learner_rss = 0;
   std::vector<double> latencies;
   int64_t rejected = 0, broken_streams = 0;
-  for (auto& a : actors) {
-    a->Join();
-    latencies.insert(latencies.end(), a->latencies().begin(), a->latencies().end());
-    rejected += a->final_stats().rejected;
-    broken_streams += a->final_stats().reconnects;
-  }
-  const int64_t errors = counters.lease_errors + counters.weights_errors + counters.send_errors +
-                         rejected + broken_streams;
-  replay.Signal(SIGTERM);
-  learner.Signal(SIGTERM);
-  (void)learner.Wait(absl::Seconds(30));
-  (void)replay.Wait(absl::Seconds(30));
+};
 
-  const int64_t versions = after.weights_version() - before.weights_version();
-  const int publish = std::max(1, config.learner().publish_interval());
-  auto per_connection = [n](double after_mb, double before_mb) {
-    return n == 0 ? 0.0 : 1024 * (after_mb - before_mb) / n;
+// The swarm's N actors, every one leased before the measured phase starts; then `seconds`
+// measured; then joined.
+absl::Status MeasureSwarm(const hanabi_sad::RunConfig& config, const Services& services,
+                          const std::vector<hanabi_sad::Episode>& episodes,
+                          hanabi_sad::LearnerService::Stub& status_stub, double seconds,
+                          Counters& counters, SwarmFigures* f) {
+  std::atomic<bool> stop{false};
+  std::vector<std::unique_ptr<SimulatedActor>> actors;
+  for (int i = 0; i < f->actors; ++i) {
+    actors.push_back(std::make_unique<SimulatedActor>(i, config, services.learner_address,
+                                                      services.replay_address, &episodes, f->rate,
+                                                      &counters));
+    actors.back()->Start(stop);
+  }
+  auto leased = [&] {
+    return static_cast<int>(
+        std::count_if(actors.begin(), actors.end(), [](const auto& a) { return a->leased(); }));
   };
+  auto join = [&] {
+    stop = true;
+    for (auto& a : actors) a->Join();
+  };
+  if (!hanabi::test_support::PollUntil(
+          absl::Minutes(2), [&] { return leased() == f->actors; }, absl::Milliseconds(200))) {
+    join();
+    return absl::DeadlineExceededError(
+        absl::StrCat(leased(), " of ", f->actors, " actors leased a slot"));
+  }
+  ASSIGN_OR_RETURN(auto before, LearnerStatus(status_stub));
+  for (const auto& a : actors) f->acked -= a->acknowledged();
+  const int64_t bytes_before = counters.weights_bytes, pulls_before = counters.weights_pulls;
+  const double cpu_before = ProcessCpuSeconds();
+  const absl::Time start = absl::Now();
+  absl::SleepFor(absl::Seconds(seconds));
+  f->elapsed = absl::ToDoubleSeconds(absl::Now() - start);
+  ASSIGN_OR_RETURN(auto after, LearnerStatus(status_stub));
+  for (const auto& a : actors) f->acked += a->acknowledged();
+  f->weights_bytes = counters.weights_bytes - bytes_before;
+  f->pulls = counters.weights_pulls - pulls_before;
+  f->swarm_cpu = ProcessCpuSeconds() - cpu_before;
+  f->replay_rss = RssMb(services.replay->pid());
+  f->learner_rss = RssMb(services.learner->pid());
+  f->versions = after.weights_version() - before.weights_version();
+  f->updates = after.updates() - before.updates();
+  join();
+  for (auto& a : actors) {
+    f->latencies.insert(f->latencies.end(), a->latencies().begin(), a->latencies().end());
+    f->rejected += a->final_stats().rejected;
+    f->broken_streams += a->final_stats().reconnects;
+  }
+  return absl::OkStatus();
+}
+
+void PrintSwarm(const hanabi_sad::RunConfig& config, const SwarmFigures& f,
+                const Counters& counters) {
+  const int64_t errors = counters.lease_errors + counters.weights_errors + counters.send_errors +
+                         f.rejected + f.broken_streams;
+  const int publish = std::max(1, config.learner().publish_interval());
+  auto per_connection = [&f](double after_mb, double before_mb) {
+    return f.actors == 0 ? 0.0 : 1024 * (after_mb - before_mb) / f.actors;
+  };
+  const double elapsed = f.elapsed;
   std::printf(
       "{\"actors\": %d, \"seconds\": %.1f, \"episodes_per_s_per_actor\": %.2f, "
       "\"inserts_per_s\": %.1f, \"ack_p50_ms\": %.2f, \"ack_p99_ms\": %.2f, "
@@ -417,19 +414,57 @@ absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& u
       "\"lease_calls\": %lld, \"swarm_cpu_s\": %.1f, \"errors_by_kind\": {\"lease\": %lld, "
       "\"weights\": %lld, \"send\": %lld, \"rejected\": %lld, \"broken_streams\": %lld}, "
       "\"errors\": %lld}\n",
-      n, elapsed, rate, acked / elapsed, Percentile(latencies, 0.5), Percentile(latencies, 0.99),
-      config.actor().weights_encoding().c_str(), static_cast<long long>(pulls),
-      weights_bytes / elapsed, pulls > 0 ? static_cast<double>(weights_bytes) / pulls : 0.0,
-      versions > 0 ? static_cast<double>(weights_bytes) / (versions / publish) : 0.0,
-      static_cast<long long>(versions / publish), (after.updates() - before.updates()) / elapsed,
-      alone_rate, replay_rss_before, replay_rss, learner_rss_before, learner_rss,
-      per_connection(replay_rss, replay_rss_before),
-      per_connection(learner_rss, learner_rss_before),
-      static_cast<long long>(counters.lease_calls.load()), swarm_cpu,
+      f.actors, elapsed, f.rate, f.acked / elapsed, Percentile(f.latencies, 0.5),
+      Percentile(f.latencies, 0.99), config.actor().weights_encoding().c_str(),
+      static_cast<long long>(f.pulls), f.weights_bytes / elapsed,
+      f.pulls > 0 ? static_cast<double>(f.weights_bytes) / f.pulls : 0.0,
+      f.versions > 0 ? static_cast<double>(f.weights_bytes) / (f.versions / publish) : 0.0,
+      static_cast<long long>(f.versions / publish), f.updates / elapsed, f.alone_rate,
+      f.replay_rss_before, f.replay_rss, f.learner_rss_before, f.learner_rss,
+      per_connection(f.replay_rss, f.replay_rss_before),
+      per_connection(f.learner_rss, f.learner_rss_before),
+      static_cast<long long>(counters.lease_calls.load()), f.swarm_cpu,
       static_cast<long long>(counters.lease_errors.load()),
       static_cast<long long>(counters.weights_errors.load()),
-      static_cast<long long>(counters.send_errors.load()), static_cast<long long>(rejected),
-      static_cast<long long>(broken_streams), static_cast<long long>(errors));
+      static_cast<long long>(counters.send_errors.load()), static_cast<long long>(f.rejected),
+      static_cast<long long>(f.broken_streams), static_cast<long long>(errors));
+}
+
+absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& user_overrides) {
+  SwarmFigures f;
+  f.actors = absl::GetFlag(FLAGS_actors);
+  f.rate = absl::GetFlag(FLAGS_episodes_per_s);
+  const double seconds = absl::GetFlag(FLAGS_seconds);
+  if (f.actors < 0 || !(seconds > 0) || !(f.rate > 0)) {
+    return absl::InvalidArgumentError("--actors >= 0, --seconds > 0 and --episodes_per_s > 0");
+  }
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / absl::StrCat("actor_swarm.", getpid())).string();
+  std::filesystem::create_directories(dir);
+  std::vector<std::string> overrides = {"replay.samples_per_insert=0",
+                                        "replay.checkpoint_path=",
+                                        "learner.eval_interval=0",
+                                        "learner.http_address=",
+                                        "learner.checkpoint_dir=",
+                                        "learner.run_dir=",
+                                        absl::StrCat("actor.num_actors=", std::max(f.actors, 1))};
+  overrides.insert(overrides.end(), user_overrides.begin(), user_overrides.end());
+  ASSIGN_OR_RETURN(auto config, hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config), overrides));
+  const std::string set = absl::StrCat("--set=", absl::StrJoin(overrides, ","));
+  const std::vector<hanabi_sad::Episode> episodes = RecordEpisodes(config, 64);
+  ASSIGN_OR_RETURN(Services services, StartServices(bin_dir, dir, config, set, episodes));
+  auto status_stub = hanabi_sad::LearnerService::NewStub(
+      OwnChannel(services.learner_address, config.replay().max_message_bytes(), -2));
+  ASSIGN_OR_RETURN(f.alone_rate, LearnerAlone(*status_stub, seconds));
+  f.replay_rss_before = RssMb(services.replay->pid());
+  f.learner_rss_before = RssMb(services.learner->pid());
+  Counters counters;
+  RETURN_IF_ERROR(MeasureSwarm(config, services, episodes, *status_stub, seconds, counters, &f));
+  services.replay->Signal(SIGTERM);
+  services.learner->Signal(SIGTERM);
+  (void)services.learner->Wait(absl::Seconds(30));
+  (void)services.replay->Wait(absl::Seconds(30));
+  PrintSwarm(config, f, counters);
   std::filesystem::remove_all(dir);
   return absl::OkStatus();
 }

@@ -1,10 +1,10 @@
-#include "replay_server/checksummed_file.h"
+#include "replay_server/storage/checksummed_file.h"
 
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
-#include "replay_server/byte_io.h"
+#include "replay_server/storage/byte_io.h"
 
 namespace hanabi::replay {
 namespace {

@@ -1,4 +1,4 @@
-#include "replay_server/priority_sum_tree.h"
+#include "replay_server/storage/priority_sum_tree.h"
 
 #include <algorithm>
 #include <cassert>

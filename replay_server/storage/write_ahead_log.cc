@@ -1,4 +1,4 @@
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/storage/write_ahead_log.h"
 
 #include <algorithm>
 #include <cstring>
@@ -7,7 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "common/base/status_macros.h"
-#include "replay_server/byte_io.h"
+#include "replay_server/storage/byte_io.h"
 
 namespace hanabi::replay {
 namespace {
@@ -106,6 +106,52 @@ std::string RecordDamage(const std::string& data, size_t at, bool* torn) {
   return "";
 }
 
+// The record at byte `at` of `data` (whose header and checksum RecordDamage passed).
+absl::StatusOr<WriteAheadLog::Record> ParseRecord(const std::string& path, const std::string& data,
+                                                  size_t at) {
+  const uint32_t length = Get<uint32_t>(data.data() + at);
+  const char* payload = data.data() + at + kHeaderBytes;
+  WriteAheadLog::Record record;
+  record.key = Get<uint64_t>(payload);
+  record.priority = Get<double>(payload + 8);
+  auto episode = StoredEpisode::Parse(std::string(payload + kFixedPayload, length - kFixedPayload));
+  if (!episode.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("write-ahead log ", path, ": the record at byte ", at,
+                     " passes its checksum but does not parse: ", episode.status().message()));
+  }
+  record.episode = *std::move(episode);
+  return record;
+}
+
+// The records of one segment's `data` from byte `at`, each given to `each`. Damage is an
+// error, except a torn tail of the newest segment: the write a crash interrupted, counted in
+// `stats` and (kRepair) cut off so that appends start clean.
+absl::Status ReadRecords(const std::string& path, const std::string& data, size_t at, bool newest,
+                         WriteAheadLog::ReadMode mode, FileSystem* fs,
+                         const std::function<absl::Status(WriteAheadLog::Record)>& each,
+                         WriteAheadLog::ReadStats* stats) {
+  while (at < data.size()) {
+    bool torn = false;
+    const std::string damage = RecordDamage(data, at, &torn);
+    if (!damage.empty()) {
+      if (!newest || !torn) {
+        return absl::DataLossError(absl::StrCat(
+            "write-ahead log ", path, " has ", damage, " at byte ", at,
+            newest ? " with more after it (not a torn last write)" : " (not the newest segment)"));
+      }
+      stats->torn_bytes = static_cast<int64_t>(data.size() - at);
+      if (mode == WriteAheadLog::ReadMode::kRepair) RETURN_IF_ERROR(fs->Truncate(path, at));
+      return absl::OkStatus();
+    }
+    ASSIGN_OR_RETURN(WriteAheadLog::Record record, ParseRecord(path, data, at));
+    RETURN_IF_ERROR(each(std::move(record)));
+    ++stats->records;
+    at += kHeaderBytes + Get<uint32_t>(data.data() + at);
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 std::vector<std::pair<int64_t, std::string>> WriteAheadLog::Segments(const std::string& prefix,
@@ -153,37 +199,7 @@ absl::StatusOr<WriteAheadLog::ReadStats> WriteAheadLog::ReadAll(
       if (mode == ReadMode::kRepair) RETURN_IF_ERROR(fs->Truncate(path, 0));
       continue;
     }
-    while (at < data.size()) {
-      const std::string damage = RecordDamage(data, at, &torn);
-      if (!damage.empty()) {
-        if (!newest || !torn) {
-          return absl::DataLossError(
-              absl::StrCat("write-ahead log ", path, " has ", damage, " at byte ", at,
-                           newest ? " with more after it (not a torn last write)"
-                                  : " (not the newest segment)"));
-        }
-        // A torn tail: the write a crash interrupted. Cut it off so appends start clean.
-        stats.torn_bytes = static_cast<int64_t>(data.size() - at);
-        if (mode == ReadMode::kRepair) RETURN_IF_ERROR(fs->Truncate(path, at));
-        break;
-      }
-      const uint32_t length = Get<uint32_t>(data.data() + at);
-      const char* payload = data.data() + at + kHeaderBytes;
-      Record record;
-      record.key = Get<uint64_t>(payload);
-      record.priority = Get<double>(payload + 8);
-      auto episode =
-          StoredEpisode::Parse(std::string(payload + kFixedPayload, length - kFixedPayload));
-      if (!episode.ok()) {
-        return absl::DataLossError(
-            absl::StrCat("write-ahead log ", path, ": the record at byte ", at,
-                         " passes its checksum but does not parse: ", episode.status().message()));
-      }
-      record.episode = *std::move(episode);
-      RETURN_IF_ERROR(each(std::move(record)));
-      ++stats.records;
-      at += kHeaderBytes + length;
-    }
+    RETURN_IF_ERROR(ReadRecords(path, data, at, newest, mode, fs, each, &stats));
   }
   return stats;
 }

@@ -1,4 +1,4 @@
-#include "replay_server/replay_buffer.h"
+#include "replay_server/storage/replay_buffer.h"
 
 #include <algorithm>
 #include <cmath>
@@ -6,8 +6,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
-#include "replay_server/byte_io.h"
-#include "replay_server/checksummed_file.h"
+#include "replay_server/storage/byte_io.h"
+#include "replay_server/storage/checksummed_file.h"
 
 namespace hanabi::replay {
 namespace {
@@ -299,6 +299,112 @@ bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
   return true;
 }
 
+namespace {
+
+// What a checkpoint's header holds (ReplayBuffer::Checkpoint writes it).
+struct CheckpointHeader {
+  bool has_counters = false;  // version 2: the rate limiter's counters follow the count
+  std::string fingerprint;
+  uint64_t capacity = 0, next_key = 0, count = 0;
+  int64_t inserted = 0, sampled = 0;
+};
+
+struct CheckpointEntry {
+  uint64_t key = 0;
+  double priority = 0;
+  std::shared_ptr<const StoredEpisode> episode;
+};
+
+// The file is read once, front to back, and its CRC is known only at the end: a fault found
+// on the way is reported as the damage it is when the CRC fails too (a truncated file cut
+// inside an entry is "truncated", not "entry 7 is cut short").
+absl::Status Corrupt(ChecksummedFileReader& in, const std::string& path, absl::string_view what) {
+  return absl::DataLossError(absl::StrCat(
+      "replay checkpoint ", path,
+      " is corrupt: ", in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
+}
+
+absl::StatusOr<CheckpointHeader> ReadCheckpointHeader(ChecksummedFileReader& in,
+                                                      const std::string& path) {
+  std::string magic;
+  if (!in.Take(sizeof(kMagic), &magic) ||
+      std::memcmp(magic.data(), kMagic, sizeof(kMagic) - 1) != 0 ||
+      (magic.back() != kMagic[sizeof(kMagic) - 1] && magic.back() != kMagicV1)) {
+    return absl::DataLossError(absl::StrCat("replay checkpoint ", path,
+                                            " is corrupt: not a replay checkpoint (bad magic)"));
+  }
+  CheckpointHeader h;
+  h.has_counters = magic.back() != kMagicV1;
+  uint32_t fp_len;
+  if (!in.TakeValue(&fp_len) || !in.Take(fp_len, &h.fingerprint) || !in.TakeValue(&h.capacity) ||
+      !in.TakeValue(&h.next_key) || !in.TakeValue(&h.count) ||
+      (h.has_counters && (!in.TakeValue(&h.inserted) || !in.TakeValue(&h.sampled)))) {
+    return Corrupt(in, path, "short header");
+  }
+  return h;
+}
+
+// The header's game and capacity against this buffer's.
+absl::Status CheckCheckpointFits(ChecksummedFileReader& in, const std::string& path,
+                                 const CheckpointHeader& h, const std::string& fingerprint,
+                                 int64_t capacity) {
+  // A damaged header must not pass for another game's or capacity's checkpoint.
+  const bool other = h.fingerprint != fingerprint || h.capacity != static_cast<uint64_t>(capacity);
+  if (other && !in.Intact()) return Corrupt(in, path, "short header");
+  if (h.fingerprint != fingerprint) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("replay checkpoint ", path, " was written for another game or config (",
+                     h.fingerprint, "); this server runs ", fingerprint));
+  }
+  if (h.capacity != static_cast<uint64_t>(capacity)) {
+    return absl::FailedPreconditionError(absl::StrCat("replay checkpoint ", path, " has capacity ",
+                                                      h.capacity, ", this server ", capacity));
+  }
+  // At most one entry per slot; the count also bounds what is reserved for the entries.
+  if (h.count > h.capacity) {
+    return Corrupt(in, path, absl::StrCat(h.count, " entries for a capacity of ", h.capacity));
+  }
+  return absl::OkStatus();
+}
+
+// The header's `count` entries, each parsed and checked; then nothing may follow.
+absl::StatusOr<std::vector<CheckpointEntry>> ReadCheckpointEntries(
+    ChecksummedFileReader& in, const std::string& path, const CheckpointHeader& h,
+    const std::function<absl::Status(const StoredEpisode&)>& check) {
+  std::vector<CheckpointEntry> entries;
+  entries.reserve(h.count);
+  std::string bytes;
+  for (uint64_t i = 0; i < h.count; ++i) {
+    CheckpointEntry e;
+    uint32_t len;
+    if (!in.TakeValue(&e.key) || !in.TakeValue(&e.priority) || !in.TakeValue(&len) ||
+        !in.Take(len, &bytes)) {
+      return Corrupt(in, path, absl::StrCat("entry ", i, " of ", h.count, " is cut short"));
+    }
+    auto parsed = StoredEpisode::Parse(bytes);
+    if (!parsed.ok()) {
+      return Corrupt(in, path, absl::StrCat("entry ", i, ": ", parsed.status().message()));
+    }
+    e.episode = *std::move(parsed);
+    if (check) {
+      if (absl::Status s = check(*e.episode); !s.ok()) {
+        if (!in.Intact()) return Corrupt(in, path, "");
+        return absl::Status(s.code(), absl::StrCat("replay checkpoint ", path, ", entry ", i,
+                                                   " (key ", e.key, "): ", s.message()));
+      }
+    }
+    if (e.key >= h.next_key || !std::isfinite(e.priority) || e.priority < 0) {
+      return Corrupt(in, path, absl::StrCat("entry ", i, " has an impossible key or priority"));
+    }
+    entries.push_back(std::move(e));
+  }
+  if (in.remaining() > 0) return Corrupt(in, path, "trailing bytes");
+  if (!in.Intact()) return Corrupt(in, path, "");
+  return entries;
+}
+
+}  // namespace
+
 absl::Status ReplayBuffer::RestoreCheckpoint(
     const std::string& path, const std::string& fingerprint,
     const std::function<absl::Status(const StoredEpisode&)>& check, FileSystem* fs) {
@@ -309,91 +415,21 @@ absl::Status ReplayBuffer::RestoreCheckpoint(
     return opened.status();
   }
   ChecksummedFileReader& in = **opened;
-  // The file is read once, front to back, and its CRC is known only at the end: a fault found
-  // on the way is reported as the damage it is when the CRC fails too (a truncated file cut
-  // inside an entry is "truncated", not "entry 7 is cut short").
-  auto corrupt = [&](absl::string_view what) {
-    return absl::DataLossError(absl::StrCat(
-        "replay checkpoint ", path,
-        " is corrupt: ", in.Intact() ? what : "checksum mismatch (truncated or damaged)"));
-  };
-  std::string magic;
-  if (!in.Take(sizeof(kMagic), &magic) ||
-      std::memcmp(magic.data(), kMagic, sizeof(kMagic) - 1) != 0 ||
-      (magic.back() != kMagic[sizeof(kMagic) - 1] && magic.back() != kMagicV1)) {
-    return absl::DataLossError(absl::StrCat("replay checkpoint ", path,
-                                            " is corrupt: not a replay checkpoint (bad magic)"));
+  ASSIGN_OR_RETURN(const CheckpointHeader header, ReadCheckpointHeader(in, path));
+  RETURN_IF_ERROR(CheckCheckpointFits(in, path, header, fingerprint, options_.capacity));
+  ASSIGN_OR_RETURN(std::vector<CheckpointEntry> entries,
+                   ReadCheckpointEntries(in, path, header, check));
+  if (header.inserted < 0 || header.sampled < 0) {
+    return Corrupt(in, path, "negative rate limiter counters");
   }
-  const bool has_counters = magic.back() != kMagicV1;
-  uint32_t fp_len;
-  std::string stored_fp;
-  if (!in.TakeValue(&fp_len) || !in.Take(fp_len, &stored_fp)) return corrupt("short header");
-  uint64_t capacity, next_key, count;
-  int64_t inserted = 0, sampled = 0;
-  if (!in.TakeValue(&capacity) || !in.TakeValue(&next_key) || !in.TakeValue(&count) ||
-      (has_counters && (!in.TakeValue(&inserted) || !in.TakeValue(&sampled)))) {
-    return corrupt("short header");
-  }
-  // A damaged header must not pass for another game's or capacity's checkpoint.
-  if ((stored_fp != fingerprint || capacity != static_cast<uint64_t>(options_.capacity)) &&
-      !in.Intact()) {
-    return corrupt("short header");
-  }
-  if (stored_fp != fingerprint) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("replay checkpoint ", path, " was written for another game or config (",
-                     stored_fp, "); this server runs ", fingerprint));
-  }
-  if (capacity != static_cast<uint64_t>(options_.capacity)) {
-    return absl::FailedPreconditionError(absl::StrCat("replay checkpoint ", path, " has capacity ",
-                                                      capacity, ", this server ",
-                                                      options_.capacity));
-  }
-  // At most one entry per slot; the count also bounds what is reserved below.
-  if (count > capacity) {
-    return corrupt(absl::StrCat(count, " entries for a capacity of ", capacity));
-  }
-  struct Entry {
-    uint64_t key;
-    double priority;
-    std::shared_ptr<const StoredEpisode> episode;
-  };
-  std::vector<Entry> entries;
-  entries.reserve(count);
-  std::string bytes;
-  for (uint64_t i = 0; i < count; ++i) {
-    Entry e;
-    uint32_t len;
-    if (!in.TakeValue(&e.key) || !in.TakeValue(&e.priority) || !in.TakeValue(&len) ||
-        !in.Take(len, &bytes)) {
-      return corrupt(absl::StrCat("entry ", i, " of ", count, " is cut short"));
-    }
-    auto parsed = StoredEpisode::Parse(bytes);
-    if (!parsed.ok()) return corrupt(absl::StrCat("entry ", i, ": ", parsed.status().message()));
-    e.episode = *std::move(parsed);
-    if (check) {
-      if (absl::Status s = check(*e.episode); !s.ok()) {
-        if (!in.Intact()) return corrupt("");
-        return absl::Status(s.code(), absl::StrCat("replay checkpoint ", path, ", entry ", i,
-                                                   " (key ", e.key, "): ", s.message()));
-      }
-    }
-    if (e.key >= next_key || !std::isfinite(e.priority) || e.priority < 0) {
-      return corrupt(absl::StrCat("entry ", i, " has an impossible key or priority"));
-    }
-    entries.push_back(std::move(e));
-  }
-  if (in.remaining() > 0) return corrupt("trailing bytes");
-  if (!in.Intact()) return corrupt("");
-  if (inserted < 0 || sampled < 0) return corrupt("negative rate limiter counters");
 
   absl::MutexLock lock(&mu_);
   if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");
-  next_key_ = next_key;  // first: the byte budget's evictions look below it
-  for (Entry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
+  next_key_ = header.next_key;  // first: the byte budget's evictions look below it
+  for (CheckpointEntry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
   // A version 1 file has no counters: inserted as many as it holds, none sampled.
-  inserted_ = has_counters ? inserted : size_;
-  sampled_ = has_counters ? sampled : 0;
+  inserted_ = header.has_counters ? header.inserted : size_;
+  sampled_ = header.has_counters ? header.sampled : 0;
   rate_history_.assign(1, {options_.now(), inserted_, sampled_});
   return absl::OkStatus();
 }

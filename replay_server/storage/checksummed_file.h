@@ -16,7 +16,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "replay_server/file_system.h"
+#include "replay_server/storage/file_system.h"
 
 namespace hanabi::replay {
 

@@ -1,4 +1,4 @@
-#include "replay_server/replay_buffer.h"
+#include "replay_server/storage/replay_buffer.h"
 
 #include <cmath>
 #include <cstring>
@@ -11,7 +11,7 @@
 #include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "replay_server/byte_io.h"
+#include "replay_server/storage/byte_io.h"
 #include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {

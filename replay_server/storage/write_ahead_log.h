@@ -38,8 +38,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "replay_server/file_system.h"
-#include "replay_server/stored_episode.h"
+#include "replay_server/storage/file_system.h"
+#include "replay_server/storage/stored_episode.h"
 
 namespace hanabi::replay {
 

@@ -1,4 +1,4 @@
-#include "replay_server/replay_store.h"
+#include "replay_server/storage/replay_store.h"
 
 #include <fcntl.h>
 #include <sys/file.h>

@@ -1,4 +1,4 @@
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/storage/write_ahead_log.h"
 
 #include <filesystem>
 #include <fstream>

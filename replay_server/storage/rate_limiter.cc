@@ -1,4 +1,4 @@
-#include "replay_server/rate_limiter.h"
+#include "replay_server/storage/rate_limiter.h"
 
 namespace hanabi::replay {
 

@@ -5,8 +5,8 @@
 #include <string>
 
 #include "gtest/gtest.h"
-#include "replay_server/byte_io.h"
-#include "replay_server/checksummed_file.h"
+#include "replay_server/storage/byte_io.h"
+#include "replay_server/storage/checksummed_file.h"
 
 namespace hanabi::replay {
 namespace {

@@ -1,4 +1,4 @@
-#include "replay_server/stored_episode.h"
+#include "replay_server/storage/stored_episode.h"
 
 #include <cstring>
 #include <vector>

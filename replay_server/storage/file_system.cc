@@ -1,4 +1,4 @@
-#include "replay_server/file_system.h"
+#include "replay_server/storage/file_system.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>

@@ -21,9 +21,9 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "common/wire/run_config.h"
-#include "replay_server/file_system.h"
-#include "replay_server/replay_buffer.h"
-#include "replay_server/write_ahead_log.h"
+#include "replay_server/storage/file_system.h"
+#include "replay_server/storage/replay_buffer.h"
+#include "replay_server/storage/write_ahead_log.h"
 
 namespace hanabi::replay {
 
