@@ -414,12 +414,16 @@ void Actor::FollowWeights() {
   last_poll_ = absl::Now();
   while (!stop_background_.WaitForNotificationWithTimeout(poll)) {
     PullNewerWeights();
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-    hanabi_sad::GetStatusResponse status;
-    if (learner_->GetStatus(&context, {}, &status).ok()) {
-      learner_version_ = status.status().weights_version();
-    }
+    PollLearnerVersion();
+  }
+}
+
+void Actor::PollLearnerVersion() {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  hanabi_sad::GetStatusResponse status;
+  if (learner_->GetStatus(&context, {}, &status).ok()) {
+    learner_version_ = status.status().weights_version();
   }
 }
 
@@ -472,52 +476,50 @@ void Actor::PullNewerWeights() {
   absl::Status failure;
   for (int attempt = 0; attempt < kWeightsAttempts; ++attempt) {
     if (attempt > 0 && stop_background_.WaitForNotificationWithTimeout(kWeightsRetry)) return;
-    // Cancellable by Shutdown, which must not wait out the deadline of a pull from a learner
-    // that vanished.
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-    {
-      absl::MutexLock lock(&mu_);
-      if (stop_background_.HasBeenNotified()) return;
-      weights_context_ = &context;
-    }
-    auto pulled = PullWeights(*learner_, weights_request_, &context);
-    {
-      absl::MutexLock lock(&mu_);
-      weights_context_ = nullptr;
-    }
-    if (!pulled.ok()) {
-      if (IsPermanentWeightsFailure(pulled.status())) {
-        Fail(RefusedWeights(pulled.status()));
-        return;
-      }
-      failure = pulled.status();
-      continue;
-    }
-    if (!pulled->has_value()) {  // nothing newer
+    failure = PullWeightsOnce();
+    if (failure.ok()) {
       next_warning_ = absl::InfinitePast();
       return;
     }
-    const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
-    const uint64_t from = (*pulled)->incarnation;
-    if (absl::Status s = batcher_->SetWeights(**std::move(pulled)); !s.ok()) {
-      failure = s;
-      continue;
-    }
-    if (from != learner_incarnation_) {
-      spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
-    }
-    fetched_version_ = version;
-    learner_updates_ = updates;
-    learner_incarnation_ = from;
-    next_warning_ = absl::InfinitePast();
-    return;
   }
   if (absl::Now() >= next_warning_) {  // acting goes on with the weights it has
     spdlog::warn("no new weights from the learner at {} ({} tries): {}", options_.learner_address,
                  kWeightsAttempts, std::string(failure.message()));
     next_warning_ = absl::Now() + absl::Seconds(30);
   }
+}
+
+absl::Status Actor::PullWeightsOnce() {
+  // Cancellable by Shutdown, which must not wait out the deadline of a pull from a learner
+  // that vanished.
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  {
+    absl::MutexLock lock(&mu_);
+    if (stop_background_.HasBeenNotified()) return absl::OkStatus();
+    weights_context_ = &context;
+  }
+  auto pulled = PullWeights(*learner_, weights_request_, &context);
+  {
+    absl::MutexLock lock(&mu_);
+    weights_context_ = nullptr;
+  }
+  if (!pulled.ok()) {
+    if (!IsPermanentWeightsFailure(pulled.status())) return pulled.status();
+    Fail(RefusedWeights(pulled.status()));
+    return absl::OkStatus();
+  }
+  if (!pulled->has_value()) return absl::OkStatus();  // nothing newer
+  const int64_t version = (*pulled)->version, updates = (*pulled)->updates;
+  const uint64_t from = (*pulled)->incarnation;
+  RETURN_IF_ERROR(batcher_->SetWeights(**std::move(pulled)));
+  if (from != learner_incarnation_) {
+    spdlog::info("weights v{} from a restarted learner (incarnation {:x})", version, from);
+  }
+  fetched_version_ = version;
+  learner_updates_ = updates;
+  learner_incarnation_ = from;
+  return absl::OkStatus();
 }
 
 absl::Status Actor::RefusedWeights(const absl::Status& status) const {

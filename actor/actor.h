@@ -136,9 +136,16 @@ class Actor {
   // One acting thread: its games' steps until stopped, or failed (exceptions caught here).
   void Act(GameGroup& group);
   absl::Status ActUntilStopped(GameGroup& group);
-  // The weights thread: newer weights to the batcher, the learner's version.
+  // The weights thread: every actor.weights_poll_s, newer weights to the batcher, then the
+  // learner's version (for the progress line).
   void FollowWeights();
+  // A pull of newer weights, tried again at once a few times when it fails; a warning (at most
+  // every 30 s) when every try failed.
   void PullNewerWeights();
+  // One pull and import. OK when settled: newer weights taken, none newer, stopping, or
+  // refused for good (Run then fails); the failure, to try again, otherwise.
+  absl::Status PullWeightsOnce();
+  void PollLearnerVersion();
   // The lease thread (a leased slot only): renewals every lease_s / 4; a slot lost to another
   // actor fails Run.
   void KeepLease();

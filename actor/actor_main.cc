@@ -9,6 +9,7 @@
 #include "absl/strings/numbers.h"
 #include "actor/actor.h"
 #include "common/rpc/security_flags.h"
+#include "common/rpc/shutdown_signals.h"
 #include "spdlog/spdlog.h"
 
 ABSL_FLAG(std::string, learner, "", "The learner's gRPC address, HOST:PORT (required).");

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/rpc/grpc_support.h"
+#include "common/rpc/host_port.h"
 #include "learner/checkpoints.h"
 #include "spdlog/spdlog.h"
 
@@ -107,7 +108,7 @@ absl::Status Learner::StartHttp() {
     // The status, metrics and history: people (the viewer token) and the learner's own
     // tooling; an actor's token, which every actor machine holds, reads nothing here.
     http_security.authorize = [this](const std::string& authorization) {
-      return security_.AuthorizeHeader(authorization, {Role::kViewer, Role::kLearner});
+      return security_.CheckCallerHeader(authorization, {Role::kViewer, Role::kLearner});
     };
   }
   auto http = StatusHttpServer::Create(
@@ -115,9 +116,10 @@ absl::Status Learner::StartHttp() {
       std::move(http_security));
   if (!http.ok()) return http.status();
   http_ = *std::move(http);
+  const std::string host = UrlHost(ParseHostPort(address)->host);  // Create parsed it
   spdlog::info("dashboard at {}://{}:{}/{} (and /status, /metrics)",
-               security_.enabled() ? "https" : "http", address.substr(0, address.rfind(':')),
-               http_->port(), security_.enabled() ? "#token=VIEWER_TOKEN" : "");
+               security_.enabled() ? "https" : "http", host, http_->port(),
+               security_.enabled() ? "#token=VIEWER_TOKEN" : "");
   return absl::OkStatus();
 }
 

@@ -10,6 +10,7 @@
 #include "absl/flags/usage.h"
 #include "common/rpc/port_file.h"
 #include "common/rpc/security_flags.h"
+#include "common/rpc/shutdown_signals.h"
 #include "common/wire/run_config.h"
 #include "learner/learner.h"
 #include "spdlog/spdlog.h"

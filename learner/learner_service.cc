@@ -37,10 +37,10 @@ const MethodRoles& LearnerServiceImpl::Roles() {
   return *roles;
 }
 
-grpc::Status LearnerServiceImpl::Authorize(const grpc::ServerContextBase& context,
-                                           absl::string_view method) const {
-  return security_->Authorize(context, Roles(), hanabi_sad::LearnerService::service_full_name(),
-                              method);
+grpc::Status LearnerServiceImpl::CheckCaller(const grpc::ServerContextBase& context,
+                                             absl::string_view method) const {
+  return security_->CheckCaller(context, Roles(), hanabi_sad::LearnerService::service_full_name(),
+                                method);
 }
 
 LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int64_t max_chunk_bytes,
@@ -91,7 +91,7 @@ absl::StatusOr<std::shared_ptr<const SerializedChunks>> LearnerServiceImpl::Seri
 
 WeightsAnswer LearnerServiceImpl::AnswerWeights(const grpc::ServerContextBase& context,
                                                 const hanabi_sad::GetWeightsRequest& request) {
-  if (auto s = Authorize(context, "GetWeights"); !s.ok()) return {s, nullptr};
+  if (auto s = CheckCaller(context, "GetWeights"); !s.ok()) return {s, nullptr};
   if (auto s = CheckActorId(request.actor_id(), false); !s.ok()) return {s, nullptr};
   const bool same_learner = request.have_incarnation() == incarnation_;
   std::shared_ptr<Published> published;
@@ -205,11 +205,8 @@ void LearnerServiceImpl::HoldSlotsForRenewals() {
 grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
                                                const hanabi_sad::RegisterActorRequest* request,
                                                hanabi_sad::RegisterActorResponse* response) {
-  if (auto s = Authorize(*context, "RegisterActor"); !s.ok()) return s;
+  if (auto s = CheckCaller(*context, "RegisterActor"); !s.ok()) return s;
   if (auto s = CheckActorId(request->actor_id(), true); !s.ok()) return s;
-  const int slots = config_.actor().num_actors();
-  const absl::Duration lease = absl::Seconds(config_.actor().lease_s());
-  const absl::Time now = absl::Now();
   if (!request->lease_token().empty() && !request->has_want_index()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "a lease_token renews a slot: want_index must name it");
@@ -218,59 +215,73 @@ grpc::Status LearnerServiceImpl::RegisterActor(grpc::ServerContext* context,
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "a renewal (want_index) needs the lease_token its lease was granted with");
   }
+  const absl::Time now = absl::Now();
   absl::MutexLock lock(&mu_);
   ExpireLeases(now);
   int index = -1;
   std::string token;
   if (request->has_want_index()) {  // a renewal: the token holds the lease, not the actor_id
-    const int want = request->want_index();
-    if (want < 0 || want >= slots) {
-      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                          absl::StrCat("slot ", want, " is not one of the run's ", slots,
-                                       " actor slots (actor.num_actors)"));
+    if (auto s = CheckRenewalLocked(request->want_index(), request->lease_token()); !s.ok()) {
+      return s;
     }
-    if (auto held = leases_.find(want);
-        held != leases_.end() && !SameSecret(request->lease_token(), held->second.token)) {
-      return grpc::Status(
-          grpc::StatusCode::FAILED_PRECONDITION,
-          absl::StrCat("slot ", want, " is leased to another actor (", held->second.actor_id,
-                       "); this actor's lease expired or was never its own"));
-    }
-    // Held under this token, or free (expired, or a restarted learner that never saw it).
-    index = want;
+    index = request->want_index();
     token = request->lease_token();
   } else {
-    if (now < renewals_only_until_) {
-      return grpc::Status(
-          grpc::StatusCode::RESOURCE_EXHAUSTED,
-          absl::StrCat(
-              "the learner resumed a run; its slots wait for their actors' renewals for ",
-              absl::FormatDuration(absl::Trunc(renewals_only_until_ - now, absl::Seconds(1))),
-              " more"));
-    }
-    for (int slot = 0; index < 0 && slot < slots; ++slot) {
-      if (leases_.count(slot) == 0) index = slot;
-    }
-    if (index < 0) {
-      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          absl::StrCat("all ", slots,
-                                       " actor slots are leased (raise actor.num_actors to run "
-                                       "more actors)"));
-    }
+    if (auto s = FreeSlotLocked(now, &index); !s.ok()) return s;
     token = RandomToken();
   }
-  leases_[index] = {request->actor_id(), token, now + lease};
+  leases_[index] = {request->actor_id(), token, now + absl::Seconds(config_.actor().lease_s())};
   response->set_actor_index(index);
-  response->set_num_actors(slots);
+  response->set_num_actors(config_.actor().num_actors());
   response->set_lease_s(config_.actor().lease_s());
   response->set_lease_token(token);
   return grpc::Status::OK;
 }
 
+grpc::Status LearnerServiceImpl::CheckRenewalLocked(int want, const std::string& token) const {
+  const int slots = config_.actor().num_actors();
+  if (want < 0 || want >= slots) {
+    return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                        absl::StrCat("slot ", want, " is not one of the run's ", slots,
+                                     " actor slots (actor.num_actors)"));
+  }
+  if (auto held = leases_.find(want);
+      held != leases_.end() && !SameSecret(token, held->second.token)) {
+    return grpc::Status(
+        grpc::StatusCode::FAILED_PRECONDITION,
+        absl::StrCat("slot ", want, " is leased to another actor (", held->second.actor_id,
+                     "); this actor's lease expired or was never its own"));
+  }
+  // Held under this token, or free (expired, or a restarted learner that never saw it).
+  return grpc::Status::OK;
+}
+
+grpc::Status LearnerServiceImpl::FreeSlotLocked(absl::Time now, int* index) const {
+  if (now < renewals_only_until_) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat(
+            "the learner resumed a run; its slots wait for their actors' renewals for ",
+            absl::FormatDuration(absl::Trunc(renewals_only_until_ - now, absl::Seconds(1))),
+            " more"));
+  }
+  const int slots = config_.actor().num_actors();
+  for (int slot = 0; slot < slots; ++slot) {
+    if (leases_.count(slot) == 0) {
+      *index = slot;
+      return grpc::Status::OK;
+    }
+  }
+  return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      absl::StrCat("all ", slots,
+                                   " actor slots are leased (raise actor.num_actors to run "
+                                   "more actors)"));
+}
+
 grpc::Status LearnerServiceImpl::GetConfig(grpc::ServerContext* context,
                                            const hanabi_sad::GetConfigRequest*,
                                            hanabi_sad::GetConfigResponse* response) {
-  if (auto s = Authorize(*context, "GetConfig"); !s.ok()) return s;
+  if (auto s = CheckCaller(*context, "GetConfig"); !s.ok()) return s;
   *response->mutable_config() = config_;
   return grpc::Status::OK;
 }
@@ -319,7 +330,7 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
 grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext* context,
                                            const hanabi_sad::GetStatusRequest*,
                                            hanabi_sad::GetStatusResponse* response) {
-  if (auto s = Authorize(*context, "GetStatus"); !s.ok()) return s;
+  if (auto s = CheckCaller(*context, "GetStatus"); !s.ok()) return s;
   *response->mutable_status() = Status();
   return grpc::Status::OK;
 }

@@ -115,8 +115,15 @@ class LearnerServiceImpl final : public LearnerServiceBase {
   // Records that `actor_id` called now, forgetting stale records.
   ActorRecord& Seen(const std::string& actor_id, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void ExpireLeases(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Security::Authorize with the roles Roles() gives `method`.
-  grpc::Status Authorize(const grpc::ServerContextBase& context, absl::string_view method) const;
+  // A renewal of slot `want` under `token`: OK when the slot is held under it or free;
+  // FAILED_PRECONDITION when it is no slot of the run or another actor's.
+  grpc::Status CheckRenewalLocked(int want, const std::string& token) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The lowest free slot into `index`; RESOURCE_EXHAUSTED when every slot is leased or, after
+  // a resume, while the slots wait for their actors' renewals.
+  grpc::Status FreeSlotLocked(absl::Time now, int* index) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Security::CheckCaller with the roles Roles() gives `method`.
+  grpc::Status CheckCaller(const grpc::ServerContextBase& context, absl::string_view method) const;
 
   const hanabi_sad::RunConfig config_;
   const int64_t max_chunk_bytes_;

@@ -45,28 +45,27 @@ std::string Sizes(const torch::Tensor& t) {
   return absl::StrCat("[", absl::StrJoin(t.sizes(), ", "), "]");
 }
 
-}  // namespace
+using TensorsByName = std::map<std::string, torch::Tensor>;
 
-absl::StatusOr<ReferenceShape> ShapeOfReference(const StateDict& tensors) {
-  std::map<std::string, torch::Tensor> by_name;
-  for (const auto& [name, t] : tensors) by_name[name] = t;
-  auto need = [&](const std::string& name) -> absl::StatusOr<torch::Tensor> {
-    auto it = by_name.find(name);
-    if (it == by_name.end()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("the file has no tensor '", name, "', which every R2D2Net has"));
-    }
-    return it->second;
-  };
+absl::StatusOr<torch::Tensor> Need(const TensorsByName& by_name, const std::string& name) {
+  auto it = by_name.find(name);
+  if (it == by_name.end()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the file has no tensor '", name, "', which every R2D2Net has"));
+  }
+  return it->second;
+}
+
+// As the reference's loaders: sizes from fc_a and net.0, layers from the keys.
+absl::StatusOr<ReferenceShape> ReadShape(const TensorsByName& by_name) {
   ReferenceShape shape;
-  ASSIGN_OR_RETURN(const torch::Tensor fc_a, need("fc_a.weight"));
-  ASSIGN_OR_RETURN(const torch::Tensor net0, need("net.0.weight"));
+  ASSIGN_OR_RETURN(const torch::Tensor fc_a, Need(by_name, "fc_a.weight"));
+  ASSIGN_OR_RETURN(const torch::Tensor net0, Need(by_name, "net.0.weight"));
   if (fc_a.dim() != 2 || net0.dim() != 2) {
     return absl::InvalidArgumentError(absl::StrCat("fc_a.weight is ", Sizes(fc_a),
                                                    " and net.0.weight ", Sizes(net0),
                                                    "; both must be matrices"));
   }
-  // As the reference's loaders: sizes from fc_a and net.0, layers from the keys.
   shape.hid_dim = fc_a.size(1);
   shape.out_dim = fc_a.size(0);
   shape.in_dim = net0.size(1);
@@ -86,7 +85,11 @@ absl::StatusOr<ReferenceShape> ShapeOfReference(const StateDict& tensors) {
   if (auto it = by_name.find("pred.weight"); it != by_name.end() && it->second.dim() == 2) {
     shape.pred_dim = it->second.size(0);
   }
-  // Every tensor the shape implies, with its size; nothing else.
+  return shape;
+}
+
+// Every tensor the shape implies, with its size.
+std::map<std::string, std::vector<int64_t>> ExpectedTensors(const ReferenceShape& shape) {
   const int64_t H = shape.hid_dim;
   std::map<std::string, std::vector<int64_t>> expected = {{"net.0.weight", {H, shape.in_dim}},
                                                           {"net.0.bias", {H}},
@@ -108,12 +111,23 @@ absl::StatusOr<ReferenceShape> ShapeOfReference(const StateDict& tensors) {
     expected["pred.weight"] = {shape.pred_dim, H};
     expected["pred.bias"] = {shape.pred_dim};
   }
+  return expected;
+}
+
+}  // namespace
+
+absl::StatusOr<ReferenceShape> ShapeOfReference(const StateDict& tensors) {
+  TensorsByName by_name;
+  for (const auto& [name, t] : tensors) by_name[name] = t;
+  ASSIGN_OR_RETURN(const ReferenceShape shape, ReadShape(by_name));
+  // The tensors the shape implies, with their sizes; nothing else.
+  const auto expected = ExpectedTensors(shape);
   for (const auto& [name, sizes] : expected) {
-    ASSIGN_OR_RETURN(const torch::Tensor t, need(name));
+    ASSIGN_OR_RETURN(const torch::Tensor t, Need(by_name, name));
     if (t.sizes() != torch::IntArrayRef(sizes)) {
       return absl::InvalidArgumentError(
-          absl::StrCat("tensor '", name, "' is ", Sizes(t), "; an R2D2Net of hidden size ", H,
-                       " (from fc_a), ", shape.in_dim, " inputs and ", shape.out_dim,
+          absl::StrCat("tensor '", name, "' is ", Sizes(t), "; an R2D2Net of hidden size ",
+                       shape.hid_dim, " (from fc_a), ", shape.in_dim, " inputs and ", shape.out_dim,
                        " actions has it [", absl::StrJoin(sizes, ", "), "]"));
     }
   }

@@ -17,6 +17,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "common/base/status_macros.h"
+#include "common/rpc/host_port.h"
 #include "httplib.h"
 #include "learner/dashboard_page.h"
 #include "learner/status_format.h"
@@ -58,32 +59,6 @@ void ServeDygraphs(const std::string& name, const char* content_type, httplib::R
                        "text/plain");
 }
 
-struct HostPort {
-  std::string host;
-  int port;
-};
-
-absl::StatusOr<HostPort> ParseAddress(const std::string& address) {
-  const absl::Status invalid = absl::InvalidArgumentError(absl::StrCat(
-      "status HTTP address \"", address, "\" is not host:port with a port in 0..65535"));
-  const size_t colon = address.rfind(':');
-  if (colon == std::string::npos) return invalid;
-  std::string host = address.substr(0, colon);
-  if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
-    host = host.substr(1, host.size() - 2);
-  } else if (host.find_first_of("[]:") != std::string::npos) {
-    return invalid;  // IPv6 needs its brackets
-  }
-  const absl::string_view port_text = absl::string_view(address).substr(colon + 1);
-  int port = 0;
-  if (host.empty() || port_text.empty() || port_text.size() > 5 ||
-      !absl::c_all_of(port_text, absl::ascii_isdigit) || !absl::SimpleAtoi(port_text, &port) ||
-      port > 65535) {
-    return invalid;
-  }
-  return HostPort{std::move(host), port};
-}
-
 }  // namespace
 
 class StatusHttpServer::Serving {
@@ -103,8 +78,8 @@ class StatusHttpServer::Serving {
  private:
   // The pre-routing handler: lets a request through (Unhandled) when it needs no token or
   // carries one, else answers 401.
-  httplib::Server::HandlerResponse Authorize(const httplib::Request& request,
-                                             httplib::Response& response) const;
+  httplib::Server::HandlerResponse CheckCaller(const httplib::Request& request,
+                                               httplib::Response& response) const;
   void AddRoutes();
   void ServeHistory(const httplib::Request& request, httplib::Response& response) const;
   void Serve();  // the listening thread's body
@@ -131,7 +106,7 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
   }
   server_->set_pre_routing_handler(
       [this](const httplib::Request& request, httplib::Response& response) {
-        return Authorize(request, response);
+        return CheckCaller(request, response);
       });
   AddRoutes();
   // httplib's default sets SO_REUSEPORT, which lets a second server bind the same port and
@@ -147,7 +122,7 @@ StatusHttpServer::Serving::Serving(std::function<hanabi_sad::LearnerStatus()> st
   server_->set_keep_alive_timeout(kKeepAliveSeconds);
 }
 
-httplib::Server::HandlerResponse StatusHttpServer::Serving::Authorize(
+httplib::Server::HandlerResponse StatusHttpServer::Serving::CheckCaller(
     const httplib::Request& request, httplib::Response& response) const {
   if (!security_.authorize || request.path == "/" || request.path == "/dygraph.min.js" ||
       request.path == "/dygraph.min.css") {
@@ -260,7 +235,11 @@ int StatusHttpServer::port() const { return serving_->port(); }
 absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
     const std::string& address, std::function<hanabi_sad::LearnerStatus()> status,
     std::function<std::string(int64_t from)> history, HttpSecurity security) {
-  ASSIGN_OR_RETURN(HostPort parsed, ParseAddress(address));
+  absl::StatusOr<HostPort> parsed = ParseHostPort(address);
+  if (!parsed.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("status HTTP address ", parsed.status().message()));
+  }
   const bool tls = !security.cert_file.empty();
   auto serving =
       std::make_unique<Serving>(std::move(status), std::move(history), std::move(security));
@@ -268,13 +247,13 @@ absl::StatusOr<std::unique_ptr<StatusHttpServer>> StatusHttpServer::Create(
     return absl::InvalidArgumentError(
         "the status HTTP server cannot load its TLS certificate and key");
   }
-  if (!serving->Bind(parsed)) {
+  if (!serving->Bind(*parsed)) {
     return absl::UnavailableError(absl::StrCat("cannot bind the status HTTP server to ", address,
                                                " (in use, or not this machine's?)"));
   }
   serving->Start();
   spdlog::info("status HTTP server listening on {}:{} ({}GET /, /status, /metrics, /history)",
-               parsed.host, serving->port(), tls ? "HTTPS, " : "");
+               parsed->host, serving->port(), tls ? "HTTPS, " : "");
   return std::unique_ptr<StatusHttpServer>(new StatusHttpServer(std::move(serving)));
 }
 

@@ -225,38 +225,7 @@ void TrainingPipeline::SendUpdates() {
     // when there is nothing to send.
     std::optional<PriorityUpdate> u = updates_.Pop(kReplayStatsEvery);
     if (!u.has_value() && updates_.closed()) break;  // closed and drained
-    if (u.has_value()) {
-      // Stopping: what is queued goes within the drain time, the rest is dropped (the replay
-      // keeps the older priorities; nothing is lost but a little sampling accuracy).
-      absl::Time deadline = absl::Now() + absl::Seconds(10);
-      {
-        absl::MutexLock lock(&mu_);
-        deadline = std::min(deadline, drain_until_);
-      }
-      if (absl::Now() >= deadline) {
-        ++dropped;
-        continue;
-      }
-      grpc::ClientContext context;
-      context.set_deadline(absl::ToChronoTime(deadline));
-      {
-        absl::MutexLock lock(&mu_);
-        update_context_ = &context;
-      }
-      hanabi_sad::UpdatePrioritiesRequest request;
-      for (size_t i = 0; i < u->keys.size(); ++i) {
-        request.add_keys(u->keys[i]);
-        request.add_priorities(u->priorities[i]);
-      }
-      hanabi_sad::UpdatePrioritiesResponse response;
-      const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
-      {
-        absl::MutexLock lock(&mu_);
-        update_context_ = nullptr;
-      }
-      if (IsPermanentRefusal(s)) Refused("priority updates", s);
-      if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
-    }
+    if (u.has_value() && !SendUpdate(*u)) ++dropped;
     // Here, so that the training thread never waits on this call (not while stopping: the
     // stats are no use then, and the replay may be gone).
     bool stopping;
@@ -280,6 +249,37 @@ void TrainingPipeline::SendUpdates() {
     cpu_.updater_s = CpuSeconds(CLOCK_THREAD_CPUTIME_ID);
   }
   updater_done_.Notify();
+}
+
+bool TrainingPipeline::SendUpdate(const PriorityUpdate& update) {
+  // Stopping: what is queued goes within the drain time, the rest is dropped (the replay keeps
+  // the older priorities; nothing is lost but a little sampling accuracy).
+  absl::Time deadline = absl::Now() + absl::Seconds(10);
+  {
+    absl::MutexLock lock(&mu_);
+    deadline = std::min(deadline, drain_until_);
+  }
+  if (absl::Now() >= deadline) return false;
+  grpc::ClientContext context;
+  context.set_deadline(absl::ToChronoTime(deadline));
+  {
+    absl::MutexLock lock(&mu_);
+    update_context_ = &context;
+  }
+  hanabi_sad::UpdatePrioritiesRequest request;
+  for (size_t i = 0; i < update.keys.size(); ++i) {
+    request.add_keys(update.keys[i]);
+    request.add_priorities(update.priorities[i]);
+  }
+  hanabi_sad::UpdatePrioritiesResponse response;
+  const grpc::Status s = replay_->UpdatePriorities(&context, request, &response);
+  {
+    absl::MutexLock lock(&mu_);
+    update_context_ = nullptr;
+  }
+  if (IsPermanentRefusal(s)) Refused("priority updates", s);
+  if (!s.ok()) spdlog::warn("priority update failed: {}", s.error_message());
+  return true;
 }
 
 void TrainingPipeline::PollReplayStats() {

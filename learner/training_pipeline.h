@@ -97,7 +97,10 @@ class TrainingPipeline {
   absl::StatusOr<std::optional<Prepared>> UnpackNext(absl::Duration timeout);
   // Records the first error, which Next then returns.
   void Failed(absl::Status error);
+  // The updater thread's body: sends the priority updates queued, polls the replay's stats.
   void SendUpdates();
+  // Sends one update to the replay; false when it is dropped, stopping past the drain time.
+  bool SendUpdate(const PriorityUpdate& update) ABSL_LOCKS_EXCLUDED(mu_);
   void PollReplayStats();
   // Whether the sampler is cancelled; sets the stream's context to cancel it by, or clears it.
   bool SetSampleContext(grpc::ClientContext* context);

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/rpc/port_file.h"
 #include "common/rpc/security_flags.h"
+#include "common/rpc/shutdown_signals.h"
 #include "common/wire/episode_digest.h"
 #include "common/wire/run_config.h"
 #include "replay_server/replay_server.h"

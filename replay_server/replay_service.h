@@ -12,6 +12,7 @@
 #define HANABI_SAD_REPLAY_SERVER_REPLAY_SERVICE_H_
 
 #include <atomic>
+#include <vector>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/synchronization/mutex.h"
@@ -66,8 +67,20 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   // replay.max_sample_streams) is open.
   grpc::Status Track(grpc::ServerContext* context, StreamKind kind);
   void Untrack(grpc::ServerContext* context);
-  // Security::Authorize with the roles Roles() gives `method`.
-  grpc::Status Authorize(const grpc::ServerContext& context, absl::string_view method) const;
+  // Security::CheckCaller with the roles Roles() gives `method`.
+  grpc::Status CheckCaller(const grpc::ServerContext& context, absl::string_view method) const;
+  // Validates one episode of an insert stream and stores it (waiting while the rate limiter
+  // holds inserts back), and logs it when there is a store; its outcome goes in `result`. An
+  // episode refused by validation is OK with the error in `result`; a status that is not OK
+  // ends the stream (cancelled, shutting down, a store that failed).
+  grpc::Status InsertOne(const grpc::ServerContext& context, hanabi_sad::Episode episode,
+                         hanabi_sad::InsertResult* result);
+  // INVALID_ARGUMENT for a batch size the buffer or the rate limiter cannot serve.
+  grpc::Status CheckSampleRequest(const hanabi_sad::SampleEpisodesRequest& request) const;
+  // The sampled episodes into `response`; RESOURCE_EXHAUSTED once they pass
+  // replay.max_message_bytes.
+  grpc::Status FillBatch(const std::vector<SampledEpisode>& batch,
+                         hanabi_sad::SampleEpisodesResponse* response) const;
 
   const hanabi_sad::RunConfig config_;
   const GameShape shape_;

@@ -13,6 +13,7 @@
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
 #include "common/base/tokens.h"
+#include "common/rpc/host_port.h"
 
 namespace hanabi {
 namespace {
@@ -101,19 +102,13 @@ absl::string_view RoleName(Role role) {
 
 bool IsLoopbackAddress(absl::string_view address) {
   if (absl::StartsWith(address, "unix:")) return true;
-  absl::string_view host = address;
-  if (absl::ConsumePrefix(&host, "[")) {
-    const size_t end = host.find(']');
-    if (end == absl::string_view::npos) return false;
-    in6_addr v6;
-    return inet_pton(AF_INET6, std::string(host.substr(0, end)).c_str(), &v6) == 1 &&
-           IN6_IS_ADDR_LOOPBACK(&v6);
-  }
-  const size_t colon = host.rfind(':');
-  if (colon != absl::string_view::npos) host = host.substr(0, colon);
-  // A dotted-quad literal only (inet_pton takes no names and no shorthand like "127.1").
+  const absl::StatusOr<HostPort> parsed = ParseHostPort(address);
+  if (!parsed.ok()) return false;
+  // Literal addresses only (inet_pton takes no names and no shorthand like "127.1").
+  in6_addr v6;
+  if (inet_pton(AF_INET6, parsed->host.c_str(), &v6) == 1) return IN6_IS_ADDR_LOOPBACK(&v6);
   in_addr v4;
-  return inet_pton(AF_INET, std::string(host).c_str(), &v4) == 1 && (ntohl(v4.s_addr) >> 24) == 127;
+  return inet_pton(AF_INET, parsed->host.c_str(), &v4) == 1 && (ntohl(v4.s_addr) >> 24) == 127;
 }
 
 absl::StatusOr<Security> Security::Create(const std::string& secrets_dir, bool insecure) {
@@ -193,14 +188,15 @@ MethodRoles RolesOfMethods(
   return table;
 }
 
-grpc::Status Security::Authorize(const grpc::ServerContextBase& context, const MethodRoles& methods,
-                                 absl::string_view service, absl::string_view method) const {
+grpc::Status Security::CheckCaller(const grpc::ServerContextBase& context,
+                                   const MethodRoles& methods, absl::string_view service,
+                                   absl::string_view method) const {
   const auto it = methods.find(absl::StrCat("/", service, "/", method));
   if (it == methods.end()) {  // a handler that forgot its table's entry: refuse, never allow
     return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
                         absl::StrCat("no roles are known for ", service, "/", method));
   }
-  return Authorize(context, it->second);
+  return CheckCaller(context, it->second);
 }
 
 std::string TokensNamed(absl::Span<const Role> roles) {
@@ -209,8 +205,8 @@ std::string TokensNamed(absl::Span<const Role> roles) {
   return absl::StrCat("the ", names, " token");
 }
 
-grpc::Status Security::Authorize(const grpc::ServerContextBase& context,
-                                 absl::Span<const Role> roles) const {
+grpc::Status Security::CheckCaller(const grpc::ServerContextBase& context,
+                                   absl::Span<const Role> roles) const {
   if (!enabled()) return grpc::Status::OK;
   const std::shared_ptr<const grpc::AuthContext> auth = context.auth_context();
   const std::vector<grpc::string_ref> held =
@@ -228,8 +224,8 @@ grpc::Status Security::Authorize(const grpc::ServerContextBase& context,
       absl::StrCat("this call needs ", TokensNamed(roles), ", not the ", role, " token"));
 }
 
-absl::Status Security::AuthorizeHeader(absl::string_view authorization,
-                                       absl::Span<const Role> roles) const {
+absl::Status Security::CheckCallerHeader(absl::string_view authorization,
+                                         absl::Span<const Role> roles) const {
   if (!enabled()) return absl::OkStatus();
   const Role* role = RoleOf(authorization, accepted_);
   if (role == nullptr) {

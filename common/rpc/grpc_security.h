@@ -68,7 +68,7 @@ class Security {
   // AuthMetadataProcessor on the credentials): a call without an accepted token is refused
   // with UNAUTHENTICATED, and one whose token's role may not call the method (`methods`) with
   // PERMISSION_DENIED, having cost the server only its headers. The caller's role is then in
-  // the call's AuthContext for Authorize.
+  // the call's AuthContext for CheckCaller.
   // FAILED_PRECONDITION when security is off and `address` is not loopback without --insecure;
   // NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentials(
@@ -78,17 +78,19 @@ class Security {
   // cpp-httplib from the same files): OK or FAILED_PRECONDITION.
   absl::Status CheckListen(absl::string_view what, const std::string& address) const;
 
-  // OK when the call's token (checked by ServerCredentials' processor) is of one of `roles`
-  // (always OK when off); PERMISSION_DENIED naming the tokens it needs when it is another
-  // role's; UNAUTHENTICATED when the call carries no checked token.
-  grpc::Status Authorize(const grpc::ServerContextBase& context,
-                         absl::Span<const Role> roles) const;
+  // Who calls, and whether it may: authentication (the call carries a token that
+  // ServerCredentials' processor accepted) and authorization (that token's role is one of
+  // `roles`). OK (always when off); UNAUTHENTICATED when the call carries no accepted token;
+  // PERMISSION_DENIED naming the tokens it needs when it holds another role's.
+  grpc::Status CheckCaller(const grpc::ServerContextBase& context,
+                           absl::Span<const Role> roles) const;
   // The same with the roles `methods` gives `method` of `service` (which it must list).
-  grpc::Status Authorize(const grpc::ServerContextBase& context, const MethodRoles& methods,
-                         absl::string_view service, absl::string_view method) const;
+  grpc::Status CheckCaller(const grpc::ServerContextBase& context, const MethodRoles& methods,
+                           absl::string_view service, absl::string_view method) const;
   // The same for an HTTP Authorization header's value ("Bearer TOKEN"): OK (always when off),
   // UNAUTHENTICATED without an accepted token, PERMISSION_DENIED for another role's.
-  absl::Status AuthorizeHeader(absl::string_view authorization, absl::Span<const Role> roles) const;
+  absl::Status CheckCallerHeader(absl::string_view authorization,
+                                 absl::Span<const Role> roles) const;
 
   // For a client acting as `as`: TLS verified against ca.pem with `as`'s token on every call;
   // plain when off. NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.

@@ -38,13 +38,13 @@ class GuardedService final : public hanabi_sad::ReplayService::Service {
   std::atomic<int> reached_{0};
   grpc::Status GetStats(grpc::ServerContext* context, const hanabi_sad::GetStatsRequest*,
                         hanabi_sad::GetStatsResponse* response) override {
-    if (auto s = security_->Authorize(*context, {Role::kLearner}); !s.ok()) return s;
+    if (auto s = security_->CheckCaller(*context, {Role::kLearner}); !s.ok()) return s;
     response->mutable_stats()->set_size(7);
     return grpc::Status::OK;
   }
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest*,
                          hanabi_sad::GetConfigResponse*) override {
-    return security_->Authorize(*context, {Role::kActor, Role::kLearner, Role::kViewer});
+    return security_->CheckCaller(*context, {Role::kActor, Role::kLearner, Role::kViewer});
   }
 
  private:
@@ -213,13 +213,14 @@ TEST_F(GrpcSecurityTest, AuthorizesHttpHeadersByRole) {
   in >> token;
   const std::vector<Role> actors = {Role::kActor};
   const std::vector<Role> readers = {Role::kViewer, Role::kLearner};
-  EXPECT_TRUE(security_.AuthorizeHeader("Bearer " + token, actors).ok());
-  const absl::Status other_role = security_.AuthorizeHeader("Bearer " + token, readers);
+  EXPECT_TRUE(security_.CheckCallerHeader("Bearer " + token, actors).ok());
+  const absl::Status other_role = security_.CheckCallerHeader("Bearer " + token, readers);
   EXPECT_EQ(other_role.code(), absl::StatusCode::kPermissionDenied);
   EXPECT_THAT(other_role.message(), HasSubstr("not the actor token"));
-  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader(token, actors)));
-  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader("Bearer " + token + "x", actors)));
-  EXPECT_TRUE(absl::IsUnauthenticated(security_.AuthorizeHeader("", actors)));
+  EXPECT_TRUE(absl::IsUnauthenticated(security_.CheckCallerHeader(token, actors)));
+  EXPECT_TRUE(
+      absl::IsUnauthenticated(security_.CheckCallerHeader("Bearer " + token + "x", actors)));
+  EXPECT_TRUE(absl::IsUnauthenticated(security_.CheckCallerHeader("", actors)));
 }
 
 TEST(SecurityTest, RefusesNonLoopbackWithoutSecretsUnlessInsecure) {
@@ -232,7 +233,7 @@ TEST(SecurityTest, RefusesNonLoopbackWithoutSecretsUnlessInsecure) {
   EXPECT_TRUE(off.CheckListen("x", "[::1]:7280").ok());
   Security insecure = *Security::Create("", true);
   EXPECT_TRUE(insecure.ServerCredentials("x", "0.0.0.0:7100", {}).ok());
-  EXPECT_TRUE(off.Authorize(grpc::ServerContext(), {Role::kLearner}).ok());
+  EXPECT_TRUE(off.CheckCaller(grpc::ServerContext(), {Role::kLearner}).ok());
 }
 
 TEST(SecurityTest, NamesWhatIsMissing) {

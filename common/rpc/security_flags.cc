@@ -1,6 +1,5 @@
 #include "common/rpc/security_flags.h"
 
-#include <csignal>
 #include <string>
 
 #include "absl/flags/flag.h"
@@ -17,18 +16,6 @@ namespace hanabi {
 
 absl::StatusOr<Security> SecurityFromFlags() {
   return Security::Create(absl::GetFlag(FLAGS_secrets), absl::GetFlag(FLAGS_insecure));
-}
-
-namespace {
-std::atomic<bool> g_stop{false};
-static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
-void OnSignal(int) { g_stop = true; }
-}  // namespace
-
-const std::atomic<bool>& StopOnSignals() {
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
-  return g_stop;
 }
 
 }  // namespace hanabi

@@ -224,10 +224,7 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
   return absl::OkStatus();
 }
 
-}  // namespace
-
-absl::Status ValidateRunConfig(const RunConfig& config) {
-  const GameConfig& game = config.game();
+absl::Status ValidateGameConfig(const GameConfig& game) {
   if (game.kind() == GameConfig::KIND_UNSPECIFIED) return FieldError("game.kind", "must be set");
   if (game.max_episode_length() < 1 || game.max_episode_length() > 1000) {
     return FieldError("game.max_episode_length", "must be in [1, 1000]");
@@ -254,7 +251,10 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     }
     if (auto params = HanabiParameters(game); !params.ok()) return params.status();
   }
-  const hanabi_sad::ReplayConfig& replay = config.replay();
+  return absl::OkStatus();
+}
+
+absl::Status ValidateReplayConfig(const hanabi_sad::ReplayConfig& replay) {
   // The sum tree indexes slots with int; 2^26 episodes is far beyond any machine's memory.
   if (replay.capacity() < 1 || replay.capacity() > (int64_t{1} << 26)) {
     return FieldError("replay.capacity", "must be in [1, 2^26]");
@@ -295,7 +295,12 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   }
   if (replay.max_bytes() < 0) return FieldError("replay.max_bytes", "must be >= 0 (0: no bound)");
 
-  const hanabi_sad::LearnerConfig& learner = config.learner();
+  return absl::OkStatus();
+}
+
+// The method set, and fit for the game: the SAD methods need the greedy-action input, VDN must
+// not have it, and the small games have neither cards nor greedy actions to see.
+absl::Status ValidateMethod(const GameConfig& game, const hanabi_sad::LearnerConfig& learner) {
   if (learner.method() == hanabi_sad::LearnerConfig::METHOD_UNSPECIFIED) {
     return FieldError("learner.method", "must be set");
   }
@@ -326,6 +331,12 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
     return FieldError("learner.method",
                       "SAD_AUX needs a Hanabi game (the matrix and lever games have no cards)");
   }
+  return absl::OkStatus();
+}
+
+// The learner's batches against what the replay serves and its rate limiter allows.
+absl::Status ValidateSampling(const hanabi_sad::LearnerConfig& learner,
+                              const hanabi_sad::ReplayConfig& replay) {
   if (learner.batch_size() < 1) return FieldError("learner.batch_size", "must be at least 1");
   if (learner.batch_size() > replay.capacity()) {
     return FieldError("learner.batch_size", "must not exceed replay.capacity");
@@ -340,6 +351,10 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
                                    learner.batch_size() + replay.samples_per_insert(),
                                    "), or a batch and the next insert could wait for each other"));
   }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
   if (learner.td_loss() == hanabi_sad::LearnerConfig::TD_LOSS_UNSPECIFIED) {
     return FieldError("learner.td_loss", "must be set (HUBER or SQUARED)");
   }
@@ -385,12 +400,16 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
   if (learner.eval_max_steps() < 0) {
     return FieldError("learner.eval_max_steps", "must be >= 0 (0: no step cap)");
   }
-  if (config.model().hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
-  if (config.model().lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
-  if (config.model().fc_layers() < 1 || config.model().fc_layers() > 2) {
+  return absl::OkStatus();
+}
+
+absl::Status ValidateModelConfig(const hanabi_sad::ModelConfig& model, const GameConfig& game) {
+  if (model.hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
+  if (model.lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
+  if (model.fc_layers() < 1 || model.fc_layers() > 2) {
     return FieldError("model.fc_layers", "must be 1 or 2");
   }
-  if (config.model().tabular()) {
+  if (model.tabular()) {
     ASSIGN_OR_RETURN(auto shape, ShapeOf(game));
     if (shape.observation_size > kMaxTabularObservation) {
       return FieldError("model.tabular",
@@ -398,6 +417,18 @@ absl::Status ValidateRunConfig(const RunConfig& config) {
                                      " values; this game's have ", shape.observation_size));
     }
   }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ValidateRunConfig(const RunConfig& config) {
+  RETURN_IF_ERROR(ValidateGameConfig(config.game()));
+  RETURN_IF_ERROR(ValidateReplayConfig(config.replay()));
+  RETURN_IF_ERROR(ValidateMethod(config.game(), config.learner()));
+  RETURN_IF_ERROR(ValidateSampling(config.learner(), config.replay()));
+  RETURN_IF_ERROR(ValidateLearnerConfig(config.learner()));
+  RETURN_IF_ERROR(ValidateModelConfig(config.model(), config.game()));
   return ValidateActorConfig(config.actor());
 }
 
