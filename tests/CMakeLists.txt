@@ -46,6 +46,13 @@ add_test(NAME boundaries_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/cmake/boundaries_test.sh" "${PROJECT_SOURCE_DIR}")
 set_tests_properties(boundaries_test PROPERTIES LABELS unit TIMEOUT 120)
 
+# Every command README.md and docs/ quote exists, with the flags it names: the scripts and the
+# built tools (tests/docs/docs_commands_test.py), so the docs cannot drift from the code.
+add_test(NAME docs_commands_test
+         COMMAND python3 "${CMAKE_CURRENT_SOURCE_DIR}/docs/docs_commands_test.py"
+                 "${PROJECT_SOURCE_DIR}" "${CMAKE_BINARY_DIR}")
+set_tests_properties(docs_commands_test PROPERTIES LABELS unit TIMEOUT 120)
+
 # The deploy scripts and deploy/docker/docker-compose.yml (bash -n, --help, docker-compose
 # config); skipped (77) where docker-compose is not installed.
 add_test(NAME deploy_files_test

@@ -112,7 +112,7 @@ class GameGroup {
   void StartEpisode(int g);
   // The priority of the finished episode of `slot` (seat -1: summed over seats), or of one
   // seat's sequence, from common/priority.h's formulas with the acting Q-values (the online
-  // network stands in for the reference's target network, see the README).
+  // network stands in for the reference's target network, see docs/architecture.md, the actor).
   float InitialPriority(const Slot& slot, int steps, int seat) const;
 
   std::vector<std::unique_ptr<Environment>> games_;

@@ -33,7 +33,7 @@ absl::StatusOr<torch::Device> DeviceFor(const std::string& name, const std::stri
       return absl::UnavailableError(absl::StrCat(
           field, " is ", name,
           " but this build's LibTorch has no usable CUDA device; build against a CUDA LibTorch "
-          "(README: a CUDA build) or use cpu"));
+          "(docs/running.md: a CUDA build) or use cpu"));
     }
     return device;
   } catch (const c10::Error& e) {
