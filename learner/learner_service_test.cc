@@ -11,9 +11,12 @@
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::learner {
 namespace {
+
+using test_support::PollUntil;
 
 class LearnerServiceTest : public ::testing::Test {
  protected:
@@ -191,14 +194,17 @@ TEST_F(LearnerServiceTest, LeasesDistinctSlotsRenewsThemAndFreesExpiredOnes) {
   EXPECT_EQ(again, 0);
   EXPECT_EQ(Register("", std::nullopt, &c).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   // Renewing only a: b's lease (1 s) runs out and its slot goes to c.
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  grpc::Status got;
-  while (absl::Now() < deadline) {
-    ASSERT_TRUE(Register("actor-a", 0, &again, &token_a).ok());
-    got = Register("actor-c", std::nullopt, &c, &token_c);
-    if (got.ok()) break;
-    absl::SleepFor(absl::Milliseconds(100));
-  }
+  grpc::Status renewed, got;
+  PollUntil(
+      absl::Seconds(10),
+      [&] {
+        renewed = Register("actor-a", 0, &again, &token_a);
+        if (!renewed.ok()) return true;  // a failed renewal ends the wait (asserted below)
+        got = Register("actor-c", std::nullopt, &c, &token_c);
+        return got.ok();
+      },
+      absl::Milliseconds(100));
+  ASSERT_TRUE(renewed.ok()) << renewed.error_message();
   ASSERT_TRUE(got.ok()) << got.error_message();
   EXPECT_EQ(c, 1);
   // b, back late, cannot take its old slot from c.
@@ -256,11 +262,14 @@ TEST_F(LearnerServiceTest, AResumedLearnerHoldsSlotsForRenewalsFirst) {
   std::string token = "token-from-the-previous-learner";
   ASSERT_TRUE(Register("actor-b", 0, &index, &token).ok()) << "a renewal gets its slot at once";
   EXPECT_EQ(index, 0);
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
   grpc::Status later;
-  while (!(later = Register("newcomer", std::nullopt, &index)).ok() && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(50));
-  }
+  PollUntil(
+      absl::Seconds(10),
+      [&] {
+        later = Register("newcomer", std::nullopt, &index);
+        return later.ok();
+      },
+      absl::Milliseconds(50));
   ASSERT_TRUE(later.ok()) << later.error_message();
   EXPECT_EQ(index, 1);
 }

@@ -14,10 +14,12 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "tests/episode_fixtures.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::learner {
 namespace {
 
+using test_support::PollUntil;
 using ::testing::HasSubstr;
 
 // Refuses every sample stream as a server refuses a revoked or rotated token.
@@ -45,8 +47,14 @@ TEST(TrainingPipelineTest, ARefusedTokenStopsTheSamplerAndEndsTraining) {
   auto pipeline = TrainingPipeline::Create(*config, stub.get());
   ASSERT_TRUE(pipeline.ok()) << pipeline.status();
   absl::StatusOr<std::optional<TrainingPipeline::Prepared>> next = std::nullopt;
-  const absl::Time deadline = absl::Now() + absl::Seconds(20);
-  while (next.ok() && absl::Now() < deadline) next = (*pipeline)->Next(absl::Milliseconds(100));
+  // Next waits up to 100 ms itself: no pause between the calls.
+  PollUntil(
+      absl::Seconds(20),
+      [&] {
+        next = (*pipeline)->Next(absl::Milliseconds(100));
+        return !next.ok();
+      },
+      absl::ZeroDuration());
   EXPECT_EQ(next.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(next.status().message(), HasSubstr("refuses this learner's sampling"));
   EXPECT_THAT(next.status().message(), HasSubstr("needs the learner token"));
@@ -106,10 +114,13 @@ TEST(TrainingPipelineTest, BothUnpackingModesGiveTheSameBatch) {
     auto pipeline = TrainingPipeline::Create(*config, stub.get(), mode);
     ASSERT_TRUE(pipeline.ok()) << pipeline.status();
     absl::StatusOr<std::optional<TrainingPipeline::Prepared>> next = std::nullopt;
-    const absl::Time deadline = absl::Now() + absl::Seconds(20);
-    while (next.ok() && !next->has_value() && absl::Now() < deadline) {
-      next = (*pipeline)->Next(absl::Milliseconds(100));
-    }
+    PollUntil(
+        absl::Seconds(20),
+        [&] {
+          next = (*pipeline)->Next(absl::Milliseconds(100));
+          return !next.ok() || next->has_value();
+        },
+        absl::ZeroDuration());
     ASSERT_TRUE(next.ok() && next->has_value()) << next.status();
     got.push_back(**std::move(next));
     (*pipeline)->Stop();

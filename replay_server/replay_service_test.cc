@@ -2,7 +2,6 @@
 #include <atomic>
 #include <cmath>
 #include <fstream>
-#include <functional>
 #include <limits>
 #include <memory>
 #include <random>
@@ -20,12 +19,14 @@
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
 #include "tests/episode_fixtures.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::replay {
 namespace {
 
 using hanabi_sad::InsertEpisodesRequest;
 using hanabi_sad::InsertEpisodesResponse;
+using test_support::PollUntil;
 using ::testing::HasSubstr;
 
 class ReplayServiceTest : public ::testing::Test {
@@ -412,12 +413,6 @@ TEST_F(ReplayServiceTest, SixtyFourOpenInsertStreamsWhileTheLearnerSamples) {
   EXPECT_EQ(Stats().size(), kStreams + 4);
 }
 
-// Polls the stats until `done` holds (at most 30 s).
-bool Eventually(const std::function<bool()>& done) {
-  for (int i = 0; i < 3000 && !done(); ++i) absl::SleepFor(absl::Milliseconds(10));
-  return done();
-}
-
 TEST_F(ReplayServiceTest, TheRateLimiterHoldsInsertsAndSamplesBackAndReleasesThem) {
   // Band for 2 * inserted - sampled: 2 * 4 +/- 4 = [4, 12] after a warm-up of 4.
   Start({"replay.samples_per_insert=2", "replay.samples_per_insert_tolerance=4",
@@ -431,10 +426,13 @@ TEST_F(ReplayServiceTest, TheRateLimiterHoldsInsertsAndSamplesBackAndReleasesThe
   InsertEpisodesRequest request;
   for (const auto& e : episodes) *request.add_episodes() = e;
   ASSERT_TRUE(inserts->Write(request));
-  ASSERT_TRUE(Eventually([&] {
-    const auto s = Stats();
-    return s.inserted() == 6 && s.insert_wait_s() > 0;
-  }));
+  ASSERT_TRUE(PollUntil(
+      absl::Seconds(30),
+      [&] {
+        const auto s = Stats();
+        return s.inserted() == 6 && s.insert_wait_s() > 0;
+      },
+      absl::Milliseconds(10)));
   // ... until a sample of 2 makes room (7 * 2 - 2 = 12).
   hanabi_sad::SampleEpisodesRequest sample;
   sample.set_batch_size(2);
@@ -458,7 +456,8 @@ TEST_F(ReplayServiceTest, TheRateLimiterHoldsInsertsAndSamplesBackAndReleasesThe
   auto reader = stub_->SampleEpisodes(&sample_context, sample);
   hanabi_sad::SampleEpisodesResponse batch;
   for (int i = 0; i < 4; ++i) ASSERT_TRUE(reader->Read(&batch)) << i;
-  ASSERT_TRUE(Eventually([&] { return Stats().sample_wait_s() > 0; }));
+  ASSERT_TRUE(PollUntil(
+      absl::Seconds(30), [&] { return Stats().sample_wait_s() > 0; }, absl::Milliseconds(10)));
   EXPECT_EQ(Stats().sampled(), 10);
   request.Clear();
   *request.add_episodes() = Make("a", 7);  // 16 - 10 = 6: the fifth batch may go

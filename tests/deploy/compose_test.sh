@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The compose file, really up: builds the image (deploy/docker/Dockerfile) on a local Docker
-# engine, makes the secrets outside the build context, and runs the README's compose commands
-# with the replay server, the learner and 4 actors over TLS on a small config. Checks:
+# engine, makes the secrets outside the build context, and runs the compose commands of
+# docs/running.md with the replay server, the learner and 4 actors over TLS on a small config.
+# Checks:
 #   - the image: no key, no token, no build tree, no .git; its services run as uid 10001;
-#     its size and build time are printed (the README's figures);
+#     its size and build time are printed (docs/benchmarks.md's figures);
 #   - /status over HTTPS (viewer token) lists 4 actors in 4 distinct slots; updates rise;
 #   - a SIGKILL of the replay server's process inside its container is healed by the restart
 #     policy, and every episode an actor saw acknowledged is in the replay afterwards
@@ -26,6 +27,8 @@ set -euo pipefail
 repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
 [[ $(id -u) == 0 ]] || { echo "SKIP: needs root (dockerd, debootstrap)"; exit 77; }
 WITH_DOCKER=1 SKIP_BUILD=1 "$repo/deploy/setup.sh" >/dev/null
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 # shellcheck source=tests/deploy/dockerd.sh
 source "$(dirname "${BASH_SOURCE[0]}")/dockerd.sh"
 ensure_dockerd
@@ -79,7 +82,7 @@ found+=$("$DOCKER" run --rm --user 0 --entrypoint find "$HANABI_IMAGE" /opt/hana
 uid=$("$DOCKER" run --rm --entrypoint id "$HANABI_IMAGE" -u)
 [[ $uid == 10001 ]] || fail "the image runs as uid $uid, want 10001"
 
-# Secrets outside the build context, readable by the image's group (the README's commands).
+# Secrets outside the build context, readable by the image's group (docs/running.md's commands).
 secrets=$tmp/secrets
 "$repo/deploy/make_certs.sh" "$secrets" >/dev/null
 chgrp -R 10001 "$secrets" && chmod g+r "$secrets"/* && chmod g+rx "$secrets" "$tmp"
@@ -99,14 +102,15 @@ status() {
   curl -sf --max-time 5 --cacert "$secrets/ca.pem" -H "Authorization: Bearer $viewer" \
     "https://localhost:$port/status"
 }
+# status_holds JQ: true once the status JSON (kept in $json) satisfies the jq expression.
+status_holds() {
+  json=$(status 2>/dev/null || true)
+  [[ -n $json ]] && jq -e "$1" <<<"$json" >/dev/null
+}
 # wait_status JQ SECONDS: the status JSON once the jq expression holds, else fails.
 wait_status() {
   local json=
-  for _ in $(seq 1 "$2"); do
-    json=$(status 2>/dev/null || true)
-    [[ -n $json ]] && jq -e "$1" <<<"$json" >/dev/null && { echo "$json"; return 0; }
-    sleep 1
-  done
+  poll_until "$2" 1 status_holds "$1" && { echo "$json"; return 0; }
   echo "compose_test: timed out on $1; last status: ${json:-none}" >&2
   return 1
 }
@@ -130,15 +134,10 @@ server_pid=$(pgrep -P "$init_pid" | head -1)
 [[ -n $server_pid ]] || die "no replay server process under the container's init"
 restarts=$("$DOCKER" inspect -f '{{.RestartCount}}' "$replay")
 kill -KILL "$server_pid"
-healed=0
-for _ in $(seq 1 120); do
-  if [[ $("$DOCKER" inspect -f '{{.RestartCount}} {{.State.Running}}' "$replay") == "$((restarts + 1)) true" ]]; then
-    healed=1
-    break
-  fi
-  sleep 1
-done
-((healed)) || die "the restart policy did not restart the killed replay server"
+restarted_once() {
+  [[ $("$DOCKER" inspect -f '{{.RestartCount}} {{.State.Running}}' "$replay") == "$((restarts + 1)) true" ]]
+}
+poll_until 120 1 restarted_once || die "the restart policy did not restart the killed replay server"
 before=$(updates "$(status)")
 json=$(wait_status "(.updates | tonumber) > $before + 20" 300) ||
   die "training does not go on after the replay server's restart"

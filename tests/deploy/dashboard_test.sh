@@ -10,7 +10,7 @@
 #
 #   tests/deploy/dashboard_test.sh REPO BUILD_DIR [SCREENSHOT.png]
 #
-# SCREENSHOT.png, when given, keeps Chromium's screenshot of the page (the README's picture).
+# SCREENSHOT.png, when given, keeps Chromium's screenshot of the page (docs/dashboard.png).
 # Needs chromium (deploy/setup.sh installs it).
 set -euo pipefail
 repo=${1:?usage: dashboard_test.sh REPO BUILD_DIR [SCREENSHOT.png]}
@@ -21,6 +21,8 @@ browser=$(command -v chromium || command -v chromium-browser || true)
 
 # shellcheck source=tests/deploy/local_run.sh
 source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 
 small="game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=2000"
 small+=",replay.min_size_to_sample=100,learner.batch_size=16,learner.eval_interval=20"
@@ -31,13 +33,13 @@ SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" --set
 local_pid=$!
 
 url=
-for _ in $(seq 1 600); do
+printed_url() {
   url=$(sed -n 's|^local.sh: dashboard \(http://127\.0\.0\.1:[0-9]*/\).*|\1|p' "$tmp/local.out")
-  [[ -n $url ]] && break
+  [[ -n $url ]] && return
   kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited before printing the dashboard URL"
-  sleep 0.1
-done
-[[ -n $url ]] || fail "local.sh printed no dashboard URL within 60 s"
+  return 1
+}
+poll_until 60 0.1 printed_url || fail "local.sh printed no dashboard URL within 60 s"
 port=${url##*:}
 port=${port%/}
 echo "dashboard at $url"
@@ -45,8 +47,8 @@ echo "dashboard at $url"
 # The history must hold what every chart draws before the browser looks.
 needed=(eval/mean_score train/loss train/updates_per_s actors/steps_per_s replay/size
         replay/samples_per_insert)
-ready=0
-for _ in $(seq 1 240); do
+history_ready() {
+  local history key ready
   history=$(http_get "$port" /history || true)
   ready=1
   for key in "${needed[@]}"; do
@@ -54,11 +56,11 @@ for _ in $(seq 1 240); do
   done
   # actor steps are reported from the actor's second weights poll on; wait for a non-zero one.
   [[ $history =~ \"actors/steps_per_s\":[1-9] ]] || ready=0
-  ((ready)) && break
+  ((ready)) && return
   kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited while training"
-  sleep 0.5
-done
-((ready)) || fail "the learner's /history lacks some of ${needed[*]} after 120 s"
+  return 1
+}
+poll_until 120 0.5 history_ready || fail "the learner's /history lacks some of ${needed[*]} after 120 s"
 
 # Chromium as root needs --no-sandbox; virtual time lets the page's fetches and drawing run
 # before the DOM is dumped.

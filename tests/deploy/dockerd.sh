@@ -8,6 +8,9 @@
 # (images stay in /var/lib/docker): starting it takes seconds, building the image minutes.
 # Sets DOCKER (the client: Debian's /usr/bin/docker, which matches the daemon, when present).
 
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
+
 DOCKER=$(command -v /usr/bin/docker || command -v docker || true)
 
 ensure_dockerd() {
@@ -29,10 +32,7 @@ EOF
   # containerd is started by dockerd itself when its socket is absent.
   setsid dockerd --config-file "$state/daemon.json" --pidfile "$state/dockerd.pid" \
     >"$state/dockerd.log" 2>&1 </dev/null &
-  for _ in $(seq 1 120); do
-    "$DOCKER" info >/dev/null 2>&1 && return 0
-    sleep 0.5
-  done
+  poll_until 60 0.5 "$DOCKER" info >/dev/null 2>&1 && return 0
   echo "dockerd.sh: dockerd did not answer within 60 s; its log ends:" >&2
   tail -20 "$state/dockerd.log" >&2
   return 1

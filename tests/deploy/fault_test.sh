@@ -17,6 +17,8 @@ build_dir=${2:?usage: fault_test.sh REPO BUILD_DIR}
 command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >&2; exit 1; }
 # shellcheck source=tests/deploy/local_run.sh
 source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 
 seed=${FAULT_SEED:-$(( $(date +%s%N) % 1000000 ))}
 RANDOM=$seed
@@ -37,6 +39,15 @@ pattern_of() {
     actor-0) echo "actor/actor --learner 127.0.0.1:$(cat "$run/learner.port") " ;;
   esac
 }
+
+# restarted NAME OLD_PID: true once a process of NAME other than OLD_PID runs.
+restarted() {
+  local new
+  new=$(service_pid "$(pattern_of "$1")" || true)
+  [[ -n $new && $new != "$2" ]]
+}
+# exited PID: true once process PID is gone.
+exited() { ! kill -0 "$1" 2>/dev/null; }
 
 mkdir -p "$run"
 SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --config "$config" --run_dir "$run" \
@@ -69,18 +80,12 @@ for i in 0 1 2; do
   [[ -n $old ]] || fail "no $name process"
   kill -KILL "$old"
   echo "fault_test: SIGKILL $name (pid $old) at update $n"
-  for _ in $(seq 1 600); do
-    new=$(service_pid "$(pattern_of "$name")" || true)
-    [[ -n $new && $new != "$old" ]] && break
-    sleep 0.1
-  done
-  [[ -n $new && $new != "$old" ]] || fail "local.sh did not restart $name"
+  poll_until 60 0.1 restarted "$name" "$old" || fail "local.sh did not restart $name"
 done
 
 # The run ends by itself at max_updates.
 rc=0
-for _ in $(seq 1 1800); do kill -0 "$local_pid" 2>/dev/null || break; sleep 0.2; done
-kill -0 "$local_pid" 2>/dev/null && fail "the run did not finish within 6 minutes of the last kill"
+poll_until 360 0.2 exited "$local_pid" || fail "the run did not finish within 6 minutes of the last kill"
 wait "$local_pid" || rc=$?
 local_pid=
 ((rc == 0)) || fail "local.sh exited $rc"

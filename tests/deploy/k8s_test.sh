@@ -14,6 +14,8 @@ repo=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}
 build_dir=${2:-$repo/build}
 command -v kubectl >/dev/null || { echo "SKIP: no kubectl (kubernetes-client)"; exit 77; }
 python3 -c 'import yaml' 2>/dev/null || { echo "SKIP: no python3-yaml"; exit 77; }
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 tmp=$(mktemp -d)
 pid=
 cleanup() { [[ -z $pid ]] || kill "$pid" 2>/dev/null || true; rm -rf "$tmp"; }
@@ -178,7 +180,7 @@ if [[ -x $build_dir/replay_server/replay_server ]]; then
   "$build_dir/replay_server/replay_server" --config "$repo/deploy/k8s/base/run.textproto" \
     --listen 127.0.0.1:0 --port_file "$tmp/port" --set replay.checkpoint_path= >"$tmp/replay.log" 2>&1 &
   pid=$!
-  for _ in $(seq 1 100); do [[ -s $tmp/port ]] && break; sleep 0.1; done
-  [[ -s $tmp/port ]] || { echo "FAIL: the k8s run config does not start: $(cat "$tmp/replay.log")" >&2; exit 1; }
+  poll_until 10 0.1 test -s "$tmp/port" ||
+    { echo "FAIL: the k8s run config does not start: $(cat "$tmp/replay.log")" >&2; exit 1; }
 fi
 echo "k8s: all checks passed"

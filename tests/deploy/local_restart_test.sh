@@ -14,30 +14,38 @@ build_dir=${2:?usage: local_restart_test.sh REPO BUILD_DIR}
 command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >&2; exit 1; }
 # shellcheck source=tests/deploy/local_run.sh
 source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 
+# passed_updates N: true once the learner's update count (in $n) passes N; fails the test if
+# local.sh exited.
+passed_updates() {
+  n=$(updates)
+  [[ -n $n ]] && ((n > $1)) && return
+  kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited"
+  return 1
+}
 # Waits until the learner's update count passes $1; prints it.
 wait_updates() {
   local n
-  for _ in $(seq 1 600); do
-    n=$(updates)
-    if [[ -n $n ]] && ((n > $1)); then echo "$n"; return; fi
-    kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited"
-    sleep 0.2
-  done
-  fail "the learner did not pass $1 updates"
+  poll_until 120 0.2 passed_updates "$1" || fail "the learner did not pass $1 updates"
+  echo "$n"
 }
+# restarted PATTERN OLD_PID: true once a process matching PATTERN other than OLD_PID runs.
+restarted() {
+  local new
+  new=$(service_pid "$1" || true)
+  [[ -n $new && $new != "$2" ]]
+}
+# exited PID: true once process PID is gone.
+exited() { ! kill -0 "$1" 2>/dev/null; }
 # Kills service $1 (found by $2) with SIGKILL and waits until local.sh has started a new one.
 kill_and_wait() {
-  local name=$1 pattern=$2 old new
+  local name=$1 pattern=$2 old
   old=$(service_pid "$pattern") || true
   [[ -n $old ]] || fail "no $name process"
   kill -KILL "$old"
-  for _ in $(seq 1 300); do
-    new=$(service_pid "$pattern" || true)
-    [[ -n $new && $new != "$old" ]] && break
-    sleep 0.1
-  done
-  [[ -n $new && $new != "$old" ]] || fail "local.sh did not restart $name"
+  poll_until 30 0.1 restarted "$pattern" "$old" || fail "local.sh did not restart $name"
   grep -q "$name exited with code 137; restarting" "$tmp/local.out" ||
     fail "local.sh did not say it restarts $name"
 }
@@ -54,8 +62,8 @@ SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" \
   --set "${small%%,learner.*}" --set "learner.${small#*,learner.}" >"$tmp/local.out" 2>&1 &
 local_pid=$!
 set +m
-for _ in $(seq 1 300); do [[ -s $run/http.port ]] && break; sleep 0.1; done
-http_port=$(cat "$run/http.port" 2>/dev/null) || fail "no HTTP port"
+poll_until 30 0.1 test -s "$run/http.port" || fail "no HTTP port"
+http_port=$(cat "$run/http.port")
 
 n=$(wait_updates 30)
 kill_and_wait replay "replay_server --config .*--port_file $run/replay.port"
@@ -75,12 +83,10 @@ done
 # episodes acknowledged: what the stop must not lose.
 since_restart() { awk '/==== local.sh: starting/ { n = 0; delete kept } { kept[n++] = $0 }
                         END { for (i = 0; i < n; i++) print kept[i] }' "$1"; }
-for _ in $(seq 1 600); do
-  since_restart "$run/logs/actor-0.log" | grep "sending episodes to the replay server" >/dev/null && break
-  sleep 0.1
-done
-since_restart "$run/logs/actor-0.log" | grep "sending episodes to the replay server" >/dev/null ||
-  fail "the restarted actor sent no episodes"
+sent_since_restart() {
+  since_restart "$run/logs/actor-0.log" | grep "sending episodes to the replay server" >/dev/null
+}
+poll_until 60 0.1 sent_since_restart || fail "the restarted actor sent no episodes"
 sleep 1
 # Ctrl-C: SIGINT to the whole foreground process group at once.
 kill -INT -- "-$local_pid"
@@ -107,8 +113,7 @@ SKIP_SETUP=1 BUILD_DIR=$build_dir "$repo/deploy/local.sh" --run_dir "$run" \
   --set "$small" --set "actor.acknowledged_log=$tmp/no/such/dir/acknowledged.log" \
   >"$tmp/local.out" 2>&1 &
 local_pid=$!
-for _ in $(seq 1 600); do kill -0 "$local_pid" 2>/dev/null || break; sleep 0.2; done
-kill -0 "$local_pid" 2>/dev/null && fail "local.sh did not give up on an actor that keeps dying"
+poll_until 120 0.2 exited "$local_pid" || fail "local.sh did not give up on an actor that keeps dying"
 rc=0
 wait "$local_pid" || rc=$?
 local_pid=

@@ -28,6 +28,8 @@ for binary in replay_server/replay_server learner/learner actor/actor; do
 done
 # shellcheck source=tests/deploy/netns.sh
 source "$(dirname "${BASH_SOURCE[0]}")/netns.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 
 net=$tag-net
 hosts=(server actor1 actor2)
@@ -91,31 +93,33 @@ status() {
   in_ns actor1 curl -sf --max-time 5 --cacert "$tmp/secrets/ca.pem" \
     -H "Authorization: Bearer $viewer" "https://$server:7280/status"
 }
-# Both actors listed, in distinct leased slots, holding weights newer than the first (v0).
-ok=0
-for _ in $(seq 1 180); do
+# Both actors listed, in distinct leased slots, holding weights newer than the first (v0); the
+# status in $json.
+both_actors_listed() {
+  local pid
   json=$(status 2>/dev/null || true)
   if [[ -n $json ]] && jq -e '
       [.actors[] | select((.weights_version | tonumber) > 0)] as $a
       | ($a | length) == 2 and ([$a[].actor_index] | sort) == [0, 1]' <<<"$json" >/dev/null; then
-    ok=1
-    break
+    return 0
   fi
   for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null || fail "a service exited"; done
-  sleep 1
-done
-((ok)) || fail "the learner's /status does not list both actors with new weights: ${json:-none}"
+  return 1
+}
+json=
+poll_until 180 1 both_actors_listed ||
+  fail "the learner's /status does not list both actors with new weights: ${json:-none}"
 jq -c '[.actors[] | {actor_id, actor_index, weights_version}]' <<<"$json"
 
 # Both actors' episodes were acknowledged by the replay server.
+# acked_on HOST: true once HOST's log counts an acknowledged episode (the count in $acked).
+acked_on() {
+  acked=$( (grep -o 'acknowledged [0-9]*' "$tmp/$1.log" || true) | tail -1 | awk '{print $2}')
+  ((${acked:-0} > 0))
+}
 for h in actor1 actor2; do
   acked=0
-  for _ in $(seq 1 60); do
-    acked=$( (grep -o 'acknowledged [0-9]*' "$tmp/$h.log" || true) | tail -1 | awk '{print $2}')
-    ((${acked:-0} > 0)) && break
-    sleep 1
-  done
-  ((${acked:-0} > 0)) || fail "no episode of $h was acknowledged"
+  poll_until 60 1 acked_on "$h" || fail "no episode of $h was acknowledged"
   grep -q "leased actor slot" "$tmp/$h.log" || fail "$h did not lease a slot"
   echo "$h: ${acked} episodes acknowledged"
 done
@@ -149,11 +153,9 @@ grep -q "refuses this actor: wrong token" "$tmp/wrong-token.log" ||
 in_ns_bg actor2 "$build_dir/actor/actor" --learner "$server:7200" --replay "$server:7100" \
   >"$tmp/plain.log" 2>&1
 plain=$!
-for _ in $(seq 90); do
-  grep -q "needs --secrets" "$tmp/plain.log" && break
-  kill -0 "$plain" 2>/dev/null || break
-  sleep 0.5
-done
+# The waiting line, or the actor gone (checked below).
+said_or_gone() { grep -q "needs --secrets" "$tmp/plain.log" || ! kill -0 "$plain" 2>/dev/null; }
+poll_until 45 0.5 said_or_gone || true  # both checked below
 kill -0 "$plain" 2>/dev/null || fail "a plain actor did not keep waiting: $(tail -n 3 "$tmp/plain.log")"
 grep -q "needs --secrets" "$tmp/plain.log" ||
   fail "a plain actor's waiting line does not name --secrets: $(tail -n 2 "$tmp/plain.log")"

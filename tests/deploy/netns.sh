@@ -9,6 +9,9 @@
 # Everything enters a namespace with `nsenter --net`: `ip netns exec` and `ip -n` also remount
 # / and /sys, which fails in a chroot (as in ../shared/tools/fresh-machine-check).
 
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
+
 # Skipped (77) where the machine cannot run it; under CI=true a failure instead, so that CI
 # never passes without having run it.
 skip() {
@@ -31,15 +34,21 @@ namespaces=()
 # `ip netns add` makes /run/netns a mount point when it is not one; the test undoes that.
 run_netns_was_mounted=0
 mountpoint -q /run/netns 2>/dev/null && run_netns_was_mounted=1
+# True once no process group of $pids is left.
+netns_groups_gone() {
+  local pid
+  for pid in "${pids[@]}"; do kill -0 -- "-$pid" 2>/dev/null && return 1; done
+  return 0
+}
 netns_cleanup() {
   local rc=$?
   # Each service runs in a process group of its own (in_ns_bg): SIGTERM to the whole group,
   # then SIGKILL to what is left after 20 s. (Signalling only the background job's pid left
   # the services running once their namespaces were gone.)
-  local pid ns deadline=$((SECONDS + 20))
+  local pid ns
   for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null || true; done
+  poll_until 20 0.2 netns_groups_gone || true
   for pid in "${pids[@]}"; do
-    while kill -0 -- "-$pid" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.2; done
     kill -KILL -- "-$pid" 2>/dev/null || true
     wait "$pid" 2>/dev/null || true
   done

@@ -29,6 +29,8 @@ for binary in replay_server/replay_server learner/learner actor/actor; do
 done
 # shellcheck source=tests/deploy/netns.sh
 source "$(dirname "${BASH_SOURCE[0]}")/netns.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 command -v nft >/dev/null || skip "needs nftables (nft; deploy/setup.sh installs it)"
 
 # The links: name -> "hostA addressA hostB addressB".
@@ -132,17 +134,16 @@ alive() {
   local pid
   for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null || fail "a service exited"; done
 }
-# waits_for SIGN BEYOND SECONDS: true once sign BEYOND grows past it within SECONDS.
-grows() {
-  local sign=$1 beyond=$2 seconds=$3 now
-  for _ in $(seq 1 $((seconds * 2))); do
-    now=$($sign)
-    ((${now:-0} > beyond)) && return 0
-    alive
-    sleep 0.5
-  done
+# past SIGN BEYOND: true once sign SIGN is past BEYOND; fails the test if a service exited.
+past() {
+  local now
+  now=$($1)
+  ((${now:-0} > $2)) && return 0
+  alive
   return 1
 }
+# grows SIGN BEYOND SECONDS: true once sign SIGN grows past BEYOND within SECONDS.
+grows() { poll_until "$3" 0.5 past "$1" "$2"; }
 
 grows updates 20 120 || fail "the learner did not start training: $(status)"
 grows acknowledged 0 30 || fail "no episode acknowledged"
@@ -173,7 +174,7 @@ for how in ${HOW:-down drop}; do
     # (grep reads everything: with -q it would stop at the first match, tail would get
     # SIGPIPE, and pipefail would call the pipeline failed.)
     tail -n "+$((lines_before + 1))" "$tmp/$log" | grep -- "$text" >/dev/null ||
-      fail "$name ($how): $log does not say \"$text\" about the cut: $(tail -n "+$((lines_before + 1))" "$tmp/$log" | cut -c1-160 | tail -n 8)"
+      fail "$name ($how): $log does not say \"$text\" about the cut: $(tail -n "+$((lines_before + 1))" "$tmp/$log" | command cut -c1-160 | tail -n 8)"
     echo "partition: $name healed ($how): ${sign[$name]} $before before, $at_heal at the heal," \
       "growing again after $((SECONDS - start)) s"
   done
@@ -181,14 +182,12 @@ done
 
 # No process hangs: each stops on SIGTERM within its grace period (the manifests': actor 30 s,
 # learner 2 minutes, replay 5 minutes), actor first.
+exited() { ! kill -0 "$1" 2>/dev/null; }
 stop_within() {
   local pid=$1 seconds=$2 name=$3
   kill -TERM -- "-$pid"
-  for _ in $(seq 1 $((seconds * 5))); do
-    kill -0 "$pid" 2>/dev/null || { wait "$pid" 2>/dev/null || true; return 0; }
-    sleep 0.2
-  done
-  fail "$name did not stop within $seconds s of SIGTERM"
+  poll_until "$seconds" 0.2 exited "$pid" || fail "$name did not stop within $seconds s of SIGTERM"
+  wait "$pid" 2>/dev/null || true
 }
 stop_within "${pids[2]}" 30 actor
 stop_within "${pids[1]}" 120 learner

@@ -32,6 +32,8 @@ done
 command -v jq >/dev/null || { echo "FAIL: no jq (deploy/setup.sh installs it)" >&2; exit 1; }
 # shellcheck source=tests/deploy/local_run.sh
 source "$(dirname "${BASH_SOURCE[0]}")/local_run.sh"
+# shellcheck source=tests/deploy/poll.sh
+source "$(dirname "${BASH_SOURCE[0]}")/poll.sh"
 
 config=$repo/deploy/configs/sad_2p_cpu.textproto
 capacity=4096
@@ -59,13 +61,13 @@ rss() {
   done < <(processes)
 }
 
-# Training starts, and the replay fills.
-for _ in $(seq 1 1200); do
+# Training starts, and the replay fills (the status in $s).
+filled_and_training() {
   kill -0 "$local_pid" 2>/dev/null || fail "local.sh exited"
   s=$(learner_status)
-  [[ -n $s ]] && (( $(field replay_size "$s") >= capacity )) && (( $(field updates "$s") > 0 )) && break
-  sleep 0.5
-done
+  [[ -n $s ]] && (( $(field replay_size "$s") >= capacity )) && (( $(field updates "$s") > 0 ))
+}
+poll_until 600 0.5 filled_and_training || true  # the replay's size is checked below
 (( $(field replay_size "$s") >= capacity )) || fail "the replay did not fill within 10 minutes"
 rss >"$tmp/rss_start"
 # What the replay's episodes take, from its latest stats line ("held X MB").

@@ -18,9 +18,12 @@
 #include "gtest/gtest.h"
 #include "learner/learner_service.h"
 #include "replay_server/replay_server.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::actor {
 namespace {
+
+using test_support::PollUntil;
 
 class ActorTest : public ::testing::Test {
  protected:
@@ -78,8 +81,8 @@ TEST_F(ActorTest, ActsUntilStoppedThenSendsWhatIsQueued) {
   ASSERT_TRUE(actor.ok()) << actor.status();
   absl::Status result;
   std::thread run([&] { result = (*actor)->Run(stop); });
-  for (int i = 0; i < 600 && replay_->buffer().size() < 20; ++i)
-    absl::SleepFor(absl::Milliseconds(50));
+  PollUntil(
+      absl::Seconds(30), [&] { return replay_->buffer().size() >= 20; }, absl::Milliseconds(50));
   stop = true;
   run.join();
   EXPECT_TRUE(result.ok()) << result;
@@ -193,8 +196,8 @@ TEST_F(FlakyLearnerTest, TransientWeightsErrorsAreRetriedNotFatal) {
   flaky_->failures_left_ = 5;
   R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
   learner_->Publish(net, 10);
-  const absl::Time deadline = absl::Now() + absl::Seconds(30);
-  while (HeldVersion() != 10 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(50));
+  PollUntil(
+      absl::Seconds(30), [&] { return HeldVersion() == 10; }, absl::Milliseconds(50));
   EXPECT_EQ(HeldVersion(), 10);
   EXPECT_LE(flaky_->failures_left_, 0);
   stop = true;

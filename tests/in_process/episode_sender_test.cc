@@ -18,9 +18,12 @@
 #include "gtest/gtest.h"
 #include "replay_server/replay_server.h"
 #include "tests/episode_fixtures.h"
+#include "tests/poll_until.h"
 
 namespace hanabi::actor {
 namespace {
+
+using test_support::PollUntil;
 
 hanabi_sad::RunConfig Config(int port) {
   auto config = ResolveRunConfig(
@@ -41,10 +44,9 @@ class EpisodeSenderTest : public ::testing::Test {
   }
   // Waits (up to 20 s) for `n` acknowledgements.
   bool WaitAcknowledged(const EpisodeSender& sender, int64_t n) {
-    for (int i = 0; i < 400 && sender.stats().acknowledged < n; ++i) {
-      absl::SleepFor(absl::Milliseconds(50));
-    }
-    return sender.stats().acknowledged >= n;
+    return PollUntil(
+        absl::Seconds(20), [&] { return sender.stats().acknowledged >= n; },
+        absl::Milliseconds(50));
   }
   std::unique_ptr<Environment> env_ = *CreateEnvironment(Config(0).game(), 3);
   std::mt19937_64 rng_{5};
@@ -126,8 +128,9 @@ TEST_F(EpisodeSenderTcpTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhe
   const int64_t reconnects = sender.stats().reconnects;
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(sender.Send(Next()));
   // Two failed attempts on the stopped server (the first may be the broken stream's).
-  for (int i = 0; i < 1000 && sender.stats().reconnects < reconnects + 2; ++i)
-    absl::SleepFor(absl::Milliseconds(10));
+  PollUntil(
+      absl::Seconds(10), [&] { return sender.stats().reconnects >= reconnects + 2; },
+      absl::Milliseconds(10));
   EXPECT_GE(sender.stats().reconnects, reconnects + 2);
   EXPECT_EQ(sender.stats().acknowledged, 10);
   EXPECT_FALSE(sender.stats().connected);
@@ -156,12 +159,11 @@ TEST_F(EpisodeSenderTcpTest, KeepsAWindowOfRequestsInFlight) {
   options.window = 4;
   EpisodeSender sender(options);
   for (int i = 0; i < 20; ++i) ASSERT_TRUE(sender.Send(Next()));
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  EpisodeSender::Stats stats = sender.stats();
-  while (stats.requests < stats.acknowledged + 4 && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(20));
+  EpisodeSender::Stats stats;
+  PollUntil(absl::Seconds(10), [&] {
     stats = sender.stats();
-  }
+    return stats.requests >= stats.acknowledged + 4;
+  });
   EXPECT_EQ(stats.requests, stats.acknowledged + 4) << "4 requests in flight";
   EXPECT_LT(stats.acknowledged, 20) << "the limiter held some back";
   // Sampling releases the limiter; every episode arrives, each once.
@@ -193,8 +195,9 @@ TEST_F(EpisodeSenderTest, FullQueueBlocksSendUntilStop) {
     accepted = sender.Send(Next());
     returned = true;
   });
-  for (int i = 0; i < 1000 && sender.stats().waiting_senders < 1; ++i)
-    absl::SleepFor(absl::Milliseconds(10));
+  PollUntil(
+      absl::Seconds(10), [&] { return sender.stats().waiting_senders >= 1; },
+      absl::Milliseconds(10));
   EXPECT_EQ(sender.stats().waiting_senders, 1) << "a full queue pauses the caller";
   EXPECT_FALSE(returned);
   EXPECT_EQ(sender.Stop(absl::Milliseconds(200)), 2);  // two could not be sent
@@ -275,8 +278,7 @@ TEST_F(EpisodeSenderTest, ARefusedTokenStopsTheSenderForGood) {
   ASSERT_NE(server, nullptr);
   EpisodeSender sender(FakeReplayOptions(*server, "the refusing replay"));
   ASSERT_TRUE(sender.Send(Next()));
-  const absl::Time deadline = absl::Now() + absl::Seconds(20);
-  while (sender.failure().ok() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(20));
+  PollUntil(absl::Seconds(20), [&] { return !sender.failure().ok(); });
   EXPECT_EQ(sender.failure().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(sender.failure().message().find("not the actor token"), std::string::npos)
       << sender.failure();

@@ -3,8 +3,6 @@
 // methods (whose requests gRPC reads and parses whole before a handler could look at the
 // token). They must be refused from their headers: the replay's resident memory stays within
 // 100 MB of where it was, and the learner keeps training meanwhile.
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
 #include <fstream>
@@ -12,37 +10,21 @@
 #include <thread>
 #include <vector>
 
-#include "absl/strings/ascii.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/strip.h"
 #include "absl/synchronization/blocking_counter.h"
 #include "absl/time/clock.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "tests/integration/system_fixture.h"
+#include "tests/poll_until.h"
+#include "tests/process_figures.h"
 
 namespace hanabi {
 namespace {
 
-// Resident memory of process `pid` in bytes (VmRSS), or -1.
-int64_t ResidentBytes(pid_t pid) {
-  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
-  std::string line;
-  while (std::getline(in, line)) {
-    absl::string_view view(line);
-    if (absl::ConsumePrefix(&view, "VmRSS:")) {
-      int64_t kb = 0;
-      if (absl::SimpleAtoi(
-              absl::StripAsciiWhitespace(absl::StripSuffix(absl::StripAsciiWhitespace(view), "kB")),
-              &kb)) {
-        return kb * 1024;
-      }
-    }
-  }
-  return -1;
-}
+using test_support::PollUntil;
+using test_support::ResidentBytes;
 
 // A request of `bytes` that parses as any of the service's request messages: one field its
 // schema does not know (number 15, length-delimited), so the server would have to read it all.
@@ -73,10 +55,8 @@ TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTraini
   ASSERT_NO_FATAL_FAILURE(StartReplay(config, set, "127.0.0.1:0"));
   ASSERT_NO_FATAL_FAILURE(StartLearner(config, set));
   ASSERT_NO_FATAL_FAILURE(StartActor("--games_per_thread=8"));
-  absl::Time deadline = absl::Now() + absl::Seconds(120);
-  while (LearnerStatus().updates() < 20 && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(200));
-  }
+  PollUntil(
+      absl::Seconds(120), [&] { return LearnerStatus().updates() >= 20; }, absl::Milliseconds(200));
   const int64_t updates_before = LearnerStatus().updates();
   ASSERT_GE(updates_before, 20) << Log("learner.log") << Log("replay.log");
 
@@ -151,10 +131,9 @@ TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTraini
   EXPECT_LT(peak - baseline, 100 * 1000 * 1000) << "the replay read what it refused";
 
   // The learner trained on meanwhile and goes on.
-  deadline = absl::Now() + absl::Seconds(60);
-  while (LearnerStatus().updates() < updates_before + 20 && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(200));
-  }
+  PollUntil(
+      absl::Seconds(60), [&] { return LearnerStatus().updates() >= updates_before + 20; },
+      absl::Milliseconds(200));
   EXPECT_GE(LearnerStatus().updates(), updates_before + 20) << Log("learner.log");
   ASSERT_TRUE(replay_->running());
 }

@@ -21,12 +21,14 @@
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
 #include "tests/episode_fixtures.h"
+#include "tests/poll_until.h"
 #include "tests/replay_test_client.h"
 
 namespace hanabi {
 namespace {
 
 using test_support::ChildProcess;
+using test_support::PollUntil;
 
 const char* kGame = "game.preset=Hanabi-Very-Small";
 const char* kSmall =
@@ -101,11 +103,10 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   // A learner whose replay server is not there waits, says so, and still stops cleanly.
   StartLearner(kGame, /*replay_port=*/1);  // nothing listens on port 1
   ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
-  const absl::Time wait_deadline = absl::Now() + absl::Seconds(30);
-  while (Log("learner.log").find("waiting for the replay server") == std::string::npos &&
-         absl::Now() < wait_deadline) {
-    absl::SleepFor(absl::Milliseconds(50));
-  }
+  PollUntil(
+      absl::Seconds(30),
+      [&] { return Log("learner.log").find("waiting for the replay server") != std::string::npos; },
+      absl::Milliseconds(50));
   EXPECT_NE(Log("learner.log").find("waiting for the replay server"), std::string::npos);
   learner_->Signal(SIGTERM);
   ASSERT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
@@ -121,22 +122,27 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
       absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
   int64_t version = -1;
-  const absl::Time deadline = absl::Now() + absl::Seconds(90);
-  while (version < 50 && absl::Now() < deadline) {  // versions are update counts
-    grpc::ClientContext context;
-    hanabi_sad::GetWeightsRequest request;
-    request.set_have_version(version);
-    request.set_actor_id("integration-test");
-    auto reader = stub->GetWeights(&context, request);
-    hanabi_sad::WeightsChunk chunk;
-    bool first = true;
-    while (reader->Read(&chunk)) {
-      if (first) version = chunk.version();
-      first = false;
-    }
-    ASSERT_TRUE(reader->Finish().ok());
-    absl::SleepFor(absl::Milliseconds(100));
-  }
+  grpc::Status fetched;
+  PollUntil(
+      absl::Seconds(90),
+      [&] {
+        grpc::ClientContext context;
+        hanabi_sad::GetWeightsRequest request;
+        request.set_have_version(version);
+        request.set_actor_id("integration-test");
+        auto reader = stub->GetWeights(&context, request);
+        hanabi_sad::WeightsChunk chunk;
+        bool first = true;
+        while (reader->Read(&chunk)) {
+          if (first) version = chunk.version();
+          first = false;
+        }
+        fetched = reader->Finish();
+        // A failed fetch ends the wait (asserted below); versions are update counts.
+        return !fetched.ok() || version >= 50;
+      },
+      absl::Milliseconds(100));
+  ASSERT_TRUE(fetched.ok()) << fetched.error_message();
   EXPECT_GE(version, 50) << "the learner published new weights as it trained\n"
                          << Log("learner.log");
 
@@ -189,14 +195,17 @@ TEST_F(Services, ALearnerReportsTheWarmUp) {
       absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
   const std::string line = "waiting for the replay to fill: 8 of 16 episodes";
   int64_t replay_size = 0;
-  const absl::Time deadline = absl::Now() + absl::Seconds(30);
-  while ((replay_size != 8 || Log("learner.log").find(line) == std::string::npos) &&
-         absl::Now() < deadline) {
-    grpc::ClientContext context;
-    hanabi_sad::GetStatusResponse status;
-    if (stub->GetStatus(&context, {}, &status).ok()) replay_size = status.status().replay_size();
-    absl::SleepFor(absl::Milliseconds(200));
-  }
+  PollUntil(
+      absl::Seconds(30),
+      [&] {
+        grpc::ClientContext context;
+        hanabi_sad::GetStatusResponse status;
+        if (stub->GetStatus(&context, {}, &status).ok()) {
+          replay_size = status.status().replay_size();
+        }
+        return replay_size == 8 && Log("learner.log").find(line) != std::string::npos;
+      },
+      absl::Milliseconds(200));
   EXPECT_EQ(replay_size, 8);
   EXPECT_NE(Log("learner.log").find(line), std::string::npos) << Log("learner.log");
   learner_->Signal(SIGTERM);
@@ -215,10 +224,9 @@ TEST_F(Services, ALearnerStopsInTimeWhenItsReplayVanished) {
   InsertEpisodes(replay_port, 64);
   StartLearner(kGame, replay_port, ",learner.log_interval_s=1");
   ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
-  const absl::Time deadline = absl::Now() + absl::Seconds(60);
-  while (Log("learner.log").find("learner: ") == std::string::npos && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(100));
-  }
+  PollUntil(
+      absl::Seconds(60), [&] { return Log("learner.log").find("learner: ") != std::string::npos; },
+      absl::Milliseconds(100));
   ASSERT_NE(Log("learner.log").find("learner: "), std::string::npos) << Log("learner.log");
   replay_->Signal(SIGSTOP);
   absl::SleepFor(absl::Seconds(2));  // priority updates now wait on the frozen replay
@@ -247,18 +255,19 @@ TEST_F(Services, ALearnerCheckpointsOnATimeIntervalToo) {
                ",learner.checkpoint_interval=1000000,learner.checkpoint_interval_s=1");
   ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
   InsertEpisodes(replay_port, 64);
-  const absl::Time deadline = absl::Now() + absl::Seconds(60);
   int checkpoints = 0;
-  while (absl::Now() < deadline) {
-    const std::string log = Log("learner.log");
-    checkpoints = 0;
-    for (size_t at = log.find("checkpoint at update"); at != std::string::npos;
-         at = log.find("checkpoint at update", at + 1)) {
-      ++checkpoints;
-    }
-    if (checkpoints >= 2) break;
-    absl::SleepFor(absl::Milliseconds(200));
-  }
+  PollUntil(
+      absl::Seconds(60),
+      [&] {
+        const std::string log = Log("learner.log");
+        checkpoints = 0;
+        for (size_t at = log.find("checkpoint at update"); at != std::string::npos;
+             at = log.find("checkpoint at update", at + 1)) {
+          ++checkpoints;
+        }
+        return checkpoints >= 2;
+      },
+      absl::Milliseconds(200));
   EXPECT_GE(checkpoints, 2) << Log("learner.log");
   learner_->Signal(SIGKILL);
   (void)learner_->Wait(absl::Seconds(10));

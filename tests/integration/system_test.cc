@@ -32,9 +32,12 @@
 #include "proto/replay_service.grpc.pb.h"
 #include "tests/child_process.h"
 #include "tests/integration/system_fixture.h"
+#include "tests/poll_until.h"
 
 namespace hanabi {
 namespace {
+
+using test_support::PollUntil;
 
 const std::string kConfigs = std::string(HANABI_SOURCE_DIR) + "/deploy/configs/";
 
@@ -100,13 +103,16 @@ TEST_F(SystemTest, HanabiLearnsToBeatAnUntrainedNetwork) {
   // after 1,300 (a few minutes).
   constexpr double kMargin = 0.4;
   double best = -1;
-  const absl::Time deadline = absl::Now() + absl::Seconds(420);
-  while (absl::Now() < deadline) {
-    const hanabi_sad::LearnerStatus status = LearnerStatus();
-    if (status.has_last_evaluation()) best = std::max(best, status.last_evaluation().mean_score());
-    if (best >= untrained + kMargin) break;
-    absl::SleepFor(absl::Seconds(2));
-  }
+  PollUntil(
+      absl::Seconds(420),
+      [&] {
+        const hanabi_sad::LearnerStatus status = LearnerStatus();
+        if (status.has_last_evaluation()) {
+          best = std::max(best, status.last_evaluation().mean_score());
+        }
+        return best >= untrained + kMargin;
+      },
+      absl::Seconds(2));
   std::printf("Hanabi-Very-Small: untrained %.2f, best evaluation %.2f after %lld updates\n",
               untrained, best, static_cast<long long>(LearnerStatus().updates()));
   EXPECT_GE(best, untrained + kMargin) << Log("learner.log");
@@ -122,10 +128,8 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const int replay_port = replay_port_;
 
   // Episodes flow and the learner trains.
-  absl::Time deadline = absl::Now() + absl::Seconds(60);
-  while (LearnerStatus().updates() < 50 && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(500));
-  }
+  PollUntil(
+      absl::Seconds(60), [&] { return LearnerStatus().updates() >= 50; }, absl::Milliseconds(500));
   ASSERT_GE(LearnerStatus().updates(), 50) << Log("learner.log") << Log("actor.log");
 
   // The replay server is killed (no final checkpoint: what it acknowledged comes back from its
@@ -136,17 +140,13 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   ASSERT_EQ(replay_port_, replay_port);
   const int64_t restored = ReplayStats().size();
   EXPECT_GT(restored, 0);
-  deadline = absl::Now() + absl::Seconds(60);
-  while (ReplayStats().inserted() == 0 && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(500));
-  }
+  PollUntil(
+      absl::Seconds(60), [&] { return ReplayStats().inserted() != 0; }, absl::Milliseconds(500));
   EXPECT_GT(ReplayStats().inserted(), 0) << "the actor did not resume: " << Log("actor.log");
 
   // Training goes on to the learner's first evaluation (learner.eval_interval updates).
-  deadline = absl::Now() + absl::Seconds(300);
-  while (!LearnerStatus().has_last_evaluation() && absl::Now() < deadline) {
-    absl::SleepFor(absl::Seconds(1));
-  }
+  PollUntil(
+      absl::Seconds(300), [&] { return LearnerStatus().has_last_evaluation(); }, absl::Seconds(1));
   ASSERT_TRUE(LearnerStatus().has_last_evaluation()) << Log("learner.log");
 
   // The actor picked up new weights versions; /status and /metrics answer.
@@ -159,15 +159,17 @@ TEST_F(SystemTest, HanabiTrainsThroughAReplayRestartWithoutLosingEpisodes) {
   const std::regex version_pattern("weights v(\\d+)");
   int64_t newest = -1;
   std::string actor_log;
-  deadline = absl::Now() + absl::Seconds(60);
-  while (newest <= 0 && absl::Now() < deadline) {
-    actor_log = Log("actor.log");
-    for (std::sregex_iterator it(actor_log.begin(), actor_log.end(), version_pattern);
-         it != std::sregex_iterator(); ++it) {
-      newest = std::max<int64_t>(newest, std::stoll((*it)[1]));
-    }
-    if (newest <= 0) absl::SleepFor(absl::Milliseconds(500));
-  }
+  PollUntil(
+      absl::Seconds(60),
+      [&] {
+        actor_log = Log("actor.log");
+        for (std::sregex_iterator it(actor_log.begin(), actor_log.end(), version_pattern);
+             it != std::sregex_iterator(); ++it) {
+          newest = std::max<int64_t>(newest, std::stoll((*it)[1]));
+        }
+        return newest > 0;
+      },
+      absl::Milliseconds(500));
   EXPECT_GT(newest, 0) << actor_log;
   httplib::Client http("127.0.0.1", http_port_);
   auto json = http.Get("/status");
@@ -234,13 +236,14 @@ TEST_F(SystemTest, ActorsTakeTheWeightsOfARestartedLearnerWithinSeconds) {
 
   // Waits until the actor holds weights of the current learner of at least version `min`.
   auto actor_version = [&](int64_t min) {
-    const absl::Time deadline = absl::Now() + absl::Seconds(60);
     hanabi_sad::LearnerStatus status;
-    while (absl::Now() < deadline) {
-      status = LearnerStatus();
-      if (status.actors_size() == 1 && status.actors(0).weights_version() >= min) break;
-      absl::SleepFor(absl::Milliseconds(100));
-    }
+    PollUntil(
+        absl::Seconds(60),
+        [&] {
+          status = LearnerStatus();
+          return status.actors_size() == 1 && status.actors(0).weights_version() >= min;
+        },
+        absl::Milliseconds(100));
     return status;
   };
   auto restart = [&](int signal) {
