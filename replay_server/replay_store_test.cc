@@ -51,7 +51,9 @@ class ReplayStoreTest : public ::testing::Test {
       ASSERT_TRUE(outcome.ok());
       ASSERT_TRUE((*store)->Log(outcome->key, 1, *stored).ok());
       ASSERT_TRUE((*store)->Sync().ok());
-      if (checkpoint && i == n / 2) ASSERT_TRUE((*store)->Checkpoint(buffer).ok());
+      if (checkpoint && i == n / 2) {
+        ASSERT_TRUE((*store)->Checkpoint(buffer).ok());
+      }
     }
   }
   // Every file of the store's directory, name -> bytes.

@@ -130,7 +130,7 @@ TEST(ModelWeightsTest, HalfPrecisionEncodingsRoundTripWithinTheirRounding) {
   int64_t float_bytes = 0;
   for (const auto& w : weights) float_bytes += static_cast<int64_t>(w.tensor().data().size());
 
-  for (const auto [encoding, dtype, bound] :
+  for (const auto& [encoding, dtype, bound] :
        {std::make_tuple(hanabi_sad::DTYPE_BFLOAT16, torch::kBFloat16, 0.02),
         std::make_tuple(hanabi_sad::DTYPE_FLOAT16, torch::kFloat16, 0.002)}) {
     auto encoded = EncodeWeights(weights, encoding);

@@ -82,11 +82,29 @@ def is_project_path(word):
         not re.search(r"(^|/)[A-Z][A-Z_:]*(/|$)", word)
 
 
+_SERVICES_BUILT = {}
+_HELP_CACHE = {}  # {build: {tool: flags}}, shared by the self-check's checkers
+
+
+def built_services(build):
+    """{service: its path under `build`} for the services built there (found once)."""
+    if build not in _SERVICES_BUILT:
+        found = {}
+        for root, _, names in os.walk(build):
+            for name in names:
+                path = os.path.join(root, name)
+                if name in SERVICES and os.access(path, os.X_OK):
+                    found[name] = os.path.relpath(path, build)
+        _SERVICES_BUILT[build] = found
+    return _SERVICES_BUILT[build]
+
+
 class Checker:
     def __init__(self, repo, build):
         self.repo = repo
         self.build = build
-        self.help_cache = {}
+        self.help_cache = _HELP_CACHE.setdefault(build, {})
+        self.script_cache = {}
         self.problems = []
         self.checked = 0
         with open(os.path.join(repo, "deploy", "lib.sh"), encoding="utf-8") as f:
@@ -100,13 +118,17 @@ class Checker:
         flags = None
         if os.path.isfile(binary) and os.access(binary, os.X_OK):
             flags = set()
+            # --helpfull (Abseil: every flag, the shared --secrets too); --help where that
+            # says nothing (Google Benchmark's and GoogleTest's binaries).
             for option in ("--helpfull", "--help"):
                 try:
                     result = subprocess.run([binary, option], capture_output=True, text=True,
                                             timeout=60)
                 except subprocess.TimeoutExpired:
                     continue
-                flags |= set(FLAG.findall(result.stdout + result.stderr))
+                flags |= set(FLAG.findall(result.stdout + result.stderr)) - {option[2:]}
+                if flags:
+                    break
         else:
             name = os.path.basename(path)
             mains = [m for pattern in (name + "_main.cc", name + ".cc")
@@ -120,12 +142,13 @@ class Checker:
         return flags
 
     def script_flags(self, path, text):
+        if path in self.script_cache:
+            return self.script_cache[path]
         flags = set(FLAG.findall(text)) | self.lib_flags
-        for service in SERVICES:
+        for service, built in built_services(self.build).items():
             if re.search(r"\b%s\b" % re.escape(service), text):
-                for built in glob.glob(os.path.join(self.build, "**", service), recursive=True):
-                    if os.access(built, os.X_OK) and os.path.isfile(built):
-                        flags |= self.tool_flags(os.path.relpath(built, self.build)) or set()
+                flags |= self.tool_flags(built) or set()
+        self.script_cache[path] = flags
         return flags
 
     def check(self, where, command, run):
@@ -173,10 +196,13 @@ class Checker:
 
 
 def self_check(repo, build):
-    """The checker finds a wrong flag and a missing script, and passes a right command."""
+    """The checker finds wrong flags, missing scripts, tools and configs, and passes right
+    commands."""
     cases = [("deploy/local.sh --actors 2 --config deploy/configs/sad_2p_cpu.textproto", 0),
              ("deploy/local.sh --no_such_flag", 1), ("deploy/no_such_script.sh", 1),
-             ("deploy/local.sh --config deploy/configs/no_such.textproto", 1)]
+             ("deploy/local.sh --config deploy/configs/no_such.textproto", 1),
+             ("build/bench/replay_bench --capacity 4096", 0),
+             ("build/bench/replay_bench --no_such_flag", 1), ("build/no_such_tool", 1)]
     for command, problems in cases:
         checker = Checker(repo, build)
         checker.check("self-check", command, True)
