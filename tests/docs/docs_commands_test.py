@@ -23,6 +23,7 @@ import re
 import shlex
 import subprocess
 import sys
+import tempfile
 
 PREFIXES = ("deploy/", "build/", "bench/", "tests/", ".ci/")
 FLAG = re.compile(r"--([a-z][a-z0-9_-]*)")
@@ -114,18 +115,22 @@ class Checker:
         """Flags the built tool at build-relative `path` accepts, or None when it is unknown."""
         if path in self.help_cache:
             return self.help_cache[path]
-        binary = os.path.join(self.build, path)
+        binary = os.path.abspath(os.path.join(self.build, path))
         flags = None
         if os.path.isfile(binary) and os.access(binary, os.X_OK):
             flags = set()
             # --helpfull (Abseil: every flag, the shared --secrets too); --help where that
             # says nothing (Google Benchmark's and GoogleTest's binaries).
             for option in ("--helpfull", "--help"):
-                try:
-                    result = subprocess.run([binary, option], capture_output=True, text=True,
-                                            timeout=60)
-                except subprocess.TimeoutExpired:
-                    continue
+                # In a scratch directory: asking for help must write nothing.
+                with tempfile.TemporaryDirectory() as scratch:
+                    try:
+                        result = subprocess.run([binary, option], capture_output=True, text=True,
+                                                timeout=60, cwd=scratch)
+                    except subprocess.TimeoutExpired:
+                        continue
+                    if os.listdir(scratch):
+                        self.problems.append(f"{path} {option} writes {os.listdir(scratch)}")
                 flags |= set(FLAG.findall(result.stdout + result.stderr)) - {option[2:]}
                 if flags:
                     break

@@ -100,9 +100,13 @@ void Main(const std::string& out) {
 }  // namespace hanabi::fuzz
 
 int main(int argc, char** argv) {
-  if (argc != 2) {
-    std::fprintf(stderr, "usage: %s CORPUS_DIR   (tests/fuzz/corpus)\n", argv[0]);
-    return 2;
+  // A directory, not a flag: "--help" must explain, not become a corpus of that name.
+  if (argc != 2 || argv[1][0] == '-') {
+    std::fprintf(stderr,
+                 "usage: %s CORPUS_DIR   (tests/fuzz/corpus)\n"
+                 "Writes the fuzz targets' seed inputs into CORPUS_DIR/TARGET/.\n",
+                 argv[0]);
+    return argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") ? 0 : 2;
   }
   hanabi::fuzz::Main(argv[1]);
   return 0;
