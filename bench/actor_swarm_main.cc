@@ -71,7 +71,8 @@ ABSL_FLAG(std::string, bin_dir, "",
 
 namespace {
 
-using hanabi::test_support::ChildProcess;
+using hanabi::test_support::ServiceChild;
+using hanabi::test_support::StartService;
 
 using hanabi::test_support::ProcessCpuSeconds;
 
@@ -268,8 +269,7 @@ double Percentile(std::vector<double> v, double q) {
 
 // The replay server and the learner as children, on free ports of 127.0.0.1.
 struct Services {
-  std::optional<ChildProcess> replay, learner;
-  std::string replay_address, learner_address;
+  std::optional<ServiceChild> replay, learner;
 };
 
 // Starts the replay server, fills it to where sampling starts (so that the learner trains
@@ -279,33 +279,24 @@ absl::StatusOr<Services> StartServices(const std::string& bin_dir, const std::st
                                        const std::vector<hanabi_sad::Episode>& episodes) {
   Services s;
   const std::string config_flag = "--config=" + absl::GetFlag(FLAGS_config);
-  ASSIGN_OR_RETURN(
-      ChildProcess replay,
-      ChildProcess::Start({bin_dir + "/replay_server/replay_server", config_flag, set,
-                           "--listen=127.0.0.1:0", "--port_file=" + dir + "/replay.port"},
-                          dir + "/replay.log"));
+  ASSIGN_OR_RETURN(ServiceChild replay, StartService({bin_dir + "/replay_server/replay_server",
+                                                      config_flag, set, "--listen=127.0.0.1:0"},
+                                                     dir, "replay", absl::Seconds(60)));
   s.replay.emplace(std::move(replay));
-  ASSIGN_OR_RETURN(const int replay_port,
-                   hanabi::test_support::WaitForPort(dir + "/replay.port", absl::Seconds(60)));
-  s.replay_address = absl::StrCat("127.0.0.1:", replay_port);
   std::vector<hanabi_sad::Episode> fill;
   for (int i = 0; i < config.replay().min_size_to_sample(); ++i) {
     fill.push_back(episodes[i % episodes.size()]);
     fill.back().set_sequence(i);
   }
   auto stub = hanabi_sad::ReplayService::NewStub(
-      OwnChannel(s.replay_address, config.replay().max_message_bytes(), -1));
+      OwnChannel(s.replay->address(), config.replay().max_message_bytes(), -1));
   RETURN_IF_ERROR(hanabi::test_support::InsertAll(*stub, fill));
-  ASSIGN_OR_RETURN(ChildProcess learner,
-                   ChildProcess::Start({bin_dir + "/learner/learner", config_flag, set,
-                                        "--set=learner.listen_address=127.0.0.1:0",
-                                        "--set=learner.replay_address=" + s.replay_address,
-                                        "--port_file=" + dir + "/learner.port"},
-                                       dir + "/learner.log"));
+  ASSIGN_OR_RETURN(ServiceChild learner,
+                   StartService({bin_dir + "/learner/learner", config_flag, set,
+                                 "--set=learner.listen_address=127.0.0.1:0",
+                                 "--set=learner.replay_address=" + s.replay->address()},
+                                dir, "learner", absl::Seconds(120)));
   s.learner.emplace(std::move(learner));
-  ASSIGN_OR_RETURN(const int learner_port,
-                   hanabi::test_support::WaitForPort(dir + "/learner.port", absl::Seconds(120)));
-  s.learner_address = absl::StrCat("127.0.0.1:", learner_port);
   return s;
 }
 
@@ -349,9 +340,9 @@ absl::Status MeasureSwarm(const hanabi_sad::RunConfig& config, const Services& s
   std::atomic<bool> stop{false};
   std::vector<std::unique_ptr<SimulatedActor>> actors;
   for (int i = 0; i < f->actors; ++i) {
-    actors.push_back(std::make_unique<SimulatedActor>(i, config, services.learner_address,
-                                                      services.replay_address, &episodes, f->rate,
-                                                      &counters));
+    actors.push_back(std::make_unique<SimulatedActor>(i, config, services.learner->address(),
+                                                      services.replay->address(), &episodes,
+                                                      f->rate, &counters));
     actors.back()->Start(stop);
   }
   auto leased = [&] {
@@ -380,8 +371,8 @@ absl::Status MeasureSwarm(const hanabi_sad::RunConfig& config, const Services& s
   f->weights_bytes = counters.weights_bytes - bytes_before;
   f->pulls = counters.weights_pulls - pulls_before;
   f->swarm_cpu = ProcessCpuSeconds() - cpu_before;
-  f->replay_rss = RssMb(services.replay->pid());
-  f->learner_rss = RssMb(services.learner->pid());
+  f->replay_rss = RssMb(services.replay->process.pid());
+  f->learner_rss = RssMb(services.learner->process.pid());
   f->versions = after.weights_version() - before.weights_version();
   f->updates = after.updates() - before.updates();
   join();
@@ -454,16 +445,16 @@ absl::Status Swarm(const std::string& bin_dir, const std::vector<std::string>& u
   const std::vector<hanabi_sad::Episode> episodes = RecordEpisodes(config, 64);
   ASSIGN_OR_RETURN(Services services, StartServices(bin_dir, dir, config, set, episodes));
   auto status_stub = hanabi_sad::LearnerService::NewStub(
-      OwnChannel(services.learner_address, config.replay().max_message_bytes(), -2));
+      OwnChannel(services.learner->address(), config.replay().max_message_bytes(), -2));
   ASSIGN_OR_RETURN(f.alone_rate, LearnerAlone(*status_stub, seconds));
-  f.replay_rss_before = RssMb(services.replay->pid());
-  f.learner_rss_before = RssMb(services.learner->pid());
+  f.replay_rss_before = RssMb(services.replay->process.pid());
+  f.learner_rss_before = RssMb(services.learner->process.pid());
   Counters counters;
   RETURN_IF_ERROR(MeasureSwarm(config, services, episodes, *status_stub, seconds, counters, &f));
-  services.replay->Signal(SIGTERM);
-  services.learner->Signal(SIGTERM);
-  (void)services.learner->Wait(absl::Seconds(30));
-  (void)services.replay->Wait(absl::Seconds(30));
+  services.replay->process.Signal(SIGTERM);
+  services.learner->process.Signal(SIGTERM);
+  (void)services.learner->process.Wait(absl::Seconds(30));
+  (void)services.replay->process.Wait(absl::Seconds(30));
   PrintSwarm(config, f, counters);
   std::filesystem::remove_all(dir);
   return absl::OkStatus();

@@ -13,7 +13,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -138,25 +137,6 @@ std::vector<hanabi_sad::Episode> RecordEpisodes(int episodes) {
   return pool;
 }
 
-// The replay server as a child on 127.0.0.1 with the profile's settings; its address.
-absl::StatusOr<std::string> StartReplay(const std::string& server,
-                                        const std::vector<std::string>& profile,
-                                        std::optional<hanabi::test_support::ChildProcess>* child) {
-  const std::string dir = (std::filesystem::temp_directory_path() / "learner_bench").string();
-  std::filesystem::create_directories(dir);
-  const std::string port_file = dir + "/replay.port";
-  std::filesystem::remove(port_file);
-  std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
-  for (const auto& p : profile) absl::StrAppend(&set, ",", p);
-  ASSIGN_OR_RETURN(
-      auto started,
-      hanabi::test_support::ChildProcess::Start(
-          {server, "--listen=127.0.0.1:0", "--port_file=" + port_file, set}, dir + "/replay.log"));
-  child->emplace(std::move(started));
-  ASSIGN_OR_RETURN(auto port, hanabi::test_support::WaitForPort(port_file, absl::Seconds(30)));
-  return absl::StrCat("127.0.0.1:", port);
-}
-
 // Ceiling and pipeline phases alternate, `rounds` times, so a machine whose speed drifts
 // during the run does not favour one side.
 // One list of rounds per unpacking mode; a round's ceiling is shared by the modes.
@@ -164,8 +144,14 @@ absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& serve
                                                         const std::vector<std::string>& profile,
                                                         int updates, int episodes, int rounds,
                                                         const std::vector<std::string>& modes) {
-  std::optional<hanabi::test_support::ChildProcess> child;
-  ASSIGN_OR_RETURN(const std::string address, StartReplay(server, profile, &child));
+  std::string set = "--set=replay.capacity=4096,replay.min_size_to_sample=256";
+  for (const auto& p : profile) absl::StrAppend(&set, ",", p);
+  ASSIGN_OR_RETURN(hanabi::test_support::ServiceChild replay,
+                   hanabi::test_support::StartService(
+                       {server, "--listen=127.0.0.1:0", set},
+                       (std::filesystem::temp_directory_path() / "learner_bench").string(),
+                       "replay", absl::Seconds(30)));
+  const std::string address = replay.address();
   std::vector<std::string> overrides = {"replay.capacity=4096",
                                         "replay.min_size_to_sample=256",
                                         "learner.listen_address=127.0.0.1:0",
@@ -197,8 +183,8 @@ absl::StatusOr<std::vector<std::vector<Round>>> Measure(const std::string& serve
       std::fprintf(stderr, "%s: %s\n", modes[m].c_str(), RoundJson(round).c_str());
     }
   }
-  child->Signal(SIGTERM);
-  (void)child->Wait(absl::Seconds(30));
+  replay.process.Signal(SIGTERM);
+  (void)replay.process.Wait(absl::Seconds(30));
   return result;
 }
 

@@ -18,7 +18,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
-#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -63,42 +62,20 @@ ABSL_FLAG(bool, durable_restart, true,
 
 namespace {
 
-using hanabi::test_support::ChildProcess;
+using hanabi::test_support::ServiceChild;
 using hanabi_sad::Episode;
 
-// A replay_server child on 127.0.0.1 and its address.
-struct Server {
-  std::optional<ChildProcess> child;
-  int port = 0;
-  std::string address;
-};
-
-// Starts `binary` in `dir` with `--set=set` on a free port of 127.0.0.1.
-absl::StatusOr<Server> StartServer(const std::string& binary, const std::string& dir,
-                                   const std::string& set) {
-  const std::string port_file = dir + "/port";
-  std::filesystem::create_directories(dir);
-  std::filesystem::remove(port_file);
-  ASSIGN_OR_RETURN(ChildProcess child,
-                   ChildProcess::Start(
-                       {binary, "--listen=127.0.0.1:0", "--port_file=" + port_file, "--set=" + set},
-                       dir + "/replay_server.log"));
-  auto port = hanabi::test_support::WaitForPort(port_file, absl::Minutes(30));
-  if (!port.ok()) {
-    return absl::UnavailableError(absl::StrCat("the replay server in ", dir, " did not start (",
-                                               port.status().message(), "); see its log there"));
-  }
-  Server server;
-  server.child.emplace(std::move(child));
-  server.port = *port;
-  server.address = absl::StrCat("127.0.0.1:", *port);
-  return server;
+// A replay_server child in `dir` with `--set=set` on a free port of 127.0.0.1.
+absl::StatusOr<ServiceChild> StartServer(const std::string& binary, const std::string& dir,
+                                         const std::string& set) {
+  return hanabi::test_support::StartService({binary, "--listen=127.0.0.1:0", "--set=" + set}, dir,
+                                            "replay_server", absl::Minutes(30));
 }
 
 // SIGTERM, then its exit code (-1 when it did not stop within `timeout`).
-int StopServer(Server& server, absl::Duration timeout) {
-  server.child->Signal(SIGTERM);
-  const absl::StatusOr<int> code = server.child->Wait(timeout);
+int StopServer(ServiceChild& server, absl::Duration timeout) {
+  server.process.Signal(SIGTERM);
+  const absl::StatusOr<int> code = server.process.Wait(timeout);
   return code.ok() ? *code : -1;
 }
 
@@ -160,7 +137,7 @@ class ReplayBench {
   double InsertRate(const std::string& address, int streams, int window, int64_t count);
   // Inserts from 1 and 8 streams, pipelined and stop-and-wait, directly and through a proxy
   // delaying every byte by --delay_ms; then fills the server to its capacity.
-  absl::Status MeasureInserts(const Server& server);
+  absl::Status MeasureInserts(const ServiceChild& server);
   void MeasureSampling(const std::string& address);
   // Durability on beside it: a server with a store, the log fsynced before every
   // acknowledgement; rounds of 1 stream without a store, then with one; then its final
@@ -222,10 +199,10 @@ double ReplayBench::InsertRate(const std::string& address, int streams, int wind
   return count / absl::ToDoubleSeconds(absl::Now() - start);
 }
 
-absl::Status ReplayBench::MeasureInserts(const Server& server) {
-  figures_.insert_1 = InsertRate(server.address, 1, window_, rate_episodes_);
-  figures_.insert_1_stop_and_wait = InsertRate(server.address, 1, 1, rate_episodes_);
-  figures_.insert_8 = InsertRate(server.address, 8, window_, rate_episodes_);
+absl::Status ReplayBench::MeasureInserts(const ServiceChild& server) {
+  figures_.insert_1 = InsertRate(server.address(), 1, window_, rate_episodes_);
+  figures_.insert_1_stop_and_wait = InsertRate(server.address(), 1, 1, rate_episodes_);
+  figures_.insert_8 = InsertRate(server.address(), 8, window_, rate_episodes_);
   {
     ASSIGN_OR_RETURN(auto proxy,
                      hanabi::bench::DelayingProxy::Create(
@@ -236,7 +213,7 @@ absl::Status ReplayBench::MeasureInserts(const Server& server) {
     figures_.delayed_stop_and_wait = InsertRate(via, 1, 1, n);
   }
   const int64_t remaining = capacity_ - static_cast<int64_t>(sequence_.load());
-  if (remaining > 0) InsertRate(server.address, 8, window_, remaining);
+  if (remaining > 0) InsertRate(server.address(), 8, window_, remaining);
   return absl::OkStatus();
 }
 
@@ -276,26 +253,27 @@ absl::Status ReplayBench::MeasureDurability() {
   const std::string durable_set = absl::StrCat(
       BaseSet(capacity_), ",replay.checkpoint_interval_s=86400,replay.wal_sync_interval_ms=0,",
       "replay.checkpoint_path=", durable_dir, "/replay.ckpt");
-  ASSIGN_OR_RETURN(Server durable, StartServer(server_path_, durable_dir, durable_set));
+  ASSIGN_OR_RETURN(ServiceChild durable, StartServer(server_path_, durable_dir, durable_set));
   for (int round = 0; round < absl::GetFlag(FLAGS_durable_rounds); ++round) {
     // The first server is full: a second one without a store, of the same capacity.
-    ASSIGN_OR_RETURN(Server memory,
+    ASSIGN_OR_RETURN(ServiceChild memory,
                      StartServer(server_path_, dir_ + "/memory", BaseSet(capacity_)));
-    figures_.without_store_rates.push_back(InsertRate(memory.address, 1, window_, rate_episodes_));
+    figures_.without_store_rates.push_back(
+        InsertRate(memory.address(), 1, window_, rate_episodes_));
     StopServer(memory, absl::Seconds(60));
-    figures_.durable_rates.push_back(InsertRate(durable.address, 1, window_, rate_episodes_));
+    figures_.durable_rates.push_back(InsertRate(durable.address(), 1, window_, rate_episodes_));
   }
-  figures_.durable_8 = InsertRate(durable.address, 8, window_, rate_episodes_);
+  figures_.durable_8 = InsertRate(durable.address(), 8, window_, rate_episodes_);
   if (absl::GetFlag(FLAGS_durable_restart)) {
-    const int64_t missing = capacity_ - StoredEpisodes(durable.address);
-    if (missing > 0) InsertRate(durable.address, 8, window_, missing);
+    const int64_t missing = capacity_ - StoredEpisodes(durable.address());
+    if (missing > 0) InsertRate(durable.address(), 8, window_, missing);
     const absl::Time stop = absl::Now();
     StopServer(durable, absl::Minutes(30));
     figures_.checkpoint_s = absl::ToDoubleSeconds(absl::Now() - stop);
     const absl::Time start = absl::Now();
-    ASSIGN_OR_RETURN(Server again, StartServer(server_path_, durable_dir, durable_set));
+    ASSIGN_OR_RETURN(ServiceChild again, StartServer(server_path_, durable_dir, durable_set));
     figures_.restart_s = absl::ToDoubleSeconds(absl::Now() - start);
-    figures_.restored = StoredEpisodes(again.address);
+    figures_.restored = StoredEpisodes(again.address());
     StopServer(again, absl::Minutes(30));
   } else {
     StopServer(durable, absl::Minutes(30));
@@ -306,16 +284,16 @@ absl::Status ReplayBench::MeasureDurability() {
 
 absl::Status ReplayBench::Run() {
   MakePool();
-  ASSIGN_OR_RETURN(Server server, StartServer(server_path_, dir_, BaseSet(capacity_)));
-  const int64_t base_rss = hanabi::test_support::ResidentBytes(server.child->pid());
+  ASSIGN_OR_RETURN(ServiceChild server, StartServer(server_path_, dir_, BaseSet(capacity_)));
+  const int64_t base_rss = hanabi::test_support::ResidentBytes(server.process.pid());
   RETURN_IF_ERROR(MeasureInserts(server));
-  figures_.stored = StoredEpisodes(server.address);
+  figures_.stored = StoredEpisodes(server.address());
   if (figures_.stored > 0) {
     figures_.resident_bytes_per_episode =
-        static_cast<double>(hanabi::test_support::ResidentBytes(server.child->pid()) - base_rss) /
+        static_cast<double>(hanabi::test_support::ResidentBytes(server.process.pid()) - base_rss) /
         static_cast<double>(figures_.stored);
   }
-  MeasureSampling(server.address);
+  MeasureSampling(server.address());
   RETURN_IF_ERROR(MeasureDurability());
   figures_.server_exit_code = StopServer(server, absl::Seconds(60));
   Print();

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -86,6 +87,26 @@ absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout)
     return absl::InvalidArgumentError(absl::StrCat(path, " does not hold a port: ", text));
   }
   return port;
+}
+
+std::string ServiceChild::address() const { return absl::StrCat("127.0.0.1:", port); }
+
+absl::StatusOr<ServiceChild> StartService(std::vector<std::string> argv, const std::string& dir,
+                                          const std::string& name, absl::Duration timeout) {
+  const std::string port_file = absl::StrCat(dir, "/", name, ".port");
+  std::error_code ignored;
+  std::filesystem::create_directories(dir, ignored);
+  std::filesystem::remove(port_file, ignored);
+  argv.push_back("--port_file=" + port_file);
+  const std::string log = absl::StrCat(dir, "/", name, ".log");
+  ASSIGN_OR_RETURN(ChildProcess process, ChildProcess::Start(argv, log));
+  absl::StatusOr<int> port = WaitForPort(port_file, timeout);
+  if (!port.ok()) {
+    return absl::Status(
+        port.status().code(),
+        absl::StrCat(name, " did not start (", port.status().message(), "); see ", log));
+  }
+  return ServiceChild{std::move(process), *port};
 }
 
 }  // namespace hanabi::test_support

@@ -40,6 +40,19 @@ absl::StatusOr<std::string> WaitForFile(const std::string& path, absl::Duration 
 // Waits for a service's port file (common/port_file.h) and returns the port.
 absl::StatusOr<int> WaitForPort(const std::string& path, absl::Duration timeout);
 
+// A service run as a child on a free port of 127.0.0.1, once it listens.
+struct ServiceChild {
+  ChildProcess process;
+  int port = 0;
+  std::string address() const;  // "127.0.0.1:PORT"
+};
+
+// Starts `argv` (a service's executable and its flags, --listen or its config's address at
+// port 0) with --port_file=DIR/NAME.port (removed first) and its output in DIR/NAME.log, and
+// waits up to `timeout` for the port; DIR is made when missing. The wait's error names the log.
+absl::StatusOr<ServiceChild> StartService(std::vector<std::string> argv, const std::string& dir,
+                                          const std::string& name, absl::Duration timeout);
+
 }  // namespace hanabi::test_support
 
 #endif  // HANABI_SAD_TESTS_CHILD_PROCESS_H_
