@@ -5,6 +5,7 @@
 #   export/  hanabi_export  played games as hanab.live JSON replays (the engine, nlohmann_json)
 #   rpc/     hanabi_rpc     the gRPC toolkit: TLS and tokens, channels, Status both ways, waits,
 #                           port files and shutdown signals (gRPC, no protos of ours)
+#   http/    hanabi_http    the HTTP(S) server of the pages: routes, TLS, bearer tokens (httplib)
 #   wire/    hanabi_wire    the run config, the episode format, its recorder and its validation
 #                           (the engine, the protos; no LibTorch)
 #   model/   hanabi_model   the network, its weights on the wire, priorities, games stepped by
@@ -13,5 +14,6 @@ add_subdirectory(base)
 add_subdirectory(hanabi)
 add_subdirectory(export)
 add_subdirectory(rpc)
+add_subdirectory(http)
 add_subdirectory(wire)
 add_subdirectory(model)

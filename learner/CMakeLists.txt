@@ -2,10 +2,9 @@
 # files (JSON lines and a TensorBoard event file). No LibTorch.
 add_project_library(hanabi_learner_status
   SOURCES status_format.cc status_http.cc dashboard_page.cc tfrecord.cc metrics_writer.cc
-  DEPS hanabi_base hanabi_proto hanabi_rpc absl::flat_hash_map absl::flat_hash_set absl::status absl::statusor
-       absl::strings absl::synchronization absl::time spdlog::spdlog nlohmann_json::nlohmann_json)
-# Private: httplib's defines and OpenSSL's headers stay out of the learner (status_http.h hides it).
-target_link_libraries(hanabi_learner_status PRIVATE PkgConfig::httplib)
+  DEPS hanabi_base hanabi_proto hanabi_rpc hanabi_http absl::flat_hash_map absl::flat_hash_set
+       absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog
+       nlohmann_json::nlohmann_json)
 
 # Sampled episodes (wire form) made into the tensors of one training step; its own library so
 # the episode fuzzer (tests/fuzz) links only this of the learner.

@@ -11,8 +11,8 @@
 // /history answer 401 without an accepted "Authorization: Bearer TOKEN" header and 403 for a
 // token whose role may not read them (the page and the charting library hold no data and stay
 // open). A request with a body over kMaxPayloadBytes gets 413 (the server takes only GETs).
-// The listening thread and a pool of kWorkers cpp-httplib workers are owned by the object; the
-// destructor stops and joins them.
+// common/http/http_server.h serves it: the listening thread and a pool of kWorkers workers are
+// owned by the object; the destructor stops and joins them.
 #ifndef HANABI_SAD_LEARNER_STATUS_HTTP_H_
 #define HANABI_SAD_LEARNER_STATUS_HTTP_H_
 
@@ -20,8 +20,10 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include "absl/status/statusor.h"
+#include "common/http/http_server.h"
 #include "proto/learner_service.pb.h"
 
 namespace hanabi::learner {
@@ -29,19 +31,9 @@ namespace hanabi::learner {
 // Where Debian's libjs-dygraphs installs the charting library (deploy/setup.sh installs it).
 inline constexpr char kDygraphsDir[] = "/usr/share/javascript/dygraphs";
 
-struct HttpSecurity {
-  // Both set: HTTPS with these PEM files.
-  std::string cert_file;
-  std::string key_file;
-  // Set: whether an Authorization header's value may read the data (thread-safe): OK,
-  // UNAUTHENTICATED (401) or PERMISSION_DENIED (403), with a message for the body.
-  std::function<absl::Status(const std::string& authorization)> authorize;
-};
-
 class StatusHttpServer {
  public:
-  // Workers serving connections at once: a slow client holds one for as long as it trickles
-  // bytes within the read timeout, so a few of them must not take every worker.
+  // Workers serving connections at once (HttpServerOptions::workers).
   static constexpr int kWorkers = 8;
   // Bytes of request body accepted (413 beyond): the endpoints take no body at all.
   static constexpr size_t kMaxPayloadBytes = 64 * 1024;
@@ -61,21 +53,18 @@ class StatusHttpServer {
 
   // Stops accepting, waits for the requests in flight (at most about a second for an idle
   // keep-alive connection) and joins the threads.
-  ~StatusHttpServer();
+  ~StatusHttpServer() = default;
 
   StatusHttpServer(const StatusHttpServer&) = delete;
   StatusHttpServer& operator=(const StatusHttpServer&) = delete;
 
   // The bound port (the one picked when the address said 0).
-  int port() const;
+  int port() const { return server_->port(); }
 
  private:
-  // cpp-httplib's server and the listening thread. Kept out of this header: Debian's httplib.h
-  // brings OpenSSL's headers and build defines to every file that includes it.
-  class Serving;
-  explicit StatusHttpServer(std::unique_ptr<Serving> serving);
+  explicit StatusHttpServer(std::unique_ptr<HttpServer> server) : server_(std::move(server)) {}
 
-  std::unique_ptr<Serving> serving_;
+  std::unique_ptr<HttpServer> server_;
 };
 
 }  // namespace hanabi::learner
