@@ -75,6 +75,7 @@ add_subdirectory(common)
 add_subdirectory(replay_server)
 add_subdirectory(learner)
 add_subdirectory(actor)
+add_subdirectory(play)
 add_subdirectory(bench)
 add_subdirectory(tests)
 

@@ -37,7 +37,8 @@ packages=(
   openssl
 )
 # Only tests use these: docker-compose (v1.29) checks deploy/docker/docker-compose.yml,
-# chromium loads the dashboard, iproute2 and curl make and query the multi-host test's network
+# chromium loads the dashboard, chromium-driver and python3-selenium click through the play
+# page (tests/play), iproute2 and curl make and query the multi-host test's network
 # namespaces, nftables cuts the partition test's links silently (tc's netem and classifiers
 # are not in every kernel; nftables' drop rules are), kubernetes-client renders deploy/k8s
 # (`kubectl kustomize`; any kubectl already installed does) for python3-yaml to check, and clang with its runtime libraries
@@ -46,7 +47,7 @@ packages=(
 # the .pthw files export_reference writes as the reference's utils.load_weight does
 # (tests/reference/torch_load_check.py).
 if [[ ${SKIP_TEST_PACKAGES:-0} != 1 ]]; then
-  packages+=(docker-compose chromium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm
+  packages+=(docker-compose chromium chromium-driver python3-selenium iproute2 nftables curl python3-yaml clang libclang-rt-dev llvm
     python3-torch)
   command -v kubectl >/dev/null || packages+=(kubernetes-client)
 fi

@@ -7,6 +7,7 @@ add_subdirectory(conformance)
 add_subdirectory(reference)
 add_subdirectory(fuzz)
 add_subdirectory(in_process)
+add_subdirectory(play)
 
 # Shared fixtures: played episodes (episode_fixtures.h), the real executables run as children,
 # a replay client. GoogleTest-free, so that the benchmarks use them too; no production library

@@ -160,15 +160,21 @@ absl::Status Security::CheckListen(absl::string_view what, const std::string& ad
                    "(deploy/make_certs.sh DIR makes one) or, on a network you trust, --insecure"));
 }
 
+absl::Status Security::AcceptTokens(std::initializer_list<Role> roles) {
+  if (!enabled()) return absl::OkStatus();
+  for (Role role : roles) {
+    ASSIGN_OR_RETURN(auto token, Token(role));
+    accepted_[role] = token;
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Security::ServerCredentials(
     absl::string_view what, const std::string& address, std::initializer_list<Role> roles,
     MethodRoles methods) {
   RETURN_IF_ERROR(CheckListen(what, address));
   if (!enabled()) return grpc::InsecureServerCredentials();
-  for (Role role : roles) {
-    ASSIGN_OR_RETURN(auto token, Token(role));
-    accepted_[role] = token;
-  }
+  RETURN_IF_ERROR(AcceptTokens(roles));
   ASSIGN_OR_RETURN(auto cert, Read("server.pem"));
   ASSIGN_OR_RETURN(auto key, Read("server.key"));
   grpc::SslServerCredentialsOptions options(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);

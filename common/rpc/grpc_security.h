@@ -77,6 +77,10 @@ class Security {
   // The same check for a plain listener (the learner's HTTP endpoints, served over TLS by
   // cpp-httplib from the same files): OK or FAILED_PRECONDITION.
   absl::Status CheckListen(absl::string_view what, const std::string& address) const;
+  // For a plain listener that no gRPC server shares (the play page): reads the tokens of
+  // `roles`, which CheckCallerHeader then accepts (ServerCredentials does this for its own).
+  // OK when security is off; NOT_FOUND / INVALID_ARGUMENT naming a missing or malformed file.
+  absl::Status AcceptTokens(std::initializer_list<Role> roles);
 
   // Who calls, and whether it may: authentication (the call carries a token that
   // ServerCredentials' processor accepted) and authorization (that token's role is one of
