@@ -12,6 +12,7 @@ constexpr char kPage[] = R"html(<!doctype html>
 <title>hanabi-sad learner</title>
 <link rel="stylesheet" href="/dygraph.min.css">
 <script src="/dygraph.min.js"></script>
+<script src="/page_token.js"></script>
 <style>
   body { font-family: sans-serif; margin: 1.5em; color: #222; }
   h1 { font-size: 1.3em; margin: 0 0 0.3em 0; }
@@ -121,27 +122,17 @@ function summary(s) {
   }
 }
 
-// A learner started with --secrets wants a token; the page takes it from its address's fragment
-// (https...:7280/#token=T), which browsers never send to the server or put in its logs. It then
-// takes the token out of the address, so that it is not left in the history, a bookmark, a
-// shared link or a screenshot, and keeps it in this tab's sessionStorage for reloads.
-const TOKEN_KEY = "hanabi-sad-token";
-const fromAddress = new URLSearchParams(location.hash.slice(1)).get("token");
-if (fromAddress) {
-  sessionStorage.setItem(TOKEN_KEY, fromAddress);
-  history.replaceState(null, "", location.pathname + location.search);
-}
-const TOKEN = sessionStorage.getItem(TOKEN_KEY);
-const AUTH = TOKEN ? {headers: {"Authorization": "Bearer " + TOKEN}} : {};
-if (TOKEN) {
-  document.getElementById("auth").textContent =
-      location.hash === "" ? "(with a token, kept out of the address)" : "(with a token)";
+// A learner started with --secrets wants a token: /page_token.js (common/http/page_token.h)
+// took it from the address (https...:7280/#token=T) into PAGE_TOKEN and AUTH_HEADERS.
+const AUTH = {headers: AUTH_HEADERS};
+if (PAGE_TOKEN) {
+  document.getElementById("auth").textContent = "(with a token, kept out of the address)";
 }
 // A plain link cannot send the token: with one, the links fetch their endpoint with it and
 // show the answer in a new tab.
 for (const link of document.querySelectorAll("a[data-endpoint]")) {
   link.addEventListener("click", async (event) => {
-    if (!TOKEN) return;
+    if (!PAGE_TOKEN) return;
     event.preventDefault();
     const view = window.open("", "_blank");  // now, while the click allows a new tab
     const response = await fetch(link.getAttribute("href"), AUTH);

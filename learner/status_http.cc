@@ -7,6 +7,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "common/http/page_token.h"
 #include "common/rpc/host_port.h"
 #include "learner/dashboard_page.h"
 #include "learner/status_format.h"
@@ -58,6 +59,7 @@ std::vector<HttpRoute> Routes(std::function<hanabi_sad::LearnerStatus()> status,
                               std::function<std::string(int64_t)> history) {
   using Method = HttpRoute::Method;
   return {
+      PageTokenRoute(),
       {Method::kGet, "/", /*open=*/true,
        [](const HttpRequest&) -> HttpResponse {
          return {200, "text/html; charset=utf-8", std::string(DashboardPage()), {}};

@@ -7,9 +7,10 @@
 //                         (MetricsWriter::HistoryJson); 404 when the learner keeps none
 //   GET /dygraph.min.js, /dygraph.min.css   the charting library, read from Debian's
 //                         libjs-dygraphs (kDygraphsDir); 404 naming the package when missing
+//   GET /page_token.js    the dashboard's token script (common/http/page_token.h)
 // and 404 for anything else. With HttpSecurity it serves HTTPS, and /status, /metrics and
 // /history answer 401 without an accepted "Authorization: Bearer TOKEN" header and 403 for a
-// token whose role may not read them (the page and the charting library hold no data and stay
+// token whose role may not read them (the page and its scripts hold no data and stay
 // open). A request with a body over kMaxPayloadBytes gets 413 (the server takes only GETs).
 // common/http/http_server.h serves it: the listening thread and a pool of kWorkers workers are
 // owned by the object; the destructor stops and joins them.

@@ -143,8 +143,13 @@ TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenOfARoleThatMayReadIt) {
   auto page = client.Get("/");
   ASSERT_TRUE(page);
   EXPECT_EQ(page->status, 200) << "the page holds no data";
-  // It sends the token it finds in its address's fragment.
-  EXPECT_THAT(page->body, HasSubstr("\"Authorization\": \"Bearer \" + TOKEN"));
+  // It sends the token its token script finds in its address's fragment; the script is open.
+  EXPECT_THAT(page->body, HasSubstr("<script src=\"/page_token.js\">"));
+  EXPECT_THAT(page->body, HasSubstr("headers: AUTH_HEADERS"));
+  auto script = client.Get("/page_token.js");
+  ASSERT_TRUE(script);
+  EXPECT_EQ(script->status, 200);
+  EXPECT_THAT(script->body, HasSubstr("\"Authorization\": \"Bearer \" + PAGE_TOKEN"));
 }
 
 // A client that connects and then sends its request a byte at a time, each within the read

@@ -10,6 +10,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
+#include "common/model/evaluation.h"
 #include "common/rpc/host_port.h"
 #include "common/rpc/port_file.h"
 #include "common/rpc/security_flags.h"
@@ -34,7 +35,8 @@ ABSL_FLAG(int, seat, 0, "The person's seat, 0 to players - 1 (seat 0 moves first
 ABSL_FLAG(std::string, name, "You", "The person's name in the moves and saved games.");
 ABSL_FLAG(std::string, replay, "",
           "Instead of serving: replay a saved game record (GAME_ID.game.json) with the engine "
-          "and print its score.");
+          "and print its score; with --checkpoint, also the score of that agent in every seat "
+          "on the same deal.");
 
 namespace {
 
@@ -44,7 +46,22 @@ int Fail(const absl::Status& status) {
   return usage ? 2 : 1;
 }
 
-int Replay(const std::string& path) {
+// The agent of `checkpoint` in every seat on the deal of `record`, as evaluate --seed plays it.
+int ReplayWithAgent(const hanabi::play::PlayRecord& record, const std::string& checkpoint) {
+  auto policy = hanabi::learner::ReadCheckpointPolicy(checkpoint);
+  if (!policy.ok()) return Fail(policy.status());
+  policy->net->eval();
+  hanabi::EvaluationOptions options;
+  options.num_games = 1;
+  options.seed = record.seed;
+  auto result = hanabi::EvaluateGreedy(record.game, {policy->net}, options);
+  if (!result.ok()) return Fail(result.status());
+  std::printf("%s in every seat on the same deal: score %d\n", policy->path.c_str(),
+              static_cast<int>(result->mean_score));
+  return 0;
+}
+
+int Replay(const std::string& path, const std::string& checkpoint) {
   std::ifstream in(path);
   if (!in) return Fail(absl::NotFoundError("cannot read " + path));
   std::stringstream text;
@@ -56,7 +73,7 @@ int Replay(const std::string& path) {
   std::printf("%s: seed %u, %zu moves, %s, %d cards on the fireworks, score %d\n", path.c_str(),
               record->seed, record->moves.size(), record->finished ? "finished" : "not finished",
               outcome->fireworks, outcome->score);
-  return 0;
+  return checkpoint.empty() ? 0 : ReplayWithAgent(*record, checkpoint);
 }
 
 }  // namespace
@@ -66,12 +83,13 @@ int main(int argc, char** argv) {
       "Serves a page where a person plays Hanabi with a trained agent (every other seat):\n"
       "  play --checkpoint RUN_DIR/checkpoints [--seat 0] [--seed S] [--secrets DIR]\n"
       "  play --replay play-games/GAME_ID.game.json   (replay a saved game: its score)\n"
+      "  play --replay FILE --checkpoint CKPT          (and CKPT in every seat on its deal)\n"
       "Open the printed address in a browser (with --secrets: HTTPS, /#token=VIEWER_TOKEN).\n"
       "Every game is saved in --games_dir; a restarted play resumes the game in progress.\n"
       "Stops on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
   if (const std::string replay = absl::GetFlag(FLAGS_replay); !replay.empty()) {
-    return Replay(replay);
+    return Replay(replay, absl::GetFlag(FLAGS_checkpoint));
   }
   auto security = hanabi::SecurityFromFlags();
   if (!security.ok()) return Fail(security.status());

@@ -12,6 +12,7 @@ constexpr char kPage[] = R"html(<!doctype html>
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>Hanabi with the agent</title>
+<script src="/page_token.js"></script>
 <style>
   * { box-sizing: border-box; }
   body { margin: 0; font-family: system-ui, "Segoe UI", "DejaVu Sans", Arial, sans-serif;
@@ -199,18 +200,8 @@ constexpr char kPage[] = R"html(<!doctype html>
 </main>
 <script>
 "use strict";
-// A server started with --secrets wants a token; the page takes it from its address's fragment
-// (https://...:PORT/#token=T), which browsers never send to the server or put in its logs, takes
-// it out of the address (so it is not left in the history, a bookmark or a screenshot), and
-// keeps it in this tab's sessionStorage for reloads.
-const TOKEN_KEY = "hanabi-sad-token";
-const fromAddress = new URLSearchParams(location.hash.slice(1)).get("token");
-if (fromAddress) {
-  sessionStorage.setItem(TOKEN_KEY, fromAddress);
-  history.replaceState(null, "", location.pathname + location.search);
-}
-const TOKEN = sessionStorage.getItem(TOKEN_KEY);
-const AUTH = TOKEN ? {"Authorization": "Bearer " + TOKEN} : {};
+// A server started with --secrets wants a token: /page_token.js (common/http/page_token.h) took
+// it from the address (/#token=T) into PAGE_TOKEN and AUTH_HEADERS.
 const KNOWN_COLORS = "RYGWB";  // the card colours the style sheet has; others draw as c-X
 const ARM_MS = 5000;
 
@@ -237,7 +228,7 @@ function colorClass(letter) { return "c-" + (KNOWN_COLORS.includes(letter) ? let
 
 // The server's answer: {ok: true, data} or {ok: false, status, error}.
 async function call(method, path, body) {
-  const init = {method: method, headers: Object.assign({}, AUTH), cache: "no-store"};
+  const init = {method: method, headers: Object.assign({}, AUTH_HEADERS), cache: "no-store"};
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = body;

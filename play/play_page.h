@@ -2,9 +2,9 @@
 // plays Hanabi in a browser with the agents in the other seats. It holds no game data: it
 // fetches GET /api/game on load and after every refusal, and POSTs /api/move and /api/new,
 // drawing each view the server answers (no polling). It needs nothing from outside the
-// server (no CDN, fonts or images). A server with a token takes it from the address's
-// fragment (/#token=T), which the page then removes from the address and keeps in the tab's
-// sessionStorage, as the learner's dashboard does (learner/dashboard_page.h).
+// server (no CDN, fonts or images). A server with a token: the page takes it from the address's
+// fragment (/#token=T) with /page_token.js (common/http/page_token.h), as the learner's
+// dashboard does.
 //
 // The page's DOM, for tests and scripts:
 //   body                  data-turn, data-finished ("true"/"false"), data-your-turn

@@ -13,6 +13,7 @@
 #include "absl/time/time.h"
 #include "common/base/status_macros.h"
 #include "common/base/tokens.h"
+#include "common/http/page_token.h"
 #include "learner/evaluate_tool.h"
 #include "nlohmann/json.hpp"
 #include "play/play_page.h"
@@ -94,6 +95,7 @@ absl::StatusOr<std::unique_ptr<PlayServer>> PlayServer::Create(PlayServerOptions
   PlayServer* self = server.get();
   using Method = HttpRoute::Method;
   http.routes = {
+      PageTokenRoute(),
       {Method::kGet, "/", /*open=*/true,
        [](const HttpRequest&) -> HttpResponse {
          return {200, "text/html; charset=utf-8", std::string(PlayPage()), {}};

@@ -2,6 +2,7 @@
 // other seat (play/play_session.h), over HTTP on the address given (127.0.0.1 by default).
 //
 //   GET  /           the page (play/play_page.h); static, holds no game data
+//   GET  /page_token.js   the page's token script (common/http/page_token.h)
 //   GET  /api/game   application/json: the game in progress as the person may see it
 //   POST /api/move   body {"turn": T, "uid": U}: the person's move U (an HLE move id) on the
 //                    state of turn T (the number of moves made, as /api/game showed it); the
@@ -18,8 +19,8 @@
 //
 // With HttpSecurity (the tool's --secrets) it serves HTTPS and /api/* need
 // "Authorization: Bearer VIEWER_TOKEN" (401 without an accepted token, 403 for a role that
-// may not play); the page takes the token from its address's fragment (/#token=T), as the
-// learner's dashboard does.
+// may not play); the page takes the token from its address's fragment (/#token=T) with
+// /page_token.js, as the learner's dashboard does.
 //
 // The game view (GET /api/game, and the answer of each POST):
 //   {"game_id": "...",            // this game's file stem in the games directory
