@@ -13,7 +13,8 @@
 #   --seat N          your seat (default 0: you move first)
 #   --seed S          the first game's deal (default: a random one per game, shown on the page)
 #   --games_dir DIR   where games are saved (default play-games/)
-#   --secrets DIR     HTTPS, and the page wants the viewer token: open /#token=VIEWER_TOKEN
+#   --secrets DIR     HTTPS, and the page wants the viewer token (DIR/viewer.token): open
+#                     the address play prints with the token in place of VIEWER_TOKEN
 #   ARGS              passed on to play, e.g. --http_address 127.0.0.1:0 --port_file F
 #   -h, --help        print this and exit
 #

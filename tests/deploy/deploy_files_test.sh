@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Checks the deploy files: deploy/run_{replay_server,learner,actor}.sh, deploy/local.sh,
-# deploy/plot.sh and deploy/matrix_table.sh parse (bash -n) and answer --help with their usage and exit 0 without installing or building
+# deploy/plot.sh, deploy/matrix_table.sh and deploy/play.sh parse (bash -n) and answer --help with their usage and exit 0 without installing or building
 # anything; deploy/docker/docker-compose.yml is valid for docker-compose (v1.29, Debian 12),
 # needs no environment variable set, and keeps the actor service scalable.
 #
@@ -23,7 +23,7 @@ for tool in cmake apt-get sudo dpkg-query ninja; do
   printf '#!/bin/sh\ntouch "%s/setup-ran"\nexit 1\n' "$tmp" >"$tmp/bin/$tool"
   chmod +x "$tmp/bin/$tool"
 done
-for name in run_replay_server run_learner run_actor local plot matrix_table; do
+for name in run_replay_server run_learner run_actor local plot matrix_table play; do
   script=$repo/deploy/$name.sh
   [[ -x $script ]] || { fail "$script missing or not executable"; continue; }
   bash -n "$script" || fail "$name.sh: bash -n"
