@@ -303,6 +303,16 @@ TEST_F(PlayServerTest, SavesAFinishedGameThatReplaysToItsScoreAndDealsTheNextSee
   const HttpResponse next = server->NewGame("{}");
   ASSERT_EQ(next.status, 200);
   EXPECT_EQ(nlohmann::json::parse(next.body)["seed"], 24);
+  // The same seed twice in a row, both abandoned: each game keeps its own files.
+  nlohmann::json first = nlohmann::json::parse(server->NewGame("{\"seed\": 40}").body);
+  ASSERT_EQ(server->Move(MoveBody(first["turn"], PlayOrFirst(first))).status, 200);
+  nlohmann::json second = nlohmann::json::parse(server->NewGame("{\"seed\": 40}").body);
+  ASSERT_EQ(server->Move(MoveBody(second["turn"], PlayOrFirst(second))).status, 200);
+  ASSERT_EQ(server->NewGame("{}").status, 200);
+  EXPECT_NE(first["game_id"], second["game_id"]);
+  EXPECT_TRUE(std::filesystem::exists(dir_ / (first["game_id"].get<std::string>() + ".game.json")));
+  EXPECT_TRUE(
+      std::filesystem::exists(dir_ / (second["game_id"].get<std::string>() + ".game.json")));
   EXPECT_EQ(server->NewGame("{\"seed\": -3}").status, 400);
   EXPECT_EQ(server->NewGame("[]").status, 400);
 }

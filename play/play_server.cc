@@ -122,7 +122,10 @@ absl::Status PlayServer::StartFirstGame() {
     if (game.ok()) {
       game_ = *std::move(game);
       last_seed_ = record->seed;
-      game_id_ = Json::parse(*text).value("game_id", absl::StrCat("seed", record->seed));
+      const Json current_json = Json::parse(*text, nullptr, /*allow_exceptions=*/false);
+      const auto id = current_json.find("game_id");
+      game_id_ = id != current_json.end() && id->is_string() ? id->get<std::string>()
+                                                             : UniqueGameId(record->seed);
       spdlog::info("resumed the game in progress ({}, seed {}, turn {})", game_id_, record->seed,
                    game_->env().StepCount());
       return Persist();
@@ -143,12 +146,23 @@ absl::Status PlayServer::Deal(uint32_t seed) {
   game_ = std::move(game);
   saved_.reset();
   last_seed_ = seed;
-  game_id_ =
-      absl::StrCat("game-", absl::FormatTime("%Y%m%d-%H%M%S", absl::Now(), absl::LocalTimeZone()),
-                   "-seed", seed);
+  game_id_ = UniqueGameId(seed);
   spdlog::info("dealt {} (seed {}); the person sits in seat {}", game_id_, seed,
                options_.game.human_seat);
   return Persist();
+}
+
+std::string PlayServer::UniqueGameId(uint32_t seed) const {
+  const std::string base =
+      absl::StrCat("game-", absl::FormatTime("%Y%m%d-%H%M%S", absl::Now(), absl::LocalTimeZone()),
+                   "-seed", seed);
+  // Two games of one seed dealt within a second must not share files.
+  std::string id = base;
+  for (int n = 2; std::filesystem::exists(absl::StrCat(options_.games_dir, "/", id, ".game.json"));
+       ++n) {
+    id = absl::StrCat(base, "-", n);
+  }
+  return id;
 }
 
 uint32_t PlayServer::NextSeed() { return options_.game.seed != 0 ? last_seed_ + 1 : RandomSeed(); }

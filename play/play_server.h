@@ -105,6 +105,8 @@ class PlayServer {
   absl::Status StartFirstGame() ABSL_LOCKS_EXCLUDED(mu_);
   absl::Status Deal(uint32_t seed) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   uint32_t NextSeed() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // game-DATE-TIME-seedS, with -2, -3, ... when games_dir already holds that game.
+  std::string UniqueGameId(uint32_t seed) const;
   // After each move: current.json, or the saved game once it is over.
   absl::Status Persist() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Save() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
