@@ -1,22 +1,13 @@
 // play: a person plays Hanabi in a browser with a trained agent in every other seat.
-#include <atomic>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
 #include <string>
-#include <thread>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/strings/str_cat.h"
-#include "common/model/evaluation.h"
-#include "common/rpc/host_port.h"
-#include "common/rpc/port_file.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
-#include "learner/checkpoints.h"
-#include "play/play_server.h"
+#include "play/play_tool.h"
 #include "spdlog/spdlog.h"
 
 ABSL_FLAG(std::string, checkpoint, "",
@@ -38,46 +29,6 @@ ABSL_FLAG(std::string, replay, "",
           "and print its score; with --checkpoint, also the score of that agent in every seat "
           "on the same deal.");
 
-namespace {
-
-int Fail(const absl::Status& status) {
-  const bool usage = absl::IsInvalidArgument(status);
-  spdlog::error("{}{}", std::string(status.message()), usage ? " (see --help)" : "");
-  return usage ? 2 : 1;
-}
-
-// The agent of `checkpoint` in every seat on the deal of `record`, as evaluate --seed plays it.
-int ReplayWithAgent(const hanabi::play::PlayRecord& record, const std::string& checkpoint) {
-  auto policy = hanabi::learner::ReadCheckpointPolicy(checkpoint);
-  if (!policy.ok()) return Fail(policy.status());
-  policy->net->eval();
-  hanabi::EvaluationOptions options;
-  options.num_games = 1;
-  options.seed = record.seed;
-  auto result = hanabi::EvaluateGreedy(record.game, {policy->net}, options);
-  if (!result.ok()) return Fail(result.status());
-  std::printf("%s in every seat on the same deal: score %d\n", policy->path.c_str(),
-              static_cast<int>(result->mean_score));
-  return 0;
-}
-
-int Replay(const std::string& path, const std::string& checkpoint) {
-  std::ifstream in(path);
-  if (!in) return Fail(absl::NotFoundError("cannot read " + path));
-  std::stringstream text;
-  text << in.rdbuf();
-  auto record = hanabi::play::PlayRecord::FromJson(text.str());
-  if (!record.ok()) return Fail(record.status());
-  auto outcome = hanabi::play::Replay(*record);
-  if (!outcome.ok()) return Fail(outcome.status());
-  std::printf("%s: seed %u, %zu moves, %s, %d cards on the fireworks, score %d\n", path.c_str(),
-              record->seed, record->moves.size(), record->finished ? "finished" : "not finished",
-              outcome->fireworks, outcome->score);
-  return checkpoint.empty() ? 0 : ReplayWithAgent(*record, checkpoint);
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Serves a page where a person plays Hanabi with a trained agent (every other seat):\n"
@@ -88,54 +39,27 @@ int main(int argc, char** argv) {
       "Every game is saved in --games_dir; a restarted play resumes the game in progress.\n"
       "Stops on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
+  absl::Status status;
   if (const std::string replay = absl::GetFlag(FLAGS_replay); !replay.empty()) {
-    return Replay(replay, absl::GetFlag(FLAGS_checkpoint));
+    auto report = hanabi::play::ReplayReport(replay, absl::GetFlag(FLAGS_checkpoint));
+    if (report.ok()) std::fputs(report->c_str(), stdout);
+    status = report.status();
+  } else if (auto security = hanabi::SecurityFromFlags(); !security.ok()) {
+    status = security.status();
+  } else {
+    hanabi::play::PlayToolOptions options;
+    options.checkpoint = absl::GetFlag(FLAGS_checkpoint);
+    options.address = absl::GetFlag(FLAGS_http_address);
+    options.port_file = absl::GetFlag(FLAGS_port_file);
+    options.games_dir = absl::GetFlag(FLAGS_games_dir);
+    options.seed = absl::GetFlag(FLAGS_seed);
+    options.seat = absl::GetFlag(FLAGS_seat);
+    options.name = absl::GetFlag(FLAGS_name);
+    options.security = *std::move(security);
+    status = hanabi::play::RunPlayTool(std::move(options), hanabi::StopOnSignals());
   }
-  auto security = hanabi::SecurityFromFlags();
-  if (!security.ok()) return Fail(security.status());
-  const std::string address = absl::GetFlag(FLAGS_http_address);
-  if (auto s = security->CheckListen("--http_address", address); !s.ok()) return Fail(s);
-  if (absl::GetFlag(FLAGS_checkpoint).empty()) {
-    return Fail(absl::InvalidArgumentError("--checkpoint is needed: the agent to play with"));
-  }
-  const int64_t seed = absl::GetFlag(FLAGS_seed);
-  if (seed < 0 || seed > 0xffffffffLL) {
-    return Fail(absl::InvalidArgumentError("--seed must be 0 (random) to 4294967295"));
-  }
-  auto policy = hanabi::learner::ReadCheckpointPolicy(absl::GetFlag(FLAGS_checkpoint));
-  if (!policy.ok()) return Fail(policy.status());
-  policy->net->eval();
-
-  hanabi::play::PlayServerOptions options;
-  options.address = address;
-  options.games_dir = absl::GetFlag(FLAGS_games_dir);
-  options.game.game = policy->config.game();
-  options.game.agent = policy->net;
-  options.game.agent_name = absl::StrCat(policy->path, " (update ", policy->updates, ")");
-  options.game.human_seat = absl::GetFlag(FLAGS_seat);
-  options.game.human_name = absl::GetFlag(FLAGS_name);
-  options.game.seed = static_cast<uint32_t>(seed);
-  if (security->enabled()) {
-    // People play: the viewer token, which the dashboard takes too.
-    if (auto s = security->AcceptTokens({hanabi::Role::kViewer}); !s.ok()) return Fail(s);
-    options.security.cert_file = security->File("server.pem");
-    options.security.key_file = security->File("server.key");
-    options.security.authorize = [security = *security](const std::string& authorization) {
-      return security.CheckCallerHeader(authorization, {hanabi::Role::kViewer});
-    };
-  }
-  const std::atomic<bool>& stop = hanabi::StopOnSignals();
-  auto server = hanabi::play::PlayServer::Create(std::move(options));
-  if (!server.ok()) return Fail(server.status());
-  if (const std::string path = absl::GetFlag(FLAGS_port_file); !path.empty()) {
-    if (auto s = hanabi::WritePortFile(path, (*server)->port()); !s.ok()) return Fail(s);
-  }
-  const std::string host = hanabi::UrlHost(hanabi::ParseHostPort(address)->host);
-  spdlog::info("play with {} at {}://{}:{}/{}", policy->path,
-               security->enabled() ? "https" : "http", host, (*server)->port(),
-               security->enabled() ? "#token=VIEWER_TOKEN" : "");
-  while (!stop.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  spdlog::info("play: stopping (the game in progress is saved in {})",
-               absl::GetFlag(FLAGS_games_dir));
-  return 0;
+  if (status.ok()) return 0;
+  const bool usage = absl::IsInvalidArgument(status);
+  spdlog::error("{}{}", std::string(status.message()), usage ? " (see --help)" : "");
+  return usage ? 2 : 1;
 }
