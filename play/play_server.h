@@ -18,8 +18,8 @@
 // and 404 for anything else. A request body over kMaxPayloadBytes gets 413.
 //
 // With HttpSecurity (the tool's --secrets) it serves HTTPS and /api/* need
-// "Authorization: Bearer VIEWER_TOKEN" (401 without an accepted token, 403 for a role that
-// may not play); the page takes the token from its address's fragment (/#token=T) with
+// "Authorization: Bearer VIEWER_TOKEN" (401 without it: play accepts no other role's token);
+// the page takes the token from its address's fragment (/#token=T) with
 // /page_token.js, as the learner's dashboard does.
 //
 // The game view (GET /api/game, and the answer of each POST):

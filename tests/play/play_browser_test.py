@@ -572,6 +572,12 @@ def run(args, tmp):
         if token:
             status, _ = api.request("GET", "/api/game", token=False)
             check(status == 401, "GET /api/game without the token answered %d, not 401" % status)
+            with open(os.path.join(secrets, "actor.token")) as f:
+                actor = Api(base, f.read().strip(), os.path.join(secrets, "ca.pem"))
+            status, _ = actor.request("GET", "/api/game")
+            # play accepts the viewer token alone: any other is not one it knows.
+            check(status == 401, "GET /api/game with the actor's token answered %d, not 401" %
+                  status)
         options = Options()
         for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
                      "--window-size=1280,900"):
