@@ -28,6 +28,7 @@ import random
 import re
 import shutil
 import signal
+import socket
 import ssl
 import subprocess
 import sys
@@ -40,7 +41,6 @@ import urllib.request
 from selenium import webdriver
 from selenium.common.exceptions import TimeoutException, WebDriverException
 from selenium.webdriver.chrome.options import Options
-from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
 
@@ -69,6 +69,67 @@ def poll_until(what, predicate, timeout_s, interval_s=0.05):
         if time.monotonic() > deadline:
             raise Failure("timed out after %.0f s waiting for %s" % (timeout_s, what))
         time.sleep(interval_s)
+
+
+def free_port():
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def wait_listening(what, process, port):
+    def listening():
+        check(process.poll() is None, "%s exited with %s" % (what, process.returncode))
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return True
+        except OSError:
+            return False
+    poll_until("%s to listen on 127.0.0.1:%d" % (what, port), listening, 60)
+
+
+class Browser:
+    """Headless Chromium and Debian's chromedriver, each a child process on a loopback port,
+    and a Selenium session through them. The test starts both itself and names 127.0.0.1:
+    Selenium's own Service and chromedriver's own Chromium wait for "localhost", which a machine
+    without an /etc/hosts entry for it (a fresh minimal Debian chroot) never resolves."""
+
+    def __init__(self, tmp, secrets):
+        self.processes = []
+        self.logs = []
+        chrome_port, driver_port = free_port(), free_port()
+        flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--window-size=1280,900", "--remote-debugging-port=%d" % chrome_port,
+                 "--user-data-dir=" + os.path.join(tmp, "chromium-profile"), "--no-first-run"]
+        if secrets:
+            flags.append("--ignore-certificate-errors")  # make_certs.sh's CA is not Chromium's
+        chrome = self.start("chromium", [CHROMIUM] + flags + ["about:blank"], tmp)
+        wait_listening("chromium", chrome, chrome_port)
+        driver = self.start("chromedriver", [CHROMEDRIVER, "--port=%d" % driver_port], tmp)
+        wait_listening("chromedriver", driver, driver_port)
+        options = Options()
+        options.debugger_address = "127.0.0.1:%d" % chrome_port
+        self.driver = webdriver.Remote(command_executor="http://127.0.0.1:%d" % driver_port,
+                                       options=options)
+
+    def start(self, name, command, tmp):
+        log = open(os.path.join(tmp, name + ".log"), "w")
+        self.logs.append(log)
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+        self.processes.append(process)
+        return process
+
+    def stop(self):
+        for process in reversed(self.processes):
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=20)
+        for log in self.logs:
+            log.close()
 
 
 class PlayTool:
@@ -562,7 +623,7 @@ def run(args, tmp):
         with open(os.path.join(secrets, "viewer.token")) as f:
             token = f.read().strip()
     tool = PlayTool(os.path.abspath(args.play), os.path.abspath(args.checkpoint), tmp, secrets)
-    driver = None
+    driver = browser = None
     try:
         tool.wait_for_port()
         scheme = "https" if secrets else "http"
@@ -578,13 +639,8 @@ def run(args, tmp):
             # play accepts the viewer token alone: any other is not one it knows.
             check(status == 401, "GET /api/game with the actor's token answered %d, not 401" %
                   status)
-        options = Options()
-        for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                     "--window-size=1280,900"):
-            options.add_argument(flag)
-        options.binary_location = CHROMIUM
-        options.accept_insecure_certs = bool(secrets)  # make_certs.sh's CA is not Chromium's
-        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+        browser = Browser(tmp, secrets)
+        driver = browser.driver
         page = Page(driver, args.timeout)
         page.open(url)
         if token:
@@ -636,6 +692,8 @@ def run(args, tmp):
     finally:
         if driver is not None:
             driver.quit()
+        if browser is not None:
+            browser.stop()
         tool.stop()
 
 
