@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
+#include "common/model/evaluation.h"
 #include "common/model/game_group.h"
 #include "common/wire/run_config.h"
 #include "google/protobuf/text_format.h"
@@ -16,15 +17,7 @@ namespace {
 
 using Json = nlohmann::ordered_json;
 
-// The game as play and its replays deal it: no cut-off (the paper's evaluation protocol).
-hanabi_sad::GameConfig Played(const hanabi_sad::GameConfig& game) {
-  hanabi_sad::GameConfig played = game;
-  played.set_max_episode_length(0);
-  return played;
-}
-
-// evaluate's game 0 for `seed`: the reference's evaluation deals (one draw per player after the
-// deal), reset once as GameGroup resets it.
+// evaluate's game 0 for `seed`, without a cut-off (the paper's evaluation protocol), dealt.
 absl::StatusOr<std::unique_ptr<HanabiEnv>> DealtEnvironment(const hanabi_sad::GameConfig& game,
                                                             uint32_t seed) {
   if (game.kind() != hanabi_sad::GameConfig::HANABI) {
@@ -32,7 +25,7 @@ absl::StatusOr<std::unique_ptr<HanabiEnv>> DealtEnvironment(const hanabi_sad::Ga
         absl::StrCat("play plays Hanabi; this agent's game is ", GameIdentity(game)));
   }
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> env,
-                   CreateEnvironment(Played(game), seed, game.players()));
+                   EvaluationEnvironment(game, seed, /*max_steps=*/0));
   env->Reset();
   return std::unique_ptr<HanabiEnv>(static_cast<HanabiEnv*>(env.release()));
 }
@@ -179,7 +172,7 @@ absl::Status PlayGameOptions::Validate() const {
         absl::StrCat("the person's seat must be 0 to ", game.players() - 1, ", not ", human_seat));
   }
   if (human_name.empty()) return absl::InvalidArgumentError("the person's name is empty");
-  ASSIGN_OR_RETURN(GameShape shape, ShapeOf(Played(game)));
+  ASSIGN_OR_RETURN(GameShape shape, ShapeOf(game));
   const R2d2Options& net = agent->options();
   if (net.observation_size != shape.observation_size || net.num_actions != shape.num_actions) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -34,6 +34,16 @@ EvaluationResult SummariseScores(const std::vector<int>& scores, int max_score) 
   return r;
 }
 
+absl::StatusOr<std::unique_ptr<Environment>> EvaluationEnvironment(
+    const hanabi_sad::GameConfig& game, uint32_t seed, int max_steps) {
+  hanabi_sad::GameConfig played = game;
+  played.set_max_episode_length(max_steps);  // HanabiEnv: 0 = no cut-off
+  // The reference's HanabiEnv::reset draws once per player after the deal; the small games
+  // ignore the draws.
+  const int players = game.kind() == hanabi_sad::GameConfig::HANABI ? game.players() : 0;
+  return CreateEnvironment(played, seed, players);
+}
+
 absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& game,
                                                 const std::vector<R2d2Net>& seat_nets,
                                                 const EvaluationOptions& options) {
@@ -42,17 +52,12 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
         "evaluation needs num_games and parallel_games >= 1 and max_steps >= 0");
   }
   const int k = std::min(options.num_games, options.parallel_games);
-  hanabi_sad::GameConfig played = game;
-  played.set_max_episode_length(options.max_steps);  // HanabiEnv: 0 = no cut-off
-  // The reference's HanabiEnv::reset draws once per player after the deal; the matrix game
-  // ignores the draws.
-  ASSIGN_OR_RETURN(auto probe, CreateEnvironment(played, options.seed));
-  const int players = probe->NumPlayers();
   std::vector<std::unique_ptr<Environment>> envs;
   for (int g = 0; g < k; ++g) {
-    ASSIGN_OR_RETURN(auto env, CreateEnvironment(played, options.seed, players));
+    ASSIGN_OR_RETURN(auto env, EvaluationEnvironment(game, options.seed, options.max_steps));
     envs.push_back(std::move(env));
   }
+  const int players = envs.front()->NumPlayers();
   if (seat_nets.size() != 1 && static_cast<int>(seat_nets.size()) != players) {
     return absl::InvalidArgumentError(
         absl::StrCat("evaluation got ", seat_nets.size(), " networks for ", players, " seats"));
@@ -71,8 +76,9 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
   GameGroupOptions group_options;
   group_options.max_episodes = options.num_games;
   // Each game's own dealing stream (its seed checked above: creating it cannot fail now).
-  group_options.episode_env = [&](int64_t game) {
-    return *CreateEnvironment(played, options.seed + static_cast<uint32_t>(game), players);
+  group_options.episode_env = [&](int64_t episode) {
+    return *EvaluationEnvironment(game, options.seed + static_cast<uint32_t>(episode),
+                                  options.max_steps);
   };
   // Each slot's moves: of the game in progress, and of the one that just ended (the slot's
   // next game starts within the same Act).

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -56,6 +57,13 @@ struct EvaluationResult {
   int max_score = 0;
   std::vector<int> histogram;  // games per score 0..max_score
 };
+
+// The environment evaluation deals game i from: `game` cut off after `max_steps` moves (0: none)
+// with its dealing stream seeded `seed` (options.seed + i) and the reference's draws after the
+// deal. Its first Reset() deals game i (GameGroup resets it). The play tool deals a person's
+// game from it, so a seed deals the same game there and here. Errors as CreateEnvironment.
+absl::StatusOr<std::unique_ptr<Environment>> EvaluationEnvironment(
+    const hanabi_sad::GameConfig& game, uint32_t seed, int max_steps);
 
 // Plays options.num_games greedy games of `game`. `seat_nets` holds one network for every seat
 // (cross-play) or a single one that plays all seats; each must fit the game's observations
