@@ -1,6 +1,8 @@
 #include "play/play_game.h"
 
 #include <algorithm>
+#include <fstream>
+#include <sstream>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -115,6 +117,7 @@ std::string PlayRecord::ToJson() const {
   Json json = {{"seed", seed},         {"score", score},           {"moves", moves},
                {"finished", finished}, {"human_seat", human_seat}, {"names", names},
                {"agent", agent},       {"game", game_text}};
+  if (!game_id.empty()) json["game_id"] = game_id;
   return json.dump();
 }
 
@@ -130,6 +133,7 @@ absl::StatusOr<PlayRecord> PlayRecord::FromJson(const std::string& text) {
     record.human_seat = json.value("human_seat", 0);
     record.names = json.value("names", std::vector<std::string>{});
     record.agent = json.value("agent", std::string());
+    record.game_id = json.value("game_id", std::string());
     const std::string game_text = json.at("game").get<std::string>();
     if (!google::protobuf::TextFormat::ParseFromString(game_text, &record.game)) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -141,6 +145,14 @@ absl::StatusOr<PlayRecord> PlayRecord::FromJson(const std::string& text) {
         e.what()));
   }
   return record;
+}
+
+absl::StatusOr<PlayRecord> PlayRecord::Read(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  return FromJson(text.str());
 }
 
 absl::StatusOr<ReplayOutcome> Replay(const PlayRecord& record) {

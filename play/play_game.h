@@ -58,13 +58,16 @@ struct PlayRecord {
   int score = 0;
   bool finished = false;  // false: abandoned, or in progress
   std::string agent;      // where the agent came from (the checkpoint), for people
+  std::string game_id;    // the play server's name for the game; empty when it has none
 
   // One JSON object: {"seed", "score", "moves", "finished", "human_seat", "names", "agent",
-  // "game" (the GameConfig in text format)}; "seed", "score" and "moves" as evaluate's
-  // --games_json lines have them.
+  // "game" (the GameConfig in text format), "game_id" (when set)}; "seed", "score" and "moves"
+  // as evaluate's --games_json lines have them.
   std::string ToJson() const;
   // INVALID_ARGUMENT naming what is missing or malformed.
   static absl::StatusOr<PlayRecord> FromJson(const std::string& text);
+  // The record in the file at `path`: NOT_FOUND when it cannot be read; FromJson's errors.
+  static absl::StatusOr<PlayRecord> Read(const std::string& path);
 };
 
 // Where a record's moves lead: its score, and the cards on the fireworks (which a game lost to

@@ -1,9 +1,7 @@
 #include "play/play_server.h"
 
 #include <filesystem>
-#include <fstream>
 #include <optional>
-#include <sstream>
 #include <system_error>
 #include <utility>
 #include <vector>
@@ -56,14 +54,6 @@ std::optional<int64_t> IntField(const Json& json, const char* name, std::string*
   return it->get<int64_t>();
 }
 
-std::optional<std::string> ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return std::nullopt;
-  std::ostringstream bytes;
-  bytes << in.rdbuf();
-  return bytes.str();
-}
-
 uint32_t RandomSeed() { return static_cast<uint32_t>(RandomIncarnation() % 1000000000u) + 1; }
 
 }  // namespace
@@ -114,18 +104,15 @@ absl::StatusOr<std::unique_ptr<PlayServer>> PlayServer::Create(PlayServerOptions
 absl::Status PlayServer::StartFirstGame() {
   absl::MutexLock lock(&mu_);
   const std::string current = absl::StrCat(options_.games_dir, "/", kCurrentFile);
-  if (std::optional<std::string> text = ReadFile(current)) {
-    absl::StatusOr<PlayRecord> record = PlayRecord::FromJson(*text);
+  if (std::filesystem::exists(current)) {
+    absl::StatusOr<PlayRecord> record = PlayRecord::Read(current);
     absl::StatusOr<std::unique_ptr<PlayGame>> game =
         record.ok() ? PlayGame::Resume(options_.game, *record)
                     : absl::StatusOr<std::unique_ptr<PlayGame>>(record.status());
     if (game.ok()) {
       game_ = *std::move(game);
       last_seed_ = record->seed;
-      const Json current_json = Json::parse(*text, nullptr, /*allow_exceptions=*/false);
-      const auto id = current_json.find("game_id");
-      game_id_ = id != current_json.end() && id->is_string() ? id->get<std::string>()
-                                                             : UniqueGameId(record->seed);
+      game_id_ = !record->game_id.empty() ? record->game_id : UniqueGameId(record->seed);
       spdlog::info("resumed the game in progress ({}, seed {}, turn {})", game_id_, record->seed,
                    game_->env().StepCount());
       return Persist();
@@ -169,10 +156,8 @@ uint32_t PlayServer::NextSeed() { return options_.game.seed != 0 ? last_seed_ + 
 
 absl::Status PlayServer::Persist() {
   if (game_->finished()) return Save();
-  Json current = Json::parse(game_->Record().ToJson());
-  current["game_id"] = game_id_;
   return learner::WriteTextFile(absl::StrCat(options_.games_dir, "/", kCurrentFile),
-                                current.dump());
+                                Record().ToJson());
 }
 
 absl::Status PlayServer::Save() {
@@ -186,7 +171,7 @@ absl::Status PlayServer::Save() {
   } else {
     return hanab_live.status();
   }
-  RETURN_IF_ERROR(learner::WriteTextFile(saved.game, game_->Record().ToJson() + "\n"));
+  RETURN_IF_ERROR(learner::WriteTextFile(saved.game, Record().ToJson() + "\n"));
   RETURN_IF_ERROR(learner::WriteTextFile(saved.episode, game_->Episode().SerializeAsString()));
   std::error_code ec;
   std::filesystem::remove(absl::StrCat(options_.games_dir, "/", kCurrentFile), ec);
@@ -195,6 +180,12 @@ absl::Status PlayServer::Save() {
                game_->env().Score(), stem);
   saved_ = std::make_unique<SavedFiles>(std::move(saved));
   return absl::OkStatus();
+}
+
+PlayRecord PlayServer::Record() const {
+  PlayRecord record = game_->Record();
+  record.game_id = game_id_;
+  return record;
 }
 
 HttpResponse PlayServer::ViewLocked() {

@@ -110,6 +110,8 @@ class PlayServer {
   // After each move: current.json, or the saved game once it is over.
   absl::Status Persist() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Save() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The game's record, with its id.
+  PlayRecord Record() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   HttpResponse ViewLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const PlayServerOptions options_;

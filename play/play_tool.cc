@@ -1,8 +1,6 @@
 #include "play/play_tool.h"
 
 #include <chrono>
-#include <fstream>
-#include <sstream>
 #include <thread>
 #include <utility>
 
@@ -67,11 +65,7 @@ absl::Status RunPlayTool(PlayToolOptions options, const std::atomic<bool>& stop)
 }
 
 absl::StatusOr<std::string> ReplayReport(const std::string& path, const std::string& checkpoint) {
-  std::ifstream in(path);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
-  std::stringstream text;
-  text << in.rdbuf();
-  ASSIGN_OR_RETURN(PlayRecord record, PlayRecord::FromJson(text.str()));
+  ASSIGN_OR_RETURN(PlayRecord record, PlayRecord::Read(path));
   ASSIGN_OR_RETURN(ReplayOutcome outcome, Replay(record));
   std::string report = absl::StrFormat(
       "%s: seed %u, %d moves, %s, %d cards on the fireworks, score %d\n", path, record.seed,

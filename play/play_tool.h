@@ -34,8 +34,7 @@ absl::Status RunPlayTool(PlayToolOptions options, const std::atomic<bool>& stop)
 
 // The report of `play --replay`: the saved game record at `path` replayed with the engine (its
 // moves, cards on the fireworks and score), and, when `checkpoint` is set, that agent's score
-// in every seat on the same deal. NOT_FOUND when `path` cannot be read; PlayRecord::FromJson's
-// and Replay's errors.
+// in every seat on the same deal. PlayRecord::Read's and Replay's errors.
 absl::StatusOr<std::string> ReplayReport(const std::string& path, const std::string& checkpoint);
 
 }  // namespace hanabi::play
