@@ -66,6 +66,10 @@ absl::Status InferenceBatcher::SetWeights(VersionedWeights weights) {
                        "' does not fit this actor's network (another game or architecture)"));
     }
   }
+  if (absl::Status s = CheckWeightsFinite(weights.tensors); !s.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("weights v", weights.version, " refused: ", s.message()));
+  }
   absl::MutexLock lock(&mu_);
   new_weights_ = std::move(weights);
   return absl::OkStatus();

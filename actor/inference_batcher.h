@@ -62,7 +62,8 @@ class InferenceBatcher {
   absl::StatusOr<InferenceReply> Infer(InferenceRequest request);
 
   // Weights for the next pass (the newest given wins). Checked against the network before the
-  // swap: FAILED_PRECONDITION (and nothing swapped) when they do not fit.
+  // swap: FAILED_PRECONDITION (and nothing swapped) when they do not fit or hold a value that
+  // is not finite (a diverged learner's: acting goes on with the weights it has).
   absl::Status SetWeights(VersionedWeights weights);
   int64_t weights_version() const;
 

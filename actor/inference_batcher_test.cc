@@ -1,5 +1,7 @@
 #include "actor/inference_batcher.h"
 
+#include <cmath>
+
 #include <atomic>
 #include <thread>
 
@@ -67,6 +69,15 @@ TEST(InferenceBatcherTest, SwapsWeightsBetweenPassesAndRefusesOnesThatDoNotFit) 
   const absl::Status refused = batcher.SetWeights({7, 70, ExportWeights(wrong)});
   EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(refused.message().find("does not fit"), std::string::npos);
+
+  R2d2Net diverged = *CreateR2d2Net(SmallNet());
+  {
+    torch::NoGradGuard no_grad;
+    diverged->parameters()[0].view(-1)[0] = std::nanf("");
+  }
+  const absl::Status nonfinite = batcher.SetWeights({5, 50, ExportWeights(diverged)});
+  EXPECT_EQ(nonfinite.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(nonfinite.message().find("not finite"), std::string::npos);
 
   ASSERT_TRUE(batcher.SetWeights({3, 30, ExportWeights(other)}).ok());
   const torch::Tensor x = torch::rand({2, 6});

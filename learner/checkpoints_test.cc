@@ -1,5 +1,7 @@
 #include "learner/checkpoints.h"
 
+#include <cmath>
+
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -139,6 +141,25 @@ TEST_F(CheckpointsTest, AnUnreadableNewestCheckpointFallsBackToThePrevious) {
   ASSERT_TRUE(restored.ok()) << restored.status();
   EXPECT_TRUE(*restored);
   EXPECT_EQ(resumed->updates(), 1) << "the previous checkpoint, kept for this";
+}
+
+TEST_F(CheckpointsTest, ACheckpointOfNonFiniteWeightsIsSkippedForThePrevious) {
+  const std::string fp = Trainer::Fingerprint(config_);
+  auto t = *Trainer::Create(config_);
+  ASSERT_TRUE(t->Step(batch_).ok());
+  ASSERT_TRUE(WriteCheckpoint(dir_, 3, fp, t.get()).ok());
+  ASSERT_TRUE(t->Step(batch_).ok());
+  // A diverged run's weights, written by a build that did not check them.
+  {
+    torch::NoGradGuard no_grad;
+    t->online()->parameters()[0].view(-1)[0] = std::nanf("");
+  }
+  ASSERT_TRUE(t->Save(dir_ + "/checkpoint-2.pt", fp).ok());
+  auto resumed = *Trainer::Create(config_);
+  auto restored = RestoreNewestCheckpoint(dir_, fp, resumed.get());
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ(resumed->updates(), 1) << "the last checkpoint of finite weights";
+  EXPECT_TRUE(resumed->CheckFinite().ok());
 }
 
 }  // namespace

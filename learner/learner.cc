@@ -43,7 +43,8 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const hanabi_sad::RunCo
     }
     spdlog::info("networks initialized from {}", initial.path);
   }
-  learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates());
+  RETURN_IF_ERROR(
+      learner->service_->Publish(learner->trainer_->online(), learner->trainer_->updates()));
   if (const std::string& run_dir = config.learner().run_dir(); !run_dir.empty()) {
     ASSIGN_OR_RETURN(auto metrics, MetricsWriter::Create(run_dir));
     learner->metrics_ = std::move(metrics);
@@ -126,6 +127,11 @@ absl::Status Learner::StartHttp() {
 absl::Status Learner::Checkpoint() {
   const std::string& dir = config_.learner().checkpoint_dir();
   if (dir.empty()) return absl::OkStatus();
+  // Never a checkpoint of non-finite weights: it would be resumed, published and evaluated.
+  if (absl::Status s = trainer_->CheckFinite(); !s.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no checkpoint at update ", trainer_->updates(), ": ", s.message()));
+  }
   if (auto s = WriteCheckpoint(dir, config_.learner().keep_checkpoints(),
                                Trainer::Fingerprint(config_), trainer_.get());
       !s.ok()) {
@@ -281,11 +287,14 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   p.data_lag =
       (static_cast<double>(service_->version()) - next.mean_weights_version) / l.publish_interval();
   ASSIGN_OR_RETURN(auto stats, trainer_->Step(next.batch));
+  if (!stats.applied) return SkippedStep(stats, pipeline, p);
   p.last = stats;
   service_->UpdateStatus(StatusOf(p, pipeline.replay_stats()));
   pipeline.Update(std::move(next.batch.keys), stats.priorities);
   const int64_t updates = trainer_->updates();
-  if (updates % l.publish_interval() == 0) service_->Publish(trainer_->online(), updates);
+  if (updates % l.publish_interval() == 0) {
+    RETURN_IF_ERROR(service_->Publish(trainer_->online(), updates));
+  }
   if (evaluator_ != nullptr && updates % l.eval_interval() == 0) {
     evaluator_->Submit(trainer_->online(), updates);
   }
@@ -295,6 +304,30 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
     p.next_checkpoint = absl::Now() + p.checkpoint_every;
   }
   if (absl::Now() >= p.next_log) LogProgress(p);
+  return absl::OkStatus();
+}
+
+absl::Status Learner::SkippedStep(const StepStats& stats, TrainingPipeline& pipeline,
+                                  Progress& p) {
+  service_->UpdateStatus(StatusOf(p, pipeline.replay_stats()));
+  const int64_t in_a_row = trainer_->consecutive_nonfinite_steps();
+  const int64_t limit = config_.learner().max_nonfinite_steps();
+  if (in_a_row >= limit) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "training has diverged: ", in_a_row,
+        " steps in a row had a loss or gradient norm that is not finite (the latest: loss ",
+        stats.loss, ", gradient norm ", stats.grad_norm,
+        "; learner.max_nonfinite_steps is ", limit, "). The weights are those of update ",
+        trainer_->updates(), ", the last finite step; resume from its checkpoint with a lower "
+        "learner.learning_rate or learner.max_grad_norm"));
+  }
+  if (absl::Now() >= p.next_nonfinite_warning) {
+    spdlog::warn(
+        "learner: skipped a training step whose loss ({}) or gradient norm ({}) is not finite; "
+        "{} skipped so far, {} in a row (the learner stops at {})",
+        stats.loss, stats.grad_norm, trainer_->skipped_nonfinite_steps(), in_a_row, limit);
+    p.next_nonfinite_warning = absl::Now() + absl::Seconds(config_.learner().log_interval_s());
+  }
   return absl::OkStatus();
 }
 
@@ -336,6 +369,7 @@ hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,
   status.set_replay_samples_per_insert(replay.samples_per_insert());
   status.set_replay_insert_wait_s(replay.insert_wait_s());
   status.set_replay_sample_wait_s(replay.sample_wait_s());
+  status.set_skipped_nonfinite_steps(trainer_->skipped_nonfinite_steps());
   return status;
 }
 

@@ -91,6 +91,7 @@ class Learner {
     int64_t logged_updates = 0;
     absl::Duration checkpoint_every;
     absl::Time next_checkpoint;
+    absl::Time next_nonfinite_warning = absl::InfinitePast();
   };
   // A stub for the replay server once it answers, serves this run's game and takes this
   // learner's token. CANCELLED when stopped first; FAILED_PRECONDITION otherwise.
@@ -100,6 +101,9 @@ class Learner {
   // One update on `next`, then what follows it: status, priorities, publishing, evaluation,
   // checkpoint, log line.
   absl::Status Step(TrainingPipeline::Prepared& next, TrainingPipeline& pipeline, Progress& p);
+  // A step the trainer skipped as not finite: counted in the status, warned about at most
+  // once a log interval; FAILED_PRECONDITION after learner.max_nonfinite_steps in a row.
+  absl::Status SkippedStep(const StepStats& stats, TrainingPipeline& pipeline, Progress& p);
   // While no batch has come yet: the replay's size in the status, and a progress line saying
   // how far the warm-up is.
   void WarmingUp(TrainingPipeline& pipeline, Progress& p);

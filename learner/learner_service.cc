@@ -50,13 +50,18 @@ LearnerServiceImpl::LearnerServiceImpl(const hanabi_sad::RunConfig& config, int6
       security_(security),
       incarnation_(RandomIncarnation()) {}
 
-void LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
+absl::Status LearnerServiceImpl::Publish(R2d2Net& net, int64_t updates) {
   auto published = std::make_shared<Published>();
   published->version = updates;
   published->tensors = ExportWeights(net);
+  if (absl::Status s = CheckWeightsFinite(published->tensors); !s.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the weights at update ", updates, " are not published: ", s.message()));
+  }
   absl::MutexLock lock(&mu_);
   version_ = updates;
   published_ = std::move(published);
+  return absl::OkStatus();
 }
 
 int64_t LearnerServiceImpl::version() const {

@@ -49,7 +49,8 @@ class LearnerServiceImpl final : public LearnerServiceBase {
   // `updates`, so versions go on rising when a learner resumes from its newest checkpoint, and
   // the incarnation (random, new in every process) tells actors that a learner restarted. The
   // export happens here, on the caller's thread; serving then only shares the chunks.
-  void Publish(R2d2Net& net, int64_t updates);
+  // FAILED_PRECONDITION naming the tensor, and nothing published, when a value is not finite.
+  absl::Status Publish(R2d2Net& net, int64_t updates);
   // The newest version; -1 before the first Publish.
   int64_t version() const;
   uint64_t incarnation() const { return incarnation_; }

@@ -1,6 +1,8 @@
 // LearnerService against an in-process gRPC server, over an in-process channel.
 #include "learner/learner_service.h"
 
+#include <limits>
+
 #include <memory>
 #include <optional>
 
@@ -92,7 +94,7 @@ class LearnerServiceTest : public ::testing::Test {
 TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) {
   EXPECT_TRUE(Fetch(-1).empty()) << "nothing published yet";
   EXPECT_EQ(service_->version(), -1);
-  service_->Publish(net_, 0);
+  EXPECT_TRUE(service_->Publish(net_, 0).ok());
   EXPECT_EQ(service_->version(), 0);
   auto chunks = Fetch(-1);
   ASSERT_GT(chunks.size(), 1u);
@@ -109,14 +111,27 @@ TEST_F(LearnerServiceTest, ServesTheNewestWeightsInChunksAndNothingWhenCurrent) 
                            net_->Forward(obs, net_->InitialHidden(3), legal).q));
   EXPECT_TRUE(Fetch(0).empty()) << "already current";
   // The version is the update count.
-  service_->Publish(net_, 10);
+  EXPECT_TRUE(service_->Publish(net_, 10).ok());
   EXPECT_EQ(AssembleWeights(Fetch(0))->version, 10);
   EXPECT_EQ(AssembleWeights(Fetch(0))->updates, 10);
   EXPECT_TRUE(Fetch(10).empty());
 }
 
+TEST_F(LearnerServiceTest, NonFiniteWeightsAreNeverPublished) {
+  EXPECT_TRUE(service_->Publish(net_, 10).ok());
+  {
+    torch::NoGradGuard no_grad;
+    net_->parameters()[0].view(-1)[0] = std::numeric_limits<float>::infinity();
+  }
+  const absl::Status s = service_->Publish(net_, 20);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), ::testing::HasSubstr("not finite"));
+  EXPECT_EQ(service_->version(), 10) << "the last finite weights stay the newest";
+  EXPECT_EQ(AssembleWeights(Fetch(-1))->version, 10);
+}
+
 TEST_F(LearnerServiceTest, EachVersionIsSerializedOncePerEncodingAndCounted) {
-  service_->Publish(net_, 10);
+  EXPECT_TRUE(service_->Publish(net_, 10).ok());
   int64_t bytes = 0;
   const auto first = Fetch(-1);
   for (const auto& c : first) bytes += static_cast<int64_t>(c.ByteSizeLong());
@@ -161,7 +176,7 @@ TEST_F(LearnerServiceTest, EachVersionIsSerializedOncePerEncodingAndCounted) {
 TEST_F(LearnerServiceTest, WeightsOfAnEarlierLearnerAreReplacedWhateverTheirVersion) {
   // A learner resumed from an older checkpoint (after a crash) publishes a lower version than
   // the actor holds; its weights are the run's now, and the actor gets them.
-  service_->Publish(net_, 5000);
+  EXPECT_TRUE(service_->Publish(net_, 5000).ok());
   const uint64_t earlier = service_->incarnation() + 1;
   auto chunks = Fetch(/*have=*/5300, "a0", 0, earlier);
   ASSERT_FALSE(chunks.empty());
@@ -275,7 +290,7 @@ TEST_F(LearnerServiceTest, AResumedLearnerHoldsSlotsForRenewalsFirst) {
 }
 
 TEST_F(LearnerServiceTest, KeepsABoundedListOfActors) {
-  service_->Publish(net_, 0);
+  EXPECT_TRUE(service_->Publish(net_, 0).ok());
   for (size_t i = 0; i <= LearnerServiceImpl::kMaxActors; ++i) {
     Fetch(0, absl::StrCat("actor-", i));
   }
@@ -313,7 +328,7 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   update.set_loss(0.5);
   update.set_replay_size(1000);
   service_->UpdateStatus(update);
-  service_->Publish(net_, 0);
+  EXPECT_TRUE(service_->Publish(net_, 0).ok());
   Fetch(-1, "actor-3", 1500);
   Fetch(0, "actor-4", 500);
   Fetch(0, "actor-3", 2000);  // the newest figure counts

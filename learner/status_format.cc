@@ -82,6 +82,8 @@ constexpr FieldInfo kFieldInfo[] = {
     {"hanabi_sad.LearnerStatus.weights_bytes_served", "",
      "Bytes of weights sent to actors since the start (serialized, before gRPC's framing).", true,
      ""},
+    {"hanabi_sad.LearnerStatus.skipped_nonfinite_steps", "",
+     "Training steps skipped because their loss or gradient norm was not finite.", true, ""},
     {"hanabi_sad.Evaluation.mean_score", "", "Mean score of the latest greedy evaluation.", false,
      ""},
     {"hanabi_sad.Evaluation.sem", "", "Standard error of the latest evaluation's mean score.",

@@ -1,5 +1,8 @@
 #include "learner/trainer.h"
 
+#include <cmath>
+#include <utility>
+
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/model/net_options.h"
@@ -142,6 +145,12 @@ absl::Status Trainer::Load(const std::string& path, const std::string& fingerpri
     return absl::DataLossError(
         absl::StrCat("checkpoint ", path, " is damaged: ", e.what_without_backtrace()));
   }
+  for (const auto& [net, which] : {std::pair<const R2d2Net*, const char*>{&online, "online"},
+                                   {&target, "target"}}) {
+    if (absl::Status s = CheckParametersFinite(*net, which); !s.ok()) {
+      return absl::DataLossError(absl::StrCat("checkpoint ", path, ": ", s.message()));
+    }
+  }
   online_ = online;
   target_ = target;
   target_->eval();
@@ -197,20 +206,49 @@ double ClipGradients(R2d2Net& net, double max_norm) {
   return torch::nn::utils::clip_grad_norm_(net->parameters(), max_norm);
 }
 
+absl::Status CheckParametersFinite(const R2d2Net& net, const std::string& which) {
+  try {
+    torch::NoGradGuard no_grad;
+    for (const auto& item : net->named_parameters()) {
+      if (!torch::isfinite(item.value()).all().item<bool>()) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "the ", which, " network's tensor '", item.key(),
+            "' holds values that are not finite (NaN or infinite)"));
+      }
+    }
+    return absl::OkStatus();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("checking the ", which, " network: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status Trainer::CheckFinite() const {
+  RETURN_IF_ERROR(CheckParametersFinite(online_, "online"));
+  return CheckParametersFinite(target_, "target");
+}
+
 absl::StatusOr<StepStats> Trainer::Step(const TrainingBatch& batch) {
   ASSIGN_OR_RETURN(auto step, ComputeGradients(online_, target_, batch, loss_options_, device_));
   try {
-    const double grad_norm = ClipGradients(online_, config_.learner().max_grad_norm());
-    optimizer_->step();
-    ++updates_;
-    if (updates_ % config_.learner().target_sync_interval() == 0) SyncTarget();
-
     const LossResult& loss = step.loss;
     StepStats stats;
     stats.loss = loss.loss.item<double>();
     stats.td_loss = loss.td_loss.item<double>();
     stats.aux_loss = loss.aux_loss.item<double>();
-    stats.grad_norm = grad_norm;
+    // The norm before clipping; a non-finite one (or loss) would make every parameter NaN
+    // through the optimizer, and the NaN weights would reach every actor and checkpoint.
+    stats.grad_norm = ClipGradients(online_, config_.learner().max_grad_norm());
+    if (!std::isfinite(stats.loss) || !std::isfinite(stats.grad_norm)) {
+      ++skipped_nonfinite_;
+      ++consecutive_nonfinite_;
+      stats.applied = false;
+      return stats;
+    }
+    consecutive_nonfinite_ = 0;
+    optimizer_->step();
+    ++updates_;
+    if (updates_ % config_.learner().target_sync_interval() == 0) SyncTarget();
     {
       torch::NoGradGuard no_grad;
       const int64_t T = batch.obs.size(0), P = batch.obs.size(2);

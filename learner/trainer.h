@@ -18,6 +18,9 @@
 namespace hanabi::learner {
 
 struct StepStats {
+  // False for a step skipped because its loss or gradient norm was not finite: nothing was
+  // applied, and `priorities` is empty (the batch keeps the priorities it had).
+  bool applied = true;
   double loss = 0;
   double td_loss = 0;
   double aux_loss = 0;
@@ -52,15 +55,24 @@ class Trainer {
   static absl::StatusOr<std::unique_ptr<Trainer>> Create(const hanabi_sad::RunConfig& config);
 
   // One update. FAILED_PRECONDITION when the batch does not fit the network; INTERNAL for a
-  // LibTorch failure (with its message).
+  // LibTorch failure (with its message). A step whose loss or gradient norm is not finite is
+  // skipped (OK, stats.applied false): the optimizer does not step, the update count does not
+  // move, and it is counted.
   absl::StatusOr<StepStats> Step(const TrainingBatch& batch);
 
   int64_t updates() const { return updates_; }
+  // Steps skipped as not finite since this trainer was made, and how many of the latest steps
+  // in a row were (0 after a step that was applied).
+  int64_t skipped_nonfinite_steps() const { return skipped_nonfinite_; }
+  int64_t consecutive_nonfinite_steps() const { return consecutive_nonfinite_; }
+  // OK when every parameter of both networks is finite; FAILED_PRECONDITION naming the first
+  // tensor that is not. What the learner checks before it publishes or checkpoints.
+  absl::Status CheckFinite() const;
 
   // Everything a resumed run needs: both networks, the optimizer's moments, the update count,
   // and `fingerprint` (what the networks are for). Load: FAILED_PRECONDITION naming both
-  // fingerprints when they differ, DATA_LOSS for a file LibTorch cannot read; the trainer is
-  // unchanged on error.
+  // fingerprints when they differ, DATA_LOSS for a file LibTorch cannot read or whose networks
+  // hold values that are not finite (a diverged run's); the trainer is unchanged on error.
   absl::Status Save(const std::string& path, const std::string& fingerprint);
   absl::Status Load(const std::string& path, const std::string& fingerprint);
   // Game, model, method and optimizer: what a checkpoint must match (an optimizer's state does
@@ -88,7 +100,13 @@ class Trainer {
   R2d2Net target_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   int64_t updates_ = 0;
+  int64_t skipped_nonfinite_ = 0;
+  int64_t consecutive_nonfinite_ = 0;
 };
+
+// OK when every parameter of `net` is finite; FAILED_PRECONDITION naming `which` and the first
+// tensor that is not.
+absl::Status CheckParametersFinite(const R2d2Net& net, const std::string& which);
 
 // The loss of the config's method: its n-step return, and the auxiliary task for SAD_AUX.
 LossOptions LossOptionsFor(const hanabi_sad::LearnerConfig& learner);

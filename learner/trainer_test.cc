@@ -1,5 +1,6 @@
 #include "learner/trainer.h"
 
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -201,6 +202,70 @@ TEST(TrainerTest, SgdMovesEachParameterByTheLearningRateTimesItsGradient) {
   }
   EXPECT_THAT(Trainer::Fingerprint(config), HasSubstr("optimizer SGD"))
       << "an Adam checkpoint does not resume an SGD run";
+}
+
+std::vector<torch::Tensor> Parameters(R2d2Net& net) {
+  std::vector<torch::Tensor> out;
+  for (const auto& p : net->parameters()) out.push_back(p.detach().clone());
+  return out;
+}
+
+TEST(TrainerTest, ANonFiniteStepIsSkippedAndCountedAndTheWeightsStayAsTheyWere) {
+  const auto config = SmallHanabi();
+  auto trainer = Trainer::Create(config);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  auto env = *CreateEnvironment(config.game(), 4);
+  Recorded r = Record(env.get(), 4);
+  const GameShape shape = *ShapeOf(config.game());
+  auto good = *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 4, 0.6);
+  ASSERT_TRUE((*trainer)->Step(good).ok());
+  // Rewards no game pays (the validator refuses them; here they reach the trainer anyway): their
+  // n-step return overflows, and so does the loss.
+  auto poisoned = *MakeTrainingBatch(*env, shape, r.pointers, r.keys, r.probabilities, 4, 0.6);
+  poisoned.rewards[0][1] = 3e38f;
+  poisoned.rewards[1][1] = 3e38f;
+  const std::vector<torch::Tensor> before = Parameters((*trainer)->online());
+  for (int i = 1; i <= 3; ++i) {
+    auto step = (*trainer)->Step(poisoned);
+    ASSERT_TRUE(step.ok()) << step.status();
+    EXPECT_FALSE(step->applied);
+    EXPECT_FALSE(std::isfinite(step->loss) && std::isfinite(step->grad_norm));
+    EXPECT_TRUE(step->priorities.empty());
+    EXPECT_EQ((*trainer)->skipped_nonfinite_steps(), i);
+    EXPECT_EQ((*trainer)->consecutive_nonfinite_steps(), i);
+  }
+  EXPECT_EQ((*trainer)->updates(), 1) << "a skipped step is no update";
+  const std::vector<torch::Tensor> after = Parameters((*trainer)->online());
+  for (size_t i = 0; i < after.size(); ++i) EXPECT_TRUE(torch::equal(after[i], before[i])) << i;
+  EXPECT_TRUE((*trainer)->CheckFinite().ok());
+  // A finite step again: applied, and the run of skipped steps is over.
+  auto step = (*trainer)->Step(good);
+  ASSERT_TRUE(step.ok());
+  EXPECT_TRUE(step->applied);
+  EXPECT_EQ((*trainer)->updates(), 2);
+  EXPECT_EQ((*trainer)->consecutive_nonfinite_steps(), 0);
+  EXPECT_EQ((*trainer)->skipped_nonfinite_steps(), 3);
+}
+
+TEST(TrainerTest, NonFiniteParametersAreNamedAndACheckpointHoldingThemDoesNotLoad) {
+  const auto config = SmallHanabi();
+  auto trainer = Trainer::Create(config);
+  ASSERT_TRUE(trainer.ok());
+  const std::string fingerprint = Trainer::Fingerprint(config);
+  const std::string path = ::testing::TempDir() + "/nonfinite_checkpoint.pt";
+  {
+    torch::NoGradGuard no_grad;
+    (*trainer)->online()->parameters()[1].view(-1)[0] = std::nanf("");
+  }
+  const absl::Status check = (*trainer)->CheckFinite();
+  EXPECT_EQ(check.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(check.message(), HasSubstr("online network's tensor"));
+  ASSERT_TRUE((*trainer)->Save(path, fingerprint).ok());
+  auto fresh = *Trainer::Create(config);
+  const absl::Status loaded = fresh->Load(path, fingerprint);
+  EXPECT_EQ(loaded.code(), absl::StatusCode::kDataLoss) << loaded;
+  EXPECT_THAT(loaded.message(), HasSubstr("not finite"));
+  EXPECT_TRUE(fresh->CheckFinite().ok()) << "unchanged on error";
 }
 
 TEST(TrainerTest, AnUnavailableDeviceIsAClearError) {

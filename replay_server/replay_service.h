@@ -17,6 +17,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/synchronization/mutex.h"
 #include "common/rpc/grpc_security.h"
+#include "common/wire/episode_validator.h"
 #include "common/wire/run_config.h"
 #include "proto/replay_service.grpc.pb.h"
 #include "replay_server/storage/replay_buffer.h"
@@ -32,10 +33,8 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
                     ReplayBuffer* buffer, const Security* security, ReplayStore* store);
 
-  // The largest priority accepted. The reference's priorities are 0.9 max + 0.1 mean |TD| of
-  // returns bounded by the game's score (25 for Hanabi-Full), so a priority near this is a
-  // broken or hostile client, and one would take over the sampling.
-  static constexpr double kMaxPriority = 1e4;
+  // The largest priority accepted, at insert and in updates (common/wire/episode_validator.h).
+  static constexpr double kMaxPriority = hanabi::kMaxPriority;
 
   // Who may call each method (common/rpc/grpc_security.h): the server's credentials refuse
   // other roles before a request is read, and each handler checks again.

@@ -32,7 +32,45 @@ std::optional<std::pair<torch::Dtype, int>> WireType(hanabi_sad::DType dtype) {
   }
 }
 
+// Whether `bytes` holds a NaN or an infinity among its values of `width` bytes (4: float32,
+// 2: bfloat16 or float16), whose exponent field is `exponent_mask` (all ones: not finite).
+template <typename Bits>
+bool HoldsNonFinite(const std::string& bytes, Bits exponent_mask) {
+  const size_t n = bytes.size() / sizeof(Bits);
+  for (size_t i = 0; i < n; ++i) {
+    Bits value;
+    std::memcpy(&value, bytes.data() + i * sizeof(Bits), sizeof(Bits));
+    if ((value & exponent_mask) == exponent_mask) return true;
+  }
+  return false;
+}
+
 }  // namespace
+
+absl::Status CheckWeightsFinite(absl::Span<const hanabi_sad::NamedTensor> weights) {
+  for (const hanabi_sad::NamedTensor& w : weights) {
+    const std::string& data = w.tensor().data();
+    bool bad = false;
+    switch (w.tensor().dtype()) {
+      case hanabi_sad::DTYPE_FLOAT32:
+        bad = HoldsNonFinite<uint32_t>(data, 0x7f800000u);
+        break;
+      case hanabi_sad::DTYPE_BFLOAT16:
+        bad = HoldsNonFinite<uint16_t>(data, 0x7f80u);
+        break;
+      case hanabi_sad::DTYPE_FLOAT16:
+        bad = HoldsNonFinite<uint16_t>(data, 0x7c00u);
+        break;
+      default:
+        break;  // not a weights dtype: ImportWeights refuses it by its byte count
+    }
+    if (bad) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "tensor '", w.name(), "' holds values that are not finite (NaN or infinite)"));
+    }
+  }
+  return absl::OkStatus();
+}
 
 std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net) {
   torch::NoGradGuard no_grad;
@@ -113,6 +151,7 @@ absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2
           " in float32, bfloat16 or float16 is ", p->numel() * 4, " or ", p->numel() * 2));
     }
   }
+  RETURN_IF_ERROR(CheckWeightsFinite(weights));
   torch::NoGradGuard no_grad;
   for (const hanabi_sad::NamedTensor& w : weights) {
     torch::Tensor* p = params.find(w.name());

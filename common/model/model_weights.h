@@ -26,9 +26,16 @@ std::vector<hanabi_sad::NamedTensor> ExportWeights(R2d2Net& net);
 absl::StatusOr<std::vector<hanabi_sad::NamedTensor>> EncodeWeights(
     const std::vector<hanabi_sad::NamedTensor>& weights, hanabi_sad::DType encoding);
 
+// OK when every value of `weights` (float32, bfloat16 or float16 bytes) is finite;
+// FAILED_PRECONDITION naming the first tensor holding a NaN or an infinity otherwise. A
+// diverged learner's weights would make every actor's Q-values NaN, so they are refused on
+// both sides: the learner never publishes them, the actor never takes them.
+absl::Status CheckWeightsFinite(absl::Span<const hanabi_sad::NamedTensor> weights);
+
 // Loads `weights` (float32, bfloat16 or float16: converted to the network's float32) into
 // `net` (on its device). FAILED_PRECONDITION naming the tensor when a name is missing or
-// unknown or a shape, dtype or byte count differs; nothing is changed then.
+// unknown, a shape, dtype or byte count differs, or a value is not finite; nothing is changed
+// then.
 absl::Status ImportWeights(absl::Span<const hanabi_sad::NamedTensor> weights, R2d2Net& net);
 
 // Splits versioned weights into chunks of at most about `max_chunk_bytes` (a tensor larger than

@@ -1,6 +1,8 @@
 #include "common/model/model_weights.h"
 
+#include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <tuple>
 
@@ -61,6 +63,42 @@ TEST(ModelWeightsTest, WeightsOfAnotherArchitectureOrGameAreRefused) {
   auto chunks = ChunkWeights(1, 10, weights, 1 << 20);
   chunks[0].set_num_tensors(chunks[0].num_tensors() + 1);
   EXPECT_THAT(AssembleWeights(chunks).status().message(), HasSubstr("arrived"));
+}
+
+TEST(ModelWeightsTest, NonFiniteWeightsAreRefusedInEveryEncodingAndNothingChanges) {
+  torch::manual_seed(1);
+  R2d2Net net = *CreateR2d2Net(Options());
+  torch::manual_seed(2);
+  R2d2Net diverged = *CreateR2d2Net(Options());
+  {
+    torch::NoGradGuard no_grad;
+    diverged->parameters()[2].view(-1)[3] = std::numeric_limits<float>::infinity();
+    diverged->parameters()[4].view(-1)[0] = std::nanf("");
+  }
+  const std::vector<torch::Tensor> before = net->parameters();
+  std::vector<torch::Tensor> copies;
+  for (const auto& p : before) copies.push_back(p.detach().clone());
+  for (auto encoding :
+       {hanabi_sad::DTYPE_FLOAT32, hanabi_sad::DTYPE_BFLOAT16, hanabi_sad::DTYPE_FLOAT16}) {
+    auto encoded = EncodeWeights(ExportWeights(diverged), encoding);
+    ASSERT_TRUE(encoded.ok());
+    EXPECT_EQ(CheckWeightsFinite(*encoded).code(), absl::StatusCode::kFailedPrecondition);
+    const absl::Status s = ImportWeights(*encoded, net);
+    EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << encoding;
+    EXPECT_THAT(s.message(), HasSubstr("not finite"));
+  }
+  for (size_t i = 0; i < copies.size(); ++i) EXPECT_TRUE(torch::equal(before[i], copies[i])) << i;
+  // The largest finite values of each encoding are weights like any other.
+  R2d2Net large = *CreateR2d2Net(Options());
+  {
+    torch::NoGradGuard no_grad;
+    large->parameters()[0].view(-1)[0] = 65504.0f;  // float16's largest
+  }
+  for (auto encoding :
+       {hanabi_sad::DTYPE_FLOAT32, hanabi_sad::DTYPE_BFLOAT16, hanabi_sad::DTYPE_FLOAT16}) {
+    EXPECT_TRUE(CheckWeightsFinite(*EncodeWeights(ExportWeights(large), encoding)).ok())
+        << encoding;
+  }
 }
 
 // Found by tests/fuzz/weights_fuzzer (regressions/weights/): one tensor sent twice in place of

@@ -190,15 +190,31 @@ absl::Status ValidateEpisode(const hanabi_sad::Episode& e, const GameShape& shap
       !s.ok()) {
     return s;
   }
+  // A game pays at most its maximum score, and a lost or cut-off game takes back what it paid:
+  // no step's reward and no episode's total can pass it. A finite but huge reward would make
+  // the TD error, the loss and so every weight of the learner non-finite.
+  double total = 0;
   for (int64_t i = 0; i < t; ++i) {
     float r;
     std::memcpy(&r, e.rewards().data().data() + 4 * i, sizeof(r));
     if (!std::isfinite(r))
       return Reject(reason, "rewards", absl::StrCat("step ", i, " is not finite"));
+    if (std::abs(r) > shape.max_score) {
+      return Reject(reason, "rewards",
+                    absl::StrCat("step ", i, " pays ", r, "; the game's rewards are within +/- ",
+                                 shape.max_score, " (its maximum score)"));
+    }
+    total += r;
   }
-  if (!std::isfinite(e.initial_priority()) || e.initial_priority() < 0) {
+  if (std::abs(total) > shape.max_score + 1e-3) {
+    return Reject(reason, "rewards",
+                  absl::StrCat("the steps pay ", total, " in all; a game pays at most ",
+                               shape.max_score, " (its maximum score)"));
+  }
+  if (!std::isfinite(e.initial_priority()) || e.initial_priority() < 0 ||
+      e.initial_priority() > kMaxPriority) {
     return Reject(reason, "initial_priority",
-                  absl::StrCat(e.initial_priority(), "; must be finite and >= 0"));
+                  absl::StrCat(e.initial_priority(), "; must be within [0, ", kMaxPriority, "]"));
   }
   return absl::OkStatus();
 }

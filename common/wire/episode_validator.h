@@ -16,6 +16,12 @@ namespace hanabi {
 // the same): an id is stored with every episode and in the replay's index.
 inline constexpr size_t kMaxActorIdBytes = 256;
 
+// The largest priority the replay takes, at insert (an episode's initial_priority) and in
+// priority updates. The reference's priorities are 0.9 max + 0.1 mean |TD| of returns bounded
+// by the game's score (25 for Hanabi-Full), so a priority near this is a broken or hostile
+// client, and one would take over the sampling.
+inline constexpr double kMaxPriority = 1e4;
+
 // The most bytes a valid episode of `shape` takes on the wire: every tensor at the longest
 // episode, the longest actor_id, and room for the shapes, tags and scalars. An episode over
 // it is refused before anything else is checked.

@@ -79,7 +79,20 @@ TEST_F(EpisodeValidatorTest, RejectsEachMismatchNamingIt) {
          std::memcpy(e.mutable_rewards()->mutable_data()->data(), &nan, 4);
        },
        "rewards", "not finite"},
-      {[](E& e) { e.set_initial_priority(-1); }, "initial_priority", "must be finite and >= 0"},
+      {[](E& e) {
+         const float huge = 1e30f;  // finite, but no game pays it
+         std::memcpy(e.mutable_rewards()->mutable_data()->data(), &huge, 4);
+       },
+       "rewards", "step 0 pays 1e+30; the game's rewards are within +/- 25"},
+      {[](E& e) {
+         // Every step within the bound, their sum not: more than the game can pay.
+         const float twenty = 20;
+         std::memcpy(e.mutable_rewards()->mutable_data()->data(), &twenty, 4);
+         std::memcpy(e.mutable_rewards()->mutable_data()->data() + 4, &twenty, 4);
+       },
+       "rewards", "in all; a game pays at most 25"},
+      {[](E& e) { e.set_initial_priority(-1); }, "initial_priority", "must be within [0, 10000]"},
+      {[](E& e) { e.set_initial_priority(1e300); }, "initial_priority", "must be within [0, 10000]"},
       // The bounds checked before anything else.
       {[](E& e) { e.set_actor_id(std::string(kMaxActorIdBytes + 1, 'a')); }, "actor_id",
        "257 bytes; at most 256"},

@@ -400,6 +400,9 @@ absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
   if (learner.eval_max_steps() < 0) {
     return FieldError("learner.eval_max_steps", "must be >= 0 (0: no step cap)");
   }
+  if (learner.max_nonfinite_steps() < 1) {
+    return FieldError("learner.max_nonfinite_steps", "must be at least 1");
+  }
   return absl::OkStatus();
 }
 

@@ -23,11 +23,24 @@ absl::Status PrioritySumTree::Set(int slot, double weight) {
     return absl::InvalidArgumentError(absl::StrCat("PrioritySumTree::Set: slot ", slot, " weight ",
                                                    weight, " is not a finite non-negative number"));
   }
+  const double before = nodes_[leaf_offset_ + slot];
+  Store(slot, weight + 0.0);  // + 0.0 turns -0.0 into +0.0
+  if (!std::isfinite(Total())) {
+    // Finite weights can still sum past the largest double; such a total would make every
+    // draw NaN, so the tree keeps what it had.
+    Store(slot, before);
+    return absl::InvalidArgumentError(
+        absl::StrCat("PrioritySumTree::Set: slot ", slot, " weight ", weight,
+                     " would make the total overflow"));
+  }
+  return absl::OkStatus();
+}
+
+void PrioritySumTree::Store(int slot, double weight) {
   int node = leaf_offset_ + slot;
-  nodes_[node] = weight + 0.0;  // + 0.0 turns -0.0 into +0.0
+  nodes_[node] = weight;
   // Recompute rather than add a delta: each sum is then exact to one rounding of its children.
   for (node /= 2; node >= 1; node /= 2) nodes_[node] = nodes_[2 * node] + nodes_[2 * node + 1];
-  return absl::OkStatus();
 }
 
 int PrioritySumTree::Find(double mass) const {

@@ -27,7 +27,8 @@ class PrioritySumTree {
   int capacity() const { return capacity_; }
 
   // Sets the weight of `slot`. INVALID_ARGUMENT, naming the slot and the value, when `slot` is
-  // outside [0, capacity()) or `weight` is negative, NaN or infinite; the tree is then unchanged.
+  // outside [0, capacity()), `weight` is negative, NaN or infinite, or the total would pass the
+  // largest double; the tree is then unchanged.
   absl::Status Set(int slot, double weight);
 
   // The weight of `slot`, which must be in [0, capacity()).
@@ -55,6 +56,8 @@ class PrioritySumTree {
  private:
   // The last slot with a non-zero weight (Total() > 0).
   int FindLastNonZero() const;
+  // Sets the leaf and recomputes its ancestors.
+  void Store(int slot, double weight);
 
   int capacity_;
   // Leaves are padded to a power of two so that the left-to-right order of the leaves is the

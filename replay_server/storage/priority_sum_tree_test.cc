@@ -204,6 +204,17 @@ TEST(PrioritySumTreeTest, SetRejectsNegativeNanAndInfiniteWeightsAndLeavesTreeUn
   EXPECT_EQ(tree.Total(), 4.0);
 }
 
+TEST(PrioritySumTreeTest, SetRefusesAWeightThatWouldMakeTheTotalOverflow) {
+  PrioritySumTree tree(4);
+  ASSERT_TRUE(tree.Set(0, 1e308).ok());
+  ASSERT_TRUE(tree.Set(1, 2.0).ok());
+  const absl::Status s = tree.Set(2, 1e308);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(tree.Get(2), 0.0);
+  EXPECT_EQ(tree.Total(), 1e308 + 2.0);
+  EXPECT_TRUE(std::isfinite(tree.Total()));
+}
+
 TEST(PrioritySumTreeTest, WorksWhenCapacityIsOne) {
   PrioritySumTree tree(1);
   EXPECT_EQ(tree.capacity(), 1);

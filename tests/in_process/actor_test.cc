@@ -49,7 +49,7 @@ class ActorTest : public ::testing::Test {
 
     learner_ = std::make_unique<learner::LearnerServiceImpl>(config_, 1 << 20, &security_);
     R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
-    learner_->Publish(net, 0);
+    EXPECT_TRUE(learner_->Publish(net, 0).ok());
     grpc::ServerBuilder builder;
     builder.RegisterService(learner_.get());
     learner_server_ = builder.BuildAndStart();
@@ -195,7 +195,7 @@ TEST_F(FlakyLearnerTest, TransientWeightsErrorsAreRetriedNotFatal) {
   // INTERNAL and RESOURCE_EXHAUSTED, then newer weights: the actor takes them and acts on.
   flaky_->failures_left_ = 5;
   R2d2Net net = *CreateR2d2Net(*NetOptionsFor(config_));
-  learner_->Publish(net, 10);
+  EXPECT_TRUE(learner_->Publish(net, 10).ok());
   PollUntil(
       absl::Seconds(30), [&] { return HeldVersion() == 10; }, absl::Milliseconds(50));
   EXPECT_EQ(HeldVersion(), 10);

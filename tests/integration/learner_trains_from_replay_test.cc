@@ -284,6 +284,34 @@ TEST_F(Services, ALearnerCheckpointsOnATimeIntervalToo) {
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
 
+// A run that diverges (plain SGD at a learning rate far too high, unclipped) stops by itself,
+// naming why, and what it published and checkpointed on the way is finite: a learner started
+// again resumes from its checkpoint.
+TEST_F(Services, ADivergingLearnerStopsNamingItAndKeepsOnlyFiniteWeights) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  InsertEpisodes(replay_port, 64);
+  const std::string diverging =
+      ",learner.optimizer=SGD,learner.td_loss=SQUARED,learner.learning_rate=10,"
+      "learner.max_grad_norm=1e30,learner.max_nonfinite_steps=5,learner.publish_interval=1,"
+      "learner.checkpoint_interval=1";
+  StartLearner(kGame, replay_port, diverging);
+  auto code = learner_->Wait(absl::Seconds(120));
+  ASSERT_TRUE(code.ok()) << code.status() << "\n" << Log("learner.log");
+  EXPECT_EQ(*code, 1) << Log("learner.log");
+  const std::string log = Log("learner.log");
+  EXPECT_NE(log.find("skipped a training step whose loss"), std::string::npos) << log;
+  EXPECT_NE(log.find("training has diverged: 5 steps in a row"), std::string::npos) << log;
+  std::filesystem::remove(dir_ + "/learner.port");
+  StartLearner(kGame, /*replay_port=*/1, diverging);
+  ASSERT_GT(ReadPort(dir_ + "/learner.port"), 0);
+  EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
+}
+
 TEST_F(Services, ALearnerForAnotherGameRefusesTheReplayServer) {
   const int replay_port = StartReplay(kGame);
   ASSERT_GT(replay_port, 0);
