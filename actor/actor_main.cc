@@ -8,6 +8,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "actor/actor.h"
+#include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "spdlog/spdlog.h"
@@ -36,6 +37,8 @@ int main(int argc, char** argv) {
       "of actor.num_actors) unless --actor_index names one. Waits for both services while they "
       "are unreachable; on SIGTERM or SIGINT sends what is queued and exits 0.");
   absl::ParseCommandLine(argc, argv);
+  // Every connection takes a descriptor: a crowd of idle ones must not leave none for files.
+  hanabi::RaiseOpenFileLimit();
   hanabi::actor::ActorOptions options;
   options.learner_address = absl::GetFlag(FLAGS_learner);
   options.replay_address = absl::GetFlag(FLAGS_replay);

@@ -147,6 +147,61 @@ Learner::~Learner() {
   if (server_ != nullptr) server_->Shutdown(std::chrono::system_clock::now());
 }
 
+absl::Status Learner::PeriodicCheckpoint(Progress& p) {
+  // Weights that are not finite do not mend by waiting: that ends training at once.
+  RETURN_IF_ERROR(trainer_->CheckFinite());
+  const absl::Time now = absl::Now();
+  const absl::Status s = Checkpoint();
+  if (s.ok()) {
+    if (p.checkpoint_failing_since != absl::InfiniteFuture()) {
+      spdlog::info("checkpoints are written again, after failing for {}",
+                   absl::FormatDuration(absl::Trunc(now - p.checkpoint_failing_since,
+                                                    absl::Seconds(1))));
+    }
+    p.checkpoint_failing_since = absl::InfiniteFuture();
+    p.last_checkpoint_error.clear();
+    p.checkpointed_updates = trainer_->updates();
+    p.next_checkpoint = absl::Now() + p.checkpoint_every;
+    return absl::OkStatus();
+  }
+  ++p.checkpoints_failed;
+  p.last_checkpoint_error = std::string(s.message());
+  // 10 s (or the interval, when shorter), doubling up to the interval (10 minutes at most).
+  const absl::Duration first_retry = std::min(absl::Seconds(10), p.checkpoint_every);
+  const absl::Duration longest = std::min(std::max(first_retry, p.checkpoint_every),
+                                          absl::Minutes(10));
+  if (p.checkpoint_failing_since == absl::InfiniteFuture()) {
+    p.checkpoint_failing_since = now;
+    p.checkpoint_backoff = first_retry;
+  } else {
+    p.checkpoint_backoff = std::min(p.checkpoint_backoff * 2, longest);
+  }
+  const absl::Duration failing = now - p.checkpoint_failing_since;
+  const int timeout_s = config_.learner().checkpoint_failure_timeout_s();
+  if (timeout_s > 0 && failing >= absl::Seconds(timeout_s)) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoints have failed for ", absl::FormatDuration(absl::Trunc(failing, absl::Seconds(1))),
+        " (", p.checkpoints_failed, " failures; learner.checkpoint_failure_timeout_s is ",
+        timeout_s, "), the latest: ", s.message()));
+  }
+  spdlog::error("checkpoint failed ({}); training goes on, the next try in {}",
+                p.last_checkpoint_error, absl::FormatDuration(p.checkpoint_backoff));
+  p.next_checkpoint = now + p.checkpoint_backoff;
+  return absl::OkStatus();
+}
+
+absl::Status Learner::FinalCheckpoint(const Progress& p, absl::Status result) {
+  if (config_.learner().checkpoint_dir().empty() ||
+      trainer_->updates() == p.checkpointed_updates) {
+    return result;
+  }
+  absl::Status s = Checkpoint();
+  if (s.ok()) return result;
+  if (result.ok()) return s;
+  spdlog::error("the final checkpoint failed too: {}", std::string(s.message()));
+  return result;
+}
+
 void Learner::WriteMetrics(const hanabi_sad::LearnerStatus& status) {
   if (metrics_ == nullptr) return;
   const absl::Status s = metrics_->Write(
@@ -237,6 +292,7 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
                            ? absl::Seconds(config_.learner().checkpoint_interval_s())
                            : absl::InfiniteDuration();
   p.next_checkpoint = p.started + p.checkpoint_every;
+  p.checkpointed_updates = trainer_->updates();
   absl::Status result = Train(stop, *pipeline, p);
 
   timing_.total_s = absl::ToDoubleSeconds(absl::Now() - p.started);
@@ -245,10 +301,12 @@ absl::Status Learner::Run(const std::atomic<bool>& stop) {
   timing_.updates = trainer_->updates() - p.updates_at_start;
   timing_.process_cpu_s = CpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p.cpu_at_start;
   // The checkpoint first, right after the update in flight: nothing learned is lost on
-  // shutdown, and it is written whatever the replay server does meanwhile. Then the pipeline
-  // stops, sending the priorities still queued within its drain time, so that the whole stop
-  // fits the grace period the manifests give (deploy/k8s, docker-compose: 2 minutes).
-  if (result.ok()) result = Checkpoint();
+  // shutdown, and it is written whatever the replay server does meanwhile and whatever ended
+  // training (a stop, a replay that refuses the learner, a diverged run: its weights are the
+  // last finite step's). Then the pipeline stops, sending the priorities still queued within
+  // its drain time, so that the whole stop fits the grace period the manifests give
+  // (deploy/k8s, docker-compose: 2 minutes).
+  result = FinalCheckpoint(p, std::move(result));
   const TrainingPipeline::CpuTimes cpu = pipeline->Stop();
   timing_.sampler_cpu_s = cpu.sampler_s;
   timing_.unpacker_cpu_s = cpu.unpacker_s;
@@ -298,10 +356,11 @@ absl::Status Learner::Step(TrainingPipeline::Prepared& next, TrainingPipeline& p
   if (evaluator_ != nullptr && updates % l.eval_interval() == 0) {
     evaluator_->Submit(trainer_->online(), updates);
   }
-  if (!l.checkpoint_dir().empty() &&
-      (updates % l.checkpoint_interval() == 0 || absl::Now() >= p.next_checkpoint)) {
-    RETURN_IF_ERROR(Checkpoint());
-    p.next_checkpoint = absl::Now() + p.checkpoint_every;
+  // While checkpoints fail, the next try waits for its back-off, not the update count.
+  const bool failing = p.checkpoint_failing_since != absl::InfiniteFuture();
+  if (!l.checkpoint_dir().empty() && ((!failing && updates % l.checkpoint_interval() == 0) ||
+                                      absl::Now() >= p.next_checkpoint)) {
+    RETURN_IF_ERROR(PeriodicCheckpoint(p));
   }
   if (absl::Now() >= p.next_log) LogProgress(p);
   return absl::OkStatus();
@@ -370,6 +429,11 @@ hanabi_sad::LearnerStatus Learner::StatusOf(const Progress& p,
   status.set_replay_insert_wait_s(replay.insert_wait_s());
   status.set_replay_sample_wait_s(replay.sample_wait_s());
   status.set_skipped_nonfinite_steps(trainer_->skipped_nonfinite_steps());
+  status.set_checkpoints_failed(p.checkpoints_failed);
+  if (p.checkpoint_failing_since != absl::InfiniteFuture()) {
+    status.set_checkpoint_failing_s(absl::ToDoubleSeconds(absl::Now() - p.checkpoint_failing_since));
+    status.set_last_checkpoint_error(p.last_checkpoint_error);
+  }
   return status;
 }
 

@@ -92,6 +92,14 @@ class Learner {
     absl::Duration checkpoint_every;
     absl::Time next_checkpoint;
     absl::Time next_nonfinite_warning = absl::InfinitePast();
+    // The update count of the newest checkpoint written (or resumed from).
+    int64_t checkpointed_updates = 0;
+    // Checkpoints that failed: in all, since when they fail in a row (InfiniteFuture while the
+    // latest succeeded), the back-off before the next try, and the latest error.
+    int64_t checkpoints_failed = 0;
+    absl::Time checkpoint_failing_since = absl::InfiniteFuture();
+    absl::Duration checkpoint_backoff;
+    std::string last_checkpoint_error;
   };
   // A stub for the replay server once it answers, serves this run's game and takes this
   // learner's token. CANCELLED when stopped first; FAILED_PRECONDITION otherwise.
@@ -110,8 +118,17 @@ class Learner {
   hanabi_sad::LearnerStatus StatusOf(const Progress& p,
                                      const hanabi_sad::ReplayStats& replay) const;
   void LogProgress(Progress& p);
-  // Writes a checkpoint when learner.checkpoint_dir is set.
+  // Writes a checkpoint when learner.checkpoint_dir is set: FAILED_PRECONDITION (and none
+  // written) for weights that are not finite; the file system's error otherwise.
   absl::Status Checkpoint();
+  // A checkpoint of the training loop: a failure to write it is counted, shown in the status,
+  // logged and tried again after a back-off while training goes on; FAILED_PRECONDITION once
+  // checkpoints have failed for learner.checkpoint_failure_timeout_s, and at once for weights
+  // that are not finite.
+  absl::Status PeriodicCheckpoint(Progress& p);
+  // The checkpoint written when Run ends, whatever ended it, when there is training it would
+  // keep: `result` unless that was OK and the checkpoint failed.
+  absl::Status FinalCheckpoint(const Progress& p, absl::Status result);
   // The scalars of `status` into the run directory's metrics, when there is one.
   void WriteMetrics(const hanabi_sad::LearnerStatus& status);
 

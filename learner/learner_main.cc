@@ -9,6 +9,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "common/rpc/port_file.h"
+#include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "common/wire/run_config.h"
@@ -35,6 +36,8 @@ int main(int argc, char** argv) {
       "learner.checkpoint_dir (and resumes from them). Waits for the replay server while it is\n"
       "unreachable; stops cleanly (final checkpoint) on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
+  // Every connection takes a descriptor: a crowd of idle ones must not leave none for files.
+  hanabi::RaiseOpenFileLimit();
   // Every --set adds up (absl would keep only the last): read from argv itself.
   auto config = hanabi::ResolveRunConfig(absl::GetFlag(FLAGS_config),
                                          hanabi::ConfigOverridesFromArgs(argc, argv));

@@ -5,6 +5,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "play/play_tool.h"
@@ -39,6 +40,8 @@ int main(int argc, char** argv) {
       "Every game is saved in --games_dir; a restarted play resumes the game in progress.\n"
       "Stops on SIGTERM or SIGINT.");
   absl::ParseCommandLine(argc, argv);
+  // Every connection takes a descriptor: a crowd of idle ones must not leave none for files.
+  hanabi::RaiseOpenFileLimit();
   absl::Status status;
   if (const std::string replay = absl::GetFlag(FLAGS_replay); !replay.empty()) {
     auto report = hanabi::play::ReplayReport(replay, absl::GetFlag(FLAGS_checkpoint));

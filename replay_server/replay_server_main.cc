@@ -9,6 +9,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "common/rpc/port_file.h"
+#include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "common/wire/episode_digest.h"
@@ -67,6 +68,8 @@ int main(int argc, char** argv) {
       "SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
+  // Every connection takes a descriptor: a crowd of idle ones must not leave none for files.
+  hanabi::RaiseOpenFileLimit();
   // Every --set adds up (absl would keep only the last): read from argv itself.
   std::vector<std::string> overrides = hanabi::ConfigOverridesFromArgs(argc, argv);
   if (!absl::GetFlag(FLAGS_listen).empty()) {

@@ -1,10 +1,12 @@
 #include "replay_server/replay_service.h"
 
+#include <algorithm>
 #include <memory>
 #include <utility>
 
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
+#include "common/base/open_files.h"
 #include "common/rpc/grpc_support.h"
 #include "common/wire/episode_validator.h"
 #include "spdlog/spdlog.h"
@@ -45,10 +47,22 @@ grpc::Status ReplayServiceImpl::CheckCaller(const grpc::ServerContext& context,
                                 method);
 }
 
+int64_t ReplayServiceImpl::InsertStreamQuota(const hanabi_sad::ReplayConfig& replay) {
+  if (replay.max_insert_streams() > 0) return replay.max_insert_streams();
+  // Each stream is a connection's worth of descriptors at most; half the limit leaves the rest
+  // to the files, the sample streams and the health checks.
+  return std::clamp<int64_t>(OpenFileLimit() / 2, 64, 16384);
+}
+
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
                                      ReplayBuffer* buffer, const Security* security,
                                      ReplayStore* store)
-    : config_(config), shape_(shape), buffer_(buffer), security_(security), store_(store) {}
+    : config_(config),
+      shape_(shape),
+      buffer_(buffer),
+      security_(security),
+      store_(store),
+      insert_quota_(InsertStreamQuota(config.replay())) {}
 
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
@@ -58,8 +72,7 @@ void ReplayServiceImpl::BeginShutdown() {
 
 grpc::Status ReplayServiceImpl::Track(grpc::ServerContext* context, StreamKind kind) {
   const bool insert = kind == StreamKind::kInsert;
-  const int quota =
-      insert ? config_.replay().max_insert_streams() : config_.replay().max_sample_streams();
+  const int64_t quota = insert ? insert_quota_ : config_.replay().max_sample_streams();
   absl::MutexLock lock(&streams_mu_);
   if (shutting_down_) return kShuttingDown;
   int& open = open_[static_cast<int>(kind)];

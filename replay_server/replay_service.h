@@ -55,6 +55,10 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override;
 
+  // The most insert streams open at once: replay.max_insert_streams, or when 0 half the
+  // process's open-file limit (raised at start), within [64, 16384].
+  static int64_t InsertStreamQuota(const hanabi_sad::ReplayConfig& replay);
+
   // From now on open streams end with CANCELLED (woken at once, also from a blocking read)
   // and new calls are refused.
   void BeginShutdown();
@@ -86,6 +90,7 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   ReplayBuffer* buffer_;
   const Security* const security_;
   ReplayStore* const store_;
+  const int64_t insert_quota_;
   std::atomic<bool> shutting_down_{false};
   absl::Mutex streams_mu_;
   absl::flat_hash_map<grpc::ServerContext*, StreamKind> streams_ ABSL_GUARDED_BY(streams_mu_);

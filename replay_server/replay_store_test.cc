@@ -136,5 +136,50 @@ TEST_F(ReplayStoreTest, AStoreHoldingEpisodesTheGameRefusesIsRefused) {
   EXPECT_EQ(from_checkpoint.size(), 0);
 }
 
+// A kill -9 leaves the checkpoint's sample count behind the log's inserts (samples are never
+// logged). Taken as they are, the rate limiter read the learner as thousands of samples behind
+// and held every insert back for up to a checkpoint interval; re-centred, inserts and samples
+// go on at once. The CPU profile's limiter: one sample per insert, the default tolerance.
+TEST_F(ReplayStoreTest, AfterACrashTheRateLimiterLetsInsertsAndSamplesGoOnAtOnce) {
+  for (const char* o : {"replay.samples_per_insert=1", "replay.min_size_to_sample=20",
+                        "replay.samples_per_insert_tolerance=64"}) {
+    ASSERT_TRUE(ApplyOverride(o, &config_).ok());
+  }
+  auto env = *CreateEnvironment(config_.game(), 3);
+  std::mt19937_64 rng(5);
+  int sequence = 0;
+  auto next = [&] {
+    return StoredEpisode::Compact(
+        test_support::RecordRandomEpisode(env.get(), &rng, "s", sequence++));
+  };
+  {
+    auto store = *ReplayStore::Open(Options());
+    ReplayBuffer buffer(ReplayServer::BufferOptions(config_));
+    ASSERT_TRUE(store->Restore(&buffer).ok());
+    // Inserts and samples in step, as a run at one sample per insert makes them; a checkpoint
+    // early on, then 400 more of each, logged, and the process killed (no final checkpoint).
+    for (int i = 0; i < 440; ++i) {
+      auto stored = next();
+      auto outcome = buffer.Insert(stored, absl::Seconds(5));
+      ASSERT_TRUE(outcome.ok()) << i << ": " << outcome.status();
+      ASSERT_TRUE(store->Log(outcome->key, 1, *stored).ok());
+      ASSERT_TRUE(store->Sync().ok());
+      if (i >= 20) ASSERT_TRUE(buffer.Sample(1, absl::Seconds(5), nullptr).ok()) << i;
+      if (i == 40) ASSERT_TRUE(store->Checkpoint(buffer).ok());
+    }
+  }
+  auto store = *ReplayStore::Open(Options());
+  ReplayBuffer buffer(ReplayServer::BufferOptions(config_));
+  auto restored = store->Restore(&buffer);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_GT(restored->from_log, 300);
+  const absl::Time start = absl::Now();
+  for (int i = 0; i < 32; ++i) {
+    ASSERT_TRUE(buffer.Insert(next(), absl::Seconds(5)).ok()) << "insert " << i << " waited";
+  }
+  ASSERT_TRUE(buffer.Sample(32, absl::Seconds(5), nullptr).ok()) << "sampling waited";
+  EXPECT_LT(absl::Now() - start, absl::Seconds(5));
+}
+
 }  // namespace
 }  // namespace hanabi::replay

@@ -1,7 +1,8 @@
 # What every library of the project may use, Abseil only: status_macros.h (RETURN_IF_ERROR,
-# ASSIGN_OR_RETURN), tokens.h (incarnations, secret tokens and their comparison). Header-only.
+# ASSIGN_OR_RETURN), tokens.h (incarnations, secret tokens and their comparison), open_files.h
+# (the open-file limit, raised at start). Header-only.
 add_project_interface_library(hanabi_base
-  HEADERS status_macros.h tokens.h
+  HEADERS open_files.h status_macros.h tokens.h
   DEPS absl::status absl::statusor absl::strings)
 
 add_project_test(status_macros_test

@@ -287,8 +287,19 @@ absl::Status ValidateReplayConfig(const hanabi_sad::ReplayConfig& replay) {
   if (replay.max_sample_batch() < 1) {
     return FieldError("replay.max_sample_batch", "must be at least 1");
   }
-  if (replay.max_insert_streams() < 1) {
-    return FieldError("replay.max_insert_streams", "must be at least 1");
+  if (replay.max_insert_streams() < 0) {
+    return FieldError("replay.max_insert_streams",
+                      "must be >= 0 (0: sized by the server's open-file limit)");
+  }
+  if (replay.max_insert_streams_per_connection() < 1) {
+    return FieldError("replay.max_insert_streams_per_connection", "must be at least 1");
+  }
+  if (replay.insert_stream_idle_s() < 1) {
+    return FieldError("replay.insert_stream_idle_s", "must be at least 1");
+  }
+  // A segment holds at least one record of the largest size (64 MiB).
+  if (replay.log_segment_bytes() < (int64_t{1} << 20)) {
+    return FieldError("replay.log_segment_bytes", "must be at least 1 MiB");
   }
   if (replay.max_sample_streams() < 1) {
     return FieldError("replay.max_sample_streams", "must be at least 1");
@@ -402,6 +413,9 @@ absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
   }
   if (learner.max_nonfinite_steps() < 1) {
     return FieldError("learner.max_nonfinite_steps", "must be at least 1");
+  }
+  if (learner.checkpoint_failure_timeout_s() < 0) {
+    return FieldError("learner.checkpoint_failure_timeout_s", "must be >= 0 (0: never fatal)");
   }
   return absl::OkStatus();
 }

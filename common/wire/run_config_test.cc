@@ -87,7 +87,7 @@ TEST(RunConfigTest, ValidationNamesTheField) {
       {"replay.samples_per_insert=-1", "'replay.samples_per_insert'"},
       {"actor.epsilon_anneal_updates=-1", "'actor.epsilon_anneal_updates'"},
       {"model.hidden_size=0", "'model.hidden_size'"},
-      {"replay.max_insert_streams=0", "'replay.max_insert_streams'"},
+      {"replay.max_insert_streams=-1", "'replay.max_insert_streams'"},
       {"replay.max_sample_streams=0", "'replay.max_sample_streams'"},
       {"replay.max_bytes=-1", "'replay.max_bytes'"},
       // A lease renewed on its own schedule, but an actor polling less often than its lease

@@ -434,6 +434,15 @@ absl::Status ReplayBuffer::RestoreCheckpoint(
   return absl::OkStatus();
 }
 
+void ReplayBuffer::RecentreRateLimiter() {
+  absl::MutexLock lock(&mu_);
+  if (!limiter_.enabled() || size_ < options_.min_size_to_sample) return;
+  const double s = options_.samples_per_insert;
+  sampled_ = std::max<int64_t>(
+      0, std::llround(inserted_ * s - s * static_cast<double>(options_.min_size_to_sample)));
+  rate_history_.assign(1, {options_.now(), inserted_, sampled_});
+}
+
 void ReplayBuffer::RestartRateWindow() {
   absl::MutexLock lock(&mu_);
   rate_history_.assign(1, {options_.now(), inserted_, sampled_});

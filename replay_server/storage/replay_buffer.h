@@ -110,6 +110,15 @@ class ReplayBuffer {
   // Measures the windowed rates from now on (after a restore, whose inserts are not a rate).
   void RestartRateWindow();
 
+  // After episodes were restored from the write-ahead log over a checkpoint: the checkpoint's
+  // sample count is older than the log's inserts (the learner sampled on meanwhile, and samples
+  // are never logged), so with the limiter on it would read as the learner far behind and hold
+  // every insert back for up to a checkpoint interval. The sample count is set to where the
+  // limiter keeps it, the centre of its band (inserted x samples_per_insert − sampled =
+  // samples_per_insert x min_size_to_sample), so both sides go on at once. Nothing happens with
+  // the limiter off or before the warm-up is over.
+  void RecentreRateLimiter();
+
   // Loads a checkpoint into an empty buffer, with the rate limiter's counters (so a restarted
   // replay with a full buffer samples at once, as before its restart). NOT_FOUND if there is
   // none; FAILED_PRECONDITION when it was written for another fingerprint or capacity;

@@ -107,6 +107,9 @@ absl::StatusOr<ReplayStore::Restored> ReplayStore::Restore(ReplayBuffer* buffer)
       options_.fs);
   if (!read.ok()) return read.status();
   restored.log = *read;
+  // After a clean stop the log adds nothing and the checkpoint's counters are exact; after a
+  // crash the log's inserts came after the checkpoint's sample count.
+  if (restored.from_log > 0) buffer->RecentreRateLimiter();
   buffer->RestartRateWindow();
   if (options_.read_only) return restored;
   ASSIGN_OR_RETURN(

@@ -91,7 +91,8 @@ class Services : public ::testing::Test {
     std::vector<hanabi_sad::Episode> episodes;
     for (int i = 0; i < n; ++i)
       episodes.push_back(test_support::RecordRandomEpisode(env.get(), &rng, "it", i));
-    ASSERT_TRUE(test_support::InsertAll(*stub, episodes).ok());
+    const absl::Status inserted = test_support::InsertAll(*stub, episodes);
+    ASSERT_TRUE(inserted.ok()) << inserted;
   }
 
   std::string dir_;
@@ -308,6 +309,82 @@ TEST_F(Services, ADivergingLearnerStopsNamingItAndKeepsOnlyFiniteWeights) {
   EXPECT_NE(Log("learner.log").find("resumed from"), std::string::npos) << Log("learner.log");
   learner_->Signal(SIGTERM);
   EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0);
+  replay_->Signal(SIGTERM);
+  EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
+}
+
+// A checkpoint that cannot be written (here its directory cannot be made: a file is in the
+// way, as a full or read-only volume would refuse it) is an alarm: training goes on, the
+// status says so, and the checkpoint is tried again until it succeeds. Failing for longer than
+// learner.checkpoint_failure_timeout_s ends the learner, naming the error.
+TEST_F(Services, AFailedCheckpointIsAnAlarmNotTheEndOfTraining) {
+  const int replay_port = StartReplay(kGame);
+  ASSERT_GT(replay_port, 0);
+  InsertEpisodes(replay_port, 64);
+  std::ofstream(dir_ + "/blocked") << "a file where the checkpoint directory would go";
+  StartLearner(kGame, replay_port,
+               absl::StrCat(",learner.checkpoint_dir=", dir_,
+                            "/blocked/checkpoints,learner.checkpoint_interval=20,"
+                            "learner.checkpoint_interval_s=1"));
+  const int learner_port = ReadPort(dir_ + "/learner.port");
+  ASSERT_GT(learner_port, 0);
+  auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", learner_port), grpc::InsecureChannelCredentials()));
+  auto status = [&] {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatusResponse response;
+    EXPECT_TRUE(stub->GetStatus(&context, {}, &response).ok());
+    return response.status();
+  };
+  hanabi_sad::LearnerStatus failing;
+  PollUntil(
+      absl::Seconds(60),
+      [&] {
+        failing = status();
+        return failing.checkpoints_failed() >= 2;
+      },
+      absl::Milliseconds(100));
+  ASSERT_GE(failing.checkpoints_failed(), 2) << Log("learner.log");
+  EXPECT_GT(failing.checkpoint_failing_s(), 0);
+  EXPECT_NE(failing.last_checkpoint_error().find("blocked"), std::string::npos)
+      << failing.last_checkpoint_error();
+  EXPECT_NE(Log("learner.log").find("checkpoint failed ("), std::string::npos);
+  // Training went on meanwhile.
+  PollUntil(
+      absl::Seconds(30), [&] { return status().updates() > failing.updates() + 20; },
+      absl::Milliseconds(100));
+  EXPECT_GT(status().updates(), failing.updates() + 20);
+  // The volume mended: the next try writes it, and the alarm is over.
+  std::filesystem::remove(dir_ + "/blocked");
+  hanabi_sad::LearnerStatus mended;
+  PollUntil(
+      absl::Seconds(30),
+      [&] {
+        mended = status();
+        return mended.checkpoint_failing_s() == 0;
+      },
+      absl::Milliseconds(100));
+  EXPECT_EQ(mended.checkpoint_failing_s(), 0) << Log("learner.log");
+  EXPECT_TRUE(mended.last_checkpoint_error().empty());
+  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/blocked/checkpoints"));
+  EXPECT_NE(Log("learner.log").find("checkpoints are written again"), std::string::npos);
+  learner_->Signal(SIGTERM);
+  EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
+
+  // Failing for longer than the timeout ends the learner, naming why.
+  std::filesystem::remove(dir_ + "/learner.port");
+  std::filesystem::remove_all(dir_ + "/blocked");
+  std::ofstream(dir_ + "/blocked") << "in the way again";
+  StartLearner(kGame, replay_port,
+               absl::StrCat(",learner.checkpoint_dir=", dir_,
+                            "/blocked/checkpoints,learner.checkpoint_interval=20,"
+                            "learner.checkpoint_interval_s=1,"
+                            "learner.checkpoint_failure_timeout_s=2"));
+  auto code = learner_->Wait(absl::Seconds(60));
+  ASSERT_TRUE(code.ok()) << code.status();
+  EXPECT_EQ(*code, 1);
+  EXPECT_NE(Log("learner.log").find("checkpoints have failed for"), std::string::npos)
+      << Log("learner.log");
   replay_->Signal(SIGTERM);
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
