@@ -87,15 +87,16 @@ add_subdirectory(tests)
 # benches are thin mains, and no production library links them or the test fixtures. And no
 # file includes a header of a library its target does not link. tests/cmake/boundaries_test.sh
 # checks that these checks fail where they should.
-set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_http
+set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_files hanabi_engine hanabi_export hanabi_rpc hanabi_http
     hanabi_wire hanabi_model hanabi_replay_storage hanabi_replay_service hanabi_learner_status
     hanabi_training_batch hanabi_learner hanabi_evaluate_tool hanabi_reference_agents
     hanabi_episode_sender hanabi_actor hanabi_play)
 foreach(library IN LISTS HANABI_PRODUCTION_LIBRARIES)
-  project_forbid_links(${library} hanabi_test_support hanabi_data_files hanabi_delaying_proxy)
+  project_forbid_links(${library} hanabi_test_support hanabi_data_files hanabi_delaying_proxy
+                       hanabi_crashing_file_system)
 endforeach()
 # common/'s libraries in their order (common/CMakeLists.txt): each may link only those before it.
-set(HANABI_COMMON_LIBRARIES hanabi_base hanabi_engine hanabi_export hanabi_rpc hanabi_http
+set(HANABI_COMMON_LIBRARIES hanabi_base hanabi_files hanabi_engine hanabi_export hanabi_rpc hanabi_http
     hanabi_wire hanabi_model)
 set(later ${HANABI_COMMON_LIBRARIES})
 foreach(library IN LISTS HANABI_COMMON_LIBRARIES)
@@ -105,6 +106,7 @@ foreach(library IN LISTS HANABI_COMMON_LIBRARIES)
   endif()
 endforeach()
 project_forbid_links(hanabi_engine torch c10 gRPC::grpc++ gRPC::grpc protobuf::libprotobuf)
+project_forbid_links(hanabi_files torch c10 gRPC::grpc++ gRPC::grpc protobuf::libprotobuf)
 project_forbid_links(hanabi_rpc torch c10 hanabi_proto)
 project_forbid_links(hanabi_http torch c10 hanabi_proto)
 project_forbid_links(hanabi_wire torch c10 hanabi_replay_storage)

@@ -8,9 +8,13 @@
 // memory per stored episode, then samples batches over one stream and times single-batch round
 // trips. Then the same inserts with durability on, against a second server with a store
 // (replay.checkpoint_path, the write-ahead log fsynced before every acknowledgement), in rounds
-// alternating with the first server, so that the two rates come from the same minutes; that
-// server is filled to the capacity, stopped (its final checkpoint timed) and started again (its
+// alternating with the first server, so that the two rates come from the same minutes, and
+// from --durable_streams streams (a group commit shares each fsync between them); that server
+// is filled to the capacity, stopped (its final checkpoint timed) and started again (its
 // restore, validation included, timed).
+//
+//   replay_bench                                  # every figure (several minutes)
+//   replay_bench --episodes_per_request 1 --durable_restart=false   # what each request costs
 #include <signal.h>
 
 #include <algorithm>
@@ -28,6 +32,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "actor/episode_sender.h"
@@ -51,8 +56,12 @@ ABSL_FLAG(int, batch_size, 64, "Episodes per sampled batch.");
 ABSL_FLAG(int, sample_batches, 400, "Batches read for the sampling rate.");
 ABSL_FLAG(int, latency_batches, 200, "Single-batch round trips timed for the latency.");
 ABSL_FLAG(int, window, 8, "The EpisodeSender's requests in flight (the actor's default).");
-ABSL_FLAG(int, request_episodes, 256,
-          "The EpisodeSender's episodes per request at most (the actor's default).");
+ABSL_FLAG(int, episodes_per_request, 256,
+          "The EpisodeSender's episodes per request at most (the actor's default); a real actor "
+          "sends a few, so 1 measures the cost of each request.");
+ABSL_FLAG(std::vector<std::string>, durable_streams, std::vector<std::string>({"1", "8", "32"}),
+          "Insert streams of the durable runs (each request's log records fsynced before its "
+          "acknowledgement, one fsync shared by the streams waiting: a group commit).");
 ABSL_FLAG(int, delay_ms, 25, "One-way delay of the proxy for the network figures.");
 ABSL_FLAG(int, delayed_episodes, 10000, "Episodes per insert-rate measurement via the proxy.");
 ABSL_FLAG(int, durable_rounds, 2,
@@ -103,6 +112,15 @@ std::string JoinRates(const std::vector<double>& rates) {
   return absl::StrCat("[", out, "]");
 }
 
+// {"1": rate, "8": rate, ...}'s inside.
+std::string ByStreams(const std::vector<std::pair<int, double>>& rates) {
+  std::string out;
+  for (const auto& [streams, rate] : rates) {
+    absl::StrAppend(&out, out.empty() ? "" : ", ", "\"", streams, "\": ", static_cast<int64_t>(rate));
+  }
+  return out;
+}
+
 // Every figure the bench prints.
 struct Figures {
   double episode_mean_steps = 0, episode_mean_wire_bytes = 0;
@@ -113,7 +131,8 @@ struct Figures {
   double resident_bytes_per_episode = 0;
   int server_exit_code = -1;
   std::vector<double> without_store_rates, durable_rates;
-  double durable_8 = 0, checkpoint_s = 0, restart_s = 0;
+  std::vector<std::pair<int, double>> durable_by_streams;  // streams, episodes/s
+  double checkpoint_s = 0, restart_s = 0;
   int64_t restored = 0;
 };
 
@@ -183,7 +202,7 @@ double ReplayBench::InsertRate(const std::string& address, int streams, int wind
                                                   hanabi::ClientChannelArguments(64 << 20));
       options.queue_episodes = static_cast<int>(std::max<int64_t>(1, mine));
       options.window = window;
-      options.max_batch_episodes = absl::GetFlag(FLAGS_request_episodes);
+      options.max_batch_episodes = absl::GetFlag(FLAGS_episodes_per_request);
       hanabi::actor::EpisodeSender sender(options);
       for (int64_t i = 0; i < mine; ++i) {
         const uint64_t seq = sequence_++;
@@ -263,7 +282,15 @@ absl::Status ReplayBench::MeasureDurability() {
     StopServer(memory, absl::Seconds(60));
     figures_.durable_rates.push_back(InsertRate(durable.address(), 1, window_, rate_episodes_));
   }
-  figures_.durable_8 = InsertRate(durable.address(), 8, window_, rate_episodes_);
+  for (const std::string& streams : absl::GetFlag(FLAGS_durable_streams)) {
+    int n = 0;
+    if (!absl::SimpleAtoi(streams, &n) || n < 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--durable_streams: '", streams, "' is not a number of streams >= 1"));
+    }
+    figures_.durable_by_streams.emplace_back(
+        n, InsertRate(durable.address(), n, window_, rate_episodes_));
+  }
   if (absl::GetFlag(FLAGS_durable_restart)) {
     const int64_t missing = capacity_ - StoredEpisodes(durable.address());
     if (missing > 0) InsertRate(durable.address(), 8, window_, missing);
@@ -315,7 +342,8 @@ void ReplayBench::Print() const {
       "  \"rejected_inserts\": %lld,\n  \"server_exit_code\": %d,\n"
       "  \"insert_episodes_per_s_1_stream_by_round\": {\"without_store\": %s, "
       "\"durable\": %s},\n"
-      "  \"insert_episodes_per_s_8_streams_durable\": %.0f,\n"
+      "  \"episodes_per_request\": %d,\n"
+      "  \"durable_insert_episodes_per_s_by_streams\": {%s},\n"
       "  \"durable_final_checkpoint_s\": %.2f,\n  \"durable_restart_s\": %.2f,\n"
       "  \"durable_restored_episodes\": %lld\n}\n",
       f.episode_mean_steps, f.episode_mean_wire_bytes, f.insert_1, f.insert_1_stop_and_wait,
@@ -323,7 +351,8 @@ void ReplayBench::Print() const {
       f.batches_per_s, absl::GetFlag(FLAGS_batch_size), f.latency_p50_ms, f.latency_p99_ms,
       static_cast<long long>(f.stored), f.resident_bytes_per_episode,
       static_cast<long long>(rejected_.load()), f.server_exit_code,
-      JoinRates(f.without_store_rates).c_str(), JoinRates(f.durable_rates).c_str(), f.durable_8,
+      JoinRates(f.without_store_rates).c_str(), JoinRates(f.durable_rates).c_str(),
+      absl::GetFlag(FLAGS_episodes_per_request), ByStreams(f.durable_by_streams).c_str(),
       f.checkpoint_s, f.restart_s, static_cast<long long>(f.restored));
 }
 

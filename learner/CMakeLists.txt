@@ -22,8 +22,9 @@ add_project_library(hanabi_learner
   SOURCES td_loss.cc trainer.cc checkpoints.cc learner_service.cc training_pipeline.cc learner.cc
           periodic_evaluator.cc
   HEADERS blocking_queue.h
-  DEPS hanabi_base hanabi_training_batch hanabi_model hanabi_learner_status hanabi_rpc torch
-       absl::status absl::statusor absl::strings absl::synchronization absl::time spdlog::spdlog)
+  DEPS hanabi_base hanabi_files hanabi_training_batch hanabi_model hanabi_learner_status
+       hanabi_rpc torch absl::status absl::statusor absl::strings absl::synchronization absl::time
+       spdlog::spdlog)
 
 add_project_test(training_pipeline_test
   SOURCES training_pipeline_test.cc
@@ -56,7 +57,7 @@ add_project_executable(learner
 
 add_project_test(checkpoints_test
   SOURCES checkpoints_test.cc
-  DEPS hanabi_learner hanabi_test_support
+  DEPS hanabi_learner hanabi_test_support hanabi_crashing_file_system
   LABELS unit)
 
 add_project_test(status_format_test

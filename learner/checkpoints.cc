@@ -1,10 +1,6 @@
 #include "learner/checkpoints.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 #include <cstring>
 #include <filesystem>
 #include <utility>
@@ -15,75 +11,97 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "common/base/status_macros.h"
+#include "common/files/byte_io.h"
+#include "common/files/checksummed_file.h"
 #include "common/model/net_options.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
 namespace {
 
+constexpr char kMagic[8] = {'H', 'S', 'A', 'D', 'C', 'K', 'P', '1'};
+constexpr size_t kTrailerBytes = sizeof(kMagic) + sizeof(uint32_t);
+
 // (updates, path) of every checkpoint in `dir`, oldest first.
-std::vector<std::pair<int64_t, std::string>> List(const std::string& dir) {
+absl::StatusOr<std::vector<std::pair<int64_t, std::string>>> List(const std::string& dir,
+                                                                  FileSystem* fs) {
   std::vector<std::pair<int64_t, std::string>> out;
-  std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
-    const std::string filename = entry.path().filename().string();
+  ASSIGN_OR_RETURN(const std::vector<std::string> names, fs->List(dir));
+  for (const std::string& filename : names) {
     absl::string_view name = filename;
     int64_t updates = 0;
     if (absl::ConsumePrefix(&name, "checkpoint-") && absl::ConsumeSuffix(&name, ".pt") &&
         absl::SimpleAtoi(name, &updates)) {
-      out.emplace_back(updates, entry.path().string());
+      out.emplace_back(updates, absl::StrCat(dir, "/", filename));
     }
   }
   std::sort(out.begin(), out.end());
   return out;
 }
 
-// fsync of a file (`directory`: of a directory's entries). INTERNAL naming it when it fails.
-absl::Status Fsync(const std::string& path, bool directory) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | (directory ? O_DIRECTORY : 0));
-  if (fd < 0) return absl::InternalError(absl::StrCat("cannot open ", path, ": ", strerror(errno)));
-  const int synced = ::fsync(fd);
-  const int error = errno;
-  ::close(fd);
-  if (synced != 0)
-    return absl::InternalError(absl::StrCat("fsync of ", path, ": ", strerror(error)));
-  return absl::OkStatus();
-}
-
 }  // namespace
 
+absl::Status WriteCheckpointFile(const std::string& path, const std::string& archive,
+                                 FileSystem* fs) {
+  ASSIGN_OR_RETURN(auto file, ChecksummedFileWriter::Create(path, fs));
+  RETURN_IF_ERROR(file->Append(archive));
+  RETURN_IF_ERROR(file->Append(absl::string_view(kMagic, sizeof(kMagic))));
+  return file->Commit();  // the CRC of both, fsync, rename, directory fsync
+}
+
+absl::StatusOr<std::string> ReadCheckpointFile(const std::string& path, FileSystem* fs) {
+  ASSIGN_OR_RETURN(auto file, fs->OpenForRead(path));
+  std::string bytes(file->size(), '\0');
+  ASSIGN_OR_RETURN(const size_t got, file->Read(bytes.data(), bytes.size()));
+  if (got != bytes.size()) {
+    return absl::DataLossError(absl::StrCat("checkpoint ", path, " shrank while it was read"));
+  }
+  if (bytes.size() < kTrailerBytes ||
+      std::memcmp(bytes.data() + bytes.size() - kTrailerBytes, kMagic, sizeof(kMagic)) != 0) {
+    return bytes;  // the version before the checksum: LibTorch's archive alone
+  }
+  uint32_t stored;
+  std::memcpy(&stored, bytes.data() + bytes.size() - sizeof(stored), sizeof(stored));
+  if (!ChecksumMatches(stored,
+                       Crc32(absl::string_view(bytes.data(), bytes.size() - sizeof(stored))))) {
+    return absl::DataLossError(absl::StrCat(
+        "checkpoint ", path, " is damaged: its checksum does not match (a changed bit, or a copy "
+        "cut short)"));
+  }
+  bytes.resize(bytes.size() - kTrailerBytes);
+  return bytes;
+}
+
 absl::Status WriteCheckpoint(const std::string& dir, int keep, const std::string& fingerprint,
-                             Trainer* trainer) {
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return absl::InternalError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
+                             Trainer* trainer, FileSystem* fs) {
+  RETURN_IF_ERROR(fs->CreateDirs(dir));
   const std::string path = absl::StrCat(dir, "/checkpoint-", trainer->updates(), ".pt");
-  const std::string tmp = path + ".tmp";
-  RETURN_IF_ERROR(trainer->Save(tmp, fingerprint));
+  ASSIGN_OR_RETURN(const std::string archive, trainer->Serialize(fingerprint));
   // Durable before it counts: the file's data, then its name. Only then may older checkpoints
   // go, so a crash at any point leaves at least one whole checkpoint.
-  if (absl::Status s = Fsync(tmp, /*directory=*/false); !s.ok()) {
-    std::filesystem::remove(tmp, ec);
-    return s;
+  RETURN_IF_ERROR(WriteCheckpointFile(path, archive, fs));
+  ASSIGN_OR_RETURN(const auto all, List(dir, fs));
+  bool removed = false;
+  for (size_t i = 0; i + keep < all.size(); ++i) {
+    RETURN_IF_ERROR(fs->Remove(all[i].second));
+    removed = true;
   }
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) return absl::InternalError(absl::StrCat("renaming ", tmp, ": ", ec.message()));
-  RETURN_IF_ERROR(Fsync(dir, /*directory=*/true));
-  auto all = List(dir);
-  for (size_t i = 0; i + keep < all.size(); ++i) std::filesystem::remove(all[i].second, ec);
+  if (removed) RETURN_IF_ERROR(fs->SyncDir(dir));
   return absl::OkStatus();
 }
 
 absl::StatusOr<bool> RestoreNewestCheckpoint(const std::string& dir, const std::string& fingerprint,
-                                             Trainer* trainer) {
-  const auto all = List(dir);
+                                             Trainer* trainer, FileSystem* fs) {
+  ASSIGN_OR_RETURN(const auto all, List(dir, fs));
   if (all.empty()) return false;
   // The newest that can be read: a newest one damaged (a disk's fault, a copy cut short) falls
   // back to the one before it, which is why it is kept until the next is durable. A checkpoint
   // of another run (FAILED_PRECONDITION) is no damage, and stays an error.
   absl::Status newest;
   for (auto it = all.rbegin(); it != all.rend(); ++it) {
-    const absl::Status loaded = trainer->Load(it->second, fingerprint);
+    absl::StatusOr<std::string> archive = ReadCheckpointFile(it->second, fs);
+    absl::Status loaded = archive.status();
+    if (loaded.ok()) loaded = trainer->Restore(*archive, it->second, fingerprint);
     if (loaded.ok()) {
       if (!newest.ok()) {
         spdlog::warn("resuming from the previous checkpoint {}: the newer one is unreadable ({})",
@@ -103,9 +121,10 @@ namespace {
 absl::StatusOr<CheckpointPolicy> ReadPolicyFile(const std::string& path) {
   CheckpointPolicy policy;
   policy.path = path;
+  ASSIGN_OR_RETURN(const std::string bytes, ReadCheckpointFile(path));
   try {
     torch::serialize::InputArchive archive;
-    archive.load_from(policy.path, torch::kCPU);
+    archive.load_from(bytes.data(), bytes.size(), torch::kCPU);
     c10::IValue config, updates;
     archive.read("config", config);
     archive.read("updates", updates);
@@ -135,7 +154,7 @@ absl::StatusOr<CheckpointPolicy> ReadCheckpointPolicy(const std::string& path) {
     }
     return ReadPolicyFile(path);
   }
-  const auto all = List(path);
+  ASSIGN_OR_RETURN(const auto all, List(path, FileSystem::Posix()));
   if (all.empty()) return absl::NotFoundError(absl::StrCat("no checkpoint-*.pt in ", path));
   // The newest readable, as the learner resumes.
   absl::Status newest;

@@ -1,14 +1,16 @@
 #include "learner/checkpoints.h"
 
 #include <cmath>
-
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <random>
 
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/training_batch.h"
+#include "tests/crashing_file_system.h"
 #include "tests/episode_fixtures.h"
 
 namespace hanabi::learner {
@@ -154,12 +156,101 @@ TEST_F(CheckpointsTest, ACheckpointOfNonFiniteWeightsIsSkippedForThePrevious) {
     torch::NoGradGuard no_grad;
     t->online()->parameters()[0].view(-1)[0] = std::nanf("");
   }
-  ASSERT_TRUE(t->Save(dir_ + "/checkpoint-2.pt", fp).ok());
+  ASSERT_TRUE(WriteCheckpointFile(dir_ + "/checkpoint-2.pt", *t->Serialize(fp)).ok());
   auto resumed = *Trainer::Create(config_);
   auto restored = RestoreNewestCheckpoint(dir_, fp, resumed.get());
   ASSERT_TRUE(restored.ok()) << restored.status();
   EXPECT_EQ(resumed->updates(), 1) << "the last checkpoint of finite weights";
   EXPECT_TRUE(resumed->CheckFinite().ok());
+}
+
+TEST_F(CheckpointsTest, AFlippedBitInsideATensorIsDetected) {
+  // LibTorch reads its archive without checking the stored checksums: a bit flipped inside a
+  // tensor loaded as other weights. The file's own CRC refuses it, and the learner falls back.
+  const std::string fp = Trainer::Fingerprint(config_);
+  auto t = *Trainer::Create(config_);
+  ASSERT_TRUE(t->Step(batch_).ok());
+  ASSERT_TRUE(WriteCheckpoint(dir_, 3, fp, t.get()).ok());
+  ASSERT_TRUE(t->Step(batch_).ok());
+  ASSERT_TRUE(WriteCheckpoint(dir_, 3, fp, t.get()).ok());
+  const std::string newest = dir_ + "/checkpoint-2.pt";
+  // The byte of one float of the online network's first weights, found in the file.
+  const float value = t->online()->parameters()[0].view(-1)[5].item<float>();
+  std::string bytes;
+  {
+    std::ifstream in(newest, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const size_t at = bytes.find(std::string(reinterpret_cast<const char*>(&value), 4));
+  ASSERT_NE(at, std::string::npos) << "the tensor's bytes are stored as they are";
+  bytes[at + 1] ^= 0x10;
+  std::ofstream(newest, std::ios::binary | std::ios::trunc) << bytes;
+  // LibTorch alone takes it (the archive without the file's checksum):
+  auto unchecked = *Trainer::Create(config_);
+  EXPECT_TRUE(unchecked->Restore(absl::string_view(bytes).substr(0, bytes.size() - 12), newest, fp)
+                  .ok());
+  const auto read = ReadCheckpointFile(newest);
+  EXPECT_EQ(read.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(read.status().message(), HasSubstr("checksum does not match"));
+  auto resumed = *Trainer::Create(config_);
+  auto restored = RestoreNewestCheckpoint(dir_, fp, resumed.get());
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ(resumed->updates(), 1) << "the one before it";
+  EXPECT_EQ(ReadCheckpointPolicy(newest).status().code(), absl::StatusCode::kDataLoss);
+}
+
+TEST_F(CheckpointsTest, ACheckpointOfTheVersionBeforeTheChecksumStillLoads) {
+  const std::string fp = Trainer::Fingerprint(config_);
+  auto t = *Trainer::Create(config_);
+  ASSERT_TRUE(t->Step(batch_).ok());
+  std::filesystem::create_directories(dir_);
+  std::ofstream(dir_ + "/checkpoint-1.pt", std::ios::binary) << *t->Serialize(fp);
+  auto resumed = *Trainer::Create(config_);
+  ASSERT_TRUE(*RestoreNewestCheckpoint(dir_, fp, resumed.get()));
+  EXPECT_TRUE(SameParameters(t->online(), resumed->online()));
+}
+
+// The checkpoint directory under the crash simulation the replay's store is proved with
+// (tests/crashing_file_system.h): the power cut after every operation of a run of checkpoints,
+// every kind of disk left behind. The learner must resume, never DATA_LOSS, from a checkpoint
+// at least as new as the newest one whose write returned before the cut.
+TEST_F(CheckpointsTest, EveryWrittenCheckpointSurvivesACrashAtEveryWriteBoundary) {
+  using test_support::CrashingFileSystem;
+  using Crash = CrashingFileSystem::Crash;
+  const std::string fp = Trainer::Fingerprint(config_);
+  auto run = [&](FileSystem* fs) {
+    int64_t newest_written = 0;
+    auto t = *Trainer::Create(config_);
+    for (int i = 0; i < 5; ++i) {
+      if (!t->Step(batch_).ok()) break;
+      if (!WriteCheckpoint("ckpt", 2, fp, t.get(), fs).ok()) break;
+      newest_written = t->updates();
+    }
+    return newest_written;
+  };
+  CrashingFileSystem whole;
+  ASSERT_EQ(run(&whole), 5);
+  const int64_t operations = whole.operations();
+  std::mt19937_64 rng(3);
+  int recoveries = 0;
+  for (int64_t at = 0; at <= operations; ++at) {
+    CrashingFileSystem fs(at);
+    const int64_t written = run(&fs);
+    for (Crash crash : {Crash::kDurableOnly, Crash::kAllButTornLast, Crash::kTornLastZeros,
+                        Crash::kRandom, Crash::kRandom}) {
+      CrashingFileSystem after(fs.AfterCrash(crash, &rng));
+      auto resumed = *Trainer::Create(config_);
+      auto restored = RestoreNewestCheckpoint("ckpt", fp, resumed.get(), &after);
+      const std::string where = absl::StrCat("crash after operation ", at, " of ", operations,
+                                             ", kind ", static_cast<int>(crash));
+      ASSERT_TRUE(restored.ok()) << where << ": " << restored.status();
+      EXPECT_EQ(*restored, written > 0 || resumed->updates() > 0) << where;
+      EXPECT_GE(resumed->updates(), written) << where << ": a written checkpoint is lost";
+      ++recoveries;
+    }
+  }
+  std::printf("%d recoveries from crashes at %lld write boundaries\n", recoveries,
+              static_cast<long long>(operations + 1));
 }
 
 }  // namespace

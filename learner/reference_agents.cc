@@ -1,6 +1,5 @@
 #include "learner/reference_agents.h"
 
-#include <filesystem>
 #include <map>
 #include <set>
 
@@ -249,11 +248,8 @@ absl::StatusOr<std::string> ImportReference(const std::string& pthw, const std::
   ASSIGN_OR_RETURN(auto trainer, Trainer::Create(*config));
   RETURN_IF_ERROR(trainer->InitializeFrom(*net));
   // Written beside its place and renamed, so a failed import leaves no partial checkpoint.
-  const std::string tmp = absl::StrCat(out, ".tmp");
-  RETURN_IF_ERROR(trainer->Save(tmp, Trainer::Fingerprint(*config)));
-  std::error_code ec;
-  std::filesystem::rename(tmp, out, ec);
-  if (ec) return absl::UnavailableError(absl::StrCat("cannot write ", out, ": ", ec.message()));
+  ASSIGN_OR_RETURN(const std::string archive, trainer->Serialize(Trainer::Fingerprint(*config)));
+  RETURN_IF_ERROR(WriteCheckpointFile(out, archive));
   return absl::StrCat(pthw, " -> ", out, ": ", GameIdentity(config->game()), "; ",
                       options.Describe(), " (", options.NumParameters(), " parameters)");
 }

@@ -90,7 +90,7 @@ std::string Trainer::Fingerprint(const hanabi_sad::RunConfig& config) {
                       hanabi_sad::LearnerConfig::Optimizer_Name(config.learner().optimizer()));
 }
 
-absl::Status Trainer::Save(const std::string& path, const std::string& fingerprint) {
+absl::StatusOr<std::string> Trainer::Serialize(const std::string& fingerprint) {
   try {
     torch::serialize::OutputArchive archive;
     torch::serialize::OutputArchive online, target, optimizer;
@@ -104,18 +104,23 @@ absl::Status Trainer::Save(const std::string& path, const std::string& fingerpri
     archive.write("fingerprint", c10::IValue(fingerprint));
     // The whole run config, so tools (evaluate) can rebuild the network and its game.
     archive.write("config", c10::IValue(config_.SerializeAsString()));
-    archive.save_to(path);
-    return absl::OkStatus();
+    std::string bytes;
+    archive.save_to([&bytes](const void* data, size_t n) {
+      bytes.append(static_cast<const char*>(data), n);
+      return n;
+    });
+    return bytes;
   } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("saving ", path, ": ", e.what_without_backtrace()));
+    return absl::InternalError(absl::StrCat("saving the trainer: ", e.what_without_backtrace()));
   }
 }
 
-absl::Status Trainer::Load(const std::string& path, const std::string& fingerprint) {
+absl::Status Trainer::Restore(absl::string_view bytes, const std::string& path,
+                              const std::string& fingerprint) {
   torch::serialize::InputArchive archive;
   c10::IValue stored_fingerprint, updates;
   try {
-    archive.load_from(path, device_);
+    archive.load_from(bytes.data(), bytes.size(), device_);
     archive.read("fingerprint", stored_fingerprint);
     archive.read("updates", updates);
   } catch (const c10::Error& e) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "common/model/r2d2_net.h"
 #include "common/wire/run_config.h"
 #include "learner/td_loss.h"
@@ -69,12 +70,16 @@ class Trainer {
   // tensor that is not. What the learner checks before it publishes or checkpoints.
   absl::Status CheckFinite() const;
 
-  // Everything a resumed run needs: both networks, the optimizer's moments, the update count,
-  // and `fingerprint` (what the networks are for). Load: FAILED_PRECONDITION naming both
-  // fingerprints when they differ, DATA_LOSS for a file LibTorch cannot read or whose networks
-  // hold values that are not finite (a diverged run's); the trainer is unchanged on error.
-  absl::Status Save(const std::string& path, const std::string& fingerprint);
-  absl::Status Load(const std::string& path, const std::string& fingerprint);
+  // Everything a resumed run needs, as LibTorch's archive in memory: both networks, the
+  // optimizer's moments, the update count, `fingerprint` (what the networks are for) and the
+  // run config. learner/checkpoints.h writes it to files. INTERNAL for a LibTorch failure.
+  absl::StatusOr<std::string> Serialize(const std::string& fingerprint);
+  // Takes the state of an archive Serialize made (`source` names it in errors):
+  // FAILED_PRECONDITION naming both fingerprints when they differ, DATA_LOSS for an archive
+  // LibTorch cannot read or whose networks hold values that are not finite (a diverged run's);
+  // the trainer is unchanged on error.
+  absl::Status Restore(absl::string_view archive, const std::string& source,
+                       const std::string& fingerprint);
   // Game, model, method and optimizer: what a checkpoint must match (an optimizer's state does
   // not load into another kind).
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);

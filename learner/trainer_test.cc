@@ -260,9 +260,10 @@ TEST(TrainerTest, NonFiniteParametersAreNamedAndACheckpointHoldingThemDoesNotLoa
   const absl::Status check = (*trainer)->CheckFinite();
   EXPECT_EQ(check.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(check.message(), HasSubstr("online network's tensor"));
-  ASSERT_TRUE((*trainer)->Save(path, fingerprint).ok());
+  auto archive = (*trainer)->Serialize(fingerprint);
+  ASSERT_TRUE(archive.ok()) << archive.status();
   auto fresh = *Trainer::Create(config);
-  const absl::Status loaded = fresh->Load(path, fingerprint);
+  const absl::Status loaded = fresh->Restore(*archive, path, fingerprint);
   EXPECT_EQ(loaded.code(), absl::StatusCode::kDataLoss) << loaded;
   EXPECT_THAT(loaded.message(), HasSubstr("not finite"));
   EXPECT_TRUE(fresh->CheckFinite().ok()) << "unchanged on error";

@@ -15,7 +15,7 @@ add_project_executable(replay_server
 # under simulated crashes at every write boundary (an in-memory file layer).
 add_project_test(replay_store_test
   SOURCES replay_store_test.cc replay_store_crash_test.cc
-  DEPS hanabi_replay_service hanabi_test_support
+  DEPS hanabi_replay_service hanabi_test_support hanabi_crashing_file_system
   LABELS unit sanitize)
 
 add_project_test(replay_service_test

@@ -53,6 +53,7 @@ absl::StatusOr<ReplayStoreOptions> ReplayServer::StoreOptions(const hanabi_sad::
   options.fingerprint = Fingerprint(config);
   options.shape = shape;
   options.wal_sync_interval_ms = config.replay().wal_sync_interval_ms();
+  options.log_segment_bytes = config.replay().log_segment_bytes();
   options.read_only = read_only;
   return options;
 }
@@ -68,9 +69,12 @@ absl::Status ReplayServer::Restore(ReplayStore& store, ReplayBuffer* buffer,
   }
   if (restored.log.torn_bytes > 0) {
     spdlog::warn(
-        "write-ahead log {}.wal: dropped a torn tail of {} bytes (a write cut off by a crash, "
-        "never acknowledged)",
-        path, restored.log.torn_bytes);
+        "write-ahead log {}.wal: dropped a torn tail of {} bytes (writes a crash cut off, never "
+        "acknowledged){}",
+        path, restored.log.torn_bytes,
+        restored.log.torn_moved_to.empty()
+            ? ""
+            : absl::StrCat("; its bytes are kept in ", restored.log.torn_moved_to));
   }
   if (restored.log.segments > 0) {
     spdlog::info(
@@ -88,8 +92,14 @@ absl::Status ReplayServer::List(const hanabi_sad::RunConfig& config, ReplayBuffe
   return Restore(*store, buffer, options.path);
 }
 
-absl::Status ReplayServer::failure() const {
-  return store_ == nullptr ? absl::OkStatus() : store_->broken();
+absl::Status ReplayServer::failure() {
+  const absl::Status s = store_ == nullptr ? absl::OkStatus() : store_->broken();
+  // A store that takes nothing more must not pass its health checks: its supervisor (compose,
+  // Kubernetes) restarts it, and the restart reads back what is on disk.
+  if (!s.ok() && server_ != nullptr) {
+    server_->GetHealthCheckService()->SetServingStatus(false);
+  }
+  return s;
 }
 
 absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::Create(
@@ -165,6 +175,7 @@ void ReplayServer::BackgroundLoop() {
           : absl::InfiniteDuration();
   absl::Time next_sync = absl::Now() + sync_every;
   absl::Time next_trim = absl::Now() + kTrimInterval;
+  absl::Duration checkpoint_backoff;
   absl::MutexLock lock(&mu_);
   while (true) {
     const absl::Time wake = std::min({next_stats, next_checkpoint, next_sync, next_trim});
@@ -173,17 +184,23 @@ void ReplayServer::BackgroundLoop() {
     mu_.Unlock();
     const absl::Time now = absl::Now();
     if (now >= next_stats) {
-      const hanabi_sad::ReplayStats s = buffer_->Stats();
+      const hanabi_sad::ReplayStats s = service_->Stats();
       std::vector<std::string> rejected;
       for (const auto& [reason, count] : s.rejected())
         rejected.push_back(absl::StrCat(reason, "=", count));
       spdlog::info(
           "replay: size {}/{} inserted {} sampled {} evicted {} duplicates {} rejected [{}] "
           "insert {:.1f}/s sample {:.1f}/s held {:.1f} MB samples/insert {:.2f} waited on the "
-          "limiter: inserts {:.1f} s samples {:.1f} s",
+          "limiter: inserts {:.1f} s samples {:.1f} s streams: insert {} sample {} log {:.1f} MB "
+          "in {} segments{}",
           s.size(), s.capacity(), s.inserted(), s.sampled(), s.evicted(), s.duplicates(),
           absl::StrJoin(rejected, " "), s.insert_rate(), s.sample_rate(), s.bytes_held() / 1e6,
-          s.samples_per_insert(), s.insert_wait_s(), s.sample_wait_s());
+          s.samples_per_insert(), s.insert_wait_s(), s.sample_wait_s(), s.insert_streams(),
+          s.sample_streams(), s.log_bytes() / 1e6, s.log_segments(),
+          s.checkpoint_failures_in_a_row() > 0
+              ? absl::StrCat(" checkpoints failing: ", s.checkpoint_failures_in_a_row(),
+                             " in a row")
+              : "");
       next_stats = now + stats_every;
     }
     if (now >= next_trim) {
@@ -195,9 +212,19 @@ void ReplayServer::BackgroundLoop() {
       next_sync = now + sync_every;
     }
     if (now >= next_checkpoint) {
-      if (auto st = Checkpoint(); !st.ok())
-        spdlog::error("checkpoint failed: {}", std::string(st.message()));
-      next_checkpoint = absl::Now() + checkpoint_every;
+      // A failed checkpoint loses nothing (the log keeps everything until one succeeds): it is
+      // tried again after 10 s, doubling up to the interval, and its failures are in the stats.
+      if (auto st = Checkpoint(); !st.ok()) {
+        checkpoint_backoff = checkpoint_backoff == absl::ZeroDuration()
+                                 ? std::min(absl::Seconds(10), checkpoint_every)
+                                 : std::min(checkpoint_backoff * 2, checkpoint_every);
+        spdlog::error("checkpoint failed ({}); the write-ahead log keeps everything, next try in {}",
+                      std::string(st.message()), absl::FormatDuration(checkpoint_backoff));
+        next_checkpoint = absl::Now() + checkpoint_backoff;
+      } else {
+        checkpoint_backoff = absl::ZeroDuration();
+        next_checkpoint = absl::Now() + checkpoint_every;
+      }
     }
     mu_.Lock();
   }

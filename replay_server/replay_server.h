@@ -47,9 +47,10 @@ class ReplayServer {
   absl::Status Shutdown();
 
   // OK while the server can keep its promises; once its store broke (the write-ahead log's
-  // fsync failed) why, and it acknowledges nothing more: the main stops it, and a restart
-  // reads back what is on disk.
-  absl::Status failure() const;
+  // fsync failed, or a record cut short could not be cut away) why, and it acknowledges
+  // nothing more: its health service then answers NOT_SERVING, the main stops it, and a
+  // restart reads back what is on disk.
+  absl::Status failure();
 
   // The string a checkpoint is tagged with: the game it holds episodes of.
   static std::string Fingerprint(const hanabi_sad::RunConfig& config);

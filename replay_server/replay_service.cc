@@ -64,6 +64,15 @@ ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const 
       store_(store),
       insert_quota_(InsertStreamQuota(config.replay())) {}
 
+hanabi_sad::ReplayStats ReplayServiceImpl::Stats() const {
+  hanabi_sad::ReplayStats stats = buffer_->Stats();
+  if (store_ != nullptr) store_->AddStats(&stats);
+  absl::MutexLock lock(&streams_mu_);
+  stats.set_insert_streams(open_[static_cast<int>(StreamKind::kInsert)]);
+  stats.set_sample_streams(open_[static_cast<int>(StreamKind::kSample)]);
+  return stats;
+}
+
 void ReplayServiceImpl::BeginShutdown() {
   absl::MutexLock lock(&streams_mu_);
   shutting_down_ = true;
@@ -107,14 +116,17 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
   hanabi_sad::InsertEpisodesResponse response;
   while (!shutting_down_ && stream->Read(&request)) {
     response.Clear();
+    uint64_t ticket = 0;  // the log's, of the request's last record
     for (hanabi_sad::Episode& episode : *request.mutable_episodes()) {
-      if (auto s = InsertOne(*context, std::move(episode), response.add_results()); !s.ok()) {
+      if (auto s = InsertOne(*context, std::move(episode), response.add_results(), &ticket);
+          !s.ok()) {
         return s;
       }
     }
-    // Acknowledged only once logged (and flushed, per replay.wal_sync_interval_ms).
-    if (store_ != nullptr) {
-      if (absl::Status s = store_->Sync(); !s.ok()) return StoreWriteFailed(s);
+    // Acknowledged only once logged and flushed (per replay.wal_sync_interval_ms): a group
+    // commit, whose one fsync serves every stream waiting.
+    if (store_ != nullptr && ticket > 0) {
+      if (absl::Status s = store_->Sync(ticket); !s.ok()) return StoreWriteFailed(s);
     }
     if (!stream->Write(response)) break;  // the client went away
   }
@@ -125,7 +137,7 @@ grpc::Status ReplayServiceImpl::InsertEpisodes(
 
 grpc::Status ReplayServiceImpl::InsertOne(const grpc::ServerContext& context,
                                           hanabi_sad::Episode episode,
-                                          hanabi_sad::InsertResult* result) {
+                                          hanabi_sad::InsertResult* result, uint64_t* ticket) {
   result->set_actor_id(episode.actor_id());
   result->set_incarnation(episode.incarnation());
   result->set_sequence(episode.sequence());
@@ -156,10 +168,9 @@ grpc::Status ReplayServiceImpl::InsertOne(const grpc::ServerContext& context,
   // having failed (a full disk), and this acknowledgement promises it. The log's reader stores
   // a key once.
   if (store_ != nullptr) {
-    if (absl::Status s = store_->Log(outcome->key, stored->rest.initial_priority(), *stored);
-        !s.ok()) {
-      return StoreWriteFailed(s);
-    }
+    auto logged = store_->Log(outcome->key, stored->rest.initial_priority(), *stored);
+    if (!logged.ok()) return StoreWriteFailed(logged.status());
+    *ticket = std::max(*ticket, *logged);
   }
   result->set_key(outcome->key);
   result->set_duplicate(outcome->duplicate);
@@ -273,7 +284,7 @@ grpc::Status ReplayServiceImpl::GetStats(grpc::ServerContext* context,
                                          const hanabi_sad::GetStatsRequest*,
                                          hanabi_sad::GetStatsResponse* response) {
   if (auto s = CheckCaller(*context, "GetStats"); !s.ok()) return s;
-  *response->mutable_stats() = buffer_->Stats();
+  *response->mutable_stats() = Stats();
   return grpc::Status::OK;
 }
 

@@ -55,6 +55,10 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   grpc::Status GetConfig(grpc::ServerContext* context, const hanabi_sad::GetConfigRequest* request,
                          hanabi_sad::GetConfigResponse* response) override;
 
+  // The buffer's stats with the store's (the log on disk, failed checkpoints) and the open
+  // streams: what GetStats answers and the server's stats line shows.
+  hanabi_sad::ReplayStats Stats() const;
+
   // The most insert streams open at once: replay.max_insert_streams, or when 0 half the
   // process's open-file limit (raised at start), within [64, 16384].
   static int64_t InsertStreamQuota(const hanabi_sad::ReplayConfig& replay);
@@ -76,8 +80,9 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   // holds inserts back), and logs it when there is a store; its outcome goes in `result`. An
   // episode refused by validation is OK with the error in `result`; a status that is not OK
   // ends the stream (cancelled, shutting down, a store that failed).
+  // `ticket` receives the largest of its and the episode's log ticket (ReplayStore::Log).
   grpc::Status InsertOne(const grpc::ServerContext& context, hanabi_sad::Episode episode,
-                         hanabi_sad::InsertResult* result);
+                         hanabi_sad::InsertResult* result, uint64_t* ticket);
   // INVALID_ARGUMENT for a batch size the buffer or the rate limiter cannot serve.
   grpc::Status CheckSampleRequest(const hanabi_sad::SampleEpisodesRequest& request) const;
   // The sampled episodes into `response`; RESOURCE_EXHAUSTED once they pass
@@ -92,7 +97,7 @@ class ReplayServiceImpl final : public hanabi_sad::ReplayService::Service {
   ReplayStore* const store_;
   const int64_t insert_quota_;
   std::atomic<bool> shutting_down_{false};
-  absl::Mutex streams_mu_;
+  mutable absl::Mutex streams_mu_;
   absl::flat_hash_map<grpc::ServerContext*, StreamKind> streams_ ABSL_GUARDED_BY(streams_mu_);
   int open_[2] ABSL_GUARDED_BY(streams_mu_) = {0, 0};  // by StreamKind
 };

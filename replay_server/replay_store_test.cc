@@ -90,7 +90,7 @@ TEST_F(ReplayStoreTest, TwoServersCannotShareAStore) {
 TEST_F(ReplayStoreTest, AnAuditChangesNothingOnDisk) {
   Fill("Hanabi-Very-Small", 6, /*checkpoint=*/true);
   // A torn tail, as a crash leaves it: the server cuts it away, an audit must not.
-  auto segments = WriteAheadLog::Segments(Options().path + ".wal");
+  auto segments = *WriteAheadLog::Segments(Options().path + ".wal");
   ASSERT_FALSE(segments.empty());
   std::ofstream(segments.back().second, std::ios::binary | std::ios::app)
       << std::string("\x30\0\0\0torn", 8);
@@ -125,7 +125,8 @@ TEST_F(ReplayStoreTest, AStoreHoldingEpisodesTheGameRefusesIsRefused) {
   std::filesystem::remove_all(dir_);
   std::filesystem::create_directories(dir_);
   Fill("Hanabi-Small", 4, /*checkpoint=*/true);
-  for (const auto& [n, path] : WriteAheadLog::Segments(Options().path + ".wal")) {
+  const auto segments = *WriteAheadLog::Segments(Options().path + ".wal");
+  for (const auto& [n, path] : segments) {
     std::filesystem::remove(path);  // only the checkpoint is left
   }
   ReplayBuffer from_checkpoint(ReplayServer::BufferOptions(config_));

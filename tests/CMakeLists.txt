@@ -9,6 +9,12 @@ add_subdirectory(fuzz)
 add_subdirectory(in_process)
 add_subdirectory(play)
 
+# A file system in memory that loses its power on purpose (crashing_file_system.h): the crash
+# tests of the replay's store and the learner's checkpoints.
+add_project_library(hanabi_crashing_file_system
+  SOURCES crashing_file_system.cc
+  DEPS hanabi_files absl::synchronization absl::strings)
+
 # Shared fixtures: played episodes (episode_fixtures.h), the real executables run as children,
 # a replay client. GoogleTest-free, so that the benchmarks use them too; no production library
 # may link it (checked at the end of the top CMakeLists.txt).

@@ -6,8 +6,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
-#include "replay_server/storage/byte_io.h"
-#include "replay_server/storage/checksummed_file.h"
+#include "common/files/byte_io.h"
+#include "common/files/checksummed_file.h"
 
 namespace hanabi::replay {
 namespace {
@@ -290,6 +290,10 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::s
 bool ReplayBuffer::RestoreLogged(uint64_t key, double priority,
                                  std::shared_ptr<const StoredEpisode> episode) {
   absl::MutexLock lock(&mu_);
+  // Every key below the checkpoint's next key is in the checkpoint or was evicted before it
+  // (by the capacity or the byte budget): a record of the log older than the checkpoint
+  // (a segment whose removal a crash undid) must not come back, nor evict newer ones.
+  if (key < checkpoint_next_key_) return false;
   const Slot& slot = slots_[key % options_.capacity];
   if (slot.episode != nullptr && slot.key >= key) return false;
   if (index_.contains(IdentityOf(episode->rest))) return false;
@@ -426,6 +430,7 @@ absl::Status ReplayBuffer::RestoreCheckpoint(
   absl::MutexLock lock(&mu_);
   if (size_ != 0) return absl::FailedPreconditionError("restore needs an empty replay buffer");
   next_key_ = header.next_key;  // first: the byte budget's evictions look below it
+  checkpoint_next_key_ = header.next_key;
   for (CheckpointEntry& e : entries) StoreLocked(e.key, e.priority, std::move(e.episode));
   // A version 1 file has no counters: inserted as many as it holds, none sampled.
   inserted_ = header.has_counters ? header.inserted : size_;

@@ -27,7 +27,7 @@
 #include "absl/types/span.h"
 #include "proto/episode.pb.h"
 #include "proto/replay_service.pb.h"
-#include "replay_server/storage/file_system.h"
+#include "common/files/file_system.h"
 #include "replay_server/storage/priority_sum_tree.h"
 #include "replay_server/storage/rate_limiter.h"
 #include "replay_server/storage/stored_episode.h"
@@ -102,8 +102,9 @@ class ReplayBuffer {
   absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint,
                                FileSystem* fs = FileSystem::Posix()) const;
   // Stores an episode read back from the write-ahead log under its logged key and priority,
-  // unless its slot already holds that key or a newer one (the checkpoint had it, or it was
-  // evicted since). Counted as an insert (it was one, after the checkpoint), so the rate
+  // unless the restored checkpoint is newer (its key is below the checkpoint's next key: the
+  // checkpoint holds it, or it was evicted before, by count or by bytes) or its slot already
+  // holds that key or a newer one (evicted since). Counted as an insert (it was one, after the checkpoint), so the rate
   // limiter's counters go on from where they were. True when stored.
   bool RestoreLogged(uint64_t key, double priority, std::shared_ptr<const StoredEpisode> episode);
 
@@ -155,6 +156,8 @@ class ReplayBuffer {
   absl::flat_hash_map<std::string, uint64_t> index_ ABSL_GUARDED_BY(mu_);
   std::mt19937_64 rng_ ABSL_GUARDED_BY(mu_);
   uint64_t next_key_ ABSL_GUARDED_BY(mu_) = 0;
+  // The restored checkpoint's next key: RestoreLogged skips what is older.
+  uint64_t checkpoint_next_key_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t oldest_key_ ABSL_GUARDED_BY(mu_) = 0;  // no stored key is lower
   int64_t size_ ABSL_GUARDED_BY(mu_) = 0;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;

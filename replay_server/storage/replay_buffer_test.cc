@@ -11,7 +11,7 @@
 #include "common/wire/run_config.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "replay_server/storage/byte_io.h"
+#include "common/files/byte_io.h"
 #include "tests/episode_fixtures.h"
 
 namespace hanabi::replay {

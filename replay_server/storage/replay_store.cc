@@ -112,9 +112,11 @@ absl::StatusOr<ReplayStore::Restored> ReplayStore::Restore(ReplayBuffer* buffer)
   if (restored.from_log > 0) buffer->RecentreRateLimiter();
   buffer->RestartRateWindow();
   if (options_.read_only) return restored;
-  ASSIGN_OR_RETURN(
-      log_, WriteAheadLog::Open(prefix, options_.fingerprint,
-                                absl::Milliseconds(options_.wal_sync_interval_ms), options_.fs));
+  WriteAheadLog::Options log_options;
+  log_options.sync_interval = absl::Milliseconds(options_.wal_sync_interval_ms);
+  log_options.segment_bytes = options_.log_segment_bytes;
+  ASSIGN_OR_RETURN(log_,
+                   WriteAheadLog::Open(prefix, options_.fingerprint, log_options, options_.fs));
   // Fold what the log added into a checkpoint, which trims it (segments holding nothing new, as
   // after a clean stop, wait for the next checkpoint: rewriting the whole buffer for them would
   // double a restart's time).
@@ -129,14 +131,33 @@ absl::StatusOr<ReplayStore::Restored> ReplayStore::Restore(ReplayBuffer* buffer)
   return restored;
 }
 
-absl::Status ReplayStore::Log(uint64_t key, double priority, const StoredEpisode& episode) {
-  if (log_ == nullptr) return absl::OkStatus();
+absl::StatusOr<uint64_t> ReplayStore::Log(uint64_t key, double priority,
+                                           const StoredEpisode& episode) {
+  if (log_ == nullptr) return 0;
   return log_->Append(key, priority, episode);
+}
+
+absl::Status ReplayStore::Sync(uint64_t ticket) {
+  if (log_ == nullptr) return absl::OkStatus();
+  return log_->Sync(ticket);
 }
 
 absl::Status ReplayStore::Sync() {
   if (log_ == nullptr) return absl::OkStatus();
   return log_->Sync();
+}
+
+void ReplayStore::AddStats(hanabi_sad::ReplayStats* stats) const {
+  if (log_ != nullptr) {
+    const WriteAheadLog::Size size = log_->size();
+    stats->set_log_bytes(size.bytes);
+    stats->set_log_segments(size.segments);
+    if (absl::Status s = log_->broken(); !s.ok()) stats->set_store_error(std::string(s.message()));
+  }
+  absl::MutexLock lock(&stats_mu_);
+  stats->set_checkpoints_failed(checkpoints_failed_);
+  stats->set_checkpoint_failures_in_a_row(failures_in_a_row_);
+  stats->set_last_checkpoint_error(last_checkpoint_error_);
 }
 
 absl::Status ReplayStore::broken() const {
@@ -149,6 +170,20 @@ absl::Status ReplayStore::Checkpoint(const ReplayBuffer& buffer) {
     return absl::FailedPreconditionError("a read-only store writes no checkpoint");
   }
   absl::MutexLock lock(&checkpoint_mu_);
+  const absl::Status s = CheckpointLocked(buffer);
+  absl::MutexLock stats(&stats_mu_);
+  if (s.ok()) {
+    failures_in_a_row_ = 0;
+    last_checkpoint_error_.clear();
+  } else {
+    ++checkpoints_failed_;
+    ++failures_in_a_row_;
+    last_checkpoint_error_ = std::string(s.message());
+  }
+  return s;
+}
+
+absl::Status ReplayStore::CheckpointLocked(const ReplayBuffer& buffer) {
   RETURN_IF_ERROR(options_.fs->CreateDirs(DirOf(options_.path)));
   // A new log segment first: everything logged in the older ones is in the buffer by now, so
   // in this checkpoint, and they can go once it is durable.

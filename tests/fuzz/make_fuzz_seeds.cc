@@ -68,11 +68,12 @@ void Main(const std::string& out) {
   {
     const std::string prefix = ScratchDir() + "/log";
     // The fuzzer's store: write_ahead_log_fuzzer.cc reads segments of the fingerprint "fuzz".
-    auto log = replay::WriteAheadLog::Open(prefix, "fuzz", absl::ZeroDuration());
+    auto log = replay::WriteAheadLog::Open(prefix, "fuzz", {});
     CheckOk(log.status(), "log");
     for (uint64_t i = 1; i <= 3; ++i) {
       CheckOk((*log)->Append(i, 0.5 * i,
-                             *replay::StoredEpisode::Compact(ValidEpisode(games[i % 2], i))),
+                             *replay::StoredEpisode::Compact(ValidEpisode(games[i % 2], i)))
+                  .status(),
               "append");
     }
     CheckOk((*log)->Sync(), "sync");

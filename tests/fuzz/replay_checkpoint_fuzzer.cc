@@ -1,6 +1,6 @@
 // Fuzzes the replay server's checkpoint reader: the input is a checkpoint file, restored into
 // a buffer of capacity 8 under the fingerprint "fuzz" (the checksum is not checked in a fuzzing
-// build, see replay_server/storage/byte_io.h). A restore either fails leaving the buffer empty, or
+// build, see common/files/byte_io.h). A restore either fails leaving the buffer empty, or
 // succeeds with at most capacity episodes; then the checkpoint the buffer writes restores to a
 // buffer that writes the same bytes again (same episodes, keys and priorities).
 #include <cstdint>

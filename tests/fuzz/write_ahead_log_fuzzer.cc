@@ -3,8 +3,9 @@
 // one is then DATA_LOSS, not a torn tail). Segments of the store "fuzz" (their header's
 // fingerprint), or of the version before headers. Records are restored into a buffer of capacity 8
 // as the server does (checksums are not checked in a fuzzing build, see
-// replay_server/storage/byte_io.h). After a read that succeeds the log must take an append and read
-// back every record with no torn bytes: a torn tail is cut off so that what follows it is whole.
+// common/files/byte_io.h). After a read that succeeds the log must take an append and read
+// back every record with no torn bytes: a torn tail is moved aside so that what follows it is
+// whole.
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -21,9 +22,8 @@ constexpr char kFingerprint[] = "fuzz";
 
 void Run(const uint8_t* data, size_t size) {
   const std::string prefix = ScratchDir() + "/log";
-  for (const auto& [number, path] : replay::WriteAheadLog::Segments(prefix)) {
-    std::filesystem::remove(path);
-  }
+  std::filesystem::remove_all(ScratchDir());
+  std::filesystem::create_directories(ScratchDir());
   std::string bytes(reinterpret_cast<const char*>(data), size);
   if (!bytes.empty() && (bytes[0] & 1)) {
     const std::string rest = bytes.substr(1);
@@ -47,9 +47,9 @@ void Run(const uint8_t* data, size_t size) {
   Check(buffer.size() <= options.capacity, "a log restored more than the capacity");
   if (last == nullptr) return;
 
-  auto log = replay::WriteAheadLog::Open(prefix, kFingerprint, absl::ZeroDuration());
+  auto log = replay::WriteAheadLog::Open(prefix, kFingerprint, {});
   CheckOk(log.status(), "opening a log after reading it");
-  CheckOk((*log)->Append(1, 1.0, *last), "appending to a log after reading it");
+  CheckOk((*log)->Append(1, 1.0, *last).status(), "appending to a log after reading it");
   CheckOk((*log)->Sync(), "syncing");
   log->reset();
   auto again = replay::WriteAheadLog::ReadAll(

@@ -313,19 +313,25 @@ TEST_F(Services, ADivergingLearnerStopsNamingItAndKeepsOnlyFiniteWeights) {
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);
 }
 
-// A checkpoint that cannot be written (here its directory cannot be made: a file is in the
-// way, as a full or read-only volume would refuse it) is an alarm: training goes on, the
+// A checkpoint that cannot be written (here its directory is a link to /proc, which lists but
+// takes no file, as a full or read-only volume refuses one) is an alarm: training goes on, the
 // status says so, and the checkpoint is tried again until it succeeds. Failing for longer than
 // learner.checkpoint_failure_timeout_s ends the learner, naming the error.
 TEST_F(Services, AFailedCheckpointIsAnAlarmNotTheEndOfTraining) {
   const int replay_port = StartReplay(kGame);
   ASSERT_GT(replay_port, 0);
   InsertEpisodes(replay_port, 64);
-  std::ofstream(dir_ + "/blocked") << "a file where the checkpoint directory would go";
-  StartLearner(kGame, replay_port,
-               absl::StrCat(",learner.checkpoint_dir=", dir_,
-                            "/blocked/checkpoints,learner.checkpoint_interval=20,"
-                            "learner.checkpoint_interval_s=1"));
+  const std::string link = dir_ + "/checkpoints_link";
+  auto point_at = [&](const std::string& target) {
+    std::filesystem::remove(link + ".new");
+    std::filesystem::create_directory_symlink(target, link + ".new");
+    std::filesystem::rename(link + ".new", link);  // atomic: the learner sees one or the other
+  };
+  point_at("/proc");
+  const std::string every = absl::StrCat(",learner.checkpoint_dir=", link,
+                                         ",learner.checkpoint_interval=20,"
+                                         "learner.checkpoint_interval_s=1");
+  StartLearner(kGame, replay_port, every);
   const int learner_port = ReadPort(dir_ + "/learner.port");
   ASSERT_GT(learner_port, 0);
   auto stub = hanabi_sad::LearnerService::NewStub(grpc::CreateChannel(
@@ -346,7 +352,7 @@ TEST_F(Services, AFailedCheckpointIsAnAlarmNotTheEndOfTraining) {
       absl::Milliseconds(100));
   ASSERT_GE(failing.checkpoints_failed(), 2) << Log("learner.log");
   EXPECT_GT(failing.checkpoint_failing_s(), 0);
-  EXPECT_NE(failing.last_checkpoint_error().find("blocked"), std::string::npos)
+  EXPECT_NE(failing.last_checkpoint_error().find("checkpoint-"), std::string::npos)
       << failing.last_checkpoint_error();
   EXPECT_NE(Log("learner.log").find("checkpoint failed ("), std::string::npos);
   // Training went on meanwhile.
@@ -355,7 +361,8 @@ TEST_F(Services, AFailedCheckpointIsAnAlarmNotTheEndOfTraining) {
       absl::Milliseconds(100));
   EXPECT_GT(status().updates(), failing.updates() + 20);
   // The volume mended: the next try writes it, and the alarm is over.
-  std::filesystem::remove(dir_ + "/blocked");
+  std::filesystem::create_directories(dir_ + "/checkpoints_mended");
+  point_at(dir_ + "/checkpoints_mended");
   hanabi_sad::LearnerStatus mended;
   PollUntil(
       absl::Seconds(30),
@@ -366,24 +373,30 @@ TEST_F(Services, AFailedCheckpointIsAnAlarmNotTheEndOfTraining) {
       absl::Milliseconds(100));
   EXPECT_EQ(mended.checkpoint_failing_s(), 0) << Log("learner.log");
   EXPECT_TRUE(mended.last_checkpoint_error().empty());
-  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/blocked/checkpoints"));
+  EXPECT_FALSE(std::filesystem::is_empty(dir_ + "/checkpoints_mended"));
   EXPECT_NE(Log("learner.log").find("checkpoints are written again"), std::string::npos);
   learner_->Signal(SIGTERM);
   EXPECT_EQ(*learner_->Wait(absl::Seconds(30)), 0) << Log("learner.log");
 
   // Failing for longer than the timeout ends the learner, naming why.
   std::filesystem::remove(dir_ + "/learner.port");
-  std::filesystem::remove_all(dir_ + "/blocked");
-  std::ofstream(dir_ + "/blocked") << "in the way again";
-  StartLearner(kGame, replay_port,
-               absl::StrCat(",learner.checkpoint_dir=", dir_,
-                            "/blocked/checkpoints,learner.checkpoint_interval=20,"
-                            "learner.checkpoint_interval_s=1,"
-                            "learner.checkpoint_failure_timeout_s=2"));
+  point_at("/proc");
+  StartLearner(kGame, replay_port, every + ",learner.checkpoint_failure_timeout_s=2");
   auto code = learner_->Wait(absl::Seconds(60));
   ASSERT_TRUE(code.ok()) << code.status();
   EXPECT_EQ(*code, 1);
   EXPECT_NE(Log("learner.log").find("checkpoints have failed for"), std::string::npos)
+      << Log("learner.log");
+
+  // A checkpoint directory that cannot even be listed is not taken for an empty one: a fresh
+  // start would train over a run whose checkpoints it cannot see.
+  std::ofstream(dir_ + "/not_a_directory") << "x";
+  point_at(dir_ + "/not_a_directory");
+  StartLearner(kGame, replay_port, every);
+  code = learner_->Wait(absl::Seconds(60));
+  ASSERT_TRUE(code.ok()) << code.status();
+  EXPECT_EQ(*code, 1);
+  EXPECT_NE(Log("learner.log").find("cannot list the directory"), std::string::npos)
       << Log("learner.log");
   replay_->Signal(SIGTERM);
   EXPECT_EQ(*replay_->Wait(absl::Seconds(30)), 0);

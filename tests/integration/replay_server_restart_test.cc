@@ -322,6 +322,18 @@ TEST(ReplayServerRestartTest, AFullDiskRefusesToAcknowledgeAndLosesNothing) {
   ASSERT_NO_FATAL_FAILURE(server.Start());
   EXPECT_EQ(ReplaySize(server.stub()), acknowledged);
   EXPECT_FALSE(test_support::InsertAll(server.stub(), {refused}).ok());
+  {
+    // The failed fold is in the stats, with the log it keeps.
+    grpc::ClientContext context;
+    hanabi_sad::GetStatsResponse stats;
+    ASSERT_TRUE(server.stub().GetStats(&context, {}, &stats).ok());
+    EXPECT_GE(stats.stats().checkpoints_failed(), 1);
+    EXPECT_GE(stats.stats().checkpoint_failures_in_a_row(), 1);
+    EXPECT_THAT(stats.stats().last_checkpoint_error(),
+                ::testing::HasSubstr("No space left on device"));
+    EXPECT_GT(stats.stats().log_bytes(), 0);
+    EXPECT_TRUE(stats.stats().store_error().empty()) << "a full disk breaks nothing";
+  }
 
   // Room again, the server running on: the refused episode resent and a new one are taken, and
   // survive a SIGKILL (the refused write's part-record was cut away, so they follow whole

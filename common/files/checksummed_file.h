@@ -4,8 +4,8 @@
 // fsyncs the directory, so a crash leaves the old file or the new, never a part, and once
 // Commit returned the new one stays (what it replaces may then be deleted). Both go through a
 // FileSystem (file_system.h).
-#ifndef HANABI_SAD_REPLAY_SERVER_CHECKSUMMED_FILE_H_
-#define HANABI_SAD_REPLAY_SERVER_CHECKSUMMED_FILE_H_
+#ifndef HANABI_SAD_COMMON_FILES_CHECKSUMMED_FILE_H_
+#define HANABI_SAD_COMMON_FILES_CHECKSUMMED_FILE_H_
 
 #include <cstdint>
 #include <cstring>
@@ -16,9 +16,9 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "replay_server/storage/file_system.h"
+#include "common/files/file_system.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 
 class ChecksummedFileWriter {
  public:
@@ -92,6 +92,6 @@ class ChecksummedFileReader {
   size_t buffered_at_ = 0;
 };
 
-}  // namespace hanabi::replay
+}  // namespace hanabi
 
-#endif  // HANABI_SAD_REPLAY_SERVER_CHECKSUMMED_FILE_H_
+#endif  // HANABI_SAD_COMMON_FILES_CHECKSUMMED_FILE_H_

@@ -1,12 +1,12 @@
-#include "replay_server/storage/checksummed_file.h"
+#include "common/files/checksummed_file.h"
 
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
-#include "replay_server/storage/byte_io.h"
+#include "common/files/byte_io.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 // Bytes gathered before each write(2) and read per read(2).
@@ -121,4 +121,4 @@ bool ChecksummedFileReader::Intact() {
   return *intact_;
 }
 
-}  // namespace hanabi::replay
+}  // namespace hanabi

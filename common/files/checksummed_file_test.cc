@@ -1,4 +1,4 @@
-#include "replay_server/storage/checksummed_file.h"
+#include "common/files/checksummed_file.h"
 
 #include <sys/stat.h>
 
@@ -9,9 +9,9 @@
 #include <string>
 
 #include "gtest/gtest.h"
-#include "replay_server/storage/byte_io.h"
+#include "common/files/byte_io.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 TEST(Crc32Test, IsZlibsCrc32AndContinuesAcrossPieces) {
@@ -127,4 +127,4 @@ TEST_F(ChecksummedFileTest, AMissingFileIsNotFound) {
 }
 
 }  // namespace
-}  // namespace hanabi::replay
+}  // namespace hanabi

@@ -5,10 +5,10 @@
 #include <string>
 
 #include "gtest/gtest.h"
-#include "replay_server/storage/byte_io.h"
-#include "replay_server/storage/checksummed_file.h"
+#include "common/files/byte_io.h"
+#include "common/files/checksummed_file.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 // A file past 4 GiB, of which only the last pages are written (sparse): the reader's sizes and
@@ -43,4 +43,4 @@ TEST(ChecksummedFileLargeTest, AFileBeyondFourGibibytesIsReadToItsEnd) {
 }
 
 }  // namespace
-}  // namespace hanabi::replay
+}  // namespace hanabi

@@ -1,4 +1,4 @@
-#include "replay_server/storage/file_system.h"
+#include "common/files/file_system.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -11,7 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 namespace {
 
 absl::Status Errno(absl::string_view what, const std::string& path) {
@@ -125,6 +125,18 @@ class PosixFileSystem final : public FileSystem {
     if (::truncate(path.c_str(), static_cast<off_t>(size)) != 0) return Errno("truncating", path);
     return absl::OkStatus();
   }
+  absl::Status SyncFile(const std::string& path) override {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return Errno("cannot open", path);
+    const int synced = ::fsync(fd);
+    const int error = errno;
+    ::close(fd);
+    if (synced != 0) {
+      errno = error;
+      return Errno("fsync of", path);
+    }
+    return absl::OkStatus();
+  }
   absl::Status SyncDir(const std::string& dir) override {
     const std::string name = dir.empty() ? "." : dir;
     const int fd = ::open(name.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -145,11 +157,18 @@ class PosixFileSystem final : public FileSystem {
     if (ec) return absl::InternalError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
     return absl::OkStatus();
   }
-  std::vector<std::string> List(const std::string& dir) override {
+  absl::StatusOr<std::vector<std::string>> List(const std::string& dir) override {
     std::vector<std::string> names;
+    const std::string name = dir.empty() ? "." : dir;
     std::error_code ec;
-    for (const auto& entry : std::filesystem::directory_iterator(dir.empty() ? "." : dir, ec)) {
-      names.push_back(entry.path().filename().string());
+    std::filesystem::directory_iterator it(name, ec);
+    if (ec == std::errc::no_such_file_or_directory) return names;
+    for (; !ec && it != std::filesystem::directory_iterator(); it.increment(ec)) {
+      names.push_back(it->path().filename().string());
+    }
+    if (ec) {
+      return absl::InternalError(absl::StrCat("cannot list the directory ", name, ": ",
+                                              ec.message()));
     }
     return names;
   }
@@ -170,4 +189,4 @@ std::string BaseName(const std::string& path) {
   return std::filesystem::path(path).filename().string();
 }
 
-}  // namespace hanabi::replay
+}  // namespace hanabi

@@ -1,9 +1,9 @@
-// Little helpers for the replay server's files (the checkpoint and the write-ahead log):
-// fixed-size values in native byte order, appended to and taken from byte strings, a write(2)
-// loop, and their CRC-32. Both files are read back only by the machine kind that wrote
-// them.
-#ifndef HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
-#define HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
+// Little helpers for the files the services keep (the replay's checkpoint and write-ahead log,
+// the learner's checkpoints): fixed-size values in native byte order, appended to and taken
+// from byte strings, a write(2) loop, and their CRC-32. The files are read back only by the
+// machine kind that wrote them.
+#ifndef HANABI_SAD_COMMON_FILES_BYTE_IO_H_
+#define HANABI_SAD_COMMON_FILES_BYTE_IO_H_
 
 #include <unistd.h>
 #include <zlib.h>
@@ -18,7 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 
-namespace hanabi::replay {
+namespace hanabi {
 
 template <typename T>
 void PutValue(std::string* out, T value) {
@@ -72,6 +72,6 @@ inline absl::Status WriteFully(int fd, absl::string_view data, const std::string
   return absl::OkStatus();
 }
 
-}  // namespace hanabi::replay
+}  // namespace hanabi
 
-#endif  // HANABI_SAD_REPLAY_SERVER_BYTE_IO_H_
+#endif  // HANABI_SAD_COMMON_FILES_BYTE_IO_H_
