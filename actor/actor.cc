@@ -22,6 +22,7 @@
 #include "common/model/net_options.h"
 #include "common/rpc/grpc_support.h"
 #include "common/wire/episode_validator.h"
+#include "common/wire/insert_stream_owner.h"
 #include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/learner_service.grpc.pb.h"
@@ -296,6 +297,7 @@ void Actor::Start() {
   EpisodeSenderOptions sender_options;
   sender_options.channel = replay_channel_;
   sender_options.replay_address = options_.replay_address;
+  sender_options.owner = InsertStreamOwner(actor_id_, incarnation_);
   sender_options.queue_episodes = config_.actor().send_queue_episodes();
   sender_options.max_message_bytes = config_.replay().max_message_bytes();
   sender_options.acknowledged_log_fd = acknowledged_log_;

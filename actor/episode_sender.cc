@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/rpc/grpc_security.h"
+#include "common/wire/insert_stream_owner.h"
 #include "common/wire/episode_digest.h"
 #include "spdlog/spdlog.h"
 
@@ -75,7 +76,22 @@ void EpisodeSender::Loop() {
   absl::Duration backoff = options_.min_backoff;
   bool first = true;
   while (true) {
-    if (RunStream(*stub)) return;
+    const StreamEnd end = RunStream(*stub);
+    if (end == StreamEnd::kDone) return;
+    if (end == StreamEnd::kNothingPending) {
+      // A stream that was up ended with nothing unacknowledged (the server idled it out, or
+      // went away while there was nothing to send): the next one opens once there is
+      // something to send, at once, with the back-off reset.
+      absl::MutexLock lock(&mu_);
+      auto work = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
+        return abandon_ || stopping_ || !queue_.empty();
+      };
+      mu_.Await(absl::Condition(&work));
+      if (abandon_ || (stopping_ && queue_.empty())) return;
+      backoff = options_.min_backoff;
+      first = true;
+      continue;
+    }
     {
       absl::MutexLock lock(&mu_);
       if (abandon_) return;
@@ -97,16 +113,18 @@ void EpisodeSender::Loop() {
   }
 }
 
-bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
+EpisodeSender::StreamEnd EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   grpc::ClientContext context;
   {
     absl::MutexLock lock(&mu_);
-    if (abandon_) return true;
+    if (abandon_) return StreamEnd::kDone;
     context_ = &context;
     sent_ = 0;
     in_flight_.clear();
     broken_ = false;
+    answered_ = false;
   }
+  if (!options_.owner.empty()) context.AddMetadata(kInsertStreamOwnerMetadata, options_.owner);
   std::unique_ptr<Stream> stream = stub.InsertEpisodes(&context);
   std::thread reader([&] { ReadAcknowledgements(*stream, context); });
   WriteRequests(*stream);
@@ -115,6 +133,7 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
   absl::MutexLock lock(&mu_);
   context_ = nullptr;
   // Everything written but unacknowledged goes again, from the first unacknowledged on.
+  const bool unacknowledged = sent_ > 0;
   stats_.resent += static_cast<int64_t>(sent_);
   sent_ = 0;
   in_flight_.clear();
@@ -126,13 +145,18 @@ bool EpisodeSender::RunStream(hanabi_sad::ReplayService::Stub& stub) {
         " refuses this actor's episodes (retrying cannot mend it): ", status.error_message()));
     spdlog::error("{}; {} episodes unsent", std::string(failure_.message()), queue_.size());
     abandon_ = true;
-    return true;
+    return StreamEnd::kDone;
   }
-  if (!done && !abandon_) {
-    spdlog::warn("insert stream to {} broke: {}", options_.replay_address,
-                 status.ok() ? "it ended with episodes unacknowledged" : status.error_message());
+  if (done || abandon_) return StreamEnd::kDone;
+  if (answered_ && !unacknowledged) {
+    spdlog::info("insert stream to {} ended with nothing unacknowledged ({}); opening another "
+                 "when there is an episode to send",
+                 options_.replay_address, status.ok() ? "closed" : status.error_message());
+    return StreamEnd::kNothingPending;
   }
-  return done || abandon_;
+  spdlog::warn("insert stream to {} broke: {}", options_.replay_address,
+               status.ok() ? "it ended with episodes unacknowledged" : status.error_message());
+  return StreamEnd::kBroken;
 }
 
 void EpisodeSender::WriteRequests(Stream& stream) {
@@ -163,11 +187,17 @@ void EpisodeSender::WriteRequests(Stream& stream) {
       in_flight_.push_back({static_cast<int>(batch.size()), absl::Now()});
       ++stats_.requests;
     }
-    // Copied outside the lock (Send and the reader go on meanwhile): a deque's elements stay
-    // where they are when others are pushed at the back or popped at the front, and these are
-    // popped only once acknowledged, after this request is written.
-    for (const hanabi_sad::Episode* e : batch) *request.add_episodes() = *e;
-    if (!stream.Write(request)) {
+    // Lent to the request, not copied (an episode is about 14 KB), outside the lock (Send and
+    // the reader go on meanwhile): a deque's elements stay where they are when others are
+    // pushed at the back or popped at the front, and these are popped only once acknowledged,
+    // after this request is written. Write serializes the request before it returns, and the
+    // episodes are taken back then.
+    for (const hanabi_sad::Episode* e : batch) {
+      request.mutable_episodes()->AddAllocated(const_cast<hanabi_sad::Episode*>(e));
+    }
+    const bool written = stream.Write(request);
+    while (request.episodes_size() > 0) (void)request.mutable_episodes()->ReleaseLast();
+    if (!written) {
       // The call is over (the server ended it, or the connection broke): the reader's Read
       // ends by itself. No TryCancel, which would hide the server's status.
       absl::MutexLock lock(&mu_);
@@ -236,6 +266,7 @@ void EpisodeSender::ReadAcknowledgements(Stream& stream, grpc::ClientContext& co
     }
     absl::MutexLock lock(&mu_);
     stats_.connected = true;
+    answered_ = true;
     if (const std::string mismatch = Mismatch(response); !mismatch.empty()) {
       spdlog::error("replay server at {} answered out of order ({}); reconnecting",
                     options_.replay_address, mismatch);

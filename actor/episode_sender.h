@@ -6,8 +6,10 @@
 // answers in order; a mismatch breaks the stream). Whatever was not acknowledged when a stream
 // broke is resent, from the first unacknowledged on, after reconnecting (the server stores a resent
 // episode once). While the server is unreachable the sender backs off
-// (exponentially, capped), says so in the log, and Send() blocks once the queue is full, which
-// pauses acting until the server is back. A server that refuses the actor's token
+// (exponentially, capped at a second), says so in the log, and Send() blocks once the queue is
+// full, which pauses acting until the server is back. A stream the server ended with nothing
+// unacknowledged (idle for replay.insert_stream_idle_s) is opened again once there is an
+// episode to send. A server that refuses the actor's token
 // (UNAUTHENTICATED, PERMISSION_DENIED: retrying cannot mend it) stops the sender for good:
 // Send() returns false and failure() says why.
 #ifndef HANABI_SAD_ACTOR_EPISODE_SENDER_H_
@@ -45,8 +47,14 @@ struct EpisodeSenderOptions {
   // appended for every acknowledged episode, one write(2) per response: an audit of what the
   // replay server has promised to keep (actor.acknowledged_log).
   int acknowledged_log_fd = -1;
+  // Sent with every stream (common/wire/insert_stream_owner.h: ACTOR_ID#INCARNATION), so the
+  // replay server ends this process's older stream when it opens a new one; empty: none.
+  std::string owner;
+  // Between reconnects while the server is away: short, so that a restarted replay server has
+  // the actors back within a second or two (the channel's own reconnect back-off is capped at
+  // a second too, common/rpc/grpc_security.h).
   absl::Duration min_backoff = absl::Milliseconds(100);
-  absl::Duration max_backoff = absl::Seconds(5);
+  absl::Duration max_backoff = absl::Seconds(1);
 };
 
 class EpisodeSender {
@@ -84,9 +92,13 @@ class EpisodeSender {
   using Stream = grpc::ClientReaderWriter<hanabi_sad::InsertEpisodesRequest,
                                           hanabi_sad::InsertEpisodesResponse>;
   void Loop();
-  // One stream's life: sends batches until it breaks or stopping is done. True if it ended
-  // because there is nothing left to do.
-  bool RunStream(hanabi_sad::ReplayService::Stub& stub);
+  enum class StreamEnd {
+    kDone,            // stopped, or refused for good: nothing more to do
+    kNothingPending,  // it was up and ended with nothing unacknowledged: reopen when needed
+    kBroken,          // back off, then reconnect
+  };
+  // One stream's life: sends batches until it breaks or stopping is done.
+  StreamEnd RunStream(hanabi_sad::ReplayService::Stub& stub);
   // The stream's writer (on the calling thread) and its reader of acknowledgements. A failed
   // write or read means the call is over, which the other sees by itself (`broken_` wakes a
   // waiting writer); only an answer out of order cancels the call (TryCancel), which would
@@ -114,6 +126,7 @@ class EpisodeSender {
   std::deque<InFlight> in_flight_ ABSL_GUARDED_BY(mu_);
   std::deque<double> ack_latencies_ms_ ABSL_GUARDED_BY(mu_);
   bool broken_ ABSL_GUARDED_BY(mu_) = false;  // the current stream failed
+  bool answered_ ABSL_GUARDED_BY(mu_) = false;  // the current stream got a response
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed, or refused
   absl::Status failure_ ABSL_GUARDED_BY(mu_);

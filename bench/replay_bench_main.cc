@@ -132,6 +132,7 @@ struct Figures {
   int server_exit_code = -1;
   std::vector<double> without_store_rates, durable_rates;
   std::vector<std::pair<int, double>> durable_by_streams;  // streams, episodes/s
+  std::vector<std::pair<int, double>> memory_by_streams;   // the same without a store
   double checkpoint_s = 0, restart_s = 0;
   int64_t restored = 0;
 };
@@ -169,6 +170,7 @@ class ReplayBench {
   const int window_, rate_episodes_;
   std::vector<Episode> pool_;
   std::atomic<uint64_t> sequence_{0};
+  std::atomic<uint64_t> channel_id_{0};
   std::atomic<int64_t> rejected_{0};
   Figures figures_;
 };
@@ -197,9 +199,13 @@ double ReplayBench::InsertRate(const std::string& address, int streams, int wind
       const int64_t mine = count / streams + (t < count % streams ? 1 : 0);
       hanabi::actor::EpisodeSenderOptions options;
       options.replay_address = address;
-      // The actor's channel: its message limit, no TLS (common/rpc/grpc_security.h).
-      options.channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(),
-                                                  hanabi::ClientChannelArguments(64 << 20));
+      // The actor's channel: its message limit, no TLS (common/rpc/grpc_security.h). A
+      // connection of its own, as each actor process has (gRPC shares one between channels of
+      // equal arguments, and the server allows a few insert streams a connection).
+      grpc::ChannelArguments args = hanabi::ClientChannelArguments(64 << 20);
+      args.SetInt("hanabi.bench_stream", static_cast<int>(channel_id_++));
+      options.channel =
+          grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
       options.queue_episodes = static_cast<int>(std::max<int64_t>(1, mine));
       options.window = window;
       options.max_batch_episodes = absl::GetFlag(FLAGS_episodes_per_request);
@@ -290,6 +296,13 @@ absl::Status ReplayBench::MeasureDurability() {
     }
     figures_.durable_by_streams.emplace_back(
         n, InsertRate(durable.address(), n, window_, rate_episodes_));
+    // The same streams against a server without a store, in the same minutes: what the
+    // durability costs at this number of streams.
+    ASSIGN_OR_RETURN(ServiceChild memory,
+                     StartServer(server_path_, dir_ + "/memory", BaseSet(capacity_)));
+    figures_.memory_by_streams.emplace_back(
+        n, InsertRate(memory.address(), n, window_, rate_episodes_));
+    StopServer(memory, absl::Seconds(60));
   }
   if (absl::GetFlag(FLAGS_durable_restart)) {
     const int64_t missing = capacity_ - StoredEpisodes(durable.address());
@@ -344,6 +357,7 @@ void ReplayBench::Print() const {
       "\"durable\": %s},\n"
       "  \"episodes_per_request\": %d,\n"
       "  \"durable_insert_episodes_per_s_by_streams\": {%s},\n"
+      "  \"without_store_insert_episodes_per_s_by_streams\": {%s},\n"
       "  \"durable_final_checkpoint_s\": %.2f,\n  \"durable_restart_s\": %.2f,\n"
       "  \"durable_restored_episodes\": %lld\n}\n",
       f.episode_mean_steps, f.episode_mean_wire_bytes, f.insert_1, f.insert_1_stop_and_wait,
@@ -353,6 +367,7 @@ void ReplayBench::Print() const {
       static_cast<long long>(rejected_.load()), f.server_exit_code,
       JoinRates(f.without_store_rates).c_str(), JoinRates(f.durable_rates).c_str(),
       absl::GetFlag(FLAGS_episodes_per_request), ByStreams(f.durable_by_streams).c_str(),
+      ByStreams(f.memory_by_streams).c_str(),
       f.checkpoint_s, f.restart_s, static_cast<long long>(f.restored));
 }
 

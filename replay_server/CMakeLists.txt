@@ -3,7 +3,7 @@
 add_subdirectory(storage)
 
 add_project_library(hanabi_replay_service
-  SOURCES replay_service.cc replay_server.cc
+  SOURCES insert_streams.cc replay_service.cc replay_server.cc
   DEPS hanabi_replay_storage hanabi_wire hanabi_proto hanabi_rpc absl::cleanup absl::strings
        absl::synchronization absl::time spdlog::spdlog)
 

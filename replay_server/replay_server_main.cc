@@ -7,6 +7,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/strings/str_cat.h"
 #include "common/rpc/port_file.h"
 #include "common/base/open_files.h"
@@ -68,6 +69,9 @@ int main(int argc, char** argv) {
       "SIGTERM "
       "or SIGINT.");
   absl::ParseCommandLine(argc, argv);
+  // Lock-order tracking on every lock of every request (Debian's Abseil keeps it on): a few
+  // percent of the insert path, for cycles the thread-safety analysis and the tests look for.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   // Every connection takes a descriptor: a crowd of idle ones must not leave none for files.
   hanabi::RaiseOpenFileLimit();
   // Every --set adds up (absl would keep only the last): read from argv itself.

@@ -6,7 +6,6 @@
 
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
-#include "common/base/open_files.h"
 #include "common/rpc/grpc_support.h"
 #include "common/wire/episode_validator.h"
 #include "spdlog/spdlog.h"
@@ -14,18 +13,11 @@
 namespace hanabi::replay {
 namespace {
 
-// A store that cannot log or sync an insert: the stream ends unacknowledged (UNAVAILABLE) and
-// the actor resends after reconnecting. Logged here, where the store's failure is handled.
-grpc::Status StoreWriteFailed(const absl::Status& s) {
-  spdlog::error("{}; ending an insert stream unacknowledged", std::string(s.message()));
-  return grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(s.message()));
-}
-
 const grpc::Status kShuttingDown(grpc::StatusCode::CANCELLED, "the replay server is shutting down");
 const grpc::Status kClientCancelled(grpc::StatusCode::CANCELLED, "client cancelled");
 
-// How long one wait on the buffer (for a sampleable buffer, or for the rate limiter to admit an
-// insert) lasts before the stream checks for cancellation and shutdown.
+// How long one wait on the buffer for a sampleable batch lasts before the stream checks for
+// cancellation and shutdown.
 constexpr absl::Duration kWaitSlice = absl::Milliseconds(200);
 
 }  // namespace
@@ -41,17 +33,10 @@ const MethodRoles& ReplayServiceImpl::Roles() {
   return *roles;
 }
 
-grpc::Status ReplayServiceImpl::CheckCaller(const grpc::ServerContext& context,
+grpc::Status ReplayServiceImpl::CheckCaller(const grpc::ServerContextBase& context,
                                             absl::string_view method) const {
   return security_->CheckCaller(context, Roles(), hanabi_sad::ReplayService::service_full_name(),
                                 method);
-}
-
-int64_t ReplayServiceImpl::InsertStreamQuota(const hanabi_sad::ReplayConfig& replay) {
-  if (replay.max_insert_streams() > 0) return replay.max_insert_streams();
-  // Each stream is a connection's worth of descriptors at most; half the limit leaves the rest
-  // to the files, the sample streams and the health checks.
-  return std::clamp<int64_t>(OpenFileLimit() / 2, 64, 16384);
 }
 
 ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const GameShape& shape,
@@ -62,119 +47,57 @@ ReplayServiceImpl::ReplayServiceImpl(const hanabi_sad::RunConfig& config, const 
       buffer_(buffer),
       security_(security),
       store_(store),
-      insert_quota_(InsertStreamQuota(config.replay())) {}
+      inserts_(std::make_unique<InsertStreams>(
+          config, shape, buffer, store, [this](const grpc::ServerContextBase& context) {
+            return CheckCaller(context, "InsertEpisodes");
+          })) {}
 
 hanabi_sad::ReplayStats ReplayServiceImpl::Stats() const {
   hanabi_sad::ReplayStats stats = buffer_->Stats();
   if (store_ != nullptr) store_->AddStats(&stats);
-  absl::MutexLock lock(&streams_mu_);
-  stats.set_insert_streams(open_[static_cast<int>(StreamKind::kInsert)]);
-  stats.set_sample_streams(open_[static_cast<int>(StreamKind::kSample)]);
+  const InsertStreams::Stats inserts = inserts_->stats();
+  stats.set_insert_streams(inserts.open);
+  stats.set_insert_streams_idled(inserts.idled);
+  stats.set_insert_streams_replaced(inserts.replaced);
+  absl::MutexLock lock(&samplers_mu_);
+  stats.set_sample_streams(static_cast<int64_t>(samplers_.size()));
   return stats;
 }
 
 void ReplayServiceImpl::BeginShutdown() {
-  absl::MutexLock lock(&streams_mu_);
-  shutting_down_ = true;
-  for (const auto& [context, kind] : streams_) context->TryCancel();
+  inserts_->BeginShutdown();
+  {
+    absl::MutexLock lock(&samplers_mu_);
+    shutting_down_ = true;
+    for (grpc::ServerContext* context : samplers_) context->TryCancel();
+  }
+  // The insert streams' statuses go out before the server closes its transports (a stream in
+  // the middle of a request finishes once done with it: within a wait slice).
+  inserts_->AwaitEnded(absl::Now() + absl::Seconds(2));
 }
 
-grpc::Status ReplayServiceImpl::Track(grpc::ServerContext* context, StreamKind kind) {
-  const bool insert = kind == StreamKind::kInsert;
-  const int64_t quota = insert ? insert_quota_ : config_.replay().max_sample_streams();
-  absl::MutexLock lock(&streams_mu_);
+grpc::Status ReplayServiceImpl::TrackSampler(grpc::ServerContext* context) {
+  const int quota = config_.replay().max_sample_streams();
+  absl::MutexLock lock(&samplers_mu_);
   if (shutting_down_) return kShuttingDown;
-  int& open = open_[static_cast<int>(kind)];
-  if (open >= quota) {
-    return grpc::Status(
-        grpc::StatusCode::RESOURCE_EXHAUSTED,
-        absl::StrCat("the replay server has its ", quota, " ", insert ? "insert" : "sample",
-                     " streams open (replay.", insert ? "max_insert_streams" : "max_sample_streams",
-                     "); try again later"));
+  if (static_cast<int>(samplers_.size()) >= quota) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("the replay server has its ", quota,
+                                     " sample streams open (replay.max_sample_streams); try "
+                                     "again later"));
   }
-  streams_[context] = kind;
-  ++open;
+  samplers_.insert(context);
   return grpc::Status::OK;
 }
 
-void ReplayServiceImpl::Untrack(grpc::ServerContext* context) {
-  absl::MutexLock lock(&streams_mu_);
-  if (auto it = streams_.find(context); it != streams_.end()) {
-    --open_[static_cast<int>(it->second)];
-    streams_.erase(it);
-  }
+void ReplayServiceImpl::UntrackSampler(grpc::ServerContext* context) {
+  absl::MutexLock lock(&samplers_mu_);
+  samplers_.erase(context);
 }
 
-grpc::Status ReplayServiceImpl::InsertEpisodes(
-    grpc::ServerContext* context,
-    grpc::ServerReaderWriter<hanabi_sad::InsertEpisodesResponse, hanabi_sad::InsertEpisodesRequest>*
-        stream) {
-  if (auto s = CheckCaller(*context, "InsertEpisodes"); !s.ok()) return s;
-  if (auto s = Track(context, StreamKind::kInsert); !s.ok()) return s;
-  absl::Cleanup untrack = [this, context] { Untrack(context); };
-  hanabi_sad::InsertEpisodesRequest request;
-  hanabi_sad::InsertEpisodesResponse response;
-  while (!shutting_down_ && stream->Read(&request)) {
-    response.Clear();
-    uint64_t ticket = 0;  // the log's, of the request's last record
-    for (hanabi_sad::Episode& episode : *request.mutable_episodes()) {
-      if (auto s = InsertOne(*context, std::move(episode), response.add_results(), &ticket);
-          !s.ok()) {
-        return s;
-      }
-    }
-    // Acknowledged only once logged and flushed (per replay.wal_sync_interval_ms): a group
-    // commit, whose one fsync serves every stream waiting.
-    if (store_ != nullptr && ticket > 0) {
-      if (absl::Status s = store_->Sync(ticket); !s.ok()) return StoreWriteFailed(s);
-    }
-    if (!stream->Write(response)) break;  // the client went away
-  }
-  if (shutting_down_) return kShuttingDown;
-  if (context->IsCancelled()) return kClientCancelled;
-  return grpc::Status::OK;
-}
-
-grpc::Status ReplayServiceImpl::InsertOne(const grpc::ServerContext& context,
-                                          hanabi_sad::Episode episode,
-                                          hanabi_sad::InsertResult* result, uint64_t* ticket) {
-  result->set_actor_id(episode.actor_id());
-  result->set_incarnation(episode.incarnation());
-  result->set_sequence(episode.sequence());
-  std::string reason;
-  if (absl::Status s = ValidateEpisode(episode, shape_, &reason); !s.ok()) {
-    buffer_->RecordRejection(reason);
-    result->set_error_code(static_cast<int>(s.code()));
-    result->set_error(std::string(s.message()));
-    return grpc::Status::OK;  // refused in its result; the stream goes on
-  }
-  // The rate limiter may hold the insert (and so this stream's acknowledgement) back; wait in
-  // slices so a cancelled client or a shutdown is seen.
-  auto stored = StoredEpisode::Compact(std::move(episode));
-  absl::StatusOr<InsertOutcome> outcome;
-  do {
-    outcome = buffer_->Insert(stored, kWaitSlice);
-  } while (outcome.status().code() == absl::StatusCode::kDeadlineExceeded && !shutting_down_ &&
-           !context.IsCancelled());
-  if (!outcome.ok()) {
-    if (context.IsCancelled()) return kClientCancelled;
-    // The buffer closes (CANCELLED) only when the server stops.
-    if (shutting_down_ || outcome.status().code() == absl::StatusCode::kCancelled) {
-      return kShuttingDown;
-    }
-    return ToGrpcStatus(outcome.status());
-  }
-  // Logged even when a duplicate: the first copy may be in the buffer unlogged, its log write
-  // having failed (a full disk), and this acknowledgement promises it. The log's reader stores
-  // a key once.
-  if (store_ != nullptr) {
-    auto logged = store_->Log(outcome->key, stored->rest.initial_priority(), *stored);
-    if (!logged.ok()) return StoreWriteFailed(logged.status());
-    *ticket = std::max(*ticket, *logged);
-  }
-  result->set_key(outcome->key);
-  result->set_duplicate(outcome->duplicate);
-  return grpc::Status::OK;
+grpc::ServerBidiReactor<hanabi_sad::InsertEpisodesRequest, hanabi_sad::InsertEpisodesResponse>*
+ReplayServiceImpl::InsertEpisodes(grpc::CallbackServerContext* context) {
+  return inserts_->Start(context);
 }
 
 grpc::Status ReplayServiceImpl::CheckSampleRequest(
@@ -213,8 +136,8 @@ grpc::Status ReplayServiceImpl::SampleEpisodes(
     grpc::ServerWriter<hanabi_sad::SampleEpisodesResponse>* writer) {
   if (auto s = CheckCaller(*context, "SampleEpisodes"); !s.ok()) return s;
   if (auto s = CheckSampleRequest(*request); !s.ok()) return s;
-  if (auto s = Track(context, StreamKind::kSample); !s.ok()) return s;
-  absl::Cleanup untrack = [this, context] { Untrack(context); };
+  if (auto s = TrackSampler(context); !s.ok()) return s;
+  absl::Cleanup untrack = [this, context] { UntrackSampler(context); };
   int64_t sent = 0;
   hanabi_sad::SampleEpisodesResponse response;
   while (request->max_batches() == 0 || sent < request->max_batches()) {

@@ -11,7 +11,10 @@
 
 #include "absl/synchronization/barrier.h"
 #include "absl/synchronization/notification.h"
+#include "absl/strings/str_cat.h"
 #include "common/hanabi/hanabi_env.h"
+#include "common/rpc/grpc_security.h"
+#include "common/wire/insert_stream_owner.h"
 #include "gmock/gmock.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
@@ -32,9 +35,12 @@ using ::testing::HasSubstr;
 class ReplayServiceTest : public ::testing::Test {
  protected:
   void Start(const std::vector<std::string>& overrides) {
+    // The in-process channel is one connection for every stream of a test: its quota is the
+    // tests' own concern (InsertStreamsArePerConnectionAndIdleOnesEnd).
     std::vector<std::string> all = {"game.preset=Hanabi-Very-Small", "replay.capacity=128",
                                     "replay.min_size_to_sample=4",
-                                    "replay.listen_address=127.0.0.1:0"};
+                                    "replay.listen_address=127.0.0.1:0",
+                                    "replay.max_insert_streams_per_connection=1000"};
     all.insert(all.end(), overrides.begin(), overrides.end());
     auto config = ResolveRunConfig("", all);
     ASSERT_TRUE(config.ok()) << config.status();
@@ -283,6 +289,116 @@ TEST_F(ReplayServiceTest, InsertStreamsBeyondTheirQuotaNeverLockTheLearnerOut) {
   EXPECT_TRUE(s2->Finish().ok());
 }
 
+// A channel of its own to the server's port: a connection of its own (gRPC shares one between
+// channels of equal arguments).
+std::unique_ptr<hanabi_sad::ReplayService::Stub> OwnConnection(int port, int id) {
+  grpc::ChannelArguments args = ClientChannelArguments(64 << 20);
+  args.SetInt("hanabi.test_connection", id);
+  return hanabi_sad::ReplayService::NewStub(grpc::CreateCustomChannel(
+      absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials(), args));
+}
+
+// One exchange on a new stream (so the server holds it); false when it was refused.
+bool OpenHeld(hanabi_sad::ReplayService::Stub& stub, grpc::ClientContext* context,
+              std::unique_ptr<grpc::ClientReaderWriter<InsertEpisodesRequest,
+                                                       InsertEpisodesResponse>>* stream,
+              const hanabi_sad::Episode& episode) {
+  *stream = stub.InsertEpisodes(context);
+  InsertEpisodesRequest request;
+  *request.add_episodes() = episode;
+  InsertEpisodesResponse response;
+  return (*stream)->Write(request) && (*stream)->Read(&response);
+}
+
+TEST_F(ReplayServiceTest, OneHolderOfTheActorTokenCannotHogTheInsertStreams) {
+  // 256 streams opened over one connection (one client, one channel), then held idle: only
+  // replay.max_insert_streams_per_connection of them are taken, and an actor on a connection
+  // of its own still inserts. Before, a quota of 256 streams for the whole server was taken
+  // by them, and every actor was refused until they closed: never.
+  Start({"replay.max_insert_streams_per_connection=4", "replay.max_insert_streams=64"});
+  auto hog = OwnConnection(server_->port(), 1);
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<
+      grpc::ClientReaderWriter<InsertEpisodesRequest, InsertEpisodesResponse>>>
+      streams;
+  int held = 0;
+  for (int i = 0; i < 256; ++i) {
+    contexts.push_back(std::make_unique<grpc::ClientContext>());
+    streams.emplace_back();
+    if (OpenHeld(*hog, contexts.back().get(), &streams.back(), Make("hog", i))) ++held;
+  }
+  EXPECT_EQ(held, 4);
+  EXPECT_EQ(Stats().insert_streams(), 4);
+  auto actor = OwnConnection(server_->port(), 2);
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientReaderWriter<InsertEpisodesRequest, InsertEpisodesResponse>> mine;
+  EXPECT_TRUE(OpenHeld(*actor, &context, &mine, Make("actor", 0)))
+      << "an actor is locked out by another client's streams";
+  mine->WritesDone();
+  EXPECT_TRUE(mine->Finish().ok());
+  for (auto& c : contexts) c->TryCancel();
+}
+
+TEST_F(ReplayServiceTest, IdleInsertStreamsEndAndFreeTheirPlace) {
+  // Streams that send nothing end after replay.insert_stream_idle_s, so abandoned or idle
+  // ones never hold the quota for good.
+  Start({"replay.insert_stream_idle_s=1", "replay.max_insert_streams=2"});
+  auto stub = OwnConnection(server_->port(), 1);
+  grpc::ClientContext c1, c2;
+  std::unique_ptr<grpc::ClientReaderWriter<InsertEpisodesRequest, InsertEpisodesResponse>> s1, s2;
+  ASSERT_TRUE(OpenHeld(*stub, &c1, &s1, Make("idle", 0)));
+  ASSERT_TRUE(OpenHeld(*stub, &c2, &s2, Make("idle", 1)));
+  EXPECT_EQ(Stats().insert_streams(), 2);
+  PollUntil(
+      absl::Seconds(10), [&] { return Stats().insert_streams() == 0; }, absl::Milliseconds(50));
+  const hanabi_sad::ReplayStats stats = Stats();
+  EXPECT_EQ(stats.insert_streams(), 0);
+  EXPECT_EQ(stats.insert_streams_idled(), 2);
+  InsertEpisodesResponse response;
+  EXPECT_FALSE(s1->Read(&response)) << "the idle stream ended";
+  // Its status (UNAVAILABLE, saying why) or the cancellation that follows it, whichever
+  // reaches the client first.
+  const grpc::Status ended = s1->Finish();
+  EXPECT_TRUE(ended.error_code() == grpc::StatusCode::CANCELLED ||
+              (ended.error_code() == grpc::StatusCode::UNAVAILABLE &&
+               ended.error_message().find("sent nothing for") != std::string::npos))
+      << ended.error_code() << " " << ended.error_message();
+  (void)s2->Read(&response);
+  (void)s2->Finish();
+  // Their places are free: new streams are taken.
+  EXPECT_EQ(Insert({{Make("after", 0)}}).size(), 1u);
+}
+
+TEST_F(ReplayServiceTest, ANewerStreamOfTheSameActorProcessEndsTheOlder) {
+  // An actor that reconnects leaves its old stream half-open or dead; one stream per actor
+  // process (its actor_id and incarnation) keeps it from holding a place.
+  grpc::ClientContext old_context, new_context;
+  old_context.AddMetadata(kInsertStreamOwnerMetadata, InsertStreamOwner("actor-7", 0xabc));
+  new_context.AddMetadata(kInsertStreamOwnerMetadata, InsertStreamOwner("actor-7", 0xabc));
+  std::unique_ptr<grpc::ClientReaderWriter<InsertEpisodesRequest, InsertEpisodesResponse>> older,
+      newer;
+  ASSERT_TRUE(OpenHeld(*stub_, &old_context, &older, Make("actor-7", 0)));
+  ASSERT_TRUE(OpenHeld(*stub_, &new_context, &newer, Make("actor-7", 1)));
+  InsertEpisodesResponse response;
+  EXPECT_FALSE(older->Read(&response));
+  const grpc::Status ended = older->Finish();
+  EXPECT_TRUE(ended.error_code() == grpc::StatusCode::CANCELLED ||
+              ended.error_code() == grpc::StatusCode::ABORTED)
+      << ended.error_code() << " " << ended.error_message();
+  EXPECT_EQ(Stats().insert_streams_replaced(), 1);
+  EXPECT_EQ(Stats().insert_streams(), 1);
+  // Another incarnation (a new process under the same actor_id) is another owner.
+  grpc::ClientContext other_context;
+  other_context.AddMetadata(kInsertStreamOwnerMetadata, InsertStreamOwner("actor-7", 0xdef));
+  std::unique_ptr<grpc::ClientReaderWriter<InsertEpisodesRequest, InsertEpisodesResponse>> other;
+  ASSERT_TRUE(OpenHeld(*stub_, &other_context, &other, Make("actor-7", 2)));
+  EXPECT_EQ(Stats().insert_streams(), 2);
+  for (auto* s : {newer.get(), other.get()}) {
+    s->WritesDone();
+    EXPECT_TRUE(s->Finish().ok());
+  }
+}
+
 TEST_F(ReplayServiceTest, PrioritiesAboveTheBoundAreRefusedAndNothingChanges) {
   Insert({{Make("a", 0), Make("a", 1)}});
   grpc::ClientContext context;
@@ -483,11 +599,19 @@ TEST_F(ReplayServiceTest, ShutdownEndsOpenStreamsWithCancelled) {
   InsertEpisodesResponse ack;
   ASSERT_TRUE(inserter->Read(&ack));
   ASSERT_TRUE(server_->Shutdown().ok());
+  // Each stream is cancelled before the server closes its transports; over the in-process
+  // channel a client may see the transport's close (UNAVAILABLE) first. Both say "retry".
+  auto ended = [](const grpc::Status& status) {
+    return status.error_code() == grpc::StatusCode::CANCELLED ||
+           status.error_code() == grpc::StatusCode::UNAVAILABLE;
+  };
   hanabi_sad::SampleEpisodesResponse response;
   EXPECT_FALSE(sampler->Read(&response));
-  EXPECT_EQ(sampler->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  const grpc::Status sampling = sampler->Finish();
+  EXPECT_TRUE(ended(sampling)) << sampling.error_code() << " " << sampling.error_message();
   EXPECT_FALSE(inserter->Read(&ack));
-  EXPECT_EQ(inserter->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  const grpc::Status inserting = inserter->Finish();
+  EXPECT_TRUE(ended(inserting)) << inserting.error_code() << " " << inserting.error_message();
 }
 
 TEST_F(ReplayServiceTest, ServesItsConfigAndTheHealthService) {

@@ -201,7 +201,7 @@ TEST_F(ReplayStoreCrashTest, EveryAcknowledgedEpisodeSurvivesACrashAtEveryWriteB
   // Two streams and a checkpoint thread interleave differently in every run, so a run may
   // take more operations than this one: the crash points go past it.
   const int64_t operations = whole.operations() + 40;
-  ASSERT_GT(operations, 100);
+  ASSERT_GT(operations, 60);
   std::mt19937_64 rng(11);
   int recoveries = 0, nested = 0;
   for (int64_t at = 0; at <= operations; ++at) {

@@ -165,8 +165,12 @@ TEST_F(ReplayStoreTest, AfterACrashTheRateLimiterLetsInsertsAndSamplesGoOnAtOnce
       ASSERT_TRUE(outcome.ok()) << i << ": " << outcome.status();
       ASSERT_TRUE(store->Log(outcome->key, 1, *stored).ok());
       ASSERT_TRUE(store->Sync().ok());
-      if (i >= 20) ASSERT_TRUE(buffer.Sample(1, absl::Seconds(5), nullptr).ok()) << i;
-      if (i == 40) ASSERT_TRUE(store->Checkpoint(buffer).ok());
+      if (i >= 20) {
+        ASSERT_TRUE(buffer.Sample(1, absl::Seconds(5), nullptr).ok()) << i;
+      }
+      if (i == 40) {
+        ASSERT_TRUE(store->Checkpoint(buffer).ok());
+      }
     }
   }
   auto store = *ReplayStore::Open(Options());

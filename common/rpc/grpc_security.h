@@ -117,8 +117,9 @@ std::string TokensNamed(absl::Span<const Role> roles);
 bool IsPermanentRefusal(const grpc::Status& status);
 
 // The arguments of every client channel: the run's message limit both ways, reconnect attempts
-// at least every 5 s (gRPC's back-off grows to 2 minutes, so a client started before its
-// server would wait that long after the server came up), and keepalive pings (kKeepalive):
+// 100 ms after a failure, then at least every second (gRPC's back-off starts at 1 s and grows
+// to 2 minutes, so a client started before its server, or whose server restarted, waited that
+// long after the server came back), and keepalive pings (kKeepalive):
 // a server that vanished without closing (a partition, a machine gone) is noticed within
 // kKeepalive + kKeepaliveTimeout and the calls on it fail UNAVAILABLE, instead of waiting on
 // a half-open connection forever.

@@ -5,7 +5,7 @@
 # on the engine and the protos; no LibTorch, and neither service's code.
 add_project_library(hanabi_wire
   SOURCES run_config.cc episode_recorder.cc episode_validator.cc episode_digest.cc
-  HEADERS model_limits.h
+  HEADERS model_limits.h insert_stream_owner.h
   DEPS hanabi_engine hanabi_proto absl::status absl::strings)
 
 add_project_test(run_config_test

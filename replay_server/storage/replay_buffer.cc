@@ -124,6 +124,12 @@ absl::StatusOr<InsertOutcome> ReplayBuffer::Insert(std::shared_ptr<const StoredE
   return InsertOutcome{key, false};
 }
 
+bool ReplayBuffer::AdmitsInserts(int n) const {
+  if (!limiter_.enabled()) return true;
+  absl::MutexLock lock(&mu_);
+  return limiter_.CanInsert(inserted_ + n - 1, sampled_, size_);
+}
+
 bool ReplayBuffer::ReadyLocked(int batch) const {
   if (closed_) return true;
   return tree_.Total() > 0 && limiter_.CanSample(inserted_, sampled_, size_, batch);

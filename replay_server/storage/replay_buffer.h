@@ -69,6 +69,10 @@ class ReplayBuffer {
   absl::StatusOr<InsertOutcome> Insert(std::shared_ptr<const StoredEpisode> episode,
                                        absl::Duration timeout = absl::InfiniteDuration());
 
+  // Whether `n` more inserts would pass the rate limiter now (always with the limiter off): a
+  // caller that must not block may then insert without waiting (barring a race with others).
+  bool AdmitsInserts(int n) const;
+
   // Draws `batch` episodes. Waits while fewer than min_size_to_sample are stored or the rate
   // limiter holds sampling back: DEADLINE_EXCEEDED once `timeout` has passed, CANCELLED once
   // Close() was called. `replay_size` receives the size the draw saw.

@@ -220,16 +220,21 @@ struct RecordRead {
   // The damage is what a crash during the last write leaves (the end of the file came first),
   // when it is the newest segment's.
   bool at_end = false;
+  // The header was whole and the payload failed its checksum: what a write cut short leaves
+  // when only zeros follow (its part that never arrived).
+  bool payload_damaged = false;
   std::string payload;
 };
 
-absl::StatusOr<RecordRead> ReadRecord(ByteStream& in, Format format) {
-  RecordRead r;
+// Reads the record at `in`'s position into `out` (an error only when the file cannot be read).
+absl::Status ReadRecord(ByteStream& in, Format format, RecordRead* out) {
+  RecordRead& r = *out;
+  r = RecordRead();
   const size_t header_bytes = format == Format::kV3 ? kRecordHeaderBytes : kLegacyHeaderBytes;
   if (in.remaining() < header_bytes) {
     r.damage = "a record header cut short";
     r.at_end = true;
-    return r;
+    return absl::OkStatus();
   }
   std::string header;
   RETURN_IF_ERROR(in.Read(header_bytes, &header));
@@ -239,7 +244,7 @@ absl::StatusOr<RecordRead> ReadRecord(ByteStream& in, Format format) {
     if (Get<uint32_t>(h) != kRecordMagic ||
         !ChecksumMatches(Get<uint32_t>(h + 12), Crc32(absl::string_view(h, 12)))) {
       r.damage = "a damaged record header";
-      return r;
+      return absl::OkStatus();
     }
     length = Get<uint32_t>(h + 4);
     crc = Get<uint32_t>(h + 8);
@@ -249,32 +254,43 @@ absl::StatusOr<RecordRead> ReadRecord(ByteStream& in, Format format) {
   }
   if (length < kFixedPayload || length > WriteAheadLog::kMaxRecordBytes) {
     r.damage = absl::StrCat("an impossible record length ", length);
-    return r;
+    return absl::OkStatus();
   }
   if (in.remaining() < length) {
     r.damage = "a record cut short";
     r.at_end = true;
-    return r;
+    return absl::OkStatus();
   }
   RETURN_IF_ERROR(in.Read(length, &r.payload));
   if (!ChecksumMatches(crc, Crc32(r.payload))) {
     r.damage = "a record failing its checksum";
     r.at_end = in.remaining() == 0;  // only the last record may be torn
+    r.payload_damaged = true;
     r.payload.clear();
   }
-  return r;
+  return absl::OkStatus();
 }
 
 // Whether what follows a damaged record of the newest segment, up to the end of the file, is
 // what a crash leaves: zeros (a write whose data never arrived), whole records written after
 // such a gap (appends since the last fsync reach the disk in any order), and at the very end
-// one record cut short or torn. `in` starts at the damaged record.
+// one record cut short or torn (followed by nothing, or by zeros: the rest of its batch).
+// `in` starts at the damaged record.
 absl::StatusOr<bool> TailIsCrashDebris(ByteStream& in, Format format) {
   while (true) {
     ASSIGN_OR_RETURN(const bool more, in.SkipZeros());
     if (!more) return true;
-    ASSIGN_OR_RETURN(RecordRead r, ReadRecord(in, format));
-    if (!r.damage.empty()) return r.at_end;
+    RecordRead r;
+    RETURN_IF_ERROR(ReadRecord(in, format, &r));
+    if (r.damage.empty()) continue;
+    if (r.at_end) return true;
+    // A record whose write was cut short in the middle of a batch reads its lost part as
+    // zeros, and so does the rest of the batch after it.
+    if (r.payload_damaged) {
+      ASSIGN_OR_RETURN(const bool more, in.SkipZeros());
+      return !more;
+    }
+    return false;
   }
 }
 
@@ -328,7 +344,8 @@ absl::Status ReadRecords(FileSystem* fs, ByteStream& in, Format format, bool new
   const std::string& path = in.path();
   while (in.remaining() > 0) {
     const uint64_t at = in.position();
-    ASSIGN_OR_RETURN(RecordRead r, ReadRecord(in, format));
+    RecordRead r;
+    RETURN_IF_ERROR(ReadRecord(in, format, &r));
     if (r.damage.empty()) {
       ASSIGN_OR_RETURN(WriteAheadLog::Record record, ParseRecord(path, r.payload, at));
       RETURN_IF_ERROR(each(std::move(record)));
@@ -440,23 +457,64 @@ absl::StatusOr<std::unique_ptr<WriteAheadLog>> WriteAheadLog::Open(const std::st
 
 WriteAheadLog::~WriteAheadLog() {
   absl::MutexLock lock(&mu_);
-  mu_.Await(absl::Condition(
-      +[](bool* running) { return !*running; }, &sync_running_));
-  if (file_ != nullptr && synced_ < appended_ && broken_.ok()) (void)file_->Sync();
+  AwaitNoLeaderLocked();
+  if (file_ == nullptr || !broken_.ok()) return;
+  FlushLocked();
+  if (synced_ < written_) (void)file_->Sync();
 }
 
 std::string WriteAheadLog::PathLocked() const { return absl::StrCat(prefix_, ".", segment_); }
 
+void WriteAheadLog::AwaitNoLeaderLocked() {
+  mu_.Await(absl::Condition(+[](bool* running) { return !*running; }, &leading_));
+}
+
+bool WriteAheadLog::WriteBatchDone(const absl::Status& written, uint64_t start, uint64_t through,
+                                   size_t bytes) {
+  if (written.ok()) {
+    written_ = through;
+    file_bytes_ = start + bytes;
+    segment_bytes_[segment_] = file_bytes_ + pending_.size();
+    return true;
+  }
+  // A failed write (a full disk) may have written part of the batch. Cut it away so that later
+  // records follow whole ones: a torn record before them would be corruption. Its records were
+  // never acknowledged, and their Syncs report the failure; the log takes later appends once
+  // there is room. If even the cut fails, the part stays the newest segment's tail, where a
+  // restart drops it, and the log is broken.
+  if (!file_->Truncate(start).ok()) {
+    broken_ = absl::InternalError(
+        absl::StrCat("the write-ahead log ", PathLocked(),
+                     " ends in a record cut short by a failed write (", written.message(),
+                     ") that could not be cut away"));
+  }
+  failed_.push_back({written_, through, written});
+  if (failed_.size() > 1024) failed_.erase(failed_.begin());
+  written_ = through;  // skipped: the next batch follows the last whole record
+  return false;
+}
+
+void WriteAheadLog::FlushLocked() {
+  if (pending_.empty()) return;
+  const std::string batch = std::move(pending_);
+  pending_.clear();
+  WriteBatchDone(file_->Append(batch), file_bytes_, appended_, batch.size());
+}
+
 absl::Status WriteAheadLog::OpenSegmentLocked(int64_t segment) {
   const std::string path = absl::StrCat(prefix_, ".", segment);
   // What the old segment holds must be on disk before the new one takes appends.
-  if (file_ != nullptr && synced_ < appended_) {
-    if (absl::Status s = file_->Sync(); !s.ok()) {
-      broken_ = s;
-      return s;
+  if (file_ != nullptr) {
+    AwaitNoLeaderLocked();
+    FlushLocked();
+    if (synced_ < written_) {
+      if (absl::Status s = file_->Sync(); !s.ok()) {
+        broken_ = s;
+        return s;
+      }
+      synced_ = written_;
+      last_sync_ = absl::Now();
     }
-    synced_ = appended_;
-    last_sync_ = absl::Now();
   }
   ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> file,
                    fs_->OpenForAppend(path, /*truncate=*/true));
@@ -464,8 +522,9 @@ absl::Status WriteAheadLog::OpenSegmentLocked(int64_t segment) {
   segment_ = segment;
   records_in_segment_ = 0;
   header_written_ = false;
+  file_bytes_ = 0;
   segment_bytes_[segment] = 0;
-  // The header now, if there is room (a full disk: the first Append tries again; an empty
+  // The header now, if there is room (a full disk: the first flush tries again; an empty
   // segment holds nothing, and the server goes on serving what it holds). It is made durable
   // by the first record's fsync.
   (void)WriteHeaderLocked();
@@ -484,7 +543,8 @@ absl::Status WriteAheadLog::WriteHeaderLocked() {
     return s;
   }
   header_written_ = true;
-  segment_bytes_[segment_] = file_->size();
+  file_bytes_ = file_->size();
+  segment_bytes_[segment_] = file_bytes_;
   return absl::OkStatus();
 }
 
@@ -510,31 +570,24 @@ absl::StatusOr<uint64_t> WriteAheadLog::Append(uint64_t key, double priority,
         absl::StrCat("an episode of ", bytes.size(), " bytes is over the write-ahead log's ",
                      kMaxRecordBytes, "-byte record bound; it is not logged"));
   }
-  const std::string record = RecordBytes(key, priority, bytes);
+  std::string record = RecordBytes(key, priority, bytes);
   absl::MutexLock lock(&mu_);
   RETURN_IF_ERROR(CheckUsableLocked());
   // A full segment is closed first (at least one record a segment, whatever its size).
-  if (records_in_segment_ > 0 &&
-      static_cast<int64_t>(file_->size() + record.size()) > options_.segment_bytes) {
+  if (records_in_segment_ > 0 && static_cast<int64_t>(file_bytes_ + pending_.size() +
+                                                      record.size()) > options_.segment_bytes) {
     RETURN_IF_ERROR(OpenSegmentLocked(segment_ + 1));
   }
-  RETURN_IF_ERROR(WriteHeaderLocked());
-  const uint64_t start = file_->size();
-  if (absl::Status s = file_->Append(record); !s.ok()) {
-    // A failed write (a full disk) may have written part of the record. Cut it away so that
-    // later records follow whole ones: a torn record before them would be corruption. If even
-    // that fails, the part stays the newest segment's tail, where a restart drops it.
-    if (!file_->Truncate(start).ok()) {
-      broken_ = absl::InternalError(
-          absl::StrCat("the write-ahead log ", PathLocked(),
-                       " ends in a record cut short by a failed write (", s.message(),
-                       ") that could not be cut away"));
-    }
-    return s;
+  if (!header_written_) {
+    AwaitNoLeaderLocked();  // the header goes before any record of the segment
+    RETURN_IF_ERROR(WriteHeaderLocked());
   }
+  // Written by the next Sync's leader, with every record appended meanwhile: one write(2) and
+  // one fdatasync for all of them.
+  pending_ += record;
   ++records_in_segment_;
-  segment_bytes_[segment_] = file_->size();
   appended_ += record.size();
+  segment_bytes_[segment_] = file_bytes_ + pending_.size();
   return appended_;
 }
 
@@ -547,38 +600,56 @@ absl::Status WriteAheadLog::Sync() {
   return Sync(all);
 }
 
+absl::Status WriteAheadLog::FailureOfLocked(uint64_t ticket) const {
+  for (const Failed& f : failed_) {
+    if (ticket > f.after && ticket <= f.through) return f.status;
+  }
+  return absl::OkStatus();
+}
+
 absl::Status WriteAheadLog::Sync(uint64_t ticket) {
   mu_.Lock();
   absl::Status result;
   while (true) {
     if (result = CheckUsableLocked(); !result.ok()) break;
+    if (result = FailureOfLocked(ticket); !result.ok()) break;
     if (synced_ >= ticket) break;
-    // With an interval the fsync may wait; the server's background thread flushes.
-    if (absl::Now() - last_sync_ < options_.sync_interval) break;
-    if (sync_running_) {
-      // The leader's fsync may cover this ticket; if not, the next one will.
+    // With an interval the fsync may wait (the server's background thread flushes), but the
+    // record must be written, in the kernel: a process crash loses nothing acknowledged.
+    const bool within_interval = absl::Now() - last_sync_ < options_.sync_interval;
+    if (within_interval && written_ >= ticket) break;
+    if (leading_) {
+      // The leader's batch may cover this ticket; if not, the next one will.
       auto done = [this, ticket]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
-        return !sync_running_ || synced_ >= ticket || !broken_.ok();
+        return !leading_ || synced_ >= ticket || !broken_.ok();
       };
       mu_.Await(absl::Condition(&done));
       continue;
     }
-    // Lead: one fdatasync, outside the lock, for every record appended so far. Appends go on
-    // meanwhile; a rotation fsyncs the old file itself, and this one keeps it open.
-    sync_running_ = true;
-    const uint64_t target = appended_;
+    // Lead: one write of every record appended so far and one fdatasync, outside the lock.
+    // Appends go on meanwhile into the next batch; a rotation waits for this leader.
+    leading_ = true;
+    const std::string batch = std::move(pending_);
+    pending_.clear();
+    const uint64_t start = file_bytes_;
+    const uint64_t through = appended_;
     const std::shared_ptr<WritableFile> file = file_;
     mu_.Unlock();
-    const absl::Status s = file->Sync();
+    const absl::Status written = batch.empty() ? absl::OkStatus() : file->Append(batch);
+    const absl::Status synced =
+        written.ok() && !within_interval ? file->Sync() : absl::OkStatus();
     mu_.Lock();
-    sync_running_ = false;
-    if (!s.ok()) {
-      broken_ = s;
-      result = s;
+    leading_ = false;
+    if (!WriteBatchDone(written, start, through, batch.size())) continue;  // reports it
+    if (!synced.ok()) {
+      broken_ = synced;
+      result = synced;
       break;
     }
-    synced_ = std::max(synced_, target);
-    last_sync_ = absl::Now();
+    if (!within_interval) {
+      synced_ = std::max(synced_, through);
+      last_sync_ = absl::Now();
+    }
   }
   mu_.Unlock();
   return result;
@@ -587,6 +658,7 @@ absl::Status WriteAheadLog::Sync(uint64_t ticket) {
 absl::StatusOr<int64_t> WriteAheadLog::Rotate() {
   absl::MutexLock lock(&mu_);
   RETURN_IF_ERROR(CheckUsableLocked());
+  AwaitNoLeaderLocked();
   if (records_in_segment_ > 0) RETURN_IF_ERROR(OpenSegmentLocked(segment_ + 1));
   return segment_;
 }

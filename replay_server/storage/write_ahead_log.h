@@ -32,10 +32,13 @@
 // segment's very last record is indistinguishable from a torn last write; its bytes are kept
 // aside, not destroyed.)
 //
-// Appends and fsyncs are a group commit: Append returns a ticket, Sync(ticket) returns once
-// the record is durable, and one fdatasync, made without the log's lock, makes every record
-// appended before it durable, so concurrent insert streams share each fsync instead of
-// queueing one each behind the lock.
+// Appends and fsyncs are a group commit (RocksDB's): Append queues the record in memory and
+// returns a ticket; Sync(ticket) returns once the record is durable. The first Sync to come
+// leads: it writes every record queued so far with one write(2) and makes them durable with
+// one fdatasync, without the log's lock (appends go on into the next batch); the Syncs that
+// came meanwhile wait for it, and are covered by it or by the next. So concurrent insert
+// streams share each write and each fsync instead of queueing one each behind the lock, and no
+// insert path makes a system call of the log's.
 //
 // A failed fsync marks the log broken: nothing appended since the last good fsync can be
 // trusted to be on disk, and a later fsync that succeeds would not say otherwise (the kernel
@@ -110,14 +113,16 @@ class WriteAheadLog {
                                                              FileSystem* fs = FileSystem::Posix());
   ~WriteAheadLog();
 
-  // Appends one record and returns its ticket for Sync. INVALID_ARGUMENT for a record over
-  // kMaxRecordBytes (nothing written); INTERNAL with errno's text (a full disk) when it cannot,
-  // and what part of the record was written is cut away, so the log takes later appends once
-  // there is room (if even that fails, the log is broken); FAILED_PRECONDITION once broken.
+  // Queues one record and returns its ticket for Sync. INVALID_ARGUMENT for a record over
+  // kMaxRecordBytes (nothing queued); FAILED_PRECONDITION once broken; INTERNAL when a new
+  // segment cannot be made.
   absl::StatusOr<uint64_t> Append(uint64_t key, double priority, const StoredEpisode& episode);
-  // Returns once the record of `ticket` (and every one before it) is durable, per the sync
-  // interval: one fsync serves every caller waiting meanwhile. Call before acknowledging.
-  // INTERNAL when the fsync fails, which breaks the log; FAILED_PRECONDITION once broken.
+  // Returns once the record of `ticket` (and every one before it) is written and, per the sync
+  // interval, durable: one write and one fsync serve every caller waiting meanwhile. Call
+  // before acknowledging. INTERNAL with errno's text (a full disk) when the write of the
+  // record's batch failed: what part of it was written is cut away, and the log takes later
+  // records once there is room (if even the cut fails, the log is broken); INTERNAL when the
+  // fsync fails, which breaks the log; FAILED_PRECONDITION once broken.
   absl::Status Sync(uint64_t ticket);
   // Sync of everything appended so far.
   absl::Status Sync();
@@ -151,28 +156,50 @@ class WriteAheadLog {
         fingerprint_(std::move(fingerprint)),
         options_(options),
         fs_(fs) {}
-  // Closes the current segment (fsynced, unless it holds nothing unsynced) and starts
-  // `segment`, its header written and the directory synced.
+  // Closes the current segment (its records written and fsynced) and starts `segment`, its
+  // header written and the directory synced. Waits for a group commit's leader first.
   absl::Status OpenSegmentLocked(int64_t segment) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Writes the segment's header unless it is there; a part written is cut away.
   absl::Status WriteHeaderLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status CheckUsableLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   std::string PathLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void AwaitNoLeaderLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Writes what is pending now, on this thread (a rotation, the destructor).
+  void FlushLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Books a batch of the records after written_ up to `through`, `bytes` of them written at
+  // the file's byte `start`: written, or failed and cut away (their Syncs then fail). False
+  // when it failed.
+  bool WriteBatchDone(const absl::Status& written, uint64_t start, uint64_t through,
+                      size_t bytes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Why the record of `ticket` was not written, if it was not.
+  absl::Status FailureOfLocked(uint64_t ticket) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::string prefix_;
   const std::string fingerprint_;
   const Options options_;
   FileSystem* const fs_;
   mutable absl::Mutex mu_;
-  // Shared with a group commit's leader, which fsyncs it outside the lock.
+  // Shared with a group commit's leader, which writes and fsyncs it outside the lock.
   std::shared_ptr<WritableFile> file_ ABSL_GUARDED_BY(mu_);
   int64_t segment_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t records_in_segment_ ABSL_GUARDED_BY(mu_) = 0;
   bool header_written_ ABSL_GUARDED_BY(mu_) = false;  // the current segment's
-  // Tickets: bytes of records appended since Open, and how many of them are durable.
+  uint64_t file_bytes_ ABSL_GUARDED_BY(mu_) = 0;       // written to the current segment
+  // Records appended and not written yet: the next leader's batch.
+  std::string pending_ ABSL_GUARDED_BY(mu_);
+  // Tickets: bytes of records appended since Open; how many of them were written (or failed
+  // and skipped), and fsynced.
   uint64_t appended_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t written_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t synced_ ABSL_GUARDED_BY(mu_) = 0;
-  bool sync_running_ ABSL_GUARDED_BY(mu_) = false;  // a leader is in fdatasync
+  bool leading_ ABSL_GUARDED_BY(mu_) = false;  // a leader writes and fsyncs outside the lock
+  // Batches whose write failed: the tickets (after, through] and why (the latest 1,024).
+  struct Failed {
+    uint64_t after = 0;
+    uint64_t through = 0;
+    absl::Status status;
+  };
+  std::vector<Failed> failed_ ABSL_GUARDED_BY(mu_);
   absl::Status broken_ ABSL_GUARDED_BY(mu_);
   absl::Time last_sync_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   std::map<int64_t, uint64_t> segment_bytes_ ABSL_GUARDED_BY(mu_);  // on disk, by number

@@ -142,6 +142,70 @@ TEST_F(EpisodeSenderTcpTest, KeepsEpisodesWhileTheServerIsDownAndDeliversThemWhe
   EXPECT_EQ((*back)->buffer().size(), 10);
 }
 
+// After a replay server was down long enough for every back-off to reach its cap, the actor's
+// episodes are acknowledged again within 2 s of it being back (the sender's back-off and the
+// channel's reconnect back-off are both capped at a second). Before, gRPC's reconnect
+// back-off (1 s growing to 5 s) and the sender's (to 5 s) left actors away for up to ten
+// seconds, and tens of seconds were seen.
+TEST_F(EpisodeSenderTcpTest, AfterTheServerIsBackItsEpisodesAreAcknowledgedWithinTwoSeconds) {
+  int port;
+  {
+    auto probe = replay::ReplayServer::Create(Config(0));
+    ASSERT_TRUE(probe.ok());
+    port = (*probe)->port();
+  }
+  auto server = replay::ReplayServer::Create(Config(port));
+  ASSERT_TRUE(server.ok()) << server.status();
+  EpisodeSenderOptions options;  // the actor's back-off
+  options.replay_address = absl::StrCat("127.0.0.1:", port);
+  options.channel = ChannelTo(port);
+  EpisodeSender sender(options);
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
+  ASSERT_TRUE(WaitAcknowledged(sender, 5));
+  ASSERT_TRUE((*server)->Shutdown().ok());
+  server->reset();
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
+  absl::SleepFor(absl::Seconds(8));  // the outage itself: every back-off at its cap
+  auto back = replay::ReplayServer::Create(Config(port));
+  ASSERT_TRUE(back.ok()) << back.status();
+  const absl::Time up = absl::Now();
+  ASSERT_TRUE(WaitAcknowledged(sender, 10));
+  const absl::Duration away = absl::Now() - up;
+  std::printf("acknowledged again %.2f s after the server was back\n",
+              absl::ToDoubleSeconds(away));
+  EXPECT_LT(away, absl::Seconds(2));
+  EXPECT_EQ(sender.Stop(absl::Seconds(5)), 0);
+}
+
+// A stream the server ends for being idle (replay.insert_stream_idle_s) is no failure: the
+// sender opens the next one when it has an episode to send, at once, without backing off.
+TEST_F(EpisodeSenderTcpTest, AStreamEndedForBeingIdleIsOpenedAgainWhenThereIsAnEpisode) {
+  hanabi_sad::RunConfig config = Config(0);
+  ASSERT_TRUE(ApplyOverride("replay.insert_stream_idle_s=1", &config).ok());
+  auto server = replay::ReplayServer::Create(config);
+  ASSERT_TRUE(server.ok()) << server.status();
+  EpisodeSenderOptions options;
+  options.replay_address = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.channel = ChannelTo((*server)->port());
+  EpisodeSender sender(options);
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
+  ASSERT_TRUE(WaitAcknowledged(sender, 5));
+  auto idled = [&] {
+    grpc::ClientContext context;
+    hanabi_sad::GetStatsResponse stats;
+    auto stub = hanabi_sad::ReplayService::NewStub(options.channel);
+    return stub->GetStats(&context, {}, &stats).ok() ? stats.stats().insert_streams_idled() : 0;
+  };
+  ASSERT_TRUE(PollUntil(absl::Seconds(10), [&] { return idled() >= 1; }, absl::Milliseconds(50)));
+  const absl::Time send = absl::Now();
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(sender.Send(Next()));
+  ASSERT_TRUE(WaitAcknowledged(sender, 10));
+  EXPECT_LT(absl::Now() - send, absl::Seconds(1)) << "no back-off after an idle end";
+  EXPECT_EQ(sender.stats().rejected, 0);
+  EXPECT_EQ(sender.Stop(absl::Seconds(5)), 0);
+  EXPECT_EQ((*server)->buffer().size(), 10);
+}
+
 TEST_F(EpisodeSenderTcpTest, KeepsAWindowOfRequestsInFlight) {
   // The rate limiter holds inserts (and so acknowledgements) back once a few are in: the
   // sender goes on writing until `window` requests are unacknowledged, and no further.
