@@ -93,7 +93,7 @@ set(HANABI_PRODUCTION_LIBRARIES hanabi_base hanabi_files hanabi_engine hanabi_ex
     hanabi_episode_sender hanabi_actor hanabi_play)
 foreach(library IN LISTS HANABI_PRODUCTION_LIBRARIES)
   project_forbid_links(${library} hanabi_test_support hanabi_data_files hanabi_delaying_proxy
-                       hanabi_crashing_file_system)
+                       hanabi_crashing_file_system hanabi_simulated_actor)
 endforeach()
 # common/'s libraries in their order (common/CMakeLists.txt): each may link only those before it.
 set(HANABI_COMMON_LIBRARIES hanabi_base hanabi_files hanabi_engine hanabi_export hanabi_rpc hanabi_http

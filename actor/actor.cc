@@ -40,11 +40,12 @@ absl::Status Refused(const std::string& what, const grpc::Status& status) {
 
 // Leases a slot from the learner (renewing `want` with `token` when set), waiting while every
 // slot is leased or the learner is unreachable; a renewal does not wait (UNAVAILABLE: retry
-// later), and its call's deadline is `renewal_deadline`. CANCELLED when stopped;
-// FAILED_PRECONDITION when refused.
+// later), and its call's deadline is `renewal_deadline`. `sent_at` receives when the granting
+// call was sent. CANCELLED when stopped; FAILED_PRECONDITION when refused.
 absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
     hanabi_sad::LearnerService::Stub& learner, const std::string& actor_id, std::optional<int> want,
-    const std::string& token, absl::Duration renewal_deadline, const std::atomic<bool>& stop) {
+    const std::string& token, absl::Duration renewal_deadline, const std::atomic<bool>& stop,
+    absl::Time* sent_at) {
   hanabi_sad::RegisterActorRequest request;
   request.set_actor_id(actor_id);
   if (want) {
@@ -57,6 +58,9 @@ absl::StatusOr<hanabi_sad::RegisterActorResponse> LeaseSlotFrom(
     context.set_deadline(
         absl::ToChronoTime(absl::Now() + (want ? renewal_deadline : absl::Seconds(5))));
     hanabi_sad::RegisterActorResponse response;
+    // Before the learner's grant, so the lease as the actor counts it never outlasts the
+    // learner's.
+    *sent_at = absl::Now();
     const grpc::Status status = learner.RegisterActor(&context, request, &response);
     if (status.ok()) return response;
     if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
@@ -92,6 +96,14 @@ std::string DefaultActorId() {
 
 int64_t Nanos(absl::Time since) { return absl::ToInt64Nanoseconds(absl::Now() - since); }
 
+// splitmix64 of `seed` and `incarnation`: seeds of one slot differ between processes.
+uint64_t MixSeed(uint64_t seed, uint64_t incarnation) {
+  uint64_t z = seed ^ (incarnation * 0x9e3779b97f4a7c15ull);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return z ^ (z >> 31);
+}
+
 }  // namespace
 
 absl::Status ActorOptions::Validate() const {
@@ -113,8 +125,11 @@ absl::Status ActorOptions::Validate() const {
 absl::StatusOr<hanabi_sad::RunConfig> FetchRunConfig(const ActorOptions& options,
                                                      const std::atomic<bool>& stop) {
   RETURN_IF_ERROR(options.Validate());
-  ASSIGN_OR_RETURN(auto channel,
-                   OpenChannel(options.learner_address, options.security, Role::kActor, 64 << 20));
+  std::shared_ptr<grpc::Channel> channel = options.learner_channel;
+  if (channel == nullptr) {
+    ASSIGN_OR_RETURN(channel, OpenChannel(options.learner_address, options.security, Role::kActor,
+                                          64 << 20));
+  }
   auto stub = hanabi_sad::LearnerService::NewStub(channel);
   hanabi_sad::GetConfigResponse response;
   // A plain client cannot tell a TLS server from a dead one; the waiting line says so.
@@ -205,10 +220,15 @@ absl::Status Actor::Connect(const std::atomic<bool>& stop) {
 absl::Status Actor::LeaseSlot(const std::atomic<bool>& stop) {
   slot_ = {options_.actor_index, options_.num_actors, absl::InfiniteDuration(), ""};
   if (options_.actor_index >= 0) return absl::OkStatus();  // given by hand
+  absl::Time sent;
   ASSIGN_OR_RETURN(auto leased, LeaseSlotFrom(*learner_, actor_id_, std::nullopt, "",
-                                              absl::ZeroDuration(), stop));
+                                              absl::ZeroDuration(), stop, &sent));
   slot_ = {leased.actor_index(), leased.num_actors(), absl::Seconds(leased.lease_s()),
            leased.lease_token()};
+  {
+    absl::MutexLock lock(&lease_mu_);
+    lease_ends_ = sent + slot_.lease;
+  }
   spdlog::info("leased actor slot {} of {} from the learner (renewed every {})", slot_.index,
                slot_.of, absl::FormatDuration(slot_.lease / 4));
   return absl::OkStatus();
@@ -258,15 +278,23 @@ absl::Status Actor::CreateGames() {
     group_options.epsilon_anneal_updates = ac.epsilon_anneal_updates();
     group_options.learner_updates = first_updates_;
     group_options.actor_id = absl::StrCat(actor_id_, "/t", t);
-    group_options.exploration_seed = static_cast<uint64_t>(seed) * 1000003u +
-                                     static_cast<uint64_t>(first_game_slot_ + t * games);
+    // The incarnation is mixed in: a process started again on the same slot (after a crash,
+    // or the previous holder's lease lost) deals and explores games of its own instead of
+    // replaying its predecessor's.
+    group_options.exploration_seed =
+        MixSeed(static_cast<uint64_t>(seed) * 1000003u +
+                    static_cast<uint64_t>(first_game_slot_ + t * games),
+                incarnation_);
     std::vector<std::unique_ptr<Environment>> envs;
     for (int g = 0; g < games; ++g) {
       const int slot = first_game_slot_ + t * games + g;
       group_options.epsilons.push_back(
           ApeXEpsilon(slot, all_slots, ac.base_epsilon(), ac.epsilon_alpha()));
-      ASSIGN_OR_RETURN(auto env, CreateTrainingEnvironment(
-                                     config_.game(), seed * 7919u + static_cast<uint32_t>(slot)));
+      ASSIGN_OR_RETURN(auto env,
+                       CreateTrainingEnvironment(
+                           config_.game(), static_cast<uint32_t>(MixSeed(
+                                               seed * 7919u + static_cast<uint32_t>(slot),
+                                               incarnation_))));
       envs.push_back(std::move(env));
     }
     groups_.push_back(std::make_unique<GameGroup>(std::move(envs), std::move(group_options)));
@@ -378,6 +406,7 @@ absl::Status Actor::ActUntilStopped(GameGroup& group) {
   R2d2Hidden hidden = batcher_->InitialHidden(rows);
   std::vector<FinishedGame> finished;
   while (!acting_stop_) {
+    if (!WaitForLease()) return absl::OkStatus();  // stopping
     absl::Time t0 = absl::Now();
     group.WriteInputs(absl::MakeSpan(obs.data_ptr<float>(), obs.numel()),
                       absl::MakeSpan(legal.data_ptr<float>(), legal.numel()));
@@ -414,38 +443,43 @@ absl::Status Actor::ActUntilStopped(GameGroup& group) {
 void Actor::FollowWeights() {
   const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
   last_poll_ = absl::Now();
-  while (!stop_background_.WaitForNotificationWithTimeout(poll)) {
-    PullNewerWeights();
-    PollLearnerVersion();
-  }
-}
-
-void Actor::PollLearnerVersion() {
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-  hanabi_sad::GetStatusResponse status;
-  if (learner_->GetStatus(&context, {}, &status).ok()) {
-    learner_version_ = status.status().weights_version();
-  }
+  while (!stop_background_.WaitForNotificationWithTimeout(poll)) PullNewerWeights();
 }
 
 void Actor::KeepLease() {
   // Every lease_s / 4, on this thread alone, so a slow weights pull never delays a renewal; a
-  // renewal the learner did not answer is tried again each second until the lease would end.
+  // renewal the learner did not answer is tried again each second. The lease is a fence: once
+  // it would end unrenewed (counted from when the granting call was sent, so never after the
+  // learner's), acting and sending stop until a renewal succeeds, so that two actors never act
+  // on one exploration slot at once; a slot given to another actor meanwhile ends this one.
   const absl::Duration every = slot_.lease / 4;
   const absl::Duration retry = std::min(absl::Seconds(1), every);
-  absl::Time renewed = absl::Now();
-  absl::Time next = renewed + every;
+  absl::Time next = absl::Now() + every;
   bool warned = false;
-  while (!stop_background_.WaitForNotificationWithDeadline(next)) {
+  auto wake = [&] {
+    absl::MutexLock lock(&lease_mu_);
+    return lease_held_ ? std::min(next, lease_ends_) : next;
+  };
+  while (!stop_background_.WaitForNotificationWithDeadline(wake())) {
+    const absl::Time now = absl::Now();
+    if (now >= LeaseEnds()) HoldLease(false);
+    if (now < next) continue;
     const std::atomic<bool> never{false};  // a renewal makes one call, it does not wait
-    auto result = LeaseSlotFrom(*learner_, actor_id_, slot_.index, slot_.token,
-                                std::min(absl::Seconds(5), every), never);
+    // The call's own deadline ends no later than the lease (but gives it 100 ms at least).
+    const absl::Duration deadline = std::max(
+        absl::Milliseconds(100), std::min({absl::Seconds(5), every, LeaseEnds() - now}));
+    absl::Time sent;
+    auto result = LeaseSlotFrom(*learner_, actor_id_, slot_.index, slot_.token, deadline, never,
+                                &sent);
     if (result.ok()) {
       if (warned) spdlog::info("renewed the lease on actor slot {} again", slot_.index);
       warned = false;
-      renewed = absl::Now();
-      next = renewed + every;
+      {
+        absl::MutexLock lock(&lease_mu_);
+        lease_ends_ = sent + slot_.lease;
+      }
+      HoldLease(true);
+      next = sent + every;
       continue;
     }
     if (!absl::IsUnavailable(result.status())) {  // another actor holds the slot now
@@ -453,14 +487,44 @@ void Actor::KeepLease() {
       return;
     }
     if (!warned) {
-      spdlog::warn("cannot renew the lease on actor slot {} ({}); retrying (it lasts {} from {})",
+      spdlog::warn("cannot renew the lease on actor slot {} ({}); retrying (it ends at {})",
                    slot_.index, std::string(result.status().message()),
-                   absl::FormatDuration(slot_.lease),
-                   absl::FormatTime("%T", renewed, absl::LocalTimeZone()));
+                   absl::FormatTime("%T", LeaseEnds(), absl::LocalTimeZone()));
       warned = true;
     }
     next = absl::Now() + retry;
   }
+}
+
+absl::Time Actor::LeaseEnds() const {
+  absl::MutexLock lock(&lease_mu_);
+  return lease_ends_;
+}
+
+void Actor::HoldLease(bool held) {
+  {
+    absl::MutexLock lock(&lease_mu_);
+    if (lease_held_ == held) return;
+    lease_held_ = held;
+  }
+  sender_->SetPaused(!held);
+  if (held) {
+    spdlog::info("acting and sending again: the lease on actor slot {} is renewed", slot_.index);
+  } else {
+    spdlog::warn(
+        "stopped acting and sending: the lease on actor slot {} ended without a renewal (the "
+        "learner may give the slot to another actor); waiting for a renewal",
+        slot_.index);
+  }
+}
+
+bool Actor::WaitForLease() {
+  absl::MutexLock lock(&lease_mu_);
+  while (!lease_held_) {
+    if (acting_stop_) return false;
+    lease_mu_.AwaitWithTimeout(absl::Condition(&lease_held_), absl::Milliseconds(100));
+  }
+  return !acting_stop_;
 }
 
 void Actor::PullNewerWeights() {
@@ -501,11 +565,15 @@ absl::Status Actor::PullWeightsOnce() {
     if (stop_background_.HasBeenNotified()) return absl::OkStatus();
     weights_context_ = &context;
   }
-  auto pulled = PullWeights(*learner_, weights_request_, &context);
+  // The learner's newest version comes with every answer (its trailing metadata), so no other
+  // call is needed to know how far behind the actor is.
+  int64_t newest = -1;
+  auto pulled = PullWeights(*learner_, weights_request_, &context, &newest);
   {
     absl::MutexLock lock(&mu_);
     weights_context_ = nullptr;
   }
+  if (newest >= 0) learner_version_ = newest;
   if (!pulled.ok()) {
     if (!IsPermanentWeightsFailure(pulled.status())) return pulled.status();
     Fail(RefusedWeights(pulled.status()));

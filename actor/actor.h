@@ -136,8 +136,8 @@ class Actor {
   // One acting thread: its games' steps until stopped, or failed (exceptions caught here).
   void Act(GameGroup& group);
   absl::Status ActUntilStopped(GameGroup& group);
-  // The weights thread: every actor.weights_poll_s, newer weights to the batcher, then the
-  // learner's version (for the progress line).
+  // The weights thread: every actor.weights_poll_s, newer weights to the batcher, and the
+  // learner's newest version (for the progress line) from the same answer.
   void FollowWeights();
   // A pull of newer weights, tried again at once a few times when it fails; a warning (at most
   // every 30 s) when every try failed.
@@ -145,10 +145,15 @@ class Actor {
   // One pull and import. OK when settled: newer weights taken, none newer, stopping, or
   // refused for good (Run then fails); the failure, to try again, otherwise.
   absl::Status PullWeightsOnce();
-  void PollLearnerVersion();
-  // The lease thread (a leased slot only): renewals every lease_s / 4; a slot lost to another
-  // actor fails Run.
+  // The lease thread (a leased slot only): renewals every lease_s / 4; while the lease has
+  // ended unrenewed, acting and sending pause (HoldLease); a slot lost to another actor fails
+  // Run.
   void KeepLease();
+  absl::Time LeaseEnds() const;
+  // Acting and sending go on (held) or pause until the lease is renewed.
+  void HoldLease(bool held);
+  // An acting thread's wait for the lease before each step; false when stopping.
+  bool WaitForLease();
   // A weights request that failed for good (a refused token, a request the learner calls bad;
   // not a learner that is away or a transient error), as FAILED_PRECONDITION.
   absl::Status RefusedWeights(const absl::Status& status) const;
@@ -177,7 +182,7 @@ class Actor {
   std::unique_ptr<InferenceBatcher> batcher_;
   std::unique_ptr<EpisodeSender> sender_;
   Counters counters_;
-  std::atomic<int64_t> learner_version_{-1};       // the learner's newest, from its status
+  std::atomic<int64_t> learner_version_{-1};  // the learner's newest, from each weights answer
   std::atomic<int64_t> fetched_version_{-1};       // the newest this actor pulled
   std::atomic<int64_t> learner_updates_{0};        // behind the newest weights (epsilon anneal)
   hanabi_sad::GetWeightsRequest weights_request_;  // the weights thread's
@@ -191,6 +196,11 @@ class Actor {
   std::atomic<bool> failed_{false};
   absl::Mutex mu_;
   absl::Status error_ ABSL_GUARDED_BY(mu_);
+  // The lease as the actor counts it (from when its granting call was sent): infinite for a
+  // slot given by hand.
+  mutable absl::Mutex lease_mu_;
+  absl::Time lease_ends_ ABSL_GUARDED_BY(lease_mu_) = absl::InfiniteFuture();
+  bool lease_held_ ABSL_GUARDED_BY(lease_mu_) = true;
   grpc::ClientContext* weights_context_ ABSL_GUARDED_BY(mu_) = nullptr;  // a pull in flight
   bool started_ = false;
   bool shut_down_ = false;

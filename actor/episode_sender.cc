@@ -46,7 +46,10 @@ int64_t EpisodeSender::Stop(absl::Duration deadline) {
   {
     absl::MutexLock lock(&mu_);
     stopping_ = true;
-    auto drained = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) { return queue_.empty(); };
+    // Paused (the actor's lease ended), nothing more may go: the queue is left unsent.
+    auto drained = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
+      return queue_.empty() || paused_;
+    };
     mu_.AwaitWithTimeout(absl::Condition(&drained), deadline);
     abandon_ = true;
     if (context_ != nullptr) context_->TryCancel();
@@ -54,6 +57,11 @@ int64_t EpisodeSender::Stop(absl::Duration deadline) {
   thread_.join();
   absl::MutexLock lock(&mu_);
   return static_cast<int64_t>(queue_.size());
+}
+
+void EpisodeSender::SetPaused(bool paused) {
+  absl::MutexLock lock(&mu_);
+  paused_ = paused;
 }
 
 absl::Status EpisodeSender::failure() const {
@@ -169,7 +177,7 @@ void EpisodeSender::WriteRequests(Stream& stream) {
       auto work = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
         const bool unsent = sent_ < queue_.size();
         return abandon_ || broken_ ||
-               (unsent && static_cast<int>(in_flight_.size()) < options_.window) ||
+               (unsent && !paused_ && static_cast<int>(in_flight_.size()) < options_.window) ||
                (stopping_ && !unsent);
       };
       mu_.Await(absl::Condition(&work));

@@ -68,6 +68,10 @@ class EpisodeSender {
   // OK, or FAILED_PRECONDITION with the server's refusal once it refused the token.
   absl::Status failure() const;
 
+  // While paused, nothing more is written (requests in flight are still acknowledged); the
+  // actor pauses its sender while its exploration slot's lease has ended.
+  void SetPaused(bool paused);
+
   // Stops accepting, sends what is queued for up to `deadline`, then cancels and joins.
   // Returns the number of episodes left unsent.
   int64_t Stop(absl::Duration deadline);
@@ -127,6 +131,7 @@ class EpisodeSender {
   std::deque<double> ack_latencies_ms_ ABSL_GUARDED_BY(mu_);
   bool broken_ ABSL_GUARDED_BY(mu_) = false;  // the current stream failed
   bool answered_ ABSL_GUARDED_BY(mu_) = false;  // the current stream got a response
+  bool paused_ ABSL_GUARDED_BY(mu_) = false;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   bool abandon_ ABSL_GUARDED_BY(mu_) = false;  // the stop deadline passed, or refused
   absl::Status failure_ ABSL_GUARDED_BY(mu_);

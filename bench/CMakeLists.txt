@@ -43,7 +43,8 @@ add_dependencies(learner_bench replay_server)
 # actors costs the services.
 add_project_executable(actor_swarm
   SOURCES actor_swarm_main.cc
-  DEPS hanabi_actor hanabi_test_support absl::flags absl::flags_parse absl::flags_usage)
+  DEPS hanabi_simulated_actor hanabi_actor hanabi_test_support absl::flags absl::flags_parse
+       absl::flags_usage)
 add_dependencies(actor_swarm replay_server learner)
 # The swarm bench stays runnable (about 10 s): 4 actors for 3 s on the smallest game, which
 # must insert, pull weights and fail no call (the figures themselves are docs/benchmarks.md's,

@@ -1,9 +1,10 @@
 // actor_swarm: what N actors cost the learner and the replay server. A real replay_server and
 // a real learner (child processes, training on this machine) and N simulated actors in this
-// process, each with its own two connections, its own lease (registered, renewed every
+// process (tests/simulated_actor.h), each with its own two connections and every call a real
+// actor makes: the run config from both services, its own lease (registered, renewed every
 // lease_s / 4), its weights polled every actor.weights_poll_s (the learner publishes every
-// learner.publish_interval updates) and its own episode stream (EpisodeSender) of recorded
-// episodes of the config's game at --episodes_per_s. First the learner trains alone for
+// learner.publish_interval updates), the replay's stats every actor.log_interval_s and its own
+// episode stream (EpisodeSender) of recorded episodes of the config's game at --episodes_per_s. First the learner trains alone for
 // --seconds (the N = 0 baseline, on a replay filled to min_size_to_sample), then with the
 // swarm for --seconds. Prints one JSON object:
 //   actors, seconds, episodes_per_s_per_actor, inserts_per_s, ack_p50_ms, ack_p99_ms
@@ -42,11 +43,10 @@
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
-#include "actor/episode_sender.h"
+#include "tests/simulated_actor.h"
+#include "common/base/open_files.h"
 #include "common/base/status_macros.h"
-#include "common/base/tokens.h"
 #include "common/hanabi/hanabi_env.h"
-#include "common/model/model_weights.h"
 #include "common/rpc/grpc_security.h"
 #include "common/wire/run_config.h"
 #include "grpcpp/grpcpp.h"
@@ -90,150 +90,9 @@ std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address, int max_by
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
 }
 
-struct Counters {
-  // Failed calls by kind.
-  std::atomic<int64_t> lease_errors{0};
-  std::atomic<int64_t> weights_errors{0};
-  std::atomic<int64_t> send_errors{0};
-  std::atomic<int64_t> lease_calls{0};
-  std::atomic<int64_t> weights_pulls{0};
-  std::atomic<int64_t> weights_bytes{0};
-};
-
-// One simulated actor: a lease, a weights poller and an episode stream, on one thread (the
-// sender has its own two).
-class SimulatedActor {
- public:
-  SimulatedActor(int id, const hanabi_sad::RunConfig& config, const std::string& learner,
-                 const std::string& replay, const std::vector<hanabi_sad::Episode>* episodes,
-                 double episodes_per_s, Counters* counters)
-      : id_(id),
-        config_(config),
-        episodes_(episodes),
-        period_(absl::Seconds(1 / episodes_per_s)),
-        counters_(counters),
-        incarnation_(hanabi::RandomIncarnation()),
-        learner_(hanabi_sad::LearnerService::NewStub(
-            OwnChannel(learner, config.replay().max_message_bytes(), id))) {
-    hanabi::actor::EpisodeSenderOptions options;
-    options.channel = OwnChannel(replay, config.replay().max_message_bytes(), id);
-    options.replay_address = replay;
-    options.queue_episodes = config.actor().send_queue_episodes();
-    options.max_message_bytes = config.replay().max_message_bytes();
-    sender_ = std::make_unique<hanabi::actor::EpisodeSender>(options);
-  }
-
-  void Start(const std::atomic<bool>& stop) {
-    thread_ = std::thread([this, &stop] { Run(stop); });
-  }
-  void Join() {
-    thread_.join();
-    stats_ = sender_->stats();
-    latencies_ = sender_->AckLatenciesMs();
-    sender_->Stop(absl::ZeroDuration());  // a bench: what is still queued need not arrive
-  }
-  int64_t acknowledged() const { return sender_->stats().acknowledged; }
-  bool leased() const { return leased_.load(); }
-  const hanabi::actor::EpisodeSender::Stats& final_stats() const { return stats_; }
-  const std::vector<double>& latencies() const { return latencies_; }
-
- private:
-  std::string name() const { return absl::StrCat("swarm-", id_); }
-
-  // A new lease, or the renewal of the one held; false (counted) when refused.
-  bool Lease() {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-    hanabi_sad::RegisterActorRequest request;
-    request.set_actor_id(name());
-    if (!token_.empty()) {
-      request.set_want_index(slot_);
-      request.set_lease_token(token_);
-    }
-    hanabi_sad::RegisterActorResponse response;
-    ++counters_->lease_calls;
-    if (!learner_->RegisterActor(&context, request, &response).ok()) {
-      ++counters_->lease_errors;
-      return false;
-    }
-    slot_ = response.actor_index();
-    token_ = response.lease_token();
-    leased_ = true;
-    return true;
-  }
-
-  void PollWeights() {
-    hanabi_sad::GetWeightsRequest request;
-    request.set_actor_id(name());
-    request.set_have_version(version_);
-    request.set_have_incarnation(learner_incarnation_);
-    request.set_encoding(*hanabi::WeightsEncodingOf(config_.actor().weights_encoding()));
-    auto pulled = hanabi::PullWeights(*learner_, request);
-    if (!pulled.ok()) {
-      ++counters_->weights_errors;
-      return;
-    }
-    if (!pulled->has_value()) return;
-    int64_t bytes = 0;
-    for (const auto& t : (*pulled)->tensors) bytes += static_cast<int64_t>(t.ByteSizeLong());
-    ++counters_->weights_pulls;
-    counters_->weights_bytes += bytes;
-    version_ = (*pulled)->version;
-    learner_incarnation_ = (*pulled)->incarnation;
-  }
-
-  void Run(const std::atomic<bool>& stop) {
-    const absl::Duration renew = absl::Seconds(config_.actor().lease_s() / 4);
-    const absl::Duration poll = absl::Seconds(config_.actor().weights_poll_s());
-    std::mt19937_64 rng(id_);
-    // Spread the actors' schedules over one period, as independent processes would be.
-    absl::Time next_episode = absl::Now() + period_ * std::uniform_real_distribution<>(0, 1)(rng);
-    absl::Time next_poll = absl::Now() + poll * std::uniform_real_distribution<>(0, 1)(rng);
-    absl::Time next_renewal = absl::Now();
-    uint64_t sequence = 0;
-    while (!stop) {
-      const absl::Time now = absl::Now();
-      if (now >= next_renewal) {
-        next_renewal = now + (Lease() ? renew : absl::Seconds(1));
-      }
-      if (now >= next_poll) {
-        PollWeights();
-        next_poll += poll;
-      }
-      if (now >= next_episode) {
-        hanabi_sad::Episode e = (*episodes_)[sequence % episodes_->size()];
-        e.set_actor_id(name());
-        e.set_incarnation(incarnation_);
-        e.set_sequence(sequence++);
-        e.set_weights_version(std::max<int64_t>(version_, 0));
-        if (!sender_->Send(std::move(e))) {
-          ++counters_->send_errors;
-          return;
-        }
-        next_episode += period_;
-      }
-      const absl::Time wake = std::min({next_episode, next_poll, next_renewal});
-      absl::SleepFor(std::min(wake - absl::Now(), absl::Milliseconds(100)));
-    }
-  }
-
-  const int id_;
-  const hanabi_sad::RunConfig& config_;
-  const std::vector<hanabi_sad::Episode>* const episodes_;
-  const absl::Duration period_;
-  Counters* const counters_;
-  const uint64_t incarnation_;
-  std::unique_ptr<hanabi_sad::LearnerService::Stub> learner_;
-  std::unique_ptr<hanabi::actor::EpisodeSender> sender_;
-  std::thread thread_;
-  std::atomic<bool> leased_{false};
-  int slot_ = -1;
-  std::string token_;
-  int64_t version_ = -1;
-  uint64_t learner_incarnation_ = 0;
-  hanabi::actor::EpisodeSender::Stats stats_;
-  std::vector<double> latencies_;
-};
+using hanabi::test_support::SimulatedActor;
+using hanabi::test_support::SimulatedActorOptions;
+using Counters = hanabi::test_support::SimulatedActorCounters;
 
 absl::StatusOr<hanabi_sad::LearnerStatus> LearnerStatus(hanabi_sad::LearnerService::Stub& stub) {
   grpc::ClientContext context;
@@ -340,9 +199,17 @@ absl::Status MeasureSwarm(const hanabi_sad::RunConfig& config, const Services& s
   std::atomic<bool> stop{false};
   std::vector<std::unique_ptr<SimulatedActor>> actors;
   for (int i = 0; i < f->actors; ++i) {
-    actors.push_back(std::make_unique<SimulatedActor>(i, config, services.learner->address(),
-                                                      services.replay->address(), &episodes,
-                                                      f->rate, &counters));
+    SimulatedActorOptions options;
+    options.id = i;
+    options.config = &config;
+    options.learner =
+        OwnChannel(services.learner->address(), config.replay().max_message_bytes(), i);
+    options.replay = OwnChannel(services.replay->address(), config.replay().max_message_bytes(), i);
+    options.replay_address = services.replay->address();
+    options.episodes = &episodes;
+    options.episodes_per_s = f->rate;
+    options.counters = &counters;
+    actors.push_back(std::make_unique<SimulatedActor>(options));
     actors.back()->Start(stop);
   }
   auto leased = [&] {
@@ -387,7 +254,7 @@ absl::Status MeasureSwarm(const hanabi_sad::RunConfig& config, const Services& s
 void PrintSwarm(const hanabi_sad::RunConfig& config, const SwarmFigures& f,
                 const Counters& counters) {
   const int64_t errors = counters.lease_errors + counters.weights_errors + counters.send_errors +
-                         f.rejected + f.broken_streams;
+                         counters.config_errors + f.rejected + f.broken_streams;
   const int publish = std::max(1, config.learner().publish_interval());
   auto per_connection = [&f](double after_mb, double before_mb) {
     return f.actors == 0 ? 0.0 : 1024 * (after_mb - before_mb) / f.actors;
@@ -403,8 +270,8 @@ void PrintSwarm(const hanabi_sad::RunConfig& config, const SwarmFigures& f,
       "\"replay_rss_mb\": [%.1f, %.1f], \"learner_rss_mb\": [%.1f, %.1f], "
       "\"replay_kb_per_connection\": %.1f, \"learner_kb_per_connection\": %.1f, "
       "\"lease_calls\": %lld, \"swarm_cpu_s\": %.1f, \"errors_by_kind\": {\"lease\": %lld, "
-      "\"weights\": %lld, \"send\": %lld, \"rejected\": %lld, \"broken_streams\": %lld}, "
-      "\"errors\": %lld}\n",
+      "\"weights\": %lld, \"send\": %lld, \"config_and_stats\": %lld, \"rejected\": %lld, "
+      "\"broken_streams\": %lld}, \"errors\": %lld}\n",
       f.actors, elapsed, f.rate, f.acked / elapsed, Percentile(f.latencies, 0.5),
       Percentile(f.latencies, 0.99), config.actor().weights_encoding().c_str(),
       static_cast<long long>(f.pulls), f.weights_bytes / elapsed,
@@ -417,7 +284,8 @@ void PrintSwarm(const hanabi_sad::RunConfig& config, const SwarmFigures& f,
       static_cast<long long>(counters.lease_calls.load()), f.swarm_cpu,
       static_cast<long long>(counters.lease_errors.load()),
       static_cast<long long>(counters.weights_errors.load()),
-      static_cast<long long>(counters.send_errors.load()), static_cast<long long>(f.rejected),
+      static_cast<long long>(counters.send_errors.load()),
+      static_cast<long long>(counters.config_errors.load()), static_cast<long long>(f.rejected),
       static_cast<long long>(f.broken_streams), static_cast<long long>(errors));
 }
 
@@ -470,6 +338,7 @@ int main(int argc, char** argv) {
       "[--episodes_per_s R]");
   const std::vector<std::string> overrides = hanabi::ConfigOverridesFromArgs(argc, argv);
   absl::ParseCommandLine(argc, argv);
+  hanabi::RaiseOpenFileLimit();  // two connections an actor, and thousands of actors
   spdlog::set_level(spdlog::level::err);
   std::string bin_dir = absl::GetFlag(FLAGS_bin_dir);
   if (bin_dir.empty()) {

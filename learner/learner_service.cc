@@ -99,16 +99,19 @@ WeightsAnswer LearnerServiceImpl::AnswerWeights(const grpc::ServerContextBase& c
   if (auto s = CheckCaller(context, "GetWeights"); !s.ok()) return {s, nullptr};
   if (auto s = CheckActorId(request.actor_id(), false); !s.ok()) return {s, nullptr};
   const bool same_learner = request.have_incarnation() == incarnation_;
+  if (!request.actor_id().empty()) {
+    absl::MutexLock lock(&actors_mu_);
+    ActorRecord& record = Seen(request.actor_id(), absl::Now());
+    record.steps_per_s = request.steps_per_s();
+    record.weights_version = same_learner ? request.have_version() : -1;
+  }
   std::shared_ptr<Published> published;
+  int64_t newest;
   {
     absl::MutexLock lock(&mu_);
-    if (!request.actor_id().empty()) {
-      ActorRecord& record = Seen(request.actor_id(), absl::Now());
-      record.steps_per_s = request.steps_per_s();
-      record.weights_version = same_learner ? request.have_version() : -1;
-    }
+    newest = version_;
     if (published_ == nullptr || (same_learner && request.have_version() >= version_)) {
-      return {grpc::Status::OK, nullptr};  // nothing newer: no body
+      return {grpc::Status::OK, nullptr, newest};  // nothing newer: no body
     }
     published = published_;  // shared: serializing and writing happen outside the lock
   }
@@ -116,14 +119,14 @@ WeightsAnswer LearnerServiceImpl::AnswerWeights(const grpc::ServerContextBase& c
   if (!chunks.ok()) {
     return {
         grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string(chunks.status().message())),
-        nullptr};
+        nullptr, newest};
   }
   int64_t bytes = 0;
   for (const grpc::ByteBuffer& chunk : **chunks) bytes += static_cast<int64_t>(chunk.Length());
   absl::MutexLock lock(&mu_);
   ++weights_pulls_;
   weights_bytes_served_ += bytes;
-  return {grpc::Status::OK, *std::move(chunks)};
+  return {grpc::Status::OK, *std::move(chunks), newest};
 }
 
 namespace {
@@ -172,7 +175,12 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* LearnerServiceImpl::GetWeights(
                       absl::StrCat("GetWeightsRequest does not parse: ", s.error_message())),
          nullptr});
   }
-  return WriteWeightsAnswer(AnswerWeights(*context, parsed));
+  WeightsAnswer answer = AnswerWeights(*context, parsed);
+  if (answer.status.ok()) {
+    context->AddTrailingMetadata(kNewestWeightsVersionMetadata,
+                                 absl::StrCat(answer.newest_version));
+  }
+  return WriteWeightsAnswer(std::move(answer));
 }
 
 LearnerServiceImpl::ActorRecord& LearnerServiceImpl::Seen(const std::string& actor_id,
@@ -301,24 +309,32 @@ void LearnerServiceImpl::SetEvaluation(const hanabi_sad::Evaluation& evaluation)
   evaluation_ = evaluation;
 }
 
-hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
+hanabi_sad::LearnerStatus LearnerServiceImpl::Status(bool include_actors) const {
   const absl::Time now = absl::Now();
-  absl::MutexLock lock(&mu_);
-  hanabi_sad::LearnerStatus status = status_;
-  status.set_weights_version(version_);
-  status.set_incarnation(absl::StrCat(absl::Hex(incarnation_)));
-  status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
-  status.set_weights_pulls(weights_pulls_);
-  status.set_weights_bytes_served(weights_bytes_served_);
-  if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
-  status.clear_actors();
+  hanabi_sad::LearnerStatus status;
   std::map<std::string, int> slots;
-  for (const auto& [slot, lease] : leases_) {
-    if (lease.expires >= now) slots[lease.actor_id] = slot;
+  {
+    absl::MutexLock lock(&mu_);
+    status = status_;
+    status.set_weights_version(version_);
+    status.set_incarnation(absl::StrCat(absl::Hex(incarnation_)));
+    status.set_uptime_s(absl::ToDoubleSeconds(now - start_));
+    status.set_weights_pulls(weights_pulls_);
+    status.set_weights_bytes_served(weights_bytes_served_);
+    if (evaluation_) *status.mutable_last_evaluation() = *evaluation_;
+    if (include_actors) {
+      for (const auto& [slot, lease] : leases_) {
+        if (lease.expires >= now) slots[lease.actor_id] = slot;
+      }
+    }
   }
+  status.clear_actors();
+  absl::MutexLock lock(&actors_mu_);
   double steps_per_s = 0;
   for (const auto& [id, actor] : actors_) {
     if (now - actor.seen > kForgetActor) continue;
+    if (now - actor.seen <= kActiveActor) steps_per_s += actor.steps_per_s;
+    if (!include_actors) continue;
     hanabi_sad::ActorSeen* a = status.add_actors();
     a->set_actor_id(id);
     a->set_seconds_ago(absl::ToDoubleSeconds(now - actor.seen));
@@ -326,17 +342,16 @@ hanabi_sad::LearnerStatus LearnerServiceImpl::Status() const {
     a->set_weights_version(actor.weights_version);
     const auto slot = slots.find(id);
     a->set_actor_index(slot == slots.end() ? -1 : slot->second);
-    if (now - actor.seen <= kActiveActor) steps_per_s += actor.steps_per_s;
   }
   status.set_actor_steps_per_s(steps_per_s);
   return status;
 }
 
 grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext* context,
-                                           const hanabi_sad::GetStatusRequest*,
+                                           const hanabi_sad::GetStatusRequest* request,
                                            hanabi_sad::GetStatusResponse* response) {
   if (auto s = CheckCaller(*context, "GetStatus"); !s.ok()) return s;
-  *response->mutable_status() = Status();
+  *response->mutable_status() = Status(request->include_actors());
   return grpc::Status::OK;
 }
 

@@ -29,10 +29,12 @@ using LearnerServiceBase = hanabi_sad::LearnerService::WithRawCallbackMethod_Get
 // Serialized WeightsChunk messages of one version in one encoding.
 using SerializedChunks = std::vector<grpc::ByteBuffer>;
 
-// What a GetWeights call gets: a refusal, nothing newer (OK without chunks) or the chunks.
+// What a GetWeights call gets: a refusal, nothing newer (OK without chunks) or the chunks,
+// and the newest version (the answer's trailing metadata, kNewestWeightsVersionMetadata).
 struct WeightsAnswer {
   grpc::Status status;
   std::shared_ptr<const SerializedChunks> chunks;  // null: nothing to send
+  int64_t newest_version = -1;
 };
 
 // Writes `answer` as a GetWeights stream: its chunks, then its status.
@@ -66,7 +68,9 @@ class LearnerServiceImpl final : public LearnerServiceBase {
 
   // The latest finished evaluation, kept across UpdateStatus calls.
   void SetEvaluation(const hanabi_sad::Evaluation& evaluation);
-  hanabi_sad::LearnerStatus Status() const;
+  // The status; with `include_actors` the list of every actor seen (as long as the run has
+  // actors: the dashboard's /status asks for it, GetStatus only when its request does).
+  hanabi_sad::LearnerStatus Status(bool include_actors = true) const;
 
   grpc::ServerWriteReactor<grpc::ByteBuffer>* GetWeights(grpc::CallbackServerContext* context,
                                                          const grpc::ByteBuffer* request) override;
@@ -114,7 +118,8 @@ class LearnerServiceImpl final : public LearnerServiceBase {
     absl::Time expires;
   };
   // Records that `actor_id` called now, forgetting stale records.
-  ActorRecord& Seen(const std::string& actor_id, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  ActorRecord& Seen(const std::string& actor_id, absl::Time now)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(actors_mu_);
   void ExpireLeases(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A renewal of slot `want` under `token`: OK when the slot is held under it or free;
   // FAILED_PRECONDITION when it is no slot of the run or another actor's.
@@ -135,7 +140,10 @@ class LearnerServiceImpl final : public LearnerServiceBase {
   std::shared_ptr<Published> published_ ABSL_GUARDED_BY(mu_);
   int64_t weights_pulls_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t weights_bytes_served_ ABSL_GUARDED_BY(mu_) = 0;
-  std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(mu_);
+  // The actors seen, under a lock of their own: every weights poll writes here, and a status
+  // walking them must not hold back the pulls and the lease renewals.
+  mutable absl::Mutex actors_mu_;
+  std::map<std::string, ActorRecord> actors_ ABSL_GUARDED_BY(actors_mu_);
   // Slot index -> its lease; a slot without an entry is free.
   std::map<int, Lease> leases_ ABSL_GUARDED_BY(mu_);
   absl::Time renewals_only_until_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

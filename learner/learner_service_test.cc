@@ -333,8 +333,10 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   Fetch(0, "actor-4", 500);
   Fetch(0, "actor-3", 2000);  // the newest figure counts
   grpc::ClientContext context;
+  hanabi_sad::GetStatusRequest with_actors;
+  with_actors.set_include_actors(true);
   hanabi_sad::GetStatusResponse response;
-  ASSERT_TRUE(stub_->GetStatus(&context, {}, &response).ok());
+  ASSERT_TRUE(stub_->GetStatus(&context, with_actors, &response).ok());
   const auto& s = response.status();
   EXPECT_EQ(s.updates(), 42);
   EXPECT_DOUBLE_EQ(s.loss(), 0.5);
@@ -346,6 +348,33 @@ TEST_F(LearnerServiceTest, StatusCarriesTheLoopsFiguresTheVersionAndTheActors) {
   EXPECT_GE(s.actors(0).seconds_ago(), 0.0);
   EXPECT_DOUBLE_EQ(s.actors(0).steps_per_s(), 2000);
   EXPECT_DOUBLE_EQ(s.actor_steps_per_s(), 2500);
+  // Without asking for it, no list (it is as long as the run has actors), but the same sum.
+  grpc::ClientContext plain;
+  ASSERT_TRUE(stub_->GetStatus(&plain, {}, &response).ok());
+  EXPECT_EQ(response.status().actors_size(), 0);
+  EXPECT_DOUBLE_EQ(response.status().actor_steps_per_s(), 2500);
+  EXPECT_EQ(response.status().updates(), 42);
+}
+
+TEST_F(LearnerServiceTest, EveryWeightsAnswerSaysTheNewestVersion) {
+  // What an actor needs of the status, from the call it makes anyway.
+  EXPECT_TRUE(service_->Publish(net_, 30).ok());
+  int64_t newest = -1;
+  hanabi_sad::GetWeightsRequest request;
+  request.set_have_version(-1);
+  auto pulled = PullWeights(*stub_, request, nullptr, &newest);
+  ASSERT_TRUE(pulled.ok());
+  ASSERT_TRUE(pulled->has_value());
+  EXPECT_EQ(newest, 30);
+  request.set_have_version(30);
+  request.set_have_incarnation(service_->incarnation());
+  EXPECT_TRUE(service_->Publish(net_, 40).ok());
+  request.set_have_version(40);
+  newest = -1;
+  auto nothing = PullWeights(*stub_, request, nullptr, &newest);
+  ASSERT_TRUE(nothing.ok());
+  EXPECT_FALSE(nothing->has_value()) << "already current";
+  EXPECT_EQ(newest, 40) << "and told the newest all the same";
 }
 
 }  // namespace

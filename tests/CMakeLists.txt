@@ -15,6 +15,12 @@ add_project_library(hanabi_crashing_file_system
   SOURCES crashing_file_system.cc
   DEPS hanabi_files absl::synchronization absl::strings)
 
+# One simulated actor: every call a real actor makes, without its games (simulated_actor.h),
+# for bench/actor_swarm; actor_test checks its calls against a real actor's.
+add_project_library(hanabi_simulated_actor
+  SOURCES simulated_actor.cc
+  DEPS hanabi_episode_sender hanabi_model hanabi_wire hanabi_proto hanabi_base)
+
 # Shared fixtures: played episodes (episode_fixtures.h), the real executables run as children,
 # a replay client. GoogleTest-free, so that the benchmarks use them too; no production library
 # may link it (checked at the end of the top CMakeLists.txt).

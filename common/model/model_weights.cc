@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
@@ -202,7 +203,7 @@ absl::StatusOr<VersionedWeights> AssembleWeights(
 
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
     hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request,
-    grpc::ClientContext* context) {
+    grpc::ClientContext* context, int64_t* newest_version) {
   grpc::ClientContext own;
   if (context == nullptr) {
     own.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
@@ -213,6 +214,16 @@ absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
   hanabi_sad::WeightsChunk chunk;
   while (reader->Read(&chunk)) chunks.push_back(std::move(chunk));
   if (const grpc::Status s = reader->Finish(); !s.ok()) return FromGrpcStatus(s, "GetWeights");
+  if (newest_version != nullptr) {
+    *newest_version = -1;
+    const auto& trailing = context->GetServerTrailingMetadata();
+    if (auto it = trailing.find(kNewestWeightsVersionMetadata); it != trailing.end()) {
+      int64_t v = -1;
+      if (absl::SimpleAtoi(absl::string_view(it->second.data(), it->second.size()), &v)) {
+        *newest_version = v;
+      }
+    }
+  }
   if (chunks.empty()) return std::nullopt;
   auto weights = AssembleWeights(chunks);
   if (!weights.ok()) {

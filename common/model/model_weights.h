@@ -56,15 +56,22 @@ struct VersionedWeights {
 // chunk does not match what arrived.
 absl::StatusOr<VersionedWeights> AssembleWeights(absl::Span<const hanabi_sad::WeightsChunk> chunks);
 
+// The trailing metadata of every GetWeights answer: the learner's newest version, also when it
+// sends nothing, so that an actor learns how far behind it is from the call it makes anyway
+// (before, a GetStatus a second from every actor, each answer listing every actor: N^2 work).
+inline constexpr char kNewestWeightsVersionMetadata[] = "hanabi-newest-weights-version";
+
 // Asks a learner (LearnerService.GetWeights) for weights newer than `request.have_version`
 // (or any, from a learner of another incarnation): nullopt when there is nothing newer.
+// `newest_version` (when given) receives the learner's newest version from the answer's
+// trailing metadata (-1 when it sent none).
 // A failed call keeps gRPC's code and message (common/grpc_support.h: IsRetryable tells a
 // learner that is away from one that refuses the call); DATA_LOSS for chunks that do not make
 // whole weights (worth asking again). `context` (optional, with its deadline set by the
 // caller) lets another thread cancel the call; without one the call has a 30 s deadline.
 absl::StatusOr<std::optional<VersionedWeights>> PullWeights(
     hanabi_sad::LearnerService::Stub& stub, const hanabi_sad::GetWeightsRequest& request,
-    grpc::ClientContext* context = nullptr);
+    grpc::ClientContext* context = nullptr, int64_t* newest_version = nullptr);
 
 }  // namespace hanabi
 

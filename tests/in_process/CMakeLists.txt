@@ -6,6 +6,7 @@
 add_project_test(actor_test
   SOURCES actor_test.cc
   DEPS hanabi_actor hanabi_learner hanabi_replay_service hanabi_wire hanabi_test_support
+       hanabi_simulated_actor
   LABELS unit)
 
 # EpisodeSenderTcpTest needs loopback TCP (a server restarted on its port, requests buffered by

@@ -150,8 +150,10 @@ TEST_F(Services, LearnerWaitsForTheReplayTrainsAndPublishesWeights) {
   // The learner's status reflects the training.
   {
     grpc::ClientContext context;
+    hanabi_sad::GetStatusRequest request;
+    request.set_include_actors(true);
     hanabi_sad::GetStatusResponse status;
-    ASSERT_TRUE(stub->GetStatus(&context, {}, &status).ok());
+    ASSERT_TRUE(stub->GetStatus(&context, request, &status).ok());
     EXPECT_GE(status.status().updates(), 10);
     EXPECT_GT(status.status().replay_size(), 0);
     EXPECT_GE(status.status().actors_size(), 1) << "the test asked for weights as an actor";

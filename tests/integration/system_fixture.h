@@ -104,8 +104,10 @@ class SystemTest : public ::testing::Test {
     auto stub = hanabi_sad::LearnerService::NewStub(ChannelTo(learner_port_));
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    hanabi_sad::GetStatusRequest request;
+    request.set_include_actors(true);
     hanabi_sad::GetStatusResponse response;
-    (void)stub->GetStatus(&context, {}, &response);
+    (void)stub->GetStatus(&context, request, &response);
     return response.status();
   }
   hanabi_sad::ReplayStats ReplayStats() {
