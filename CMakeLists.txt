@@ -32,9 +32,11 @@ find_package(GTest CONFIG REQUIRED)
 find_package(benchmark CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(OpenSSL REQUIRED)
 # Debian's libcpp-httplib-dev is a compiled library with a pkg-config file and no CMake config.
 # Its Cflags carry the CPPHTTPLIB_*_SUPPORT defines the library was built with; code that
-# includes httplib.h must see the same ones, so it is used only through this target.
+# includes httplib.h must see the same ones, so it is used only through this target. Only tests
+# use it now, as an HTTP client: the servers are common/http's own.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(httplib REQUIRED IMPORTED_TARGET cpp-httplib)
 # LibTorch: Debian's CPU build by default. For a CUDA build point CMAKE_PREFIX_PATH at a CUDA

@@ -32,7 +32,7 @@ packages=(
   libtorch-dev libopenblas0-pthread
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev zlib1g-dev
-  libcpp-httplib-dev
+  libcpp-httplib-dev libssl-dev
   libjs-dygraphs gnuplot-nox jq fonts-dejavu-core
   openssl
 )

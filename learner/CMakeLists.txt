@@ -67,7 +67,7 @@ add_project_test(status_format_test
 
 add_project_test(status_http_test
   SOURCES status_http_test.cc
-  DEPS hanabi_learner_status PkgConfig::httplib
+  DEPS hanabi_learner_status hanabi_test_support PkgConfig::httplib
   LABELS unit)
 
 add_project_test(tfrecord_test

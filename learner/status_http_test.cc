@@ -8,6 +8,7 @@
 
 #include <fstream>
 #include <memory>
+#include <vector>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -23,6 +24,7 @@
 #include "learner/dashboard_page.h"
 #include "learner/status_format.h"
 #include "nlohmann/json.hpp"
+#include "tests/http_clients.h"
 
 namespace hanabi::learner {
 namespace {
@@ -152,45 +154,14 @@ TEST(StatusHttpServerTokenTest, DataNeedsAnAcceptedTokenOfARoleThatMayReadIt) {
   EXPECT_THAT(script->body, HasSubstr("\"Authorization\": \"Bearer \" + PAGE_TOKEN"));
 }
 
-// A client that connects and then sends its request a byte at a time, each within the read
-// timeout, holds a worker as long as it likes.
-class SlowClient {
- public:
-  explicit SlowClient(int port) {
-    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in address{};
-    address.sin_family = AF_INET;
-    address.sin_port = htons(static_cast<uint16_t>(port));
-    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0;
-    thread_ = std::thread([this] {
-      const std::string request = "GET /status HTTP/1.1\r\nHost: x\r\nX-Padding: ";
-      for (size_t i = 0; !stop_.HasBeenNotified(); ++i) {
-        const char c = i < request.size() ? request[i] : 'a';
-        if (::send(fd_, &c, 1, MSG_NOSIGNAL) != 1) break;
-        stop_.WaitForNotificationWithTimeout(absl::Milliseconds(300));
-      }
-    });
+TEST_F(StatusHttpServerTest, SixteenSlowClientsDoNotStarveIt) {
+  // Twice the workers: before, eight held every worker as long as they trickled bytes.
+  std::vector<std::unique_ptr<test_support::SlowHttpClient>> slow;
+  for (int i = 0; i < 16; ++i) {
+    slow.push_back(std::make_unique<test_support::SlowHttpClient>(server_->port()));
+    ASSERT_TRUE(slow.back()->connected());
   }
-  ~SlowClient() {
-    stop_.Notify();
-    thread_.join();
-    ::close(fd_);
-  }
-  bool connected() const { return connected_; }
-
- private:
-  int fd_ = -1;
-  bool connected_ = false;
-  absl::Notification stop_;
-  std::thread thread_;
-};
-
-TEST_F(StatusHttpServerTest, TwoSlowClientsDoNotStarveIt) {
-  SlowClient first(server_->port());
-  SlowClient second(server_->port());
-  ASSERT_TRUE(first.connected() && second.connected());
-  absl::SleepFor(absl::Milliseconds(500));  // both hold a worker by now
+  absl::SleepFor(absl::Milliseconds(500));  // all of them connected and trickling by now
   const absl::Time start = absl::Now();
   httplib::Result result = Get("/status");
   ASSERT_TRUE(result) << "starved by two slow clients";

@@ -26,7 +26,7 @@ add_project_library(hanabi_simulated_actor
 # may link it (checked at the end of the top CMakeLists.txt).
 add_project_library(hanabi_test_support
   SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc poll_until.cc
-          process_figures.cc
+          process_figures.cc http_clients.cc
   DEPS hanabi_wire hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
 # The fixture of the tests that run the whole system as processes (GoogleTest's, so apart from
@@ -158,7 +158,7 @@ add_dependencies(system_test replay_server learner actor evaluate)
 # the replay's memory unmoved, training on (about 30 s).
 add_project_test(hostile_client_test
   SOURCES integration/hostile_client_test.cc
-  DEPS hanabi_system_fixture
+  DEPS hanabi_system_fixture PkgConfig::httplib
   LABELS integration
   TIMEOUT 300)
 target_compile_definitions(hostile_client_test PRIVATE

@@ -3,19 +3,27 @@
 // methods (whose requests gRPC reads and parses whole before a handler could look at the
 // token). They must be refused from their headers: the replay's resident memory stays within
 // 100 MB of where it was, and the learner keeps training meanwhile.
+#include <unistd.h>
+
 #include <algorithm>
+#include <filesystem>
+#include <memory>
 #include <atomic>
 #include <fstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "common/base/open_files.h"
 #include "absl/synchronization/blocking_counter.h"
 #include "absl/time/clock.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
+#include "httplib.h"
 #include "gtest/gtest.h"
+#include "tests/http_clients.h"
 #include "tests/integration/system_fixture.h"
 #include "tests/poll_until.h"
 #include "tests/process_figures.h"
@@ -43,6 +51,12 @@ std::string LargeRequest(size_t bytes) {
 }
 
 class HostileClientTest : public SystemTest {};
+
+size_t CountOf(const std::string& text, const std::string& what) {
+  size_t n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
 
 TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTrainingGoesOn) {
   ASSERT_NO_FATAL_FAILURE(MakeSecrets());
@@ -136,6 +150,80 @@ TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTraini
       absl::Milliseconds(200));
   EXPECT_GE(LearnerStatus().updates(), updates_before + 20) << Log("learner.log");
   ASSERT_TRUE(replay_->running());
+}
+
+// A crowd on the learner's HTTP port, without a token, against a learner held to 1,024 open
+// files: 16 clients sending a header byte every 300 ms and 1,100 connections that send nothing.
+// Before, eight slow clients held every worker (each byte within the read timeout kept them),
+// /status went unanswered, the idle connections took the learner's descriptors, and its next
+// checkpoint could not open its file, which ended training. Now /status answers within 2 s
+// throughout, training goes on through a checkpoint, and the learner is up at the end.
+TEST_F(HostileClientTest, ACrowdOnTheLearnersHttpPortCostsItNothing) {
+  RaiseOpenFileLimit();  // this test's own 1,100 connections
+  const std::string config =
+      std::string(HANABI_SOURCE_DIR) + "/deploy/configs/sad_2p_cpu.textproto";
+  const std::string set =
+      "game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.capacity=4096,"
+      "replay.min_size_to_sample=64,replay.samples_per_insert=0,learner.batch_size=16,"
+      "learner.eval_interval=0,learner.log_interval_s=2,actor.log_interval_s=2,"
+      "learner.checkpoint_interval_s=5";
+  ASSERT_NO_FATAL_FAILURE(StartReplay(config, set, "127.0.0.1:0"));
+  ASSERT_NO_FATAL_FAILURE(
+      StartLearner(config, set, 0, {"/usr/bin/prlimit", "--nofile=1024:1024", "--"}));
+  ASSERT_NO_FATAL_FAILURE(StartActor("--games_per_thread=8"));
+  PollUntil(
+      absl::Seconds(120), [&] { return LearnerStatus().updates() >= 20; }, absl::Milliseconds(200));
+  ASSERT_GE(LearnerStatus().updates(), 20) << Log("learner.log");
+  auto checkpoints = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(dir_ + "/checkpoints", ec)) {
+      n += absl::EndsWith(e.path().string(), ".pt");
+      (void)e;
+    }
+    return n;
+  };
+  const int64_t updates_before = LearnerStatus().updates();
+  const std::string checkpoint_log = "checkpoint at update";
+  const size_t checkpoints_logged = CountOf(Log("learner.log"), checkpoint_log);
+
+  std::vector<std::unique_ptr<test_support::SlowHttpClient>> slow;
+  for (int i = 0; i < 16; ++i) {
+    slow.push_back(std::make_unique<test_support::SlowHttpClient>(http_port_));
+  }
+  std::vector<int> idle;
+  for (int i = 0; i < 1100; ++i) idle.push_back(test_support::ConnectLoopback(http_port_));
+  const int connected = static_cast<int>(std::count_if(idle.begin(), idle.end(),
+                                                       [](int fd) { return fd >= 0; }));
+  EXPECT_EQ(connected, 1100) << "the backlog took every connection";
+  // For 12 s (two checkpoint intervals), /status every second, each answered within 2 s.
+  int answered = 0;
+  double slowest = 0;
+  httplib::Client http("127.0.0.1", http_port_);
+  http.set_connection_timeout(5);
+  http.set_read_timeout(5);
+  for (int i = 0; i < 12; ++i) {
+    const absl::Time start = absl::Now();
+    httplib::Result result = http.Get("/status");
+    const double took = absl::ToDoubleSeconds(absl::Now() - start);
+    slowest = std::max(slowest, took);
+    if (result && result->status == 200 && took < 2) ++answered;
+    absl::SleepFor(absl::Seconds(1) - (absl::Now() - start));
+  }
+  std::printf("/status under 16 slow and %d idle connections: %d of 12 within 2 s (slowest "
+              "%.2f s)\n",
+              connected, answered, slowest);
+  EXPECT_EQ(answered, 12);
+  // Training went on, through a checkpoint, and the learner is up.
+  EXPECT_GT(LearnerStatus().updates(), updates_before) << Log("learner.log");
+  EXPECT_GT(CountOf(Log("learner.log"), checkpoint_log), checkpoints_logged) << Log("learner.log");
+  EXPECT_EQ(LearnerStatus().checkpoints_failed(), 0);
+  EXPECT_GT(checkpoints(), 0);
+  EXPECT_TRUE(learner_->running());
+  slow.clear();
+  for (int fd : idle) {
+    if (fd >= 0) ::close(fd);
+  }
 }
 
 }  // namespace

@@ -74,15 +74,19 @@ class SystemTest : public ::testing::Test {
     replay_.emplace(*std::move(child));
     replay_port_ = Port("replay.port");
   }
-  // The learner on 127.0.0.1:`port` (0: any).
-  void StartLearner(const std::string& config, const std::string& set, int port = 0) {
-    std::vector<std::string> argv = {
-        LEARNER_BINARY, "--config=" + config, "--port_file=" + dir_ + "/learner.port",
+  // The learner on 127.0.0.1:`port` (0: any), its command after `wrapper` (prlimit, say).
+  void StartLearner(const std::string& config, const std::string& set, int port = 0,
+                    const std::vector<std::string>& wrapper = {}) {
+    std::vector<std::string> argv = wrapper;
+    for (std::string arg : {std::string(LEARNER_BINARY), "--config=" + config,
+                            "--port_file=" + dir_ + "/learner.port",
         "--http_port_file=" + dir_ + "/http.port",
         absl::StrCat(
             "--set=", set, ",learner.listen_address=127.0.0.1:", port, ",",
             "learner.http_address=127.0.0.1:0,learner.replay_address=127.0.0.1:", replay_port_,
-            ",learner.run_dir=", dir_, "/run,learner.checkpoint_dir=", dir_, "/checkpoints")};
+            ",learner.run_dir=", dir_, "/run,learner.checkpoint_dir=", dir_, "/checkpoints")}) {
+      argv.push_back(std::move(arg));
+    }
     for (const std::string& flag : SecretsFlag()) argv.push_back(flag);
     auto child = ChildProcess::Start(argv, dir_ + "/learner.log");
     ASSERT_TRUE(child.ok()) << child.status();
