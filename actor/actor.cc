@@ -20,6 +20,7 @@
 #include "common/model/game_group.h"
 #include "common/model/model_weights.h"
 #include "common/model/net_options.h"
+#include "common/model/torch_error.h"
 #include "common/rpc/grpc_support.h"
 #include "common/wire/episode_validator.h"
 #include "common/wire/insert_stream_owner.h"

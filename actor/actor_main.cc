@@ -9,6 +9,7 @@
 #include "absl/strings/numbers.h"
 #include "actor/actor.h"
 #include "common/base/open_files.h"
+#include "common/base/uncaught.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "spdlog/spdlog.h"
@@ -27,7 +28,9 @@ ABSL_FLAG(int, num_actors, 1,
           "Actor processes in the whole run, with a numeric --actor_index (unused with lease).");
 ABSL_FLAG(std::string, actor_id, "", "Name in the learner's status (default: host:pid:time).");
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Plays the run's games with the learner's newest weights (epsilon-greedy, Ape-X rates) and "
       "streams whole episodes to the replay server.\n"
@@ -76,4 +79,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hanabi::RunCatchingExceptions("actor", Main, argc, argv);
 }

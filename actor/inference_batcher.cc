@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "common/model/torch_error.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::actor {

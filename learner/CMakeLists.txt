@@ -10,7 +10,8 @@ add_project_library(hanabi_learner_status
 # the episode fuzzer (tests/fuzz) links only this of the learner.
 add_project_library(hanabi_training_batch
   SOURCES training_batch.cc importance_weights.cc
-  DEPS hanabi_engine hanabi_wire torch absl::status absl::statusor absl::strings)
+  DEPS hanabi_engine hanabi_wire hanabi_torch_error torch absl::status absl::statusor
+       absl::strings)
 
 add_project_test(importance_weights_test
   SOURCES importance_weights_test.cc

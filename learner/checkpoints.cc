@@ -14,6 +14,7 @@
 #include "common/files/byte_io.h"
 #include "common/files/checksummed_file.h"
 #include "common/model/net_options.h"
+#include "common/model/torch_error.h"
 #include "spdlog/spdlog.h"
 
 namespace hanabi::learner {
@@ -138,9 +139,9 @@ absl::StatusOr<CheckpointPolicy> ReadPolicyFile(const std::string& path) {
     archive.read("online", online);
     policy.net->load(online);
     policy.net->eval();
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     return absl::DataLossError(
-        absl::StrCat("checkpoint ", policy.path, " cannot be read: ", e.what_without_backtrace()));
+        absl::StrCat("checkpoint ", policy.path, " cannot be read: ", TorchErrorMessage(e)));
   }
   return policy;
 }

@@ -8,6 +8,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "common/base/uncaught.h"
 #include "common/rpc/security_flags.h"
 #include "learner/evaluate_tool.h"
 #include "spdlog/spdlog.h"
@@ -42,7 +43,9 @@ ABSL_FLAG(std::string, cross_play_json, "",
           "With --cross_play: write the means, standard errors and perfect rates here.");
 ABSL_FLAG(int, jobs, 0, "With --cross_play: cells played at once (0: one per core).");
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Plays greedy games (epsilon 0) with a trained agent and prints the mean score +/- "
       "standard error, the perfect-game rate, the score histogram and a row in the layout of the "
@@ -86,4 +89,10 @@ int main(int argc, char** argv) {
   }
   std::fputs(report->c_str(), stdout);
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hanabi::RunCatchingExceptions("evaluate", Main, argc, argv);
 }

@@ -8,6 +8,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "common/base/uncaught.h"
 #include "common/rpc/port_file.h"
 #include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
@@ -25,7 +26,9 @@ ABSL_FLAG(std::string, port_file, "",
 ABSL_FLAG(std::string, http_port_file, "",
           "Write the HTTP status port actually bound here (for http_address with port 0).");
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Trains IQL / VDN / SAD / SAD+aux from the replay server's prioritized batches and serves "
       "the weights to actors (LearnerService).\n  learner --config FILE [--set field=value,...] "
@@ -74,4 +77,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hanabi::RunCatchingExceptions("learner", Main, argc, argv);
 }

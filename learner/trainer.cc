@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/model/net_options.h"
+#include "common/model/torch_error.h"
 
 namespace hanabi::learner {
 
@@ -110,8 +111,8 @@ absl::StatusOr<std::string> Trainer::Serialize(const std::string& fingerprint) {
       return n;
     });
     return bytes;
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("saving the trainer: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("saving the trainer: ", TorchErrorMessage(e)));
   }
 }
 
@@ -123,9 +124,9 @@ absl::Status Trainer::Restore(absl::string_view bytes, const std::string& path,
     archive.load_from(bytes.data(), bytes.size(), device_);
     archive.read("fingerprint", stored_fingerprint);
     archive.read("updates", updates);
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     return absl::DataLossError(
-        absl::StrCat("checkpoint ", path, " cannot be read: ", e.what_without_backtrace()));
+        absl::StrCat("checkpoint ", path, " cannot be read: ", TorchErrorMessage(e)));
   }
   if (!stored_fingerprint.isString() || stored_fingerprint.toStringRef() != fingerprint) {
     return absl::FailedPreconditionError(
@@ -146,9 +147,9 @@ absl::Status Trainer::Restore(absl::string_view bytes, const std::string& path,
     online->load(a);
     target->load(b);
     optimizer->load(c);
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     return absl::DataLossError(
-        absl::StrCat("checkpoint ", path, " is damaged: ", e.what_without_backtrace()));
+        absl::StrCat("checkpoint ", path, " is damaged: ", TorchErrorMessage(e)));
   }
   for (const auto& [net, which] : {std::pair<const R2d2Net*, const char*>{&online, "online"},
                                    {&target, "target"}}) {
@@ -202,8 +203,8 @@ absl::StatusOr<GradientStep> ComputeGradients(R2d2Net& online, R2d2Net& target,
     }
     step.loss.loss.backward();
     return step;
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("training step: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("training step: ", TorchErrorMessage(e)));
   }
 }
 
@@ -222,9 +223,9 @@ absl::Status CheckParametersFinite(const R2d2Net& net, const std::string& which)
       }
     }
     return absl::OkStatus();
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     return absl::InternalError(
-        absl::StrCat("checking the ", which, " network: ", e.what_without_backtrace()));
+        absl::StrCat("checking the ", which, " network: ", TorchErrorMessage(e)));
   }
 }
 
@@ -266,8 +267,8 @@ absl::StatusOr<StepStats> Trainer::Step(const TrainingBatch& batch) {
     }
     stats.priorities.assign(loss.priorities.begin(), loss.priorities.end());
     return stats;
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("training step: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("training step: ", TorchErrorMessage(e)));
   }
 }
 

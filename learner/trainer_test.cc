@@ -4,10 +4,12 @@
 #include <random>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learner/training_batch.h"
 #include "tests/episode_fixtures.h"
+#include "tests/extreme_values.h"
 
 namespace hanabi::learner {
 namespace {
@@ -267,6 +269,51 @@ TEST(TrainerTest, NonFiniteParametersAreNamedAndACheckpointHoldingThemDoesNotLoa
   EXPECT_EQ(loaded.code(), absl::StatusCode::kDataLoss) << loaded;
   EXPECT_THAT(loaded.message(), HasSubstr("not finite"));
   EXPECT_TRUE(fresh->CheckFinite().ok()) << "unchanged on error";
+}
+
+// Every extreme value of the learner's, the model's and the game's numeric fields that the
+// validator accepts builds a trainer that steps (with Adam, and for the learning rate SGD too)
+// or returns an error: nothing throws. Before, learner.learning_rate=1e38 was accepted and
+// Adam's step threw std::runtime_error ("value cannot be converted to type float without
+// overflow"), which the trainer's catch of c10::Error let through to std::terminate.
+TEST(TrainerTest, ExtremeValuesTheValidatorAcceptsTrain) {
+  torch::set_num_threads(1);
+  int trained = 0;
+  for (const auto& [field, assignment] :
+       test_support::ExtremeValues(*hanabi_sad::RunConfig::descriptor())) {
+    if (field.rfind("learner.", 0) != 0 && field.rfind("model.", 0) != 0 &&
+        field.rfind("game.", 0) != 0) {
+      continue;
+    }
+    for (const char* optimizer : {"ADAM", "SGD"}) {
+      if (std::string(optimizer) == "SGD" && field != "learner.learning_rate") continue;
+      auto config = ResolveRunConfig(
+          "", {"game.preset=Hanabi-Very-Small", "model.hidden_size=16", "model.lstm_layers=1",
+               "replay.capacity=1000", "replay.min_size_to_sample=1", "learner.method=SAD_AUX",
+               std::string("learner.optimizer=") + optimizer, assignment});
+      if (!config.ok()) continue;  // run_config_test checks the refusal names the field
+      SCOPED_TRACE(absl::StrCat(assignment, " with ", optimizer));
+      EXPECT_NO_THROW({
+        auto trainer = Trainer::Create(*config);
+        ASSERT_TRUE(trainer.ok()) << trainer.status();
+        auto env = CreateEnvironment(config->game(), 4);
+        ASSERT_TRUE(env.ok()) << env.status();
+        Recorded r = Record(env->get(), 4);
+        auto batch = MakeTrainingBatch(**env, *ShapeOf(config->game()), r.pointers, r.keys,
+                                       r.probabilities, 4, config->replay().beta());
+        ASSERT_TRUE(batch.ok()) << batch.status();
+        for (int i = 0; i < 3; ++i) {
+          auto step = (*trainer)->Step(*batch);
+          ASSERT_TRUE(step.ok()) << step.status();
+        }
+        // What a step left is finite (a non-finite one is skipped), so it can be published.
+        EXPECT_TRUE((*trainer)->CheckFinite().ok());
+        EXPECT_TRUE((*trainer)->Serialize("f").ok());
+      });
+      ++trained;
+    }
+  }
+  EXPECT_GT(trained, 40);
 }
 
 TEST(TrainerTest, AnUnavailableDeviceIsAClearError) {

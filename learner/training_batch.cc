@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/hanabi/bit_fields.h"
+#include "common/model/torch_error.h"
 #include "common/wire/episode_validator.h"
 #include "learner/importance_weights.h"
 
@@ -130,7 +131,9 @@ std::pair<torch::Tensor, torch::Tensor> TrainingBatchPool::Take(int64_t t_max, i
   return view(fresh);
 }
 
-absl::StatusOr<TrainingBatch> MakeTrainingBatch(
+namespace {
+
+absl::StatusOr<TrainingBatch> FillTrainingBatch(
     const Environment& env, const GameShape& shape,
     absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
     absl::Span<const double> probabilities, int64_t replay_size, double beta,
@@ -153,6 +156,22 @@ absl::StatusOr<TrainingBatch> MakeTrainingBatch(
     write(0, B);
   }
   return batch;
+}
+
+}  // namespace
+
+absl::StatusOr<TrainingBatch> MakeTrainingBatch(
+    const Environment& env, const GameShape& shape,
+    absl::Span<const hanabi_sad::Episode* const> episodes, absl::Span<const uint64_t> keys,
+    absl::Span<const double> probabilities, int64_t replay_size, double beta,
+    TrainingBatchPool* pool, Split split) {
+  // LibTorch throws where it cannot allocate a batch; the sampler's thread must get an error.
+  try {
+    return FillTrainingBatch(env, shape, episodes, keys, probabilities, replay_size, beta, pool,
+                             split);
+  } catch (const std::exception& e) {
+    return TorchError("making a training batch", e);
+  }
 }
 
 }  // namespace hanabi::learner

@@ -10,6 +10,7 @@
 #include "common/base/status_macros.h"
 #include "common/model/evaluation.h"
 #include "common/model/game_group.h"
+#include "common/model/torch_error.h"
 #include "common/wire/run_config.h"
 #include "google/protobuf/text_format.h"
 #include "nlohmann/json.hpp"
@@ -287,8 +288,8 @@ absl::Status PlayGame::Observe() {
       const torch::Tensor q = out.q.reshape({-1}).to(torch::kCPU).contiguous();
       q_[p].assign(q.data_ptr<float>(), q.data_ptr<float>() + q.numel());
     }
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("the agent's network: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("the agent's network: ", TorchErrorMessage(e)));
   }
   return absl::OkStatus();
 }

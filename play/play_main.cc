@@ -6,6 +6,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "common/base/open_files.h"
+#include "common/base/uncaught.h"
 #include "common/rpc/security_flags.h"
 #include "common/rpc/shutdown_signals.h"
 #include "play/play_tool.h"
@@ -30,7 +31,9 @@ ABSL_FLAG(std::string, replay, "",
           "and print its score; with --checkpoint, also the score of that agent in every seat "
           "on the same deal.");
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Serves a page where a person plays Hanabi with a trained agent (every other seat):\n"
       "  play --checkpoint RUN_DIR/checkpoints [--seat 0] [--seed S] [--secrets DIR]\n"
@@ -65,4 +68,10 @@ int main(int argc, char** argv) {
   const bool usage = absl::IsInvalidArgument(status);
   spdlog::error("{}{}", std::string(status.message()), usage ? " (see --help)" : "");
   return usage ? 2 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hanabi::RunCatchingExceptions("play", Main, argc, argv);
 }

@@ -9,6 +9,7 @@
 #include "absl/flags/usage.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/strings/str_cat.h"
+#include "common/base/uncaught.h"
 #include "common/rpc/port_file.h"
 #include "common/base/open_files.h"
 #include "common/rpc/security_flags.h"
@@ -59,7 +60,9 @@ int ListEpisodes(const hanabi_sad::RunConfig& config) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "Serves the prioritized replay of whole episodes over gRPC (ReplayService): actors insert, "
       "the learner samples and updates priorities.\n  replay_server --config FILE [--set "
@@ -119,4 +122,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hanabi::RunCatchingExceptions("replay_server", Main, argc, argv);
 }

@@ -26,7 +26,7 @@ add_project_library(hanabi_simulated_actor
 # may link it (checked at the end of the top CMakeLists.txt).
 add_project_library(hanabi_test_support
   SOURCES child_process.cc replay_test_client.cc episode_fixtures.cc poll_until.cc
-          process_figures.cc http_clients.cc
+          process_figures.cc http_clients.cc extreme_values.cc
   DEPS hanabi_wire hanabi_proto absl::status absl::statusor absl::time absl::strings)
 
 # The fixture of the tests that run the whole system as processes (GoogleTest's, so apart from

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
 #include "common/model/game_group.h"
+#include "common/model/torch_error.h"
 #include "common/wire/run_config.h"
 
 namespace hanabi {
@@ -136,8 +137,8 @@ absl::StatusOr<EvaluationResult> EvaluateGreedy(const hanabi_sad::GameConfig& ga
         }
       }
     }
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("evaluation: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("evaluation: ", TorchErrorMessage(e)));
   }
   return SummariseScores(scores, max_score);
 }

@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/base/status_macros.h"
+#include "common/model/torch_error.h"
 #include "common/wire/run_config.h"
 
 namespace hanabi {
@@ -36,8 +37,8 @@ absl::StatusOr<torch::Device> DeviceFor(const std::string& name, const std::stri
           "(docs/running.md: a CUDA build) or use cpu"));
     }
     return device;
-  } catch (const c10::Error& e) {
-    return absl::UnavailableError(absl::StrCat(field, " ", name, ": ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::UnavailableError(absl::StrCat(field, " ", name, ": ", TorchErrorMessage(e)));
   }
 }
 

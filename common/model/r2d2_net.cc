@@ -135,10 +135,4 @@ absl::Status CheckObservationShape(const R2d2Options& options, const torch::Tens
   return absl::OkStatus();
 }
 
-absl::Status TorchError(absl::string_view context, const std::exception& e) {
-  const auto* torch_error = dynamic_cast<const c10::Error*>(&e);
-  return absl::InternalError(absl::StrCat(
-      context, ": ", torch_error != nullptr ? torch_error->what_without_backtrace() : e.what()));
-}
-
 }  // namespace hanabi

@@ -108,10 +108,6 @@ torch::Tensor GreedyActions(const torch::Tensor& q, const torch::Tensor& legal);
 // it does not match (a batch from another game or encoding).
 absl::Status CheckObservationShape(const R2d2Options& options, const torch::Tensor& obs);
 
-// An exception caught where LibTorch is called, as INTERNAL "`context`: message" (for
-// c10::Error its message without the C++ backtrace LibTorch appends).
-absl::Status TorchError(absl::string_view context, const std::exception& e);
-
 }  // namespace hanabi
 
 #endif  // HANABI_SAD_COMMON_MODEL_R2D2_NET_H_

@@ -1,3 +1,4 @@
+#include "common/model/torch_error.h"
 #include "common/model/state_dict_file.h"
 
 #include <unistd.h>
@@ -448,12 +449,12 @@ absl::StatusOr<StateDict> ReadStateDict(const std::string& path) {
       result.emplace_back(key->s, *std::move(tensor));
     }
     return result;
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     return absl::InvalidArgumentError(
         absl::StrCat(path,
                      " is not a zip-format torch.save file (PyTorch >= 1.6; an older file must be "
                      "re-saved with a newer PyTorch): ",
-                     e.what_without_backtrace()));
+                     TorchErrorMessage(e)));
   }
 }
 
@@ -535,10 +536,10 @@ absl::Status WriteStateDict(const std::string& path, const StateDict& tensors,
                          storages[k].numel() * sizeof(float));
     }
     writer.writeEndOfFile();
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     std::filesystem::remove_all(dir, ec);
     return absl::UnavailableError(
-        absl::StrCat("cannot write ", path, ": ", e.what_without_backtrace()));
+        absl::StrCat("cannot write ", path, ": ", TorchErrorMessage(e)));
   }
   std::filesystem::rename(tmp, target, ec);
   std::error_code ignored;

@@ -10,7 +10,7 @@ add_project_library(hanabi_wire
 
 add_project_test(run_config_test
   SOURCES run_config_test.cc
-  DEPS hanabi_wire
+  DEPS hanabi_wire hanabi_test_support
   LABELS unit)
 target_compile_definitions(run_config_test PRIVATE HANABI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

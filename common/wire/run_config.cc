@@ -184,9 +184,14 @@ absl::Status ApplyOverride(const std::string& assignment, RunConfig* config) {
 namespace {
 
 absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
-  if (actor.threads() < 0) return FieldError("actor.threads", "must be >= 0 (0: one per core)");
-  if (actor.games_per_thread() < 1) {
-    return FieldError("actor.games_per_thread", "must be at least 1");
+  // The upper bounds here and below are far beyond any run's and keep what follows from them
+  // (threads, buffers, float conversions in LibTorch) possible; every accepted value runs
+  // (run_config_test's ExtremeValuesAreRefusedByNameOrRun, trainer_test's).
+  if (actor.threads() < 0 || actor.threads() > 1024) {
+    return FieldError("actor.threads", "must be in [0, 1024] (0: one per core)");
+  }
+  if (actor.games_per_thread() < 1 || actor.games_per_thread() > 100000) {
+    return FieldError("actor.games_per_thread", "must be in [1, 100000]");
   }
   if (actor.device() != "cpu" && actor.device().rfind("cuda", 0) != 0) {
     return FieldError("actor.device", "must be cpu, cuda or cuda:N");
@@ -194,19 +199,25 @@ absl::Status ValidateActorConfig(const hanabi_sad::ActorConfig& actor) {
   if (!(actor.base_epsilon() >= 0 && actor.base_epsilon() <= 1)) {
     return FieldError("actor.base_epsilon", "must be in [0, 1]");
   }
-  if (!(actor.epsilon_alpha() >= 0)) return FieldError("actor.epsilon_alpha", "must be >= 0");
+  if (!(actor.epsilon_alpha() >= 0 && actor.epsilon_alpha() <= 1000)) {
+    return FieldError("actor.epsilon_alpha", "must be in [0, 1000]");
+  }
   if (actor.epsilon_anneal_updates() < 0) {
     return FieldError("actor.epsilon_anneal_updates", "must be >= 0");
   }
-  if (actor.send_queue_episodes() < 1) {
-    return FieldError("actor.send_queue_episodes", "must be at least 1");
+  if (actor.send_queue_episodes() < 1 || actor.send_queue_episodes() > (1 << 20)) {
+    return FieldError("actor.send_queue_episodes", "must be in [1, 2^20]");
   }
-  if (!(actor.weights_poll_s() > 0)) return FieldError("actor.weights_poll_s", "must be > 0");
+  if (!(actor.weights_poll_s() >= 0.001)) {
+    return FieldError("actor.weights_poll_s", "must be at least 0.001 (1 ms)");
+  }
   if (actor.log_interval_s() < 1) return FieldError("actor.log_interval_s", "must be >= 1");
   if (actor.num_actors() < 1 || actor.num_actors() > 100000) {
     return FieldError("actor.num_actors", "must be in [1, 100000]");
   }
-  if (!(actor.lease_s() >= 1)) return FieldError("actor.lease_s", "must be at least 1");
+  if (!(actor.lease_s() >= 1 && actor.lease_s() <= 86400)) {
+    return FieldError("actor.lease_s", "must be in [1, 86400] seconds");
+  }
   // Leases renew on their own schedule (every lease_s / 4), but the learner's status knows an
   // actor by its weights requests: one that polls less often than its lease lasts would hold
   // a slot while the status shows it gone.
@@ -268,8 +279,12 @@ absl::Status ValidateReplayConfig(const hanabi_sad::ReplayConfig& replay) {
   if (replay.min_size_to_sample() < 1 || replay.min_size_to_sample() > replay.capacity()) {
     return FieldError("replay.min_size_to_sample", "must be in [1, replay.capacity]");
   }
-  if (!(replay.samples_per_insert() >= 0)) {
-    return FieldError("replay.samples_per_insert", "must be >= 0 (0: no rate limiter)");
+  if (!(replay.samples_per_insert() >= 0 && replay.samples_per_insert() <= 1e6)) {
+    return FieldError("replay.samples_per_insert", "must be in [0, 1e6] (0: no rate limiter)");
+  }
+  if (!(replay.samples_per_insert_tolerance() >= 0 &&
+        replay.samples_per_insert_tolerance() <= 1e15)) {
+    return FieldError("replay.samples_per_insert_tolerance", "must be in [0, 1e15]");
   }
   if (replay.checkpoint_interval_s() < 1) {
     return FieldError("replay.checkpoint_interval_s", "must be at least 1");
@@ -284,8 +299,8 @@ absl::Status ValidateReplayConfig(const hanabi_sad::ReplayConfig& replay) {
   if (replay.wal_sync_interval_ms() < -1) {
     return FieldError("replay.wal_sync_interval_ms", "must be >= -1 (-1: no write-ahead log)");
   }
-  if (replay.max_sample_batch() < 1) {
-    return FieldError("replay.max_sample_batch", "must be at least 1");
+  if (replay.max_sample_batch() < 1 || replay.max_sample_batch() > (1 << 16)) {
+    return FieldError("replay.max_sample_batch", "must be in [1, 65536]");
   }
   if (replay.max_insert_streams() < 0) {
     return FieldError("replay.max_insert_streams",
@@ -372,17 +387,30 @@ absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
   if (learner.optimizer() == hanabi_sad::LearnerConfig::OPTIMIZER_UNSPECIFIED) {
     return FieldError("learner.optimizer", "must be set (ADAM or SGD)");
   }
-  if (!(learner.learning_rate() > 0)) return FieldError("learner.learning_rate", "must be > 0");
-  if (!(learner.adam_eps() > 0)) return FieldError("learner.adam_eps", "must be > 0");
+  // LibTorch computes in float: a learning rate of 1e38 overflows it inside Adam's step (an
+  // exception, once a service's end). 1000 is far beyond any that trains.
+  if (!(learner.learning_rate() > 0 && learner.learning_rate() <= 1000)) {
+    return FieldError("learner.learning_rate", "must be in (0, 1000]");
+  }
+  // Below float's range it is 0 in LibTorch, and Adam divides a zero moment by it: NaN.
+  if (!(learner.adam_eps() >= 1e-30 && learner.adam_eps() <= 1)) {
+    return FieldError("learner.adam_eps", "must be in [1e-30, 1]");
+  }
   if (!(learner.gamma() > 0 && learner.gamma() <= 1)) {
     return FieldError("learner.gamma", "must be in (0, 1]");
   }
-  if (learner.n_step() < 1) return FieldError("learner.n_step", "must be at least 1");
+  if (learner.n_step() < 1 || learner.n_step() > 1000) {
+    return FieldError("learner.n_step", "must be in [1, 1000]");
+  }
   if (learner.target_sync_interval() < 1) {
     return FieldError("learner.target_sync_interval", "must be at least 1");
   }
-  if (!(learner.max_grad_norm() > 0)) return FieldError("learner.max_grad_norm", "must be > 0");
-  if (!(learner.aux_weight() >= 0)) return FieldError("learner.aux_weight", "must be >= 0");
+  if (!(learner.max_grad_norm() > 0 && learner.max_grad_norm() <= 1e30)) {
+    return FieldError("learner.max_grad_norm", "must be in (0, 1e30] (1e30: no clipping)");
+  }
+  if (!(learner.aux_weight() >= 0 && learner.aux_weight() <= 1000)) {
+    return FieldError("learner.aux_weight", "must be in [0, 1000]");
+  }
   if (learner.device() != "cpu" && learner.device().rfind("cuda", 0) != 0) {
     return FieldError("learner.device", "must be cpu, cuda or cuda:N");
   }
@@ -407,7 +435,9 @@ absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
   }
   if (learner.listen_address().empty()) return FieldError("learner.listen_address", "must be set");
   if (learner.eval_interval() < 0) return FieldError("learner.eval_interval", "must be >= 0");
-  if (learner.eval_games() < 1) return FieldError("learner.eval_games", "must be at least 1");
+  if (learner.eval_games() < 1 || learner.eval_games() > 1000000) {
+    return FieldError("learner.eval_games", "must be in [1, 1000000]");
+  }
   if (learner.eval_max_steps() < 0) {
     return FieldError("learner.eval_max_steps", "must be >= 0 (0: no step cap)");
   }
@@ -421,8 +451,14 @@ absl::Status ValidateLearnerConfig(const hanabi_sad::LearnerConfig& learner) {
 }
 
 absl::Status ValidateModelConfig(const hanabi_sad::ModelConfig& model, const GameConfig& game) {
-  if (model.hidden_size() < 1) return FieldError("model.hidden_size", "must be >= 1");
-  if (model.lstm_layers() < 1) return FieldError("model.lstm_layers", "must be >= 1");
+  // Four times the paper's width, four times its depth: beyond, one network's Adam state alone
+  // is gigabytes.
+  if (model.hidden_size() < 1 || model.hidden_size() > 2048) {
+    return FieldError("model.hidden_size", "must be in [1, 2048]");
+  }
+  if (model.lstm_layers() < 1 || model.lstm_layers() > 8) {
+    return FieldError("model.lstm_layers", "must be in [1, 8]");
+  }
   if (model.fc_layers() < 1 || model.fc_layers() > 2) {
     return FieldError("model.fc_layers", "must be 1 or 2");
   }

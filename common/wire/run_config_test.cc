@@ -1,11 +1,13 @@
 #include "common/wire/run_config.h"
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
 #include "common/hanabi/hanabi_env.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/extreme_values.h"
 
 namespace hanabi {
 namespace {
@@ -115,6 +117,35 @@ TEST(RunConfigTest, ValidationNamesTheField) {
   matrix.mutable_game()->set_kind(hanabi_sad::GameConfig::MATRIX);
   matrix.mutable_game()->set_players(3);
   EXPECT_THAT(ValidateRunConfig(matrix).message(), HasSubstr("'game.players'"));
+}
+
+// Every numeric field at its extremes: refused with an error naming the field (or the field
+// it contradicts, by name), or accepted, and then its game can be made and shaped. What an
+// accepted value does in the trainer is trainer_test's ExtremeValuesTheValidatorAcceptsTrain.
+// Before, learner.learning_rate=1e38 was accepted and ended the learner in an exception.
+TEST(RunConfigTest, ExtremeValuesAreRefusedByNameOrRun) {
+  int accepted = 0, refused = 0;
+  for (const auto& [field, assignment] :
+       test_support::ExtremeValues(*hanabi_sad::RunConfig::descriptor())) {
+    auto config = ResolveRunConfig("", {assignment});
+    if (!config.ok()) {
+      ++refused;
+      EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument) << assignment;
+      // The field by its path, or (game fields checked as HLE's parameters) by its name.
+      const std::string name = field.substr(field.rfind('.') + 1);
+      EXPECT_THAT(config.status().message(), HasSubstr(name)) << assignment;
+      continue;
+    }
+    ++accepted;
+    auto env = CreateEnvironment(config->game(), 1);
+    ASSERT_TRUE(env.ok()) << assignment << ": " << env.status();
+    EXPECT_TRUE(SequenceShapeOf(*config).ok()) << assignment;
+  }
+  std::printf("extreme values: %d accepted, %d refused\n", accepted, refused);
+  EXPECT_GT(accepted, 50);
+  EXPECT_GT(refused, 200);
+  EXPECT_THAT(ResolveRunConfig("", {"learner.learning_rate=1e38"}).status().message(),
+              HasSubstr("'learner.learning_rate' must be in (0, 1000]"));
 }
 
 TEST(RunConfigTest, ALearnerRefusesAReplayWithOtherCapacityOrLimiterSettings) {

@@ -12,6 +12,7 @@
 #include "common/model/game_group.h"
 #include "common/model/priority.h"
 #include "common/model/r2d2_net.h"
+#include "common/model/torch_error.h"
 #include "learner/trainer.h"
 #include "learner/training_batch.h"
 #include "tests/data_files.h"
@@ -382,8 +383,8 @@ absl::StatusOr<ReferenceCheckResult> CheckReferenceCase(const Json& golden,
         !s.ok()) {
       return s;
     }
-  } catch (const c10::Error& e) {
-    return absl::InternalError(e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    return absl::InternalError(TorchErrorMessage(e));
   } catch (const Json::exception& e) {
     return absl::InvalidArgumentError(e.what());
   }
