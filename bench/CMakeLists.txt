@@ -48,10 +48,11 @@ add_project_executable(actor_swarm
 add_dependencies(actor_swarm replay_server learner)
 # The swarm bench stays runnable (about 10 s): 4 actors for 3 s on the smallest game, which
 # must insert, pull weights and fail no call (the figures themselves are docs/benchmarks.md's,
-# not a test's).
+# not a test's). Sampling starts at 16 episodes: the 4 actors offer 20 a second, so the learner
+# publishes well within the 3 s even on a loaded machine (at 64 it sometimes had not).
 add_test(NAME actor_swarm_smoke_test
          COMMAND actor_swarm --actors 4 --seconds 3 --episodes_per_s 5
                  --config ${PROJECT_SOURCE_DIR}/deploy/configs/sad_2p_cpu.textproto
-                 --set game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.min_size_to_sample=64,learner.batch_size=16,learner.publish_interval=2,actor.weights_poll_s=0.2)
+                 --set game.preset=Hanabi-Very-Small,model.hidden_size=32,replay.min_size_to_sample=16,learner.batch_size=16,learner.publish_interval=2,actor.weights_poll_s=0.2)
 set_tests_properties(actor_swarm_smoke_test PROPERTIES LABELS integration TIMEOUT 60
   PASS_REGULAR_EXPRESSION "\"inserts_per_s\": [1-9][0-9.]*.*\"weights_pulls\": [1-9][0-9]*.*\"errors\": 0}")

@@ -15,6 +15,7 @@
 //
 //   replay_bench                                  # every figure (several minutes)
 //   replay_bench --episodes_per_request 1 --durable_restart=false   # what each request costs
+//   replay_bench --log_restart_gb 2               # a restart over a 2 GB log: peak memory
 #include <signal.h>
 
 #include <algorithm>
@@ -68,6 +69,11 @@ ABSL_FLAG(int, durable_rounds, 2,
           "Rounds of the durability comparison (each: 1 stream without a store, then with one).");
 ABSL_FLAG(bool, durable_restart, true,
           "Fill the durable server to --capacity and time its final checkpoint and its restart.");
+ABSL_FLAG(double, log_restart_gb, 0,
+          "Instead of every other figure: insert into a durable server that never checkpoints "
+          "until its write-ahead log holds this many GB, SIGKILL it, start it again over the "
+          "log, and print its peak resident memory during the restart beside its memory once "
+          "restored (the bound: the restored buffer plus 100 MB).");
 
 namespace {
 
@@ -164,6 +170,8 @@ class ReplayBench {
   // checkpoint and its restart when full.
   absl::Status MeasureDurability();
   void Print() const;
+  // --log_restart_gb: the restart over a long log, with its own JSON.
+  absl::Status MeasureLogRestart(double gigabytes);
 
   const std::string server_path_, dir_;
   const int64_t capacity_;
@@ -322,8 +330,61 @@ absl::Status ReplayBench::MeasureDurability() {
   return absl::OkStatus();
 }
 
+hanabi_sad::ReplayStats StatsOf(const std::string& address) {
+  grpc::ClientContext context;
+  hanabi_sad::GetStatsResponse stats;
+  (void)StubOf(address)->GetStats(&context, {}, &stats);
+  return stats.stats();
+}
+
+absl::Status ReplayBench::MeasureLogRestart(double gigabytes) {
+  const std::string dir = dir_ + "/long_log";
+  std::filesystem::remove_all(dir);
+  // No checkpoint while it fills (a day's interval), so the whole log is read at the restart;
+  // segments of the default 64 MiB.
+  const std::string set = absl::StrCat(
+      BaseSet(capacity_), ",replay.checkpoint_interval_s=86400,replay.wal_sync_interval_ms=0,",
+      "replay.checkpoint_path=", dir, "/replay.ckpt");
+  ASSIGN_OR_RETURN(ServiceChild server, StartServer(server_path_, dir, set));
+  const int64_t target = static_cast<int64_t>(gigabytes * 1e9);
+  const absl::Time fill_start = absl::Now();
+  while (StatsOf(server.address()).log_bytes() < target) {
+    InsertRate(server.address(), 8, window_, 20000);
+  }
+  const double fill_s = absl::ToDoubleSeconds(absl::Now() - fill_start);
+  const hanabi_sad::ReplayStats before = StatsOf(server.address());
+  const int64_t rss_before = hanabi::test_support::ResidentBytes(server.process.pid());
+  server.process.Signal(SIGKILL);
+  (void)server.process.Wait(absl::Seconds(30));
+  const absl::Time start = absl::Now();
+  ASSIGN_OR_RETURN(ServiceChild again, StartServer(server_path_, dir, set));
+  const hanabi_sad::ReplayStats after = StatsOf(again.address());  // answers once restored
+  const double restart_s = absl::ToDoubleSeconds(absl::Now() - start);
+  const int64_t rss = hanabi::test_support::ResidentBytes(again.process.pid());
+  const int64_t peak = hanabi::test_support::PeakResidentBytes(again.process.pid());
+  StopServer(again, absl::Minutes(30));
+  std::filesystem::remove_all(dir);
+  std::printf(
+      "{\n  \"log_bytes\": %lld,\n  \"log_segments\": %lld,\n  \"inserted\": %lld,\n"
+      "  \"fill_s\": %.1f,\n  \"stored_before_kill\": %lld,\n  \"resident_bytes_before_kill\": %lld,\n"
+      "  \"restored_episodes\": %lld,\n  \"restored_bytes_held\": %lld,\n  \"restart_s\": %.1f,\n"
+      "  \"resident_bytes_restored\": %lld,\n  \"peak_resident_bytes_restart\": %lld,\n"
+      "  \"peak_above_restored_bytes\": %lld\n}\n",
+      static_cast<long long>(before.log_bytes()), static_cast<long long>(before.log_segments()),
+      static_cast<long long>(before.inserted()), fill_s, static_cast<long long>(before.size()),
+      static_cast<long long>(rss_before), static_cast<long long>(after.size()),
+      static_cast<long long>(after.bytes_held()), restart_s, static_cast<long long>(rss),
+      static_cast<long long>(peak), static_cast<long long>(peak - rss));
+  if (after.size() != before.size()) {
+    return absl::DataLossError(absl::StrCat("restored ", after.size(), " episodes of ",
+                                            before.size(), " stored before the kill"));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status ReplayBench::Run() {
   MakePool();
+  if (const double gb = absl::GetFlag(FLAGS_log_restart_gb); gb > 0) return MeasureLogRestart(gb);
   ASSIGN_OR_RETURN(ServiceChild server, StartServer(server_path_, dir_, BaseSet(capacity_)));
   const int64_t base_rss = hanabi::test_support::ResidentBytes(server.process.pid());
   RETURN_IF_ERROR(MeasureInserts(server));

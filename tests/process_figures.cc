@@ -12,18 +12,27 @@
 
 namespace hanabi::test_support {
 
-int64_t ResidentBytes(pid_t pid) {
+namespace {
+
+// A "Name:   N kB" line of /proc/PID/status, in bytes; -1 when unreadable.
+int64_t StatusBytes(pid_t pid, absl::string_view name) {
   std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
   std::string line;
   while (std::getline(in, line)) {
     absl::string_view view(line);
-    if (!absl::ConsumePrefix(&view, "VmRSS:")) continue;
+    if (!absl::ConsumePrefix(&view, name)) continue;
     view = absl::StripSuffix(absl::StripAsciiWhitespace(view), "kB");
     int64_t kb = 0;
     return absl::SimpleAtoi(absl::StripAsciiWhitespace(view), &kb) ? kb * 1024 : -1;
   }
   return -1;
 }
+
+}  // namespace
+
+int64_t ResidentBytes(pid_t pid) { return StatusBytes(pid, "VmRSS:"); }
+
+int64_t PeakResidentBytes(pid_t pid) { return StatusBytes(pid, "VmHWM:"); }
 
 double ProcessCpuSeconds() {
   timespec t{};

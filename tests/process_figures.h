@@ -11,6 +11,9 @@ namespace hanabi::test_support {
 // Resident memory of process `pid` in bytes (VmRSS of /proc/PID/status), -1 when unreadable.
 int64_t ResidentBytes(pid_t pid);
 
+// The most resident memory process `pid` has had, in bytes (VmHWM), -1 when unreadable.
+int64_t PeakResidentBytes(pid_t pid);
+
 // CPU seconds this process has used, user and system, all threads.
 double ProcessCpuSeconds();
 
