@@ -18,7 +18,11 @@
 #   -h, --help           print this and exit
 #
 # DIR then holds:
-#   ca.pem, ca.key            the CA (keep ca.key off the run's machines; only ca.pem travels)
+#   ca.pem                    the CA's certificate (every client verifies the servers by it)
+#   ca/ca.key                 the CA's key, apart in a directory of its own (mode 0700, the key
+#                             0600) so that nothing that mounts or copies the files of DIR, nor
+#                             a `chmod g+r DIR/*`, carries or exposes it; keep it off the run's
+#                             machines (it signs server certificates, no service reads it)
 #   server.pem, server.key    for the replay server and the learner
 #   actor.token               for actors (insert episodes, lease slots, read weights)
 #   learner.token             for the learner (the only one who may sample and set priorities)
@@ -79,11 +83,12 @@ for h in "${hosts[@]}"; do
 done
 san=${san%,}
 
+mkdir -m 700 "$dir/ca"
 openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days "$days" \
-  -subj "/CN=hanabi-sad run CA" -keyout "$dir/ca.key" -out "$dir/ca.pem" 2>/dev/null
+  -subj "/CN=hanabi-sad run CA" -keyout "$dir/ca/ca.key" -out "$dir/ca.pem" 2>/dev/null
 openssl req -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes \
   -subj "/CN=hanabi-sad server" -keyout "$dir/server.key" -out "$dir/server.csr" 2>/dev/null
-openssl x509 -req -in "$dir/server.csr" -CA "$dir/ca.pem" -CAkey "$dir/ca.key" \
+openssl x509 -req -in "$dir/server.csr" -CA "$dir/ca.pem" -CAkey "$dir/ca/ca.key" \
   -CAcreateserial -days "$days" -out "$dir/server.pem" \
   -extfile <(printf 'subjectAltName=%s\nextendedKeyUsage=serverAuth\n' "$san") 2>/dev/null
 rm -f "$dir/server.csr" "$dir/ca.srl"

@@ -72,6 +72,12 @@ add_test(NAME deploy_files_test
          COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_files_test.sh" "${PROJECT_SOURCE_DIR}")
 set_tests_properties(deploy_files_test PROPERTIES LABELS unit TIMEOUT 120 SKIP_RETURN_CODE 77)
 
+# deploy/docker/base_image.sh finds the mirror in both formats of apt sources and says why it
+# stops (--print-mirror, stand-ins for docker and debootstrap: no root, no Docker).
+add_test(NAME base_image_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/base_image_test.sh" "${PROJECT_SOURCE_DIR}")
+set_tests_properties(base_image_test PROPERTIES LABELS unit TIMEOUT 60)
+
 # Secrets never enter an image: the build context that .dockerignore admits, with secrets made
 # wherever the docs say, holds no key or token; make_certs.sh refuses the build context.
 add_test(NAME docker_context_test

@@ -4,11 +4,14 @@
 # system (debootstrap --variant=minbase bookworm) from the mirror this machine's apt uses,
 # imported with `docker import`. Needs root (debootstrap) and the debootstrap package.
 #
-#   deploy/docker/base_image.sh [--mirror URL] [--tag NAME]
+#   deploy/docker/base_image.sh [--mirror URL] [--tag NAME] [--print-mirror]
 #
-#   --mirror URL   the Debian mirror (default: the first http(s) URI of this machine's apt
-#                  sources for bookworm, else http://deb.debian.org/debian)
-#   --tag NAME     the image to make (default: debian:12-slim)
+#   --mirror URL     the Debian mirror (default: the first http(s) URI for bookworm in this
+#                    machine's apt sources, in either format: deb822 `*.sources` files and
+#                    one-line `sources.list` / `*.list` files; else http://deb.debian.org/debian)
+#   --tag NAME       the image to make (default: debian:12-slim)
+#   --print-mirror   print the mirror it would use and stop (needs neither root nor Docker)
+#   --apt-dir DIR    read the apt sources under DIR instead of /etc/apt
 #
 # With an image of that name already present it does nothing. The image's apt sources are
 # bookworm, bookworm-updates and bookworm-security from the same mirror, as on a Debian
@@ -17,16 +20,56 @@ set -euo pipefail
 
 usage() { sed -n '2,/^[^#]/s/^# \{0,1\}//p' "${BASH_SOURCE[0]}"; }
 die() { echo "base_image: $*" >&2; exit 2; }
+# Whatever stops it says where and what.
+trap 'echo "base_image: stopped: \"$BASH_COMMAND\" failed (line $LINENO)" >&2' ERR
 tag=debian:12-slim
 mirror=
+print_mirror=false
+apt_dir=/etc/apt
 while (($#)); do
   case $1 in
     -h|--help) usage; exit 0 ;;
     --mirror) (($# >= 2)) || die "--mirror needs a value"; mirror=$2; shift 2 ;;
     --tag) (($# >= 2)) || die "--tag needs a value"; tag=$2; shift 2 ;;
+    --print-mirror) print_mirror=true; shift ;;
+    --apt-dir) (($# >= 2)) || die "--apt-dir needs a value"; apt_dir=$2; shift 2 ;;
     *) die "unknown argument $1 (see --help)" ;;
   esac
 done
+
+# The first bookworm http(s) URI of the apt sources: deb822 files first, then one-line ones
+# (whose options in brackets, `deb [signed-by=...] URI SUITE ...`, are skipped). Files that are
+# absent are no error: a debootstrap system has sources.list only, a fresh Debian 12 only
+# sources.list.d/debian.sources.
+apt_mirror() {
+  local f
+  shopt -s nullglob
+  for f in "$apt_dir"/sources.list.d/*.sources; do
+    awk '/^[[:space:]]*$/ {u = ""; s = ""}
+         /^URIs:/ {u = $2} /^Suites:/ {s = $0}
+         u ~ /^https?:/ && s ~ /[[:space:]]bookworm([[:space:]]|$)/ {print u; exit}' "$f"
+  done
+  for f in "$apt_dir"/sources.list "$apt_dir"/sources.list.d/*.list; do
+    [[ -r $f ]] || continue
+    awk '$1 == "deb" {
+           i = 2
+           if ($i ~ /^\[/) { while (i <= NF && $i !~ /\]$/) i++; i++ }
+           if ($i ~ /^https?:/ && $(i + 1) == "bookworm") {print $i; exit}
+         }' "$f"
+  done
+  shopt -u nullglob
+}
+
+if [[ -z $mirror ]]; then
+  mirror=$(apt_mirror)
+  mirror=${mirror%%$'\n'*}
+  mirror=${mirror:-http://deb.debian.org/debian}
+fi
+mirror=${mirror%/}
+if $print_mirror; then
+  echo "$mirror"
+  exit 0
+fi
 
 if docker image inspect "$tag" >/dev/null 2>&1; then
   echo "base_image: $tag is present"
@@ -35,16 +78,6 @@ fi
 command -v debootstrap >/dev/null || die "debootstrap is not installed (apt-get install debootstrap)"
 [[ $(id -u) == 0 ]] || die "debootstrap needs root"
 
-if [[ -z $mirror ]]; then
-  # deb822 (.sources) first, then one-line .list files; the first bookworm http(s) URI wins.
-  mirror=$(cat /etc/apt/sources.list.d/*.sources 2>/dev/null |
-           awk '/^URIs:/ {u=$2} /^Suites:/ && / bookworm( |$)/ && u ~ /^https?:/ {print u; exit}')
-  if [[ -z $mirror ]]; then
-    mirror=$(cat /etc/apt/sources.list 2>/dev/null |
-             awk '$1 == "deb" && $3 == "bookworm" && $2 ~ /^https?:/ {print $2; exit}')
-  fi
-  mirror=${mirror:-http://deb.debian.org/debian}
-fi
 security=${mirror%/debian}/debian-security
 
 root=$(mktemp -d /var/tmp/base_image.XXXXXX)

@@ -2,8 +2,9 @@
 # actors, from one image (deploy/docker/Dockerfile). From the repository root:
 #
 #   deploy/make_certs.sh ~/hanabi-secrets         # once: TLS certificates and tokens, outside
-#   chgrp -R 10001 ~/hanabi-secrets && chmod g+r ~/hanabi-secrets/*   # the build context; the
-#                                                 # image's user (gid 10001) reads them
+#   chgrp 10001 ~/hanabi-secrets/*.* && chmod g+r ~/hanabi-secrets/*.*  # the build context;
+#                                                 # the image's user (gid 10001) reads them
+#                                                 # (ca/, the CA's key, stays the owner's)
 #   export HANABI_SECRETS=~/hanabi-secrets
 #   HANABI_ACTORS=4 docker-compose -f deploy/docker/docker-compose.yml up --build -d --scale actor=4
 #   docker-compose -f deploy/docker/docker-compose.yml logs -f learner
@@ -29,9 +30,10 @@
 #   HANABI_HTTP_BIND    host address it is published on (default 127.0.0.1: this machine only)
 #   HANABI_ACTORS       the run's actor slots (actor.num_actors, default 1): give it the
 #                       --scale count, and the actors lease the slots of one Ape-X schedule
-#   HANABI_SECRETS      the secrets directory (deploy/make_certs.sh); mounted read-only at
-#                       /secrets in every service, which then serve TLS and check tokens on
-#                       every call. Default ./secrets beside this file: inside the build
+#   HANABI_SECRETS      the secrets directory (deploy/make_certs.sh); each service mounts
+#                       read-only at /secrets only the files it reads (the actors: ca.pem and
+#                       actor.token; no service the CA's key), and they then serve TLS and
+#                       check tokens on every call. Default ./secrets beside this file: inside the build
 #                       context, which .dockerignore keeps out of the image, but make_certs.sh
 #                       writes there only with --in_build_context; a directory outside the
 #                       repository is safer.
@@ -47,8 +49,6 @@ x-hanabi: &hanabi
     context: ../..
     dockerfile: deploy/docker/Dockerfile
   image: ${HANABI_IMAGE:-hanabi-sad:latest}
-  volumes:
-    - ${HANABI_SECRETS:-./secrets}:/secrets:ro
   # A small init as PID 1 forwards SIGTERM to the service and reaps what it leaves.
   init: true
 
@@ -62,8 +62,16 @@ services:
       - --checkpoint=/data/replay/replay.ckpt
       - --secrets=/secrets
       - --set=${HANABI_REPLAY_SET:-}
+    # The files it reads, one by one, never the whole directory: its certificate and key, the
+    # tokens it accepts, and ca.pem for health_probe run inside it (`docker exec ... health_probe
+    # --secrets=/secrets`, as Kubernetes does).
     volumes:
-      - ${HANABI_SECRETS:-./secrets}:/secrets:ro
+      - ${HANABI_SECRETS:-./secrets}/ca.pem:/secrets/ca.pem:ro
+      - ${HANABI_SECRETS:-./secrets}/server.pem:/secrets/server.pem:ro
+      - ${HANABI_SECRETS:-./secrets}/server.key:/secrets/server.key:ro
+      - ${HANABI_SECRETS:-./secrets}/actor.token:/secrets/actor.token:ro
+      - ${HANABI_SECRETS:-./secrets}/learner.token:/secrets/learner.token:ro
+      - ${HANABI_SECRETS:-./secrets}/viewer.token:/secrets/viewer.token:ro
       - replay-data:/data/replay
     restart: unless-stopped
     # The final checkpoint writes and fsyncs every stored episode (up to 2^17: over a gigabyte).
@@ -83,7 +91,12 @@ services:
       - --set=actor.num_actors=${HANABI_ACTORS:-1}
       - --set=${HANABI_LEARNER_SET:-}
     volumes:
-      - ${HANABI_SECRETS:-./secrets}:/secrets:ro
+      - ${HANABI_SECRETS:-./secrets}/ca.pem:/secrets/ca.pem:ro
+      - ${HANABI_SECRETS:-./secrets}/server.pem:/secrets/server.pem:ro
+      - ${HANABI_SECRETS:-./secrets}/server.key:/secrets/server.key:ro
+      - ${HANABI_SECRETS:-./secrets}/actor.token:/secrets/actor.token:ro
+      - ${HANABI_SECRETS:-./secrets}/learner.token:/secrets/learner.token:ro
+      - ${HANABI_SECRETS:-./secrets}/viewer.token:/secrets/viewer.token:ro
       - learner-data:/data/learner
     ports:
       - "${HANABI_HTTP_BIND:-127.0.0.1}:${HANABI_HTTP_PORT:-7280}:7280"
@@ -106,6 +119,11 @@ services:
       - --learner=learner:7200
       - --replay=replay:7100
       - --secrets=/secrets
+    # What an actor machine holds: the CA's certificate and the actor's token, nothing more
+    # (no server key, no learner or viewer token, no CA key).
+    volumes:
+      - ${HANABI_SECRETS:-./secrets}/ca.pem:/secrets/ca.pem:ro
+      - ${HANABI_SECRETS:-./secrets}/actor.token:/secrets/actor.token:ro
     depends_on:
       - learner
       - replay

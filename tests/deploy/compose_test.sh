@@ -3,8 +3,12 @@
 # engine, makes the secrets outside the build context, and runs the compose commands of
 # docs/running.md with the replay server, the learner and 4 actors over TLS on a small config.
 # Checks:
-#   - the image: no key, no token, no build tree, no .git; its services run as uid 10001;
-#     its size and build time are printed (docs/benchmarks.md's figures);
+#   - the image, built with BuildKit while the build context holds a secrets directory and a
+#     stray key and token (as a user's checkout may): no key, no token, no build tree, no .git
+#     (by name, and the stray token's and the actor token's contents nowhere in its layers);
+#     its services run as uid 10001; its size and build time are printed (docs/benchmarks.md's
+#     figures);
+#   - an actor container holds only ca.pem and actor.token in /secrets;
 #   - /status over HTTPS (viewer token) lists 4 actors in 4 distinct slots; updates rise;
 #   - a SIGKILL of the replay server's process inside its container is healed by the restart
 #     policy, and every episode an actor saw acknowledged is in the replay afterwards
@@ -56,13 +60,26 @@ cleanup() {
     comm -13 <(echo "$dangling_before") <("$DOCKER" images -q -f dangling=true | sort -u) |
       xargs -r "$DOCKER" rmi -f >/dev/null 2>&1 || true
   fi
-  rm -rf "$tmp"
+  rm -rf "$tmp" "${in_context:-}"
+  rm -f "${stray_token:-}"
 }
 trap cleanup EXIT
 
+# Secrets inside the build context before the build, where a user's checkout may hold them:
+# a secrets directory (make_certs.sh --in_build_context, which checks .dockerignore leaves it
+# out), a stray key and a stray token elsewhere. None may reach the image.
+in_context=$repo/deploy/configs/compose-test-$$
+stray_token=$repo/compose-test-$$.token
+mkdir -p "$in_context"
+"$repo/deploy/make_certs.sh" --in_build_context "$in_context/secrets" >/dev/null
+openssl rand -hex 32 >"$in_context/stray.key"
+stray=$(openssl rand -hex 24)
+echo "$stray" >"$stray_token"
+context_token=$(cat "$in_context/secrets/actor.token")
+
 # The image, timed.
 start=$(date +%s)
-DOCKER_BUILDKIT=0 "$DOCKER" build -q --force-rm -f "$repo/deploy/docker/Dockerfile" -t "$HANABI_IMAGE" "$repo" \
+DOCKER_BUILDKIT=1 "$DOCKER" build -q --force-rm -f "$repo/deploy/docker/Dockerfile" -t "$HANABI_IMAGE" "$repo" \
   >"$tmp/build.log" 2>&1 || { tail -40 "$tmp/build.log" >&2; die "the image does not build"; }
 build_s=$(($(date +%s) - start))
 size=$("$DOCKER" image inspect -f '{{.Size}}' "$HANABI_IMAGE")
@@ -77,6 +94,12 @@ found=$("$DOCKER" run --rm --user 0 --entrypoint find "$HANABI_IMAGE" / -xdev \
 found+=$("$DOCKER" run --rm --user 0 --entrypoint find "$HANABI_IMAGE" /opt/hanabi-sad \
   \( -name '*.o' -o -name '*.a' -o -name '*.cc' -o -name '*.h' -o -name '*.proto' \) -print)
 [[ -z $found ]] || fail "the image holds what it must not: $(echo "$found" | head -5 | tr '\n' ' ')"
+# And by content, in every layer (docker save's layers are plain tar).
+"$DOCKER" save "$HANABI_IMAGE" >"$tmp/image.tar"
+for secret in "$stray" "$context_token"; do
+  ! grep -aqF "$secret" "$tmp/image.tar" || fail "a secret of the build context is in the image's layers"
+done
+rm -f "$tmp/image.tar"
 [[ -z $("$DOCKER" run --rm --entrypoint sh "$HANABI_IMAGE" -c 'command -v g++ c++ cmake || true') ]] ||
   fail "the runtime image holds a compiler or cmake"
 uid=$("$DOCKER" run --rm --entrypoint id "$HANABI_IMAGE" -u)
@@ -85,7 +108,9 @@ uid=$("$DOCKER" run --rm --entrypoint id "$HANABI_IMAGE" -u)
 # Secrets outside the build context, readable by the image's group (docs/running.md's commands).
 secrets=$tmp/secrets
 "$repo/deploy/make_certs.sh" "$secrets" >/dev/null
-chgrp -R 10001 "$secrets" && chmod g+r "$secrets"/* && chmod g+rx "$secrets" "$tmp"
+chgrp 10001 "$secrets"/*.* && chmod g+r "$secrets"/*.*
+[[ $(stat -c %a "$secrets/ca") == 700 && $(stat -c %a "$secrets/ca/ca.key") == 600 ]] ||
+  fail "the CA's key is not kept apart (ca/ 0700, ca/ca.key 0600)"
 viewer=$(cat "$secrets/viewer.token")
 
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
@@ -124,6 +149,12 @@ json=$(wait_status '(.updates | tonumber) > 0' 300) || die "the learner does not
 first=$(updates "$json")
 json=$(wait_status "(.updates | tonumber) > $first" 120) || die "the learner's updates do not rise"
 echo "compose_test: 4 actors in 4 slots, updates $first -> $(updates "$json")"
+
+# An actor container holds the CA's certificate and its token, nothing else of the secrets.
+for c in $("${compose[@]}" ps -q actor); do
+  held=$("$DOCKER" exec "$c" ls /secrets | sort | tr '\n' ' ')
+  [[ $held == "actor.token ca.pem " ]] || fail "an actor container's /secrets holds: $held"
+done
 
 # SIGKILL of the replay server's process inside its container (docker kill would count as a
 # manual stop, which restart policies do not undo). Under the compose init (PID 1 in the

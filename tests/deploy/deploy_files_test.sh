@@ -80,8 +80,16 @@ for want in --learner=learner:7200 --replay=replay:7100 --secrets=/secrets; do
   [[ $actor == *"$want"* ]] || fail "actor command lacks $want"
 done
 [[ $actor != *--actor_index* ]] || fail "actor command names an --actor_index: scaled ones lease"
-[[ $actor == *"/secrets"*"read_only: true"* || $actor == *"/secrets:ro"* ]] ||
-  fail "actor does not mount the secrets read-only"
+# An actor machine's secrets are the CA's certificate and its token: only those two files,
+# read-only; and no service mounts the whole directory (where the CA's key might lie) or a key
+# of the CA.
+mounts=$(grep -o -- '- [^ ]*:/secrets[^ ]*' <<<"$actor" | sed 's/^- [^ ]*:\(\/secrets[^ ]*\)$/\1/' | sort |
+         tr '\n' ' ')
+[[ $mounts == "/secrets/actor.token:ro /secrets/ca.pem:ro " ]] ||
+  fail "actor mounts '$mounts', want only /secrets/ca.pem and /secrets/actor.token, read-only"
+grep -qE -- '- [^ ]*:/secrets(:ro)?$' "$tmp/resolved.yml" &&
+  fail "a service mounts the whole secrets directory"
+grep -q 'ca\.key' "$tmp/resolved.yml" && fail "a service mounts the CA's key"
 for service in replay learner; do
   block=$(service_block "$service")
   [[ $block == *"--config=deploy/configs/sad_2p_cpu.textproto"* ]] ||

@@ -38,9 +38,14 @@ mapfile -t named < <(grep -rhoE 'make_certs\.sh +[^ `]+' "$repo/README.md" "$rep
 named+=(deploy/docker/secrets deploy/k8s/base/secrets)
 mapfile -t named < <(printf '%s\n' "${named[@]}" | sort -u)
 "$repo/deploy/make_certs.sh" "$tmp/made" >/dev/null
+# The CA's key is kept apart from the files that travel (ca/, 0700; the key 0600), so that a
+# `chmod g+r DIR/*.*` or a mount of DIR's files never carries it.
+[[ -f $tmp/made/ca/ca.key && ! -e $tmp/made/ca.key ]] || fail "make_certs.sh: ca.key not in ca/"
+[[ $(stat -c %a "$tmp/made/ca") == 700 && $(stat -c %a "$tmp/made/ca/ca.key") == 600 ]] ||
+  fail "make_certs.sh: ca/ is $(stat -c %a "$tmp/made/ca"), ca/ca.key $(stat -c %a "$tmp/made/ca/ca.key")"
 for dir in "${named[@]}"; do
   mkdir -p "$ctx/$dir"
-  cp -p "$tmp/made/"* "$ctx/$dir/"
+  cp -pr "$tmp/made/"* "$ctx/$dir/"
 done
 # Stray ones: a key and a token at the top, deep down, and a secrets directory elsewhere.
 : >"$ctx/server.key"; : >"$ctx/viewer.token"

@@ -163,7 +163,7 @@ kill -TERM -- "-$plain" 2>/dev/null || true
 
 # A learner holding another role's token as its own may not sample: it stops, saying so.
 mkdir "$tmp/not-learner"
-cp "$tmp/secrets/"* "$tmp/not-learner/"
+cp "$tmp/secrets/"*.* "$tmp/not-learner/"
 cp "$tmp/secrets/actor.token" "$tmp/not-learner/learner.token"
 rc=0
 in_ns server timeout 60 "$repo/deploy/run_learner.sh" --config "$config" --listen "$server:7201" \

@@ -28,7 +28,7 @@ configMapGenerator:
 # repository and so inside deploy/docker/Dockerfile's build context: .dockerignore leaves this
 # directory (and every *.key and *.token) out of images, which make_certs.sh checks before it
 # writes here. The servers get the certificate, its key and the tokens they check;
-# actors get only the CA and their own token. ca.key stays with whoever made the directory.
+# actors get only the CA and their own token. ca/ca.key, the CA's key, stays with whoever made the directory.
 secretGenerator:
   - name: hanabi-server-secrets
     files:
