@@ -139,6 +139,23 @@ add_test(NAME fault_test
                  "${CMAKE_BINARY_DIR}")
 set_tests_properties(fault_test PROPERTIES LABELS integration TIMEOUT 600)
 
+# The hostile clients of the chaos test (tests/chaos/chaos_client_main.cc): poison episodes,
+# idle insert streams, a crowd on an HTTP port.
+add_project_executable(chaos_client
+  SOURCES chaos/chaos_client_main.cc
+  DEPS hanabi_test_support hanabi_rpc hanabi_wire hanabi_proto absl::flags absl::flags_parse
+       absl::flags_usage)
+
+# The chaos test (slow, 2 x 30 minutes and the evaluations: about 70): deploy/local.sh with two
+# actors, a fault every 2-4 minutes (tests/deploy/chaos_test.sh --help lists them), beside a
+# fault-free run of the same length; nothing acknowledged lost, no non-finite weights, nothing
+# stuck, the score at least 80% of the fault-free run's.
+add_test(NAME chaos_test
+         COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/deploy/chaos_test.sh" --minutes 30
+                 "${PROJECT_SOURCE_DIR}" "${CMAKE_BINARY_DIR}")
+set_tests_properties(chaos_test PROPERTIES LABELS slow TIMEOUT 6000)
+add_dependencies(chaos_client replay_server learner actor evaluate health_probe)
+
 # Eight actor processes for 10 minutes on Hanabi-Full: memory bounded, no error, no rejection,
 # a steady learner; prints the figures (about 12 minutes; alone, so that nothing else takes its
 # cores).
