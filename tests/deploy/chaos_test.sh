@@ -32,7 +32,7 @@
 #   --games G            greedy games of the final evaluation (default 1000)
 #   --kinds K,...        draw only these fault kinds (default: every one this machine can
 #                        inject), to look at one closely
-set -euo pipefail
+set -eEuo pipefail
 minutes=30
 seed=$(( $(date +%s%N) % 1000000 ))
 baseline_score=
@@ -90,6 +90,7 @@ chaos_cleanup() {
   cleanup
 }
 trap chaos_cleanup EXIT
+trap 'echo "chaos_test: stopped: \"$BASH_COMMAND\" failed (line $LINENO)" >&2' ERR
 
 # Which fault kinds this machine can inject.
 can_mount=0
@@ -277,7 +278,7 @@ run_phase() {
   local_pid=
   # Restarts per service, as local.sh logged them.
   local restarts
-  restarts=$(grep -o 'local.sh: [a-z0-9-]* exited with code [0-9]*; restarting' "$tmp/$name.local.out" |
+  restarts=$( (grep -o 'local.sh: [a-z0-9-]* exited with code [0-9]*; restarting' "$tmp/$name.local.out" || true) |
              awk '{sub(/-[0-9]+$/, "", $2); n[$2]++} END {printf "{"; s=""; for (k in n) {printf "%s\"%s\": %d", s, k, n[k]; s=", "} printf "}"}')
   # The audit: every acknowledged episode held with its content, or evicted by the replay's
   # policy. Eviction is FIFO by key, and an actor's acknowledgements arrive in key order (one

@@ -159,7 +159,11 @@ TEST_F(HostileClientTest, UnauthenticatedLargeCallsCostTheReplayNothingAndTraini
 // checkpoint could not open its file, which ended training. Now /status answers within 2 s
 // throughout, training goes on through a checkpoint, and the learner is up at the end.
 TEST_F(HostileClientTest, ACrowdOnTheLearnersHttpPortCostsItNothing) {
-  RaiseOpenFileLimit();  // this test's own 1,100 connections
+  // This test's own 1,100 connections need more than the usual soft limit of 1,024.
+  if (RaiseOpenFileLimit() < 1300) {
+    GTEST_SKIP() << "this machine's hard open-file limit (" << OpenFileLimit()
+                 << ") leaves no room for the test's own 1,100 connections";
+  }
   const std::string config =
       std::string(HANABI_SOURCE_DIR) + "/deploy/configs/sad_2p_cpu.textproto";
   const std::string set =
