@@ -148,7 +148,11 @@ class HttpServer::Loop {
   }
 
  private:
-  enum class State { kHandshake, kReading, kHandling, kWriting };
+  // kDraining: the last answer is written and the sending side shut; what the client still
+  // sends is read and dropped until it closes (or a short deadline), so that closing with its
+  // bytes unread does not reset the connection and destroy the answer before it is read (a 413
+  // to a client still sending its body, a 431 to one still sending garbage).
+  enum class State { kHandshake, kReading, kHandling, kWriting, kDraining };
   struct Connection {
     uint64_t id = 0;
     int fd = -1;
@@ -197,6 +201,9 @@ class HttpServer::Loop {
                                       size_t* consumed);
   void Answer(Connection& c, const HttpResponse& response, bool close_after);
   void Flush(Connection& c);
+  // After the last answer of a connection: shut its sending side and drain (kDraining).
+  void Linger(Connection& c);
+  void Drain(Connection& c);
   void CheckDeadlines(absl::Time now);
   void TakeDone();
   void Work();
@@ -405,7 +412,8 @@ void HttpServer::Loop::Accept() {
 bool HttpServer::Loop::EvictOldestWaiting() {
   Connection* oldest = nullptr;
   for (auto& [fd, c] : connections_) {
-    if ((c->state == State::kHandshake || c->state == State::kReading) &&
+    if ((c->state == State::kHandshake || c->state == State::kReading ||
+         c->state == State::kDraining) &&
         (oldest == nullptr || c->since < oldest->since)) {
       oldest = c.get();
     }
@@ -421,7 +429,8 @@ void HttpServer::Loop::Close(int fd) {
   if (it == connections_.end()) return;
   epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, fd, nullptr);
   if (it->second->ssl != nullptr) {
-    (void)SSL_shutdown(it->second->ssl);  // a close_notify if it goes out; no wait for one back
+    // A close_notify if it goes out (a draining one sent its own); no wait for one back.
+    if (it->second->state != State::kDraining) (void)SSL_shutdown(it->second->ssl);
     SSL_free(it->second->ssl);
     ERR_clear_error();
   }
@@ -452,6 +461,10 @@ void HttpServer::Loop::OnEvent(Connection& c, uint32_t events) {
   }
   if (c.state == State::kWriting) {
     Flush(c);
+    return;
+  }
+  if (c.state == State::kDraining) {
+    Drain(c);
     return;
   }
   if (c.state == State::kHandling) {
@@ -745,7 +758,7 @@ void HttpServer::Loop::Flush(Connection& c) {
     c.out_at += static_cast<size_t>(n);
   }
   if (c.close_after) {
-    Close(c.fd);
+    Linger(c);
     return;
   }
   // Kept alive: the next request, with a deadline of its own.
@@ -758,14 +771,48 @@ void HttpServer::Loop::Flush(Connection& c) {
   if (!c.in.empty()) Process(c);  // a pipelined request already read
 }
 
+void HttpServer::Loop::Linger(Connection& c) {
+  if (c.ssl != nullptr) {
+    (void)SSL_shutdown(c.ssl);  // close_notify; what follows on the socket is dropped raw
+    ERR_clear_error();
+  }
+  if (::shutdown(c.fd, SHUT_WR) != 0) {
+    Close(c.fd);
+    return;
+  }
+  c.state = State::kDraining;
+  c.in.clear();
+  // Long enough for the client to read the answer and close; a client that goes on sending is
+  // cut at the deadline (and the drain never costs more than the loop's reads).
+  c.deadline = absl::Now() + std::min(options_.request_timeout, absl::Seconds(2));
+  Watch(c, EPOLLIN);
+  Drain(c);
+}
+
+void HttpServer::Loop::Drain(Connection& c) {
+  char buffer[16384];
+  while (true) {
+    const ssize_t n = ::recv(c.fd, buffer, sizeof(buffer), 0);
+    if (n > 0) continue;
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return;
+    Close(c.fd);  // the client closed (0) or the connection failed
+    return;
+  }
+}
+
 void HttpServer::Loop::CheckDeadlines(absl::Time now) {
   std::vector<int> late;
+  int64_t timed_out = 0;
   for (const auto& [fd, c] : connections_) {
-    if (c->state != State::kHandling && now >= c->deadline) late.push_back(fd);
+    if (c->state != State::kHandling && now >= c->deadline) {
+      late.push_back(fd);
+      timed_out += c->state != State::kDraining;  // a drain's end is no client's fault
+    }
   }
   // A request not whole in time (whatever its pace), or an answer its client does not read.
   for (int fd : late) Close(fd);
-  if (!late.empty()) Count(&Stats::timed_out, static_cast<int64_t>(late.size()));
+  if (timed_out > 0) Count(&Stats::timed_out, timed_out);
 }
 
 void HttpServer::Loop::TakeDone() {

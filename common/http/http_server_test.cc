@@ -131,8 +131,10 @@ TEST_F(HttpServerTest, BodiesOverTheLimitAreRefusedHoweverTheyAreFramed) {
                        "Connection: close\r\n\r\n3\r\nabc\r\n2;ext=1\r\nde\r\n0\r\n\r\n"),
               HasSubstr("[abcde]"));
   // No length at all: the request has no body, and a megabyte after it is no request.
+  // (Read until the server closes: both answers, however the reads split them.)
   const std::string lengthless = Exchange(
-      port(), absl::StrCat("POST /echo HTTP/1.1\r\nHost: t\r\n\r\n", std::string(1 << 20, 'y')));
+      port(), absl::StrCat("POST /echo HTTP/1.1\r\nHost: t\r\n\r\n", std::string(1 << 20, 'y')),
+      /*until_close=*/true);
   EXPECT_THAT(lengthless, HasSubstr("[]"));
   EXPECT_THAT(lengthless, HasSubstr("HTTP/1.1 431")) << "the garbage after it, as a head";
   // A head past its bound.
