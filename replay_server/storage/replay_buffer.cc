@@ -47,10 +47,6 @@ void ReplayBuffer::EvictLocked(int slot) {
   Slot& s = slots_[slot];
   index_.erase(IdentityOf(s.episode->rest));
   bytes_held_ -= s.bytes;
-  if (checkpointing_ && s.key >= checkpoint_written_key_ && s.key < checkpoint_end_key_) {
-    pinned_[s.key] = s.bytes;  // the checkpoint still holds it
-    pinned_bytes_ += s.bytes;
-  }
   s.episode = nullptr;
   s.bytes = 0;
   ++evicted_;
@@ -102,21 +98,13 @@ absl::StatusOr<InsertOutcome> ReplayBuffer::Insert(std::shared_ptr<const StoredE
     ++duplicates_;
     return InsertOutcome{it->second, true};
   }
-  const int64_t bytes = episode->bytes;
-  if (!limiter_.CanInsert(inserted_, sampled_, size_) || !MemoryAdmitsLocked(bytes)) {
-    auto admitted = [this, bytes]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-      return closed_ ||
-             (limiter_.CanInsert(inserted_, sampled_, size_) && MemoryAdmitsLocked(bytes));
+  if (!limiter_.CanInsert(inserted_, sampled_, size_)) {
+    auto admitted = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return closed_ || limiter_.CanInsert(inserted_, sampled_, size_);
     };
     const absl::Time wait_start = absl::Now();
     const bool ok = mu_.AwaitWithTimeout(absl::Condition(&admitted), timeout);
     insert_wait_ += absl::Now() - wait_start;
-    if (!ok && !MemoryAdmitsLocked(bytes)) {
-      return absl::DeadlineExceededError(absl::StrCat(
-          "the byte budget holds inserts back: ", bytes_held_, " bytes stored and ",
-          pinned_bytes_, " evicted that the checkpoint in progress has yet to write, against "
-          "replay.max_bytes ", options_.max_bytes));
-    }
     if (!ok) {
       return absl::DeadlineExceededError(absl::StrCat(
           "the rate limiter holds inserts back: ", sampled_, " sampled for ", inserted_,
@@ -136,15 +124,9 @@ absl::StatusOr<InsertOutcome> ReplayBuffer::Insert(std::shared_ptr<const StoredE
   return InsertOutcome{key, false};
 }
 
-bool ReplayBuffer::MemoryAdmitsLocked(int64_t bytes) const {
-  if (options_.max_bytes <= 0 || pinned_bytes_ == 0) return true;
-  return bytes_held_ + pinned_bytes_ + bytes <= options_.max_bytes + options_.max_bytes / 8;
-}
-
 bool ReplayBuffer::AdmitsInserts(int n) const {
-  absl::MutexLock lock(&mu_);
-  if (!MemoryAdmitsLocked(0)) return false;
   if (!limiter_.enabled()) return true;
+  absl::MutexLock lock(&mu_);
   return limiter_.CanInsert(inserted_ + n - 1, sampled_, size_);
 }
 
@@ -276,7 +258,6 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::s
                                            FileSystem* fs) const {
   // Take the entries under the lock (shared pointers: cheap), write them outside it, one
   // episode at a time.
-  absl::MutexLock one_at_a_time(&checkpoint_mu_);
   std::vector<Slot> entries;
   uint64_t next_key;
   int64_t inserted, sampled;
@@ -289,25 +270,7 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::s
     for (const Slot& s : slots_) {
       if (s.episode != nullptr) entries.push_back(s);
     }
-    checkpointing_ = true;
-    checkpoint_written_key_ = 0;
-    checkpoint_end_key_ = next_key;
   }
-  // Oldest first, as the buffer evicts, so that what it evicts meanwhile is let go soon.
-  std::sort(entries.begin(), entries.end(),
-            [](const Slot& a, const Slot& b) { return a.key < b.key; });
-  // Every return lets go of what is left and ends the pinning.
-  struct Unpin {
-    const ReplayBuffer* buffer;
-    std::vector<Slot>* entries;
-    ~Unpin() {
-      entries->clear();
-      absl::MutexLock lock(&buffer->mu_);
-      buffer->checkpointing_ = false;
-      buffer->pinned_.clear();
-      buffer->pinned_bytes_ = 0;
-    }
-  } unpin{this, &entries};
   ASSIGN_OR_RETURN(auto file, ChecksummedFileWriter::Create(path, fs));
   std::string header(kMagic, sizeof(kMagic));
   PutValue<uint32_t>(&header, static_cast<uint32_t>(fingerprint.size()));
@@ -318,7 +281,7 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::s
   PutValue<int64_t>(&header, inserted);
   PutValue<int64_t>(&header, sampled);
   RETURN_IF_ERROR(file->Append(header));
-  for (Slot& slot : entries) {
+  for (const Slot& slot : entries) {
     const std::string bytes = slot.episode->Serialize();
     std::string head;
     PutValue<uint64_t>(&head, slot.key);
@@ -326,14 +289,6 @@ absl::Status ReplayBuffer::WriteCheckpoint(const std::string& path, const std::s
     PutValue<uint32_t>(&head, static_cast<uint32_t>(bytes.size()));
     RETURN_IF_ERROR(file->Append(head));
     RETURN_IF_ERROR(file->Append(bytes));
-    // Written: let it go, and with it what the buffer evicted up to its key.
-    slot.episode.reset();
-    absl::MutexLock lock(&mu_);
-    checkpoint_written_key_ = slot.key + 1;
-    while (!pinned_.empty() && pinned_.begin()->first < checkpoint_written_key_) {
-      pinned_bytes_ -= pinned_.begin()->second;
-      pinned_.erase(pinned_.begin());
-    }
   }
   return file->Commit();
 }

@@ -15,7 +15,6 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
-#include <map>
 #include <memory>
 #include <random>
 #include <string>
@@ -42,10 +41,7 @@ struct ReplayBufferOptions {
   // The rate limiter (rate_limiter.h): 0 off.
   double samples_per_insert = 0;
   double samples_per_insert_tolerance = 1024;
-  // Bytes held at most (StoredEpisode::bytes summed); 0: only the capacity bounds it. It bounds
-  // memory during a checkpoint too: what a checkpoint still holds of the episodes evicted since
-  // it began counts, and an insert that would take the two past max_bytes and an eighth waits
-  // for the checkpoint to write them (see WriteCheckpoint).
+  // Bytes held at most (StoredEpisode::bytes summed); 0: only the capacity bounds it.
   int64_t max_bytes = 0;
   uint64_t seed = 1;
   // The clock of the windowed rates (tests give a fake one).
@@ -68,8 +64,7 @@ class ReplayBuffer {
   explicit ReplayBuffer(const ReplayBufferOptions& options);
 
   // Stores a validated episode with its initial priority, evicting the oldest when full. A new
-  // episode first waits while the rate limiter holds inserts back, or while a checkpoint holds
-  // so much of what was evicted that it would pass the byte budget (a resend of a stored one
+  // episode first waits while the rate limiter holds inserts back (a resend of a stored one
   // does not): DEADLINE_EXCEEDED once `timeout` has passed, CANCELLED once Close() was called.
   absl::StatusOr<InsertOutcome> Insert(std::shared_ptr<const StoredEpisode> episode,
                                        absl::Duration timeout = absl::InfiniteDuration());
@@ -107,11 +102,7 @@ class ReplayBuffer {
 
   // Writes every stored episode, key and priority, and the rate limiter's counters (inserted,
   // sampled), to `path` atomically (a temporary file, fsync, rename, directory fsync), tagged
-  // with `fingerprint` (what the episodes must match to be restored). It holds the episodes
-  // it has still to write (shared, not copied) and lets each go once written, oldest key first,
-  // the order in which the buffer evicts: what the buffer evicts meanwhile stays in memory only
-  // until the checkpoint has passed it, and counts against max_bytes until then. Checkpoints
-  // are written one at a time.
+  // with `fingerprint` (what the episodes must match to be restored).
   absl::Status WriteCheckpoint(const std::string& path, const std::string& fingerprint,
                                FileSystem* fs = FileSystem::Posix()) const;
   // Stores an episode read back from the write-ahead log under its logged key and priority,
@@ -159,9 +150,6 @@ class ReplayBuffer {
   // Evicts the oldest stored episode (the lowest key); false when empty.
   bool EvictOldestLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool ReadyLocked(int batch) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Whether the byte budget takes `bytes` more now: always, but while a checkpoint holds
-  // evicted episodes, when what is held and what it holds stay within max_bytes + 1/8.
-  bool MemoryAdmitsLocked(int64_t bytes) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const ReplayBufferOptions options_;
   const RateLimiter limiter_;
@@ -197,15 +185,6 @@ class ReplayBuffer {
     int64_t sampled = 0;
   };
   mutable std::deque<RateSnapshot> rate_history_ ABSL_GUARDED_BY(mu_);
-  // The checkpoint being written (WriteCheckpoint, one at a time: checkpoint_mu_). It holds
-  // every episode with a key in [checkpoint_written_key_, checkpoint_end_key_) still stored
-  // when it began; those the buffer evicted since are pinned: in memory until it writes them.
-  mutable absl::Mutex checkpoint_mu_ ABSL_ACQUIRED_BEFORE(mu_);
-  mutable bool checkpointing_ ABSL_GUARDED_BY(mu_) = false;
-  mutable uint64_t checkpoint_written_key_ ABSL_GUARDED_BY(mu_) = 0;
-  mutable uint64_t checkpoint_end_key_ ABSL_GUARDED_BY(mu_) = 0;
-  mutable std::map<uint64_t, int64_t> pinned_ ABSL_GUARDED_BY(mu_);  // key -> bytes
-  mutable int64_t pinned_bytes_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace hanabi::replay

@@ -1,17 +1,12 @@
 #include "replay_server/storage/replay_buffer.h"
 
-#include <atomic>
 #include <cmath>
-#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <map>
 #include <memory>
 #include <random>
 #include <thread>
-
-#include "absl/synchronization/mutex.h"
-#include "common/base/status_macros.h"
 
 #include "common/wire/run_config.h"
 #include "gmock/gmock.h"
@@ -115,127 +110,6 @@ TEST(ReplayBufferTest, TheByteBudgetEvictsTheOldestFirst) {
   for (const SampledEpisode& s : *sample) {
     EXPECT_GE(s.key, static_cast<uint64_t>(40 - stats.size()));
   }
-}
-
-// The machine's file system with every append slowed: a checkpoint on a slow disk.
-class SlowFileSystem : public FileSystem {
- public:
-  explicit SlowFileSystem(absl::Duration per_append) : per_append_(per_append) {}
-  absl::StatusOr<std::unique_ptr<WritableFile>> OpenForAppend(const std::string& path,
-                                                              bool truncate) override {
-    ASSIGN_OR_RETURN(auto file, Posix()->OpenForAppend(path, truncate));
-    return std::unique_ptr<WritableFile>(new SlowFile(std::move(file), per_append_));
-  }
-  absl::StatusOr<std::unique_ptr<ReadableFile>> OpenForRead(const std::string& path) override {
-    return Posix()->OpenForRead(path);
-  }
-  absl::Status Rename(const std::string& from, const std::string& to) override {
-    return Posix()->Rename(from, to);
-  }
-  absl::Status Remove(const std::string& path) override { return Posix()->Remove(path); }
-  absl::Status Truncate(const std::string& path, uint64_t size) override {
-    return Posix()->Truncate(path, size);
-  }
-  absl::Status SyncFile(const std::string& path) override { return Posix()->SyncFile(path); }
-  absl::Status SyncDir(const std::string& dir) override { return Posix()->SyncDir(dir); }
-  absl::Status CreateDirs(const std::string& dir) override { return Posix()->CreateDirs(dir); }
-  absl::StatusOr<std::vector<std::string>> List(const std::string& dir) override {
-    return Posix()->List(dir);
-  }
-
- private:
-  class SlowFile : public WritableFile {
-   public:
-    SlowFile(std::unique_ptr<WritableFile> file, absl::Duration delay)
-        : file_(std::move(file)), delay_(delay) {}
-    absl::Status Append(absl::string_view data) override {
-      absl::SleepFor(delay_);
-      return file_->Append(data);
-    }
-    absl::Status Sync() override { return file_->Sync(); }
-    absl::Status Truncate(uint64_t size) override { return file_->Truncate(size); }
-    uint64_t size() const override { return file_->size(); }
-
-   private:
-    std::unique_ptr<WritableFile> file_;
-    absl::Duration delay_;
-  };
-  absl::Duration per_append_;
-};
-
-// replay.max_bytes bounds memory while a slow checkpoint writes, within 25%: the checkpoint
-// lets each episode go once written, oldest first, and an insert that would take what is
-// stored and what the checkpoint still holds of the evicted past the budget waits for it.
-// Measured by what is really alive (the test holds only weak pointers), not by the buffer's
-// own count. Before, the checkpoint held every episode it began with until its end, so
-// inserts meanwhile doubled the memory (the buffer full of new ones, the old ones pinned).
-TEST(ReplayBufferTest, TheByteBudgetHoldsDuringASlowCheckpoint) {
-  EpisodeSource source;
-  std::vector<std::weak_ptr<const StoredEpisode>> alive;
-  std::vector<int64_t> bytes;
-  absl::Mutex alive_mu;
-  auto make = [&](uint64_t seq) {
-    auto e = source.Make("a", seq, 1);
-    absl::MutexLock lock(&alive_mu);
-    alive.push_back(e);
-    bytes.push_back(e->bytes);
-    return e;
-  };
-  auto alive_bytes = [&] {
-    absl::MutexLock lock(&alive_mu);
-    int64_t sum = 0;
-    for (size_t i = 0; i < alive.size(); ++i) sum += alive[i].expired() ? 0 : bytes[i];
-    return sum;
-  };
-  // A budget of a few of the checkpoint writer's 1 MiB buffers, so that it writes in pieces.
-  int64_t typical = make(1000000)->bytes;
-  ReplayBufferOptions o = Options(100000);
-  o.max_bytes = 4 << 20;
-  ReplayBuffer buffer(o);
-  uint64_t seq = 0;
-  while (buffer.Stats().evicted() < 10) ASSERT_TRUE(buffer.Insert(make(seq++)).ok());
-  const int64_t full = buffer.Stats().bytes_held();
-
-  SlowFileSystem slow(absl::Milliseconds(300));  // each 1 MiB piece: about 1.5 s in all
-  const std::string path = ::testing::TempDir() + "/replay_slow_checkpoint.ckpt";
-  absl::Status written;
-  std::atomic<bool> done{false};
-  std::thread checkpoint([&] {
-    written = buffer.WriteCheckpoint(path, "game-A", &slow);
-    done = true;
-  });
-  // Three buffers' worth of inserts meanwhile, as fast as they are taken.
-  const int64_t count = 3 * o.max_bytes / typical;
-  std::thread inserter([&] {
-    for (int64_t i = 0; i < count; ++i) {
-      auto e = make(seq++);
-      absl::StatusOr<InsertOutcome> r;
-      do {
-        r = buffer.Insert(e, absl::Milliseconds(50));
-      } while (r.status().code() == absl::StatusCode::kDeadlineExceeded);
-      ASSERT_TRUE(r.ok()) << r.status();
-    }
-  });
-  int64_t peak = 0;
-  while (!done) {
-    peak = std::max(peak, alive_bytes());
-    absl::SleepFor(absl::Milliseconds(5));
-  }
-  checkpoint.join();
-  inserter.join();
-  ASSERT_TRUE(written.ok()) << written;
-  std::printf("max_bytes %lld, stored before %lld, alive at most %lld during the checkpoint\n",
-              static_cast<long long>(o.max_bytes), static_cast<long long>(full),
-              static_cast<long long>(peak));
-  EXPECT_LE(peak, o.max_bytes + o.max_bytes / 4);
-  EXPECT_LE(buffer.Stats().bytes_held(), o.max_bytes);
-  EXPECT_EQ(buffer.Stats().inserted(), static_cast<int64_t>(seq));
-  // What it wrote is what the buffer held when it began (a full buffer: the inserts raced its
-  // start).
-  ReplayBuffer restored(o);
-  ASSERT_TRUE(restored.RestoreCheckpoint(path, "game-A").ok());
-  EXPECT_GT(restored.Stats().bytes_held(), o.max_bytes * 9 / 10);
-  EXPECT_LE(restored.Stats().bytes_held(), o.max_bytes);
 }
 
 TEST(ReplayBufferTest, EveryCallerGetsAWindowOfAtLeastTenSeconds) {
